@@ -1,0 +1,34 @@
+# Finds every dependency and fails with the Debian package that provides it.
+
+macro(d3vo_require package debian_package)
+  find_package(${package} ${ARGN} QUIET)
+  if(NOT ${package}_FOUND)
+    message(FATAL_ERROR
+      "d3vo needs ${package}, which was not found.\n"
+      "On Debian 12 install it with:  apt-get install ${debian_package}\n"
+      "(or run scripts/setup.sh, which installs every missing package).\n"
+      "For a non-Debian build, point CMAKE_PREFIX_PATH at its install folder.")
+  endif()
+endmacro()
+
+d3vo_require(Eigen3 libeigen3-dev NO_MODULE)
+d3vo_require(OpenCV libopencv-dev COMPONENTS core imgproc imgcodecs calib3d)
+d3vo_require(nlohmann_json nlohmann-json3-dev)
+d3vo_require(yaml-cpp libyaml-cpp-dev)
+d3vo_require(CLI11 libcli11-dev)
+d3vo_require(Ceres libceres-dev)
+# Debian's libtorch-dev (CPU) or an official libtorch (CPU or CUDA) given by CMAKE_PREFIX_PATH.
+d3vo_require(Torch libtorch-dev)
+
+if(D3VO_BUILD_TESTS)
+  d3vo_require(GTest libgtest-dev)
+endif()
+find_package(benchmark QUIET)
+
+# yaml-cpp's Debian config exports the plain target name "yaml-cpp"; newer releases use yaml-cpp::yaml-cpp.
+if(TARGET yaml-cpp::yaml-cpp)
+  set(D3VO_YAML_TARGET yaml-cpp::yaml-cpp)
+else()
+  set(D3VO_YAML_TARGET yaml-cpp)
+endif()
+

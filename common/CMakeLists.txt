@@ -1,0 +1,20 @@
+add_library(d3vo_common
+  alignment.cc
+  camera.cc
+  config.cc
+  dataset.cc
+  euroc.cc
+  kitti.cc
+  error.cc
+  files.cc
+  image.cc
+  image_io.cc
+  lie.cc
+  logging.cc
+  trajectory.cc
+)
+target_include_directories(d3vo_common PUBLIC ${D3VO_ROOT})
+target_link_libraries(d3vo_common
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE ${OpenCV_LIBS} ${D3VO_YAML_TARGET})
+target_include_directories(d3vo_common SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -1,0 +1,159 @@
+#include "common/dataset.h"
+
+#include <filesystem>
+#include <sstream>
+
+#include "common/error.h"
+#include "common/euroc.h"
+#include "common/files.h"
+#include "common/image_io.h"
+#include "common/kitti.h"
+
+namespace d3vo {
+namespace fs = std::filesystem;
+
+const char* SideName(Side side) { return side == Side::kLeft ? "left" : "right"; }
+
+void StereoDataset::CheckFrame(size_t frame) const {
+  D3VO_CHECK_AS(DataError, frame < NumFrames(),
+                "frame " << frame << " is out of range: " << root() << " has " << NumFrames() << " frames");
+}
+
+bool StereoDataset::HasImage(size_t frame, Side side) const {
+  std::error_code ec;
+  return frame < NumFrames() && fs::is_regular_file(ImagePath(frame, side), ec);
+}
+
+GreyImage StereoDataset::ReadGrey(size_t frame, Side side) const {
+  const std::string path = ImagePath(frame, side);
+  GreyImage image = ::d3vo::ReadGrey(path);
+  CheckImageSize(image, Rig().left().width(), Rig().left().height(), path);
+  return image;
+}
+
+RgbImage StereoDataset::ReadRgb(size_t frame, Side side) const {
+  const std::string path = ImagePath(frame, side);
+  RgbImage image = ::d3vo::ReadRgb(path);
+  CheckImageSize(image, Rig().left().width(), Rig().left().height(), path);
+  return image;
+}
+
+// ---------------------------------------------------------------- SyntheticGroundTruth
+
+namespace {
+const char* kExposureHeader = "frame,left_gain,left_bias,right_gain,right_bias";
+std::string FrameFileName(size_t frame, const std::string& extension) {
+  std::ostringstream name;
+  name << std::setw(6) << std::setfill('0') << frame << extension;
+  return name.str();
+}
+std::string DepthFolder(Side side) { return side == Side::kLeft ? "depth_left" : "depth_right"; }
+}  // namespace
+
+SyntheticGroundTruth::SyntheticGroundTruth(const std::string& folder) : folder_(folder) {
+  RequireDirectory(folder, "synthetic ground-truth folder");
+  poses_ = ReadKittiTrajectory((fs::path(folder) / "poses_left.txt").string());
+  const std::string times_path = (fs::path(folder) / "times.txt").string();
+  const std::vector<double> times = ReadTimestamps(times_path);
+  D3VO_CHECK_AS(DataError, times.size() == poses_.size(),
+                times_path << " has " << times.size() << " timestamps for " << poses_.size() << " poses");
+  for (size_t i = 0; i < times.size(); ++i) poses_[i].timestamp = times[i];
+
+  const std::string exposure_path = (fs::path(folder) / "exposure.csv").string();
+  const std::vector<TextLine> lines = ReadTextLines(exposure_path);
+  D3VO_CHECK_AS(DataError, !lines.empty() && Trim(lines[0].text) == kExposureHeader,
+                exposure_path << " line 1: expected the header '" << kExposureHeader << "'");
+  for (size_t i = 1; i < lines.size(); ++i) {
+    if (Trim(lines[i].text).empty()) continue;
+    const std::vector<std::string> f = SplitFields(lines[i].text, ',');
+    D3VO_CHECK_AS(DataError, f.size() == 5,
+                  exposure_path << " line " << lines[i].number << ": " << f.size() << " columns, expected 5");
+    const long long frame = ParseInteger(f[0], exposure_path, lines[i].number, "frame");
+    D3VO_CHECK_AS(DataError, frame == static_cast<long long>(exposures_.size()),
+                  exposure_path << " line " << lines[i].number << ": frame " << frame << ", expected " << exposures_.size());
+    FrameExposure e;
+    e.left_gain = ParseDouble(f[1], exposure_path, lines[i].number, "left_gain");
+    e.left_bias = ParseDouble(f[2], exposure_path, lines[i].number, "left_bias");
+    e.right_gain = ParseDouble(f[3], exposure_path, lines[i].number, "right_gain");
+    e.right_bias = ParseDouble(f[4], exposure_path, lines[i].number, "right_bias");
+    exposures_.push_back(e);
+  }
+  D3VO_CHECK_AS(DataError, exposures_.size() == poses_.size(),
+                exposure_path << " has " << exposures_.size() << " frames for " << poses_.size() << " poses");
+  RequireDirectory((fs::path(folder) / DepthFolder(Side::kLeft)).string(), "ground-truth depth folder");
+}
+
+bool SyntheticGroundTruth::ExistsIn(const std::string& sequence_root) {
+  std::error_code ec;
+  return fs::is_directory(fs::path(sequence_root) / kFolder, ec);
+}
+
+std::string SyntheticGroundTruth::DepthPath(size_t frame, Side side, const std::string& extension) const {
+  return (fs::path(folder_) / DepthFolder(side) / FrameFileName(frame, extension)).string();
+}
+
+GreyImage SyntheticGroundTruth::ReadDepth(size_t frame, Side side) const {
+  D3VO_CHECK_AS(DataError, frame < NumFrames(),
+                "ground-truth frame " << frame << " is out of range (" << NumFrames() << " frames in " << folder_ << ")");
+  return ReadPfm(DepthPath(frame, side, ".pfm"));
+}
+
+void SyntheticGroundTruth::WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth) {
+  const fs::path dir = fs::path(folder) / DepthFolder(side);
+  CreateDirectories(dir.string());
+  WritePfm((dir / FrameFileName(frame, ".pfm")).string(), depth);
+  WriteDepthPng((dir / FrameFileName(frame, ".png")).string(), depth);
+}
+
+void SyntheticGroundTruth::WritePosesAndExposures(const std::string& folder, const Trajectory& poses,
+                                                  const std::vector<FrameExposure>& exposures) {
+  D3VO_CHECK(poses.size() == exposures.size(), poses.size() << " poses vs " << exposures.size() << " exposures");
+  CreateDirectories(folder);
+  WriteKittiTrajectory((fs::path(folder) / "poses_left.txt").string(), poses);
+  std::ostringstream times;
+  times << std::setprecision(17);
+  for (const StampedPose& p : poses) times << p.timestamp << '\n';
+  WriteFileAtomically((fs::path(folder) / "times.txt").string(), times.str());
+  std::ostringstream csv;
+  csv << kExposureHeader << '\n' << std::setprecision(9);
+  for (size_t i = 0; i < exposures.size(); ++i) {
+    const FrameExposure& e = exposures[i];
+    csv << i << ',' << e.left_gain << ',' << e.left_bias << ',' << e.right_gain << ',' << e.right_bias << '\n';
+  }
+  WriteFileAtomically((fs::path(folder) / "exposure.csv").string(), csv.str());
+}
+
+// ---------------------------------------------------------------- OpenDataset
+
+std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::string& layout) {
+  RequireDirectory(path, "dataset folder");
+  const fs::path folder(path);
+  std::error_code ec;
+  const auto has = [&](const char* name) { return fs::exists(folder / name, ec); };
+  std::string chosen = layout;
+  if (layout == "auto") {
+    if (folder.filename() == "mav0" || has("mav0")) {
+      chosen = "euroc";
+    } else if (has("calib.txt") && (has("image_0") || has("image_2"))) {
+      chosen = "kitti-odometry";
+    } else if (has("image_02") || has("image_00")) {
+      chosen = "kitti-raw";
+    } else {
+      D3VO_THROW(IoError, "dataset folder " << path
+                                            << " matches no known layout: expected a KITTI raw drive "
+                                               "(image_02/, image_03/), a KITTI odometry sequence (calib.txt, image_0/ "
+                                               "or image_2/) or EuRoC (mav0/)");
+    }
+  }
+  if (chosen == "euroc") return std::make_unique<EurocSequence>(path);
+  if (chosen == "kitti-odometry") return std::make_unique<KittiOdometrySequence>(path);
+  if (chosen == "kitti-raw") return std::make_unique<KittiRawDrive>(path, has("image_02") ? "colour" : "grey");
+  D3VO_THROW(ConfigError, "unknown dataset layout '" << layout << "', expected auto|kitti-raw|kitti-odometry|euroc");
+}
+
+std::optional<SyntheticGroundTruth> OpenSyntheticGroundTruth(const StereoDataset& dataset) {
+  if (!SyntheticGroundTruth::ExistsIn(dataset.root())) return std::nullopt;
+  return SyntheticGroundTruth((fs::path(dataset.root()) / SyntheticGroundTruth::kFolder).string());
+}
+
+}  // namespace d3vo

@@ -1,0 +1,146 @@
+#include "common/files.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "common/error.h"
+
+namespace d3vo {
+namespace fs = std::filesystem;
+
+void RequireDirectory(const std::string& path, const std::string& what) {
+  std::error_code ec;
+  D3VO_CHECK_AS(IoError, fs::exists(path, ec), what << " " << path << " does not exist");
+  D3VO_CHECK_AS(IoError, fs::is_directory(path, ec), what << " " << path << " is not a folder");
+}
+
+void RequireFile(const std::string& path, const std::string& what) {
+  std::error_code ec;
+  D3VO_CHECK_AS(IoError, fs::exists(path, ec), what << " " << path << " does not exist");
+  D3VO_CHECK_AS(IoError, fs::is_regular_file(path, ec), what << " " << path << " is not a file");
+}
+
+std::vector<std::string> ListFiles(const std::string& dir, const std::string& suffix) {
+  RequireDirectory(dir, "folder");
+  std::vector<std::string> files;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (entry.is_regular_file() && name.size() >= suffix.size() &&
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0 && name[0] != '.') {
+      files.push_back(entry.path().string());
+    }
+  }
+  D3VO_CHECK_AS(IoError, !ec, "cannot list folder " << dir << ": " << ec.message());
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+void CreateDirectories(const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  D3VO_CHECK_AS(IoError, !ec && fs::is_directory(dir), "cannot create folder " << dir << ": " << ec.message());
+  D3VO_CHECK_AS(IoError, access(dir.c_str(), W_OK) == 0, "folder " << dir << " is not writable");
+}
+
+std::string ReadTextFile(const std::string& path) {
+  RequireFile(path, "file");
+  std::ifstream in(path, std::ios::binary);
+  D3VO_CHECK_AS(IoError, in.good(), "cannot open " << path << ": " << std::strerror(errno));
+  std::ostringstream buffer;
+  buffer << in.rdbuf();
+  D3VO_CHECK_AS(IoError, !in.bad(), "cannot read " << path);
+  return buffer.str();
+}
+
+std::vector<TextLine> ReadTextLines(const std::string& path) {
+  std::istringstream in(ReadTextFile(path));
+  std::vector<TextLine> lines;
+  std::string text;
+  int number = 0;
+  while (std::getline(in, text)) {
+    ++number;
+    if (!text.empty() && text.back() == '\r') text.pop_back();
+    lines.push_back({number, text});
+  }
+  return lines;
+}
+
+std::string Trim(const std::string& text) {
+  const size_t begin = text.find_first_not_of(" \t\r\n");
+  if (begin == std::string::npos) return "";
+  const size_t end = text.find_last_not_of(" \t\r\n");
+  return text.substr(begin, end - begin + 1);
+}
+
+std::vector<std::string> SplitFields(const std::string& text, char delimiter) {
+  std::vector<std::string> fields;
+  if (delimiter == '\0') {
+    std::istringstream in(text);
+    std::string field;
+    while (in >> field) fields.push_back(field);
+    return fields;
+  }
+  size_t start = 0;
+  while (true) {
+    const size_t pos = text.find(delimiter, start);
+    fields.push_back(Trim(text.substr(start, pos == std::string::npos ? std::string::npos : pos - start)));
+    if (pos == std::string::npos) break;
+    start = pos + 1;
+  }
+  return fields;
+}
+
+double ParseDouble(const std::string& field, const std::string& path, int line, const std::string& what) {
+  const char* begin = field.c_str();
+  char* end = nullptr;
+  errno = 0;
+  const double value = std::strtod(begin, &end);
+  D3VO_CHECK_AS(DataError, !field.empty() && end == begin + field.size() && errno != ERANGE && std::isfinite(value),
+                path << " line " << line << ": " << what << " '" << field << "' is not a finite number");
+  return value;
+}
+
+long long ParseInteger(const std::string& field, const std::string& path, int line, const std::string& what) {
+  const char* begin = field.c_str();
+  char* end = nullptr;
+  errno = 0;
+  const long long value = std::strtoll(begin, &end, 10);
+  D3VO_CHECK_AS(DataError, !field.empty() && end == begin + field.size() && errno != ERANGE,
+                path << " line " << line << ": " << what << " '" << field << "' is not an integer");
+  return value;
+}
+
+void WriteFileAtomically(const std::string& path, const std::string& contents) {
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const fs::path tmp = dir / ("." + target.filename().string() + ".tmp" + std::to_string(getpid()));
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    D3VO_CHECK_AS(IoError, out.good(), "cannot write " << path << " (cannot create a file in " << dir.string() << ")");
+    out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
+    out.close();
+    if (!out.good()) {
+      std::error_code ignored;
+      fs::remove(tmp, ignored);
+      D3VO_THROW(IoError, "cannot write " << path << " (disk full?)");
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, target, ec);
+  if (ec) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    D3VO_THROW(IoError, "cannot write " << path << ": " << ec.message());
+  }
+}
+
+}  // namespace d3vo

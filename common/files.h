@@ -1,0 +1,44 @@
+// File-system helpers shared by the readers and writers: listing, text lines with line numbers,
+// number parsing with file/line context, and atomic writes.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace d3vo {
+
+// Throws IoError "<what> <path> does not exist" / "is not a folder".
+void RequireDirectory(const std::string& path, const std::string& what);
+// Throws IoError "<what> <path> does not exist" / "is not a file".
+void RequireFile(const std::string& path, const std::string& what);
+
+// Regular files in `dir` whose name ends with `suffix` (e.g. ".png"), sorted by name.
+// Throws IoError when `dir` is not a folder.
+std::vector<std::string> ListFiles(const std::string& dir, const std::string& suffix);
+
+// Creates `dir` and its parents. Throws IoError when it cannot be created or written.
+void CreateDirectories(const std::string& dir);
+
+// One line of a text file, with its 1-based line number.
+struct TextLine {
+  int number = 0;
+  std::string text;
+};
+// All lines of a text file (trailing '\r' removed). Throws IoError when it cannot be read.
+std::vector<TextLine> ReadTextLines(const std::string& path);
+// Whole file as a string. Throws IoError when it cannot be read.
+std::string ReadTextFile(const std::string& path);
+
+// Splits on whitespace (or on `delimiter` when given, trimming each field).
+std::vector<std::string> SplitFields(const std::string& text, char delimiter = '\0');
+std::string Trim(const std::string& text);
+
+// Parses a whole field as a finite number; throws DataError "<path> line <n>: <what> '<field>' is not a number".
+double ParseDouble(const std::string& field, const std::string& path, int line, const std::string& what);
+long long ParseInteger(const std::string& field, const std::string& path, int line, const std::string& what);
+
+// Writes `contents` through a temporary file and a rename, so a reader never sees a half-written
+// file and an existing file is replaced only when the write succeeded. Throws IoError.
+void WriteFileAtomically(const std::string& path, const std::string& contents);
+
+}  // namespace d3vo

@@ -1,0 +1,90 @@
+#include "common/image.h"
+
+#include <cmath>
+
+namespace d3vo {
+
+GreyImage Downsample2x(const GreyImage& image) {
+  GreyImage out(image.width() / 2, image.height() / 2);
+  for (int y = 0; y < out.height(); ++y) {
+    const float* r0 = image.row(2 * y);
+    const float* r1 = image.row(2 * y + 1);
+    float* dst = out.row(y);
+    for (int x = 0; x < out.width(); ++x) {
+      dst[x] = 0.25f * (r0[2 * x] + r0[2 * x + 1] + r1[2 * x] + r1[2 * x + 1]);
+    }
+  }
+  return out;
+}
+
+std::vector<GreyImage> BuildPyramid(const GreyImage& image, int num_levels) {
+  D3VO_CHECK_AS(ConfigError, num_levels >= 1, "pyramid needs at least 1 level, got " << num_levels);
+  std::vector<GreyImage> levels{image};
+  for (int level = 1; level < num_levels; ++level) {
+    D3VO_CHECK_AS(ConfigError, levels.back().width() >= 2 && levels.back().height() >= 2,
+                  "pyramid level " << level << " of a " << image.width() << "x" << image.height()
+                                   << " image would be empty; use at most " << level << " levels");
+    levels.push_back(Downsample2x(levels.back()));
+  }
+  return levels;
+}
+
+bool SampleBilinear(const GreyImage& image, double x, double y, float* value, Vec2* gradient) {
+  if (!(x >= 0 && y >= 0 && x <= image.width() - 1 && y <= image.height() - 1)) return false;
+  // Clamp the cell so that x == width - 1 uses the last cell with fx = 1.
+  const int x0 = std::min(static_cast<int>(x), std::max(image.width() - 2, 0));
+  const int y0 = std::min(static_cast<int>(y), std::max(image.height() - 2, 0));
+  const int x1 = std::min(x0 + 1, image.width() - 1);
+  const int y1 = std::min(y0 + 1, image.height() - 1);
+  const double fx = x - x0;
+  const double fy = y - y0;
+  const double i00 = image.at(x0, y0), i10 = image.at(x1, y0);
+  const double i01 = image.at(x0, y1), i11 = image.at(x1, y1);
+  const double top = i00 + fx * (i10 - i00);
+  const double bottom = i01 + fx * (i11 - i01);
+  *value = static_cast<float>(top + fy * (bottom - top));
+  if (gradient) {
+    gradient->x() = (1 - fy) * (i10 - i00) + fy * (i11 - i01);
+    gradient->y() = bottom - top;
+  }
+  return true;
+}
+
+void ComputeGradients(const GreyImage& image, GreyImage* gx, GreyImage* gy) {
+  const int w = image.width();
+  const int h = image.height();
+  *gx = GreyImage(w, h);
+  *gy = GreyImage(w, h);
+  for (int y = 0; y < h; ++y) {
+    const int ym = std::max(y - 1, 0), yp = std::min(y + 1, h - 1);
+    for (int x = 0; x < w; ++x) {
+      const int xm = std::max(x - 1, 0), xp = std::min(x + 1, w - 1);
+      gx->at(x, y) = (xp > xm) ? (image.at(xp, y) - image.at(xm, y)) / (xp - xm) : 0.0f;
+      gy->at(x, y) = (yp > ym) ? (image.at(x, yp) - image.at(x, ym)) / (yp - ym) : 0.0f;
+    }
+  }
+}
+
+GreyImage RgbToGrey(const RgbImage& rgb, float scale) {
+  GreyImage grey(rgb.width(), rgb.height());
+  for (int y = 0; y < rgb.height(); ++y) {
+    const float* src = rgb.row(y);
+    float* dst = grey.row(y);
+    for (int x = 0; x < rgb.width(); ++x) {
+      dst[x] = scale * (0.299f * src[3 * x] + 0.587f * src[3 * x + 1] + 0.114f * src[3 * x + 2]);
+    }
+  }
+  return grey;
+}
+
+RgbImage GreyToRgb(const GreyImage& grey, float scale) {
+  RgbImage rgb(grey.width(), grey.height());
+  for (int y = 0; y < grey.height(); ++y) {
+    const float* src = grey.row(y);
+    float* dst = rgb.row(y);
+    for (int x = 0; x < grey.width(); ++x) dst[3 * x] = dst[3 * x + 1] = dst[3 * x + 2] = scale * src[x];
+  }
+  return rgb;
+}
+
+}  // namespace d3vo

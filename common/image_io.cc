@@ -1,0 +1,170 @@
+#include "common/image_io.h"
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+namespace d3vo {
+namespace fs = std::filesystem;
+namespace {
+
+cv::Mat ReadMat(const std::string& path) {
+  std::error_code ec;
+  D3VO_CHECK_AS(IoError, fs::is_regular_file(path, ec), "image file " << path << " does not exist");
+  // imdecode on the bytes, so that an unreadable file and a corrupt one give different messages.
+  std::ifstream in(path, std::ios::binary);
+  D3VO_CHECK_AS(IoError, in.good(), "cannot open image file " << path);
+  std::vector<uchar> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  D3VO_CHECK_AS(IoError, !bytes.empty(), "image file " << path << " is empty");
+  cv::Mat mat;
+  try {
+    mat = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    D3VO_THROW(IoError, "image file " << path << " is corrupt: " << e.what());
+  }
+  D3VO_CHECK_AS(IoError, !mat.empty(), "image file " << path << " is corrupt or not a supported image format");
+  return mat;
+}
+
+// Converts an 8/16-bit 1/3/4-channel mat to float with values divided by the type's maximum.
+cv::Mat ToUnitFloat(const cv::Mat& mat, const std::string& path) {
+  double max_value;
+  if (mat.depth() == CV_8U) {
+    max_value = 255.0;
+  } else if (mat.depth() == CV_16U) {
+    max_value = 65535.0;
+  } else {
+    D3VO_THROW(DataError, "image " << path << " has an unsupported pixel type (expected 8- or 16-bit integers)");
+  }
+  cv::Mat out;
+  mat.convertTo(out, CV_32F, 1.0 / max_value);
+  return out;
+}
+
+void EncodeAndWrite(const std::string& path, const cv::Mat& mat) {
+  std::vector<uchar> bytes;
+  const std::string ext = fs::path(path).extension().string();
+  D3VO_CHECK_AS(IoError, !ext.empty(), "cannot write image " << path << ": no file extension (expected .png)");
+  bool ok = false;
+  try {
+    ok = cv::imencode(ext, mat, bytes);
+  } catch (const cv::Exception& e) {
+    D3VO_THROW(IoError, "cannot encode image " << path << ": " << e.what());
+  }
+  D3VO_CHECK_AS(IoError, ok, "cannot encode image " << path);
+  WriteFileAtomically(path, std::string(bytes.begin(), bytes.end()));
+}
+
+}  // namespace
+
+GreyImage ReadGrey(const std::string& path) {
+  cv::Mat unit = ToUnitFloat(ReadMat(path), path);
+  if (unit.channels() == 3) cv::cvtColor(unit, unit, cv::COLOR_BGR2GRAY);
+  if (unit.channels() == 4) cv::cvtColor(unit, unit, cv::COLOR_BGRA2GRAY);
+  D3VO_CHECK_AS(DataError, unit.channels() == 1, "image " << path << " has " << unit.channels() << " channels");
+  GreyImage image(unit.cols, unit.rows);
+  for (int y = 0; y < unit.rows; ++y) {
+    const float* src = unit.ptr<float>(y);
+    float* dst = image.row(y);
+    for (int x = 0; x < unit.cols; ++x) dst[x] = 255.0f * src[x];
+  }
+  return image;
+}
+
+RgbImage ReadRgb(const std::string& path) {
+  cv::Mat unit = ToUnitFloat(ReadMat(path), path);
+  if (unit.channels() == 1) cv::cvtColor(unit, unit, cv::COLOR_GRAY2RGB);
+  else if (unit.channels() == 3) cv::cvtColor(unit, unit, cv::COLOR_BGR2RGB);
+  else if (unit.channels() == 4) cv::cvtColor(unit, unit, cv::COLOR_BGRA2RGB);
+  D3VO_CHECK_AS(DataError, unit.channels() == 3, "image " << path << " has " << unit.channels() << " channels");
+  RgbImage image(unit.cols, unit.rows);
+  for (int y = 0; y < unit.rows; ++y) std::memcpy(image.row(y), unit.ptr<float>(y), sizeof(float) * 3 * unit.cols);
+  return image;
+}
+
+void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit) {
+  cv::Mat mat(image.height(), image.width(), sixteen_bit ? CV_16U : CV_8U);
+  for (int y = 0; y < image.height(); ++y) {
+    for (int x = 0; x < image.width(); ++x) {
+      const float v = std::clamp(image.at(x, y), 0.0f, 255.0f);
+      if (sixteen_bit) {
+        mat.at<uint16_t>(y, x) = static_cast<uint16_t>(std::lround(v * 257.0f));
+      } else {
+        mat.at<uint8_t>(y, x) = static_cast<uint8_t>(std::lround(v));
+      }
+    }
+  }
+  EncodeAndWrite(path, mat);
+}
+
+void WriteRgb(const std::string& path, const RgbImage& image) {
+  cv::Mat mat(image.height(), image.width(), CV_8UC3);
+  for (int y = 0; y < image.height(); ++y) {
+    for (int x = 0; x < image.width(); ++x) {
+      for (int c = 0; c < 3; ++c) {  // OpenCV stores BGR.
+        mat.at<cv::Vec3b>(y, x)[2 - c] = static_cast<uint8_t>(std::lround(255.0f * std::clamp(image.at(x, y, c), 0.0f, 1.0f)));
+      }
+    }
+  }
+  EncodeAndWrite(path, mat);
+}
+
+GreyImage ReadDepthPng(const std::string& path) {
+  const cv::Mat mat = ReadMat(path);
+  D3VO_CHECK_AS(DataError, mat.type() == CV_16UC1,
+                "depth map " << path << " must be a 1-channel 16-bit PNG (KITTI convention, value/256 m)");
+  GreyImage depth(mat.cols, mat.rows);
+  for (int y = 0; y < mat.rows; ++y) {
+    for (int x = 0; x < mat.cols; ++x) depth.at(x, y) = mat.at<uint16_t>(y, x) / 256.0f;
+  }
+  return depth;
+}
+
+void WriteDepthPng(const std::string& path, const GreyImage& depth) {
+  cv::Mat mat(depth.height(), depth.width(), CV_16UC1);
+  for (int y = 0; y < depth.height(); ++y) {
+    for (int x = 0; x < depth.width(); ++x) {
+      const float d = depth.at(x, y);
+      const long v = (std::isfinite(d) && d > 0) ? std::lround(d * 256.0f) : 0;
+      mat.at<uint16_t>(y, x) = static_cast<uint16_t>(v > 65535 ? 0 : v);
+    }
+  }
+  EncodeAndWrite(path, mat);
+}
+
+GreyImage ReadPfm(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  D3VO_CHECK_AS(IoError, in.good(), "cannot open float map " << path);
+  std::string magic;
+  int width = 0, height = 0;
+  double scale = 0;
+  in >> magic >> width >> height >> scale;
+  D3VO_CHECK_AS(DataError, in.good() && magic == "Pf" && width > 0 && height > 0 && scale != 0,
+                "float map " << path << " has no valid PFM header (expected 'Pf', width, height, scale)");
+  D3VO_CHECK_AS(DataError, scale < 0, "float map " << path << " is big-endian; only little-endian PFM is supported");
+  in.get();  // The single whitespace after the scale.
+  GreyImage image(width, height);
+  // PFM stores rows bottom to top.
+  for (int y = height - 1; y >= 0; --y) {
+    in.read(reinterpret_cast<char*>(image.row(y)), sizeof(float) * width);
+  }
+  D3VO_CHECK_AS(DataError, in.good(), "float map " << path << " is truncated (expected " << width << "x" << height
+                                                    << " floats)");
+  return image;
+}
+
+void WritePfm(const std::string& path, const GreyImage& image) {
+  std::ostringstream out;
+  out << "Pf\n" << image.width() << ' ' << image.height() << "\n-1\n";
+  for (int y = image.height() - 1; y >= 0; --y) {
+    out.write(reinterpret_cast<const char*>(image.row(y)), sizeof(float) * image.width());
+  }
+  WriteFileAtomically(path, out.str());
+}
+
+}  // namespace d3vo

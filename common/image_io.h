@@ -1,0 +1,42 @@
+// Image and depth-map files through OpenCV: 8- and 16-bit PNG, KITTI 16-bit depth PNG, PFM floats.
+//
+// Every reader throws IoError naming the file when it is missing, unreadable or corrupt, and
+// DataError when its content is not what was asked for (e.g. expected size).
+#pragma once
+
+#include <string>
+
+#include "common/files.h"
+#include "common/image.h"
+
+namespace d3vo {
+
+// Grey intensities in [0, 255] from an 8-bit (as is) or 16-bit (divided by 257) file; colour
+// files are converted to luminance.
+GreyImage ReadGrey(const std::string& path);
+// RGB in [0, 1] from 8- or 16-bit files; grey files are copied to the three channels.
+RgbImage ReadRgb(const std::string& path);
+
+// Writes grey values in [0, 255] (clamped, rounded) as an 8-bit file, or scaled to 16 bit (x257).
+void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit = false);
+// Writes RGB in [0, 1] (clamped) as an 8-bit file.
+void WriteRgb(const std::string& path, const RgbImage& image);
+
+// KITTI depth convention: uint16 PNG, depth = value / 256 metres, 0 = no depth.
+// Depths <= 0, non-finite or beyond 255.99 m are written as 0.
+GreyImage ReadDepthPng(const std::string& path);
+void WriteDepthPng(const std::string& path, const GreyImage& depth);
+
+// Portable Float Map ("Pf", one channel, little endian), exact float32 round trip.
+GreyImage ReadPfm(const std::string& path);
+void WritePfm(const std::string& path, const GreyImage& image);
+
+// Throws DataError naming `path` unless the image is width x height.
+template <int C>
+void CheckImageSize(const Image<C>& image, int width, int height, const std::string& path) {
+  D3VO_CHECK_AS(DataError, image.width() == width && image.height() == height,
+                "image " << path << " is " << image.width() << "x" << image.height() << ", expected " << width << "x"
+                         << height);
+}
+
+}  // namespace d3vo

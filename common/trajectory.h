@@ -1,0 +1,57 @@
+// Trajectory files: KITTI pose files, TUM files, EuRoC ground-truth CSV; timestamps; association.
+//
+// Every reader names the file and the line of the first problem (non-numeric field, wrong column
+// count, non-increasing timestamp, empty file) in a DataError.
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "common/lie.h"
+
+namespace d3vo {
+
+struct StampedPose {
+  double timestamp = 0;  // Seconds.
+  SE3 world_from_cam;
+};
+using Trajectory = std::vector<StampedPose>;
+
+enum class TrajectoryFormat { kKitti, kTum, kEuroc };
+const char* TrajectoryFormatName(TrajectoryFormat format);
+// "kitti" | "tum" | "euroc"; throws ConfigError otherwise.
+TrajectoryFormat ParseTrajectoryFormat(const std::string& name);
+
+// KITTI: one line per frame, 12 numbers (row-major 3x4 world_from_cam). Timestamps are the frame
+// index times `frame_period` seconds (KITTI odometry: 0.1 s); callers with a times.txt replace them.
+Trajectory ReadKittiTrajectory(const std::string& path, double frame_period = 0.1);
+void WriteKittiTrajectory(const std::string& path, const Trajectory& trajectory);
+
+// TUM: "t tx ty tz qx qy qz qw" per line, '#' comments allowed, strictly increasing t.
+Trajectory ReadTumTrajectory(const std::string& path);
+void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory);
+
+// EuRoC state_groundtruth_estimate0/data.csv: "timestamp[ns], px, py, pz, qw, qx, qy, qz, ..." per
+// line (at least 8 columns), '#' header. Poses are world_from_body; timestamps in seconds.
+Trajectory ReadEurocGroundTruth(const std::string& path);
+
+// Decides the format from the first data line: comma-separated with >= 8 fields -> EuRoC,
+// 12 numbers -> KITTI, 8 numbers -> TUM. Throws DataError naming the file and line otherwise.
+TrajectoryFormat DetectTrajectoryFormat(const std::string& path);
+Trajectory ReadTrajectory(const std::string& path, TrajectoryFormat format);
+
+// One timestamp (seconds) per line, strictly increasing (KITTI times.txt). Throws DataError.
+std::vector<double> ReadTimestamps(const std::string& path);
+// Throws DataError naming `source` and the 1-based entry unless the timestamps strictly increase.
+void CheckIncreasingTimestamps(const std::vector<double>& timestamps, const std::string& source);
+
+// Pairs (i, j) with |a[i] + offset - b[j]| <= max_dt, each index used at most once, in increasing
+// order of both (a greedy nearest-neighbour match, as TUM's associate tool). Both inputs must be
+// strictly increasing.
+std::vector<std::pair<size_t, size_t>> AssociateTimestamps(const std::vector<double>& a, const std::vector<double>& b,
+                                                           double max_dt, double offset = 0.0);
+
+std::vector<double> Timestamps(const Trajectory& trajectory);
+
+}  // namespace d3vo

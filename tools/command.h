@@ -1,0 +1,67 @@
+// The pieces every `d3vo` subcommand shares: the common flags, config resolution, the output
+// folder and the resolved-config record.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "common/config.h"
+
+namespace d3vo {
+
+// Flags every subcommand takes.
+struct CommonFlags {
+  std::string config;              // --config FILE.json
+  std::vector<std::string> sets;   // --set key.path=value (repeatable)
+  std::string out;                 // --out DIR
+  int threads = 0;                 // --threads N (0: all cores)
+  std::string device = "cpu";      // --device cpu|cuda
+  uint64_t seed = 1;               // --seed
+  bool verbose = false;            // --verbose
+  bool force = false;              // --force: allow writing into a non-empty --out folder
+
+  // {"threads": ..., "device": ..., "seed": ..., "verbose": ...}: recorded with every run.
+  Json ToJson() const;
+};
+
+// A subcommand: its name, one-line summary, how it adds its own flags, and how it runs.
+struct Command {
+  std::string name;
+  std::string summary;
+  // Adds the command's own flags; may be empty.
+  std::function<void(CLI::App*)> add_flags;
+  // Runs the command and returns its exit code. Throws d3vo::Error on failure.
+  std::function<int(const CommonFlags&)> run;
+  // Whether the command writes an --out folder (then --out is required).
+  bool writes_output = false;
+};
+
+// Adds the common flags to `app`.
+void AddCommonFlags(CLI::App* app, CommonFlags* flags);
+
+// Resolves the command's options from --config and --set (plus `extra_overrides` from the
+// command's own flags, applied last).
+template <class Options>
+Options ResolveCommandOptions(const CommonFlags& flags, const std::vector<std::string>& extra_overrides = {}) {
+  std::vector<std::string> overrides = flags.sets;
+  overrides.insert(overrides.end(), extra_overrides.begin(), extra_overrides.end());
+  return ResolveOptions<Options>(flags.config, overrides);
+}
+
+// Creates the --out folder. An existing non-empty folder is an IoError unless --force is given
+// (so nothing earlier is silently overwritten).
+void PrepareOutputFolder(const CommonFlags& flags);
+
+// Writes <out>/config.json: {"command", "version", "run": flags, "options": options}.
+void WriteResolvedConfig(const CommonFlags& flags, const std::string& command, const Json& options);
+
+// The commands of this build, in the order `d3vo --help` lists them.
+std::vector<Command> AllCommands();
+
+// Individual commands (tools/*_command.cc).
+Command InfoCommand();
+
+}  // namespace d3vo
