@@ -53,6 +53,10 @@ class NotImplementedError : public Error {
   using Error::Error;
 };
 
+// The message of a d3vo error without its leading "[file:line] " (for wrapping it in another
+// message that carries its own location).
+std::string WithoutLocation(const std::exception& error);
+
 namespace internal {
 // "[common/foo.cc:12] " with the path shortened to the project-relative part.
 std::string SourceLocation(const char* file, int line);

@@ -92,7 +92,7 @@ EurocCameraInfo EurocCameraInfo::Read(const std::string& path) {
   try {
     info.body_from_cam = SE3::FromMatrix(body_from_cam);
   } catch (const DataError& e) {
-    D3VO_THROW(CalibrationError, path << ": T_BS is not a rigid transform: " << e.what());
+    D3VO_THROW(CalibrationError, path << ": T_BS is not a rigid transform: " << WithoutLocation(e));
   }
   const std::vector<double> resolution = YamlNumbers(root, "resolution", 2, path);
   info.width = static_cast<int>(resolution[0]);

@@ -63,16 +63,17 @@ void EncodeAndWrite(const std::string& path, const cv::Mat& mat) {
 }  // namespace
 
 GreyImage ReadGrey(const std::string& path) {
-  cv::Mat unit = ToUnitFloat(ReadMat(path), path);
-  if (unit.channels() == 3) cv::cvtColor(unit, unit, cv::COLOR_BGR2GRAY);
-  if (unit.channels() == 4) cv::cvtColor(unit, unit, cv::COLOR_BGRA2GRAY);
-  D3VO_CHECK_AS(DataError, unit.channels() == 1, "image " << path << " has " << unit.channels() << " channels");
-  GreyImage image(unit.cols, unit.rows);
-  for (int y = 0; y < unit.rows; ++y) {
-    const float* src = unit.ptr<float>(y);
-    float* dst = image.row(y);
-    for (int x = 0; x < unit.cols; ++x) dst[x] = 255.0f * src[x];
-  }
+  const cv::Mat mat = ReadMat(path);
+  // Scale straight to [0, 255] so that 8-bit values stay exact.
+  D3VO_CHECK_AS(DataError, mat.depth() == CV_8U || mat.depth() == CV_16U,
+                "image " << path << " has an unsupported pixel type (expected 8- or 16-bit integers)");
+  cv::Mat grey;
+  mat.convertTo(grey, CV_32F, mat.depth() == CV_8U ? 1.0 : 255.0 / 65535.0);
+  if (grey.channels() == 3) cv::cvtColor(grey, grey, cv::COLOR_BGR2GRAY);
+  if (grey.channels() == 4) cv::cvtColor(grey, grey, cv::COLOR_BGRA2GRAY);
+  D3VO_CHECK_AS(DataError, grey.channels() == 1, "image " << path << " has " << grey.channels() << " channels");
+  GreyImage image(grey.cols, grey.rows);
+  for (int y = 0; y < grey.rows; ++y) std::memcpy(image.row(y), grey.ptr<float>(y), sizeof(float) * grey.cols);
   return image;
 }
 

@@ -11,7 +11,7 @@
 
 namespace d3vo {
 
-// Grey intensities in [0, 255] from an 8-bit (as is) or 16-bit (divided by 257) file; colour
+// Grey intensities in [0, 255] from an 8-bit (exact) or 16-bit (x 255/65535) file; colour
 // files are converted to luminance.
 GreyImage ReadGrey(const std::string& path);
 // RGB in [0, 1] from 8- or 16-bit files; grey files are copied to the three channels.

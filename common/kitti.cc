@@ -41,7 +41,7 @@ StereoRig RigFromProjections(const Mat34& left, const Mat34& right, int width, i
     const double baseline = RectifiedOffset(left).x() - RectifiedOffset(right).x();
     return StereoRig(camera, baseline);
   } catch (const CalibrationError& e) {
-    D3VO_THROW(CalibrationError, source << ": " << e.what());
+    D3VO_THROW(CalibrationError, source << ": " << WithoutLocation(e));
   }
 }
 
@@ -119,7 +119,7 @@ KittiRawCalibration KittiRawCalibration::Read(const std::string& date_folder) {
     calib.cam0_from_velo = SE3(SO3::FromMatrix(velo.Matrix3("R")), Vec3(t[0], t[1], t[2]));
     SO3::FromMatrix(calib.r_rect_00);
   } catch (const DataError& e) {
-    D3VO_THROW(CalibrationError, "KITTI calibration in " << date_folder << ": " << e.what());
+    D3VO_THROW(CalibrationError, "KITTI calibration in " << date_folder << ": " << WithoutLocation(e));
   }
   return calib;
 }

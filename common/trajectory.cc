@@ -30,7 +30,7 @@ SE3 PoseFromMatrix(const Mat34& m, const std::string& path, int line) {
   try {
     return SE3::FromMatrix(m);
   } catch (const DataError& e) {
-    D3VO_THROW(DataError, path << " line " << line << ": pose rotation is invalid: " << e.what());
+    D3VO_THROW(DataError, path << " line " << line << ": pose rotation is invalid: " << WithoutLocation(e));
   }
 }
 

@@ -3,4 +3,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh >/dev/null
-exec build/tools/d3vo demo --out "${D3VO_DEMO_OUT:-out/demo}" --force "$@"
+exec build/tools/d3vo demo "$@"

@@ -1,1 +1,28 @@
+include(GoogleTest)
 
+add_library(d3vo_test_util STATIC test_util.cc)
+target_include_directories(d3vo_test_util PUBLIC ${D3VO_ROOT})
+target_compile_definitions(d3vo_test_util PRIVATE
+  D3VO_SAMPLE_DATA_DIR="${D3VO_ROOT}/../shared/data")
+target_link_libraries(d3vo_test_util PUBLIC GTest::gtest Eigen3::Eigen)
+
+# The common layer: no libtorch, so it builds and starts fast.
+add_executable(common_tests
+  common/alignment_test.cc
+  common/camera_test.cc
+  common/config_test.cc
+  common/datasets_test.cc
+  common/image_test.cc
+  common/lie_test.cc
+  common/logging_test.cc
+  common/trajectory_test.cc
+)
+target_link_libraries(common_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main ${D3VO_YAML_TARGET})
+gtest_discover_tests(common_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS common)
+
+# The d3vo binary end to end: exit codes and messages on good and bad input.
+add_executable(tools_tests tools/cli_test.cc)
+target_compile_definitions(tools_tests PRIVATE D3VO_BINARY="$<TARGET_FILE:d3vo>")
+target_link_libraries(tools_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main)
+add_dependencies(tools_tests d3vo)
+gtest_discover_tests(tools_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)

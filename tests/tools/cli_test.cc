@@ -1,0 +1,183 @@
+// The d3vo binary end to end: commands, flags, configs and bad input give the documented exit
+// codes and messages, and nothing already written is damaged.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+
+#include "common/config.h"
+#include "common/files.h"
+#include "common/image_io.h"
+#include "tests/test_util.h"
+
+namespace d3vo {
+namespace {
+namespace fs = std::filesystem;
+
+struct RunResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr together.
+};
+
+RunResult RunD3vo(const std::string& args) {
+  const std::string command = std::string(D3VO_BINARY) + " " + args + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  RunResult result;
+  if (!pipe) return result;
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  const int status = pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+std::string KittiSample() { return testing::SampleDataDir() + "/kitti_odometry_00_sample/sequences/00"; }
+
+TEST(Cli, HelpListsEveryCommand) {
+  const RunResult result = RunD3vo("--help");
+  EXPECT_EQ(result.exit_code, 0) << result.output;
+  for (const char* command :
+       {"synth", "train", "export", "infer", "eval-depth", "vo", "eval-odom", "report", "demo", "bench", "info"}) {
+    EXPECT_NE(result.output.find(command), std::string::npos) << command;
+  }
+  for (const char* command : {"synth", "train", "vo", "eval-odom", "info", "demo"}) {
+    const RunResult sub = RunD3vo(std::string(command) + " --help");
+    EXPECT_EQ(sub.exit_code, 0) << command;
+    EXPECT_NE(sub.output.find("--config"), std::string::npos) << command;
+    EXPECT_NE(sub.output.find("--set"), std::string::npos) << command;
+    EXPECT_NE(sub.output.find("--device"), std::string::npos) << command;
+  }
+}
+
+TEST(Cli, UnknownCommandListsTheCommands) {
+  const RunResult result = RunD3vo("odometry");
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("unknown command 'odometry'"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("eval-odom"), std::string::npos);
+  EXPECT_EQ(RunD3vo("").exit_code, 2);
+}
+
+TEST(Cli, UnknownFlagListsTheFlags) {
+  const RunResult result = RunD3vo("info --frobnicate " + KittiSample());
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("--frobnicate"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("--read-images"), std::string::npos) << result.output;  // The flags that exist.
+  EXPECT_EQ(RunD3vo("info --device tpu " + KittiSample()).exit_code, 2);
+  EXPECT_EQ(RunD3vo("info --threads -3 " + KittiSample()).exit_code, 2);
+}
+
+TEST(Cli, CommandsNotBuiltSaySoAndFail) {
+  for (const char* command : {"synth", "train", "export", "infer", "eval-depth", "vo", "eval-odom", "report", "bench"}) {
+    const RunResult result = RunD3vo(command);
+    EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
+    EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
+  }
+}
+
+TEST(Cli, DemoExitsCleanly) {
+  const RunResult result = RunD3vo("demo");
+  EXPECT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_NE(result.output.find("not yet"), std::string::npos);
+}
+
+TEST(Cli, InfoDescribesTheRealSampleAndRecordsItsConfig) {
+  D3VO_REQUIRE_SAMPLE_DATA();
+  testing::TempDir dir;
+  const std::string out = dir.File("run");
+  const RunResult result = RunD3vo("info " + KittiSample() + " --read-images --out " + out);
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_NE(result.output.find("kitti-odometry"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("baseline       0.5372 m"), std::string::npos) << result.output;
+  const Json config = LoadJsonFile(out + "/config.json");
+  EXPECT_EQ(config["command"], "info");
+  EXPECT_EQ(config["options"]["read_images"], true);
+  EXPECT_EQ(config["run"]["device"], "cpu");
+  const Json info = LoadJsonFile(out + "/info.json");
+  EXPECT_EQ(info["frames"], 6);
+  EXPECT_EQ(info["ground_truth"]["poses"], 6);
+
+  // An existing output folder is never silently overwritten.
+  const std::string before = ReadTextFile(out + "/info.json");
+  const RunResult again = RunD3vo("info " + KittiSample() + " --out " + out);
+  EXPECT_EQ(again.exit_code, 3);
+  EXPECT_NE(again.output.find("--force"), std::string::npos) << again.output;
+  EXPECT_EQ(ReadTextFile(out + "/info.json"), before);
+  EXPECT_EQ(RunD3vo("info " + KittiSample() + " --out " + out + " --force").exit_code, 0);
+}
+
+TEST(Cli, ConfigErrorsNameTheKey) {
+  D3VO_REQUIRE_SAMPLE_DATA();
+  testing::TempDir dir;
+  const std::string config = dir.Write("c.json", R"({"layout": "kitti-odometry", "read_imagse": true})");
+  RunResult result = RunD3vo("info " + KittiSample() + " --config " + config);
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("unknown config key 'read_imagse'"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("c.json"), std::string::npos) << result.output;
+
+  result = RunD3vo("info " + KittiSample() + " --set layout=tum");
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'layout' = 'tum' must be one of"), std::string::npos) << result.output;
+
+  result = RunD3vo("synth --set scene.name=road");
+  EXPECT_EQ(result.exit_code, 2) << "config is checked before 'not built yet'";
+  EXPECT_NE(result.output.find("unknown config key 'scene'"), std::string::npos) << result.output;
+}
+
+TEST(Cli, BadInputIsAClearErrorWithExitCode3) {
+  testing::TempDir dir;
+  RunResult result = RunD3vo("info " + dir.File("no_such_folder"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("no_such_folder does not exist"), std::string::npos) << result.output;
+
+  CreateDirectories(dir.File("empty"));
+  result = RunD3vo("info " + dir.File("empty"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("matches no known layout"), std::string::npos) << result.output;
+
+  // A KITTI odometry sequence with a corrupt image and a calibration with fx <= 0.
+  D3VO_REQUIRE_SAMPLE_DATA();
+  const std::string seq = dir.File("seq");
+  fs::copy(KittiSample(), seq, fs::copy_options::recursive);
+  dir.Write("seq/image_0/000003.png", "not a png");
+  result = RunD3vo("info " + seq + " --read-images");
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("000003.png is corrupt"), std::string::npos) << result.output;
+
+  std::string calib = ReadTextFile(seq + "/calib.txt");
+  calib.replace(calib.find("P0: 7.18856"), 11, "P0: -7.1885");
+  dir.Write("seq/calib.txt", calib);
+  result = RunD3vo("info " + seq);
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("calibration error"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("fx=-718.85"), std::string::npos) << result.output;
+
+  dir.Write("seq/calib.txt", calib.substr(0, calib.find("P1:")));
+  result = RunD3vo("info " + seq);
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("has no row 'P1'"), std::string::npos) << result.output;
+}
+
+TEST(Cli, NonIncreasingTimestampsExitWith3) {
+  D3VO_REQUIRE_SAMPLE_DATA();
+  testing::TempDir dir;
+  const std::string seq = dir.File("seq");
+  fs::copy(KittiSample(), seq, fs::copy_options::recursive);
+  dir.Write("seq/times.txt", "0.0\n0.1\n0.3\n0.2\n0.4\n0.5\n");
+  const RunResult result = RunD3vo("info " + seq);
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("times.txt line 4"), std::string::npos) << result.output;
+}
+
+TEST(Cli, CudaOnACpuBuildIsAClearError) {
+  D3VO_REQUIRE_SAMPLE_DATA();
+  const RunResult result = RunD3vo("info " + KittiSample() + " --device cuda");
+  if (result.exit_code == 0) GTEST_SKIP() << "this build has CUDA";
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("--device cuda"), std::string::npos) << result.output;
+}
+
+}  // namespace
+}  // namespace d3vo
