@@ -45,8 +45,10 @@ void PrepareOutputFolder(const CommonFlags& flags) {
 }
 
 void WriteResolvedConfig(const CommonFlags& flags, const std::string& command, const Json& options) {
-  const Json record{{"command", command}, {"version", D3VO_VERSION}, {"run", flags.ToJson()}, {"options", options}};
-  WriteFileAtomically((fs::path(flags.out) / "config.json").string(), record.dump(2) + "\n");
+  const fs::path out(flags.out);
+  WriteFileAtomically((out / "config.json").string(), options.dump(2) + "\n");
+  const Json run{{"command", command}, {"version", D3VO_VERSION}, {"flags", flags.ToJson()}};
+  WriteFileAtomically((out / "run.json").string(), run.dump(2) + "\n");
 }
 
 }  // namespace d3vo

@@ -55,7 +55,8 @@ Options ResolveCommandOptions(const CommonFlags& flags, const std::vector<std::s
 // (so nothing earlier is silently overwritten).
 void PrepareOutputFolder(const CommonFlags& flags);
 
-// Writes <out>/config.json: {"command", "version", "run": flags, "options": options}.
+// Writes <out>/config.json (the resolved options: a valid --config file for the same command) and
+// <out>/run.json ({"command", "version", "flags": the shared flags}).
 void WriteResolvedConfig(const CommonFlags& flags, const std::string& command, const Json& options);
 
 // The commands of this build, in the order `d3vo --help` lists them.

@@ -92,9 +92,13 @@ TEST(Cli, InfoDescribesTheRealSampleAndRecordsItsConfig) {
   EXPECT_NE(result.output.find("kitti-odometry"), std::string::npos) << result.output;
   EXPECT_NE(result.output.find("baseline       0.5372 m"), std::string::npos) << result.output;
   const Json config = LoadJsonFile(out + "/config.json");
-  EXPECT_EQ(config["command"], "info");
-  EXPECT_EQ(config["options"]["read_images"], true);
-  EXPECT_EQ(config["run"]["device"], "cpu");
+  EXPECT_EQ(config["read_images"], true);
+  EXPECT_EQ(config["layout"], "auto");
+  const Json run = LoadJsonFile(out + "/run.json");
+  EXPECT_EQ(run["command"], "info");
+  EXPECT_EQ(run["flags"]["device"], "cpu");
+  // The resolved config is a valid --config for the same command.
+  EXPECT_EQ(RunD3vo("info " + KittiSample() + " --config " + out + "/config.json").exit_code, 0);
   const Json info = LoadJsonFile(out + "/info.json");
   EXPECT_EQ(info["frames"], 6);
   EXPECT_EQ(info["ground_truth"]["poses"], 6);
