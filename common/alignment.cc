@@ -6,7 +6,7 @@
 
 namespace d3vo {
 
-Sim3 AlignUmeyama(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, bool with_scale) {
+Sim3 AlignUmeyama(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, bool with_scale, bool allow_collinear) {
   const Eigen::Index n = src.cols();
   D3VO_CHECK_AS(DataError, n == dst.cols(),
                 "alignment needs corresponding point sets, got " << n << " and " << dst.cols() << " points");
@@ -27,7 +27,7 @@ Sim3 AlignUmeyama(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, bool
   Eigen::JacobiSVD<Mat3> svd(covariance, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Vec3 sv = svd.singularValues();
   // Rank < 2 (collinear points) leaves the rotation about the line undetermined.
-  D3VO_CHECK_AS(DataError, sv(1) > 1e-12 * sv(0),
+  D3VO_CHECK_AS(DataError, allow_collinear || sv(1) > 1e-12 * sv(0),
                 "alignment is degenerate: the " << n << " points are collinear, the rotation is undetermined");
   Vec3 signs = Vec3::Ones();
   if (svd.matrixU().determinant() * svd.matrixV().determinant() < 0) signs(2) = -1;

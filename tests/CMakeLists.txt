@@ -26,3 +26,8 @@ target_compile_definitions(tools_tests PRIVATE D3VO_BINARY="$<TARGET_FILE:d3vo>"
 target_link_libraries(tools_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main)
 add_dependencies(tools_tests d3vo)
 gtest_discover_tests(tools_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)
+
+# Odometry metrics and plots (no libtorch).
+add_executable(eval_tests tools/odometry_metrics_test.cc)
+target_link_libraries(eval_tests PRIVATE d3vo_eval d3vo_test_util GTest::gtest_main)
+gtest_discover_tests(eval_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS eval)

@@ -64,5 +64,6 @@ std::vector<Command> AllCommands();
 
 // Individual commands (tools/*_command.cc).
 Command InfoCommand();
+Command EvalOdomCommand();
 
 }  // namespace d3vo

@@ -51,7 +51,7 @@ std::vector<Command> AllCommands() {
       NotBuilt("infer", "Predict depth and uncertainty maps for images"),
       NotBuilt("eval-depth", "Evaluate predicted depth against ground truth"),
       NotBuilt("vo", "Run monocular visual odometry with a model"),
-      NotBuilt("eval-odom", "Evaluate trajectories (KITTI t_rel/r_rel, ATE, RPE)"),
+      EvalOdomCommand(),
       NotBuilt("report", "Write an HTML report with plots"),
       DemoCommand(),
       NotBuilt("bench", "Run the benchmarks"),

@@ -71,6 +71,10 @@ TEST(Umeyama, RejectsTooFewAndDegeneratePoints) {
   Eigen::Matrix3Xd line(3, 5);
   for (int i = 0; i < 5; ++i) line.col(i) = Vec3(i, 2 * i, 3 * i);
   EXPECT_THROW_WITH(AlignUmeyama(line, line, false), DataError, "collinear");
+  // Allowed for collinear input: still an exact fit of the points.
+  const Sim3 shift(2.0, SO3(), Vec3(1, 1, 1));
+  const Sim3 fit = AlignUmeyama(line, Apply(shift, line), true, /*allow_collinear=*/true);
+  EXPECT_MATRIX_NEAR(Apply(fit, line), Apply(shift, line), 1e-9);
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 
@@ -70,7 +71,7 @@ TEST(Cli, UnknownFlagListsTheFlags) {
 }
 
 TEST(Cli, CommandsNotBuiltSaySoAndFail) {
-  for (const char* command : {"synth", "train", "export", "infer", "eval-depth", "vo", "eval-odom", "report", "bench"}) {
+  for (const char* command : {"synth", "train", "export", "infer", "eval-depth", "vo", "report", "bench"}) {
     const RunResult result = RunD3vo(command);
     EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
     EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
@@ -181,6 +182,83 @@ TEST(Cli, CudaOnACpuBuildIsAClearError) {
   if (result.exit_code == 0) GTEST_SKIP() << "this build has CUDA";
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("--device cuda"), std::string::npos) << result.output;
+}
+
+// A 1 km KITTI-format drive and an estimate with 1% scale error.
+void WriteDrive(const testing::TempDir& dir, const std::string& est_name, const std::string& gt_name, double scale) {
+  std::string gt, est;
+  for (int i = 0; i <= 1000; ++i) {
+    const double x = 50 * std::sin(0.002 * i), z = 1.0 * i + 50 * (1 - std::cos(0.002 * i));
+    gt += "1 0 0 " + std::to_string(x) + " 0 1 0 0 0 0 1 " + std::to_string(z) + "\n";
+    est += "1 0 0 " + std::to_string(scale * x) + " 0 1 0 0 0 0 1 " + std::to_string(scale * z) + "\n";
+  }
+  dir.Write(gt_name, gt);
+  dir.Write(est_name, est);
+}
+
+TEST(Cli, EvalOdomWritesTableMetricsAndPlots) {
+  testing::TempDir dir;
+  WriteDrive(dir, "est/09.txt", "gt/09.txt", 1.01);
+  WriteDrive(dir, "est/10.txt", "gt/10.txt", 1.0);
+  const std::string out = dir.File("eval");
+  const RunResult result = RunD3vo("eval-odom --est " + dir.File("est/09.txt") + " --gt " + dir.File("gt/09.txt") +
+                                   " --out " + out);
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  EXPECT_NE(result.output.find("t_rel[%]"), std::string::npos) << result.output;
+  const Json metrics = LoadJsonFile(out + "/metrics.json");
+  const Json& seq = metrics["sequences"][0];
+  EXPECT_NEAR(seq["kitti"]["t_rel_percent"].get<double>(), 1.0, 0.01);
+  EXPECT_NEAR(seq["ate_m"]["sim3"]["scale"].get<double>(), 1 / 1.01, 1e-6);
+  EXPECT_LT(seq["ate_m"]["sim3"]["rmse"].get<double>(), 1e-3);
+  for (const char* plot : {"09_top", "09_side", "09_error"}) {
+    EXPECT_TRUE(fs::is_regular_file(out + "/" + plot + ".png")) << plot;
+    EXPECT_TRUE(fs::is_regular_file(out + "/" + plot + ".svg")) << plot;
+  }
+
+  // Several sequences: a row each and the mean.
+  const RunResult both = RunD3vo("eval-odom --est-dir " + dir.File("est") + " --gt-dir " + dir.File("gt") +
+                                 " --out " + dir.File("both") + " --set plots=false");
+  ASSERT_EQ(both.exit_code, 0) << both.output;
+  EXPECT_NE(both.output.find("\nmean"), std::string::npos) << both.output;
+  const Json mean = LoadJsonFile(dir.File("both/metrics.json"))["mean"];
+  EXPECT_EQ(mean["sequences"], 2);
+  EXPECT_NEAR(mean["t_rel_percent"].get<double>(), 0.5, 0.01);
+}
+
+TEST(Cli, EvalOdomBadInputNamesFileAndLine) {
+  testing::TempDir dir;
+  WriteDrive(dir, "est.txt", "gt.txt", 1.0);
+  dir.Write("short.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1 1\n1 0 0 0 0 1 0 0 0 0 1 2\n");
+  RunResult result = RunD3vo("eval-odom --est " + dir.File("short.txt") + " --gt " + dir.File("gt.txt"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("has 3 poses and"), std::string::npos) << result.output;
+
+  dir.Write("bad.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1 oops\n");
+  result = RunD3vo("eval-odom --est " + dir.File("bad.txt") + " --gt " + dir.File("gt.txt"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("bad.txt line 2: column 12 'oops'"), std::string::npos) << result.output;
+
+  dir.Write("empty.txt", "");
+  result = RunD3vo("eval-odom --est " + dir.File("empty.txt") + " --gt " + dir.File("gt.txt"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("empty.txt holds no poses"), std::string::npos) << result.output;
+
+  dir.Write("a.tum", "1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 2 0 0 0 0 0 1\n");
+  dir.Write("b.tum", "50.0 0 0 0 0 0 0 1\n51.0 1 0 0 0 0 0 1\n52.0 2 0 0 0 0 0 1\n");
+  result = RunD3vo("eval-odom --est " + dir.File("a.tum") + " --gt " + dir.File("b.tum"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("no timestamps of"), std::string::npos) << result.output;
+  result = RunD3vo("eval-odom --est " + dir.File("a.tum") + " --gt " + dir.File("b.tum") + " --offset 49");
+  EXPECT_EQ(result.exit_code, 0) << result.output;
+
+  dir.Write("c.tum", "1.0 0 0 0 0 0 0 1\n0.5 1 0 0 0 0 0 1\n");
+  result = RunD3vo("eval-odom --est " + dir.File("c.tum") + " --gt " + dir.File("b.tum"));
+  EXPECT_EQ(result.exit_code, 3);
+  EXPECT_NE(result.output.find("c.tum line 2: timestamp 0.5 is not after 1"), std::string::npos) << result.output;
+
+  result = RunD3vo("eval-odom --est " + dir.File("est.txt"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("--gt"), std::string::npos) << result.output;
 }
 
 }  // namespace

@@ -1,0 +1,36 @@
+// Small line plots written as SVG (for documents) and PNG (for a quick look), no plotting library.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace d3vo {
+
+struct PlotSeries {
+  std::string label;
+  std::vector<double> x, y;
+  std::array<int, 3> rgb = {31, 119, 180};
+  bool dashed = false;
+  bool mark_start = false;  // Draw a dot at the first point.
+};
+
+struct PlotSpec {
+  std::string title;
+  std::string x_label;
+  std::string y_label;
+  bool equal_aspect = false;  // Same metres per pixel on both axes (trajectory views).
+  int width = 900;
+  int height = 640;
+  std::vector<PlotSeries> series;
+};
+
+// The plot as an SVG document.
+std::string RenderSvg(const PlotSpec& spec);
+// Writes <path_stem>.svg and <path_stem>.png. Throws IoError when a file cannot be written.
+void WritePlot(const PlotSpec& spec, const std::string& path_stem);
+
+// Tick positions covering [lo, hi] with a 1-2-5 step (about `target` ticks).
+std::vector<double> NiceTicks(double lo, double hi, int target = 6);
+
+}  // namespace d3vo
