@@ -79,7 +79,9 @@ class StereoRig {
   double DepthFromDisparity(double disparity) const { return camera_.fx() * baseline_ / disparity; }
   double DisparityFromDepth(double depth) const { return camera_.fx() * baseline_ / depth; }
 
-  StereoRig Scaled(int new_width, int new_height) const { return StereoRig(camera_.Scaled(new_width, new_height), baseline_); }
+  StereoRig Scaled(int new_width, int new_height) const {
+    return StereoRig(camera_.Scaled(new_width, new_height), baseline_);
+  }
 
  private:
   PinholeCamera camera_;

@@ -76,10 +76,12 @@ void MergeJson(const Json& overlay, Json* base) {
 
 void ApplyOverride(const std::string& assignment, Json* json) {
   const size_t eq = assignment.find('=');
-  D3VO_CHECK_AS(ConfigError, eq != std::string::npos, "override '" << assignment << "' has no '=' (expected key.path=value)");
+  D3VO_CHECK_AS(ConfigError, eq != std::string::npos,
+                "override '" << assignment << "' has no '=' (expected key.path=value)");
   const std::string key = Trim(assignment.substr(0, eq));
   const std::string text = assignment.substr(eq + 1);
-  D3VO_CHECK_AS(ConfigError, !key.empty(), "override '" << assignment << "' has an empty key (expected key.path=value)");
+  D3VO_CHECK_AS(ConfigError, !key.empty(),
+                "override '" << assignment << "' has an empty key (expected key.path=value)");
   Json value;
   try {
     value = Json::parse(text);

@@ -69,8 +69,9 @@ SyntheticGroundTruth::SyntheticGroundTruth(const std::string& folder) : folder_(
     D3VO_CHECK_AS(DataError, f.size() == 5,
                   exposure_path << " line " << lines[i].number << ": " << f.size() << " columns, expected 5");
     const long long frame = ParseInteger(f[0], exposure_path, lines[i].number, "frame");
-    D3VO_CHECK_AS(DataError, frame == static_cast<long long>(exposures_.size()),
-                  exposure_path << " line " << lines[i].number << ": frame " << frame << ", expected " << exposures_.size());
+    D3VO_CHECK_AS(
+        DataError, frame == static_cast<long long>(exposures_.size()),
+        exposure_path << " line " << lines[i].number << ": frame " << frame << ", expected " << exposures_.size());
     FrameExposure e;
     e.left_gain = ParseDouble(f[1], exposure_path, lines[i].number, "left_gain");
     e.left_bias = ParseDouble(f[2], exposure_path, lines[i].number, "left_bias");
@@ -93,8 +94,9 @@ std::string SyntheticGroundTruth::DepthPath(size_t frame, Side side, const std::
 }
 
 GreyImage SyntheticGroundTruth::ReadDepth(size_t frame, Side side) const {
-  D3VO_CHECK_AS(DataError, frame < NumFrames(),
-                "ground-truth frame " << frame << " is out of range (" << NumFrames() << " frames in " << folder_ << ")");
+  D3VO_CHECK_AS(
+      DataError, frame < NumFrames(),
+      "ground-truth frame " << frame << " is out of range (" << NumFrames() << " frames in " << folder_ << ")");
   return ReadPfm(DepthPath(frame, side, ".pfm"));
 }
 

@@ -1,6 +1,5 @@
 #include "common/error.h"
 
-
 namespace d3vo {
 
 std::string WithoutLocation(const std::exception& error) {

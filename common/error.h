@@ -66,17 +66,16 @@ std::string SourceLocation(const char* file, int line);
 
 // Throws `ErrorType` with a streamed message prefixed by the source location:
 //   D3VO_THROW(d3vo::IoError, "cannot open " << path);
-#define D3VO_THROW(ErrorType, message)                                   \
-  do {                                                                   \
-    std::ostringstream d3vo_throw_stream_;                               \
-    d3vo_throw_stream_ << ::d3vo::internal::SourceLocation(__FILE__, __LINE__) \
-                       << message;                                       \
-    throw ErrorType(d3vo_throw_stream_.str());                           \
+#define D3VO_THROW(ErrorType, message)                                                     \
+  do {                                                                                     \
+    std::ostringstream d3vo_throw_stream_;                                                 \
+    d3vo_throw_stream_ << ::d3vo::internal::SourceLocation(__FILE__, __LINE__) << message; \
+    throw ErrorType(d3vo_throw_stream_.str());                                             \
   } while (false)
 
 // Throws `ErrorType` when `condition` is false. Stays on in release builds.
-#define D3VO_CHECK_AS(ErrorType, condition, message) \
-  do {                                               \
+#define D3VO_CHECK_AS(ErrorType, condition, message)  \
+  do {                                                \
     if (!(condition)) D3VO_THROW(ErrorType, message); \
   } while (false)
 

@@ -23,7 +23,8 @@ namespace {
 
 std::vector<double> YamlNumbers(const YAML::Node& node, const std::string& key, size_t count, const std::string& path) {
   const YAML::Node value = node[key];
-  D3VO_CHECK_AS(CalibrationError, value && value.IsSequence(), path << ": field '" << key << "' is missing or not a list");
+  D3VO_CHECK_AS(CalibrationError, value && value.IsSequence(),
+                path << ": field '" << key << "' is missing or not a list");
   D3VO_CHECK_AS(CalibrationError, value.size() == count,
                 path << ": field '" << key << "' has " << value.size() << " values, expected " << count);
   std::vector<double> numbers;
@@ -49,8 +50,9 @@ CsvFrames ReadCameraCsv(const std::string& camera_folder) {
     const std::string text = Trim(line.text);
     if (text.empty() || text[0] == '#') continue;
     const std::vector<std::string> fields = SplitFields(text, ',');
-    D3VO_CHECK_AS(DataError, fields.size() == 2,
-                  path << " line " << line.number << ": " << fields.size() << " columns, expected 2 (timestamp [ns], filename)");
+    D3VO_CHECK_AS(
+        DataError, fields.size() == 2,
+        path << " line " << line.number << ": " << fields.size() << " columns, expected 2 (timestamp [ns], filename)");
     const long long ns = ParseInteger(fields[0], path, line.number, "timestamp [ns]");
     D3VO_CHECK_AS(DataError, frames.timestamps_ns.empty() || ns > frames.timestamps_ns.back(),
                   path << " line " << line.number << ": timestamp " << ns << " is not after line " << previous_line
@@ -167,8 +169,9 @@ EurocSequence::EurocSequence(const std::string& folder) : maps_(std::make_unique
   cv::initUndistortRectifyMap(k1, d1, r2, p2, size, CV_32FC1, maps_->right_x, maps_->right_y);
   const double fx = p1.at<double>(0, 0);
   const double baseline = -p2.at<double>(0, 3) / p2.at<double>(0, 0);
-  rig_ = StereoRig(PinholeCamera(fx, p1.at<double>(1, 1), p1.at<double>(0, 2), p1.at<double>(1, 2), size.width, size.height),
-                   baseline);
+  rig_ = StereoRig(
+      PinholeCamera(fx, p1.at<double>(1, 1), p1.at<double>(0, 2), p1.at<double>(1, 2), size.width, size.height),
+      baseline);
   Mat3 rect_from_cam0;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) rect_from_cam0(r, c) = r1.at<double>(r, c);

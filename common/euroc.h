@@ -11,8 +11,8 @@ namespace d3vo {
 
 // One camera's sensor.yaml.
 struct EurocCameraInfo {
-  SE3 body_from_cam;            // T_BS.
-  int width = 0, height = 0;    // resolution.
+  SE3 body_from_cam;                      // T_BS.
+  int width = 0, height = 0;              // resolution.
   double fx = 0, fy = 0, cx = 0, cy = 0;  // intrinsics [fu, fv, cu, cv].
   Vec4 distortion = Vec4::Zero();         // radial-tangential [k1, k2, p1, p2].
   double rate_hz = 0;

@@ -18,7 +18,8 @@ class Image {
   static constexpr int kChannels = C;
   Image() = default;
   Image(int width, int height, float fill = 0.0f) : width_(width), height_(height) {
-    D3VO_CHECK_AS(DataError, width >= 0 && height >= 0, "image size must be non-negative, got " << width << "x" << height);
+    D3VO_CHECK_AS(DataError, width >= 0 && height >= 0,
+                  "image size must be non-negative, got " << width << "x" << height);
     data_.assign(static_cast<size_t>(width) * height * C, fill);
   }
 

@@ -79,9 +79,12 @@ GreyImage ReadGrey(const std::string& path) {
 
 RgbImage ReadRgb(const std::string& path) {
   cv::Mat unit = ToUnitFloat(ReadMat(path), path);
-  if (unit.channels() == 1) cv::cvtColor(unit, unit, cv::COLOR_GRAY2RGB);
-  else if (unit.channels() == 3) cv::cvtColor(unit, unit, cv::COLOR_BGR2RGB);
-  else if (unit.channels() == 4) cv::cvtColor(unit, unit, cv::COLOR_BGRA2RGB);
+  if (unit.channels() == 1)
+    cv::cvtColor(unit, unit, cv::COLOR_GRAY2RGB);
+  else if (unit.channels() == 3)
+    cv::cvtColor(unit, unit, cv::COLOR_BGR2RGB);
+  else if (unit.channels() == 4)
+    cv::cvtColor(unit, unit, cv::COLOR_BGRA2RGB);
   D3VO_CHECK_AS(DataError, unit.channels() == 3, "image " << path << " has " << unit.channels() << " channels");
   RgbImage image(unit.cols, unit.rows);
   for (int y = 0; y < unit.rows; ++y) std::memcpy(image.row(y), unit.ptr<float>(y), sizeof(float) * 3 * unit.cols);
@@ -108,7 +111,8 @@ void WriteRgb(const std::string& path, const RgbImage& image) {
   for (int y = 0; y < image.height(); ++y) {
     for (int x = 0; x < image.width(); ++x) {
       for (int c = 0; c < 3; ++c) {  // OpenCV stores BGR.
-        mat.at<cv::Vec3b>(y, x)[2 - c] = static_cast<uint8_t>(std::lround(255.0f * std::clamp(image.at(x, y, c), 0.0f, 1.0f)));
+        mat.at<cv::Vec3b>(y, x)[2 - c] =
+            static_cast<uint8_t>(std::lround(255.0f * std::clamp(image.at(x, y, c), 0.0f, 1.0f)));
       }
     }
   }
@@ -154,8 +158,8 @@ GreyImage ReadPfm(const std::string& path) {
   for (int y = height - 1; y >= 0; --y) {
     in.read(reinterpret_cast<char*>(image.row(y)), sizeof(float) * width);
   }
-  D3VO_CHECK_AS(DataError, in.good(), "float map " << path << " is truncated (expected " << width << "x" << height
-                                                    << " floats)");
+  D3VO_CHECK_AS(DataError, in.good(),
+                "float map " << path << " is truncated (expected " << width << "x" << height << " floats)");
   return image;
 }
 

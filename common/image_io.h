@@ -34,9 +34,9 @@ void WritePfm(const std::string& path, const GreyImage& image);
 // Throws DataError naming `path` unless the image is width x height.
 template <int C>
 void CheckImageSize(const Image<C>& image, int width, int height, const std::string& path) {
-  D3VO_CHECK_AS(DataError, image.width() == width && image.height() == height,
-                "image " << path << " is " << image.width() << "x" << image.height() << ", expected " << width << "x"
-                         << height);
+  D3VO_CHECK_AS(
+      DataError, image.width() == width && image.height() == height,
+      "image " << path << " is " << image.width() << "x" << image.height() << ", expected " << width << "x" << height);
 }
 
 }  // namespace d3vo

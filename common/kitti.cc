@@ -65,8 +65,8 @@ std::vector<double> KeyValueFile::Numbers(const std::string& key, size_t count) 
   D3VO_CHECK_AS(CalibrationError, it != rows_.end(), "calibration file " << path_ << " has no row '" << key << "'");
   const Row& row = it->second;
   D3VO_CHECK_AS(CalibrationError, row.fields.size() == count,
-                path_ << " line " << row.line << ": row '" << key << "' has " << row.fields.size() << " numbers, expected "
-                      << count);
+                path_ << " line " << row.line << ": row '" << key << "' has " << row.fields.size()
+                      << " numbers, expected " << count);
   std::vector<double> numbers;
   for (const std::string& field : row.fields) {
     try {
@@ -108,8 +108,8 @@ KittiRawCalibration KittiRawCalibration::Read(const std::string& date_folder) {
     const std::vector<double> size = cam.Numbers("S_rect" + suffix, 2);
     calib.image_size[i] = Vec2(size[0], size[1]);
     D3VO_CHECK_AS(CalibrationError, calib.p_rect[i](0, 0) > 0 && calib.p_rect[i](1, 1) > 0,
-                  cam_path << ": P_rect" << suffix << " has fx=" << calib.p_rect[i](0, 0) << " fy="
-                           << calib.p_rect[i](1, 1) << ", expected positive focal lengths");
+                  cam_path << ": P_rect" << suffix << " has fx=" << calib.p_rect[i](0, 0)
+                           << " fy=" << calib.p_rect[i](1, 1) << ", expected positive focal lengths");
     D3VO_CHECK_AS(CalibrationError, size[0] > 0 && size[1] > 0,
                   cam_path << ": S_rect" << suffix << " must be a positive image size");
   }
@@ -126,8 +126,7 @@ KittiRawCalibration KittiRawCalibration::Read(const std::string& date_folder) {
 
 StereoRig KittiRawCalibration::Rig(int left_camera) const {
   D3VO_CHECK_AS(ConfigError, left_camera == 0 || left_camera == 2, "KITTI stereo pairs start at camera 0 or 2");
-  return RigFromProjections(p_rect[left_camera], p_rect[left_camera + 1],
-                            static_cast<int>(image_size[left_camera].x()),
+  return RigFromProjections(p_rect[left_camera], p_rect[left_camera + 1], static_cast<int>(image_size[left_camera].x()),
                             static_cast<int>(image_size[left_camera].y()), "calib_cam_to_cam.txt");
 }
 
@@ -149,8 +148,9 @@ Eigen::Matrix4Xf ReadVelodyneScan(const std::string& path) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   D3VO_CHECK_AS(IoError, in.good(), "cannot open velodyne scan " << path);
   const std::streamsize bytes = in.tellg();
-  D3VO_CHECK_AS(DataError, bytes % 16 == 0,
-                "velodyne scan " << path << " has " << bytes << " bytes, expected a multiple of 16 (x, y, z, r floats)");
+  D3VO_CHECK_AS(
+      DataError, bytes % 16 == 0,
+      "velodyne scan " << path << " has " << bytes << " bytes, expected a multiple of 16 (x, y, z, r floats)");
   Eigen::Matrix4Xf points(4, bytes / 16);
   in.seekg(0);
   in.read(reinterpret_cast<char*>(points.data()), bytes);
@@ -190,16 +190,18 @@ KittiRawDrive::KittiRawDrive(const std::string& drive_folder, const std::string&
   calibration_ = KittiRawCalibration::Read(date_folder.empty() ? "." : date_folder);
   rig_ = calibration_.Rig(left_camera_);
 
-  const auto cam_folder = [&](int cam) { return (fs::path(drive_folder) / ("image_0" + std::to_string(cam))).string(); };
+  const auto cam_folder = [&](int cam) {
+    return (fs::path(drive_folder) / ("image_0" + std::to_string(cam))).string();
+  };
   left_images_ = RequireImages(cam_folder(left_camera_) + "/data", "KITTI raw image folder");
   right_images_ = RequireImages(cam_folder(left_camera_ + 1) + "/data", "KITTI raw image folder");
   D3VO_CHECK_AS(DataError, left_images_.size() == right_images_.size(),
-                "KITTI raw drive " << drive_folder << ": " << left_images_.size() << " left but " << right_images_.size()
-                                   << " right images");
+                "KITTI raw drive " << drive_folder << ": " << left_images_.size() << " left but "
+                                   << right_images_.size() << " right images");
   for (size_t i = 0; i < left_images_.size(); ++i) {
     D3VO_CHECK_AS(DataError, FrameName(left_images_[i]) == FrameName(right_images_[i]),
-                  "KITTI raw drive " << drive_folder << ": left image " << left_images_[i] << " has no right twin (found "
-                                     << right_images_[i] << ")");
+                  "KITTI raw drive " << drive_folder << ": left image " << left_images_[i]
+                                     << " has no right twin (found " << right_images_[i] << ")");
   }
 
   const std::string times_path = cam_folder(left_camera_) + "/timestamps.txt";
@@ -215,8 +217,9 @@ KittiRawDrive::KittiRawDrive(const std::string& drive_folder, const std::string&
   int width = 0, height = 0;
   ImageSize(left_images_.front(), &width, &height);
   D3VO_CHECK_AS(DataError, width == rig_.left().width() && height == rig_.left().height(),
-                "image " << left_images_.front() << " is " << width << "x" << height << " but the calibration's S_rect_0"
-                         << left_camera_ << " says " << rig_.left().width() << "x" << rig_.left().height());
+                "image " << left_images_.front() << " is " << width << "x" << height
+                         << " but the calibration's S_rect_0" << left_camera_ << " says " << rig_.left().width() << "x"
+                         << rig_.left().height());
 }
 
 double KittiRawDrive::Timestamp(size_t frame) const {
@@ -266,7 +269,8 @@ KittiOdometrySequence::KittiOdometrySequence(const std::string& sequence_folder,
     const std::string key = "P" + std::to_string(i);
     if (i <= left_camera_ + 1 || calib.Has(key)) projections_.push_back(calib.Matrix34(key));
   }
-  left_images_ = RequireImages((folder / ("image_" + std::to_string(left_camera_))).string(), "KITTI odometry image folder");
+  left_images_ =
+      RequireImages((folder / ("image_" + std::to_string(left_camera_))).string(), "KITTI odometry image folder");
   right_folder_ = (folder / ("image_" + std::to_string(left_camera_ + 1))).string();
   if (!fs::is_directory(right_folder_, ec)) {
     D3VO_LOG(Warning) << "KITTI odometry sequence " << sequence_folder << " has no " << right_folder_
@@ -286,8 +290,9 @@ KittiOdometrySequence::KittiOdometrySequence(const std::string& sequence_folder,
   const std::string times_path = (folder / "times.txt").string();
   if (fs::is_regular_file(times_path, ec)) {
     timestamps_ = ReadTimestamps(times_path);
-    D3VO_CHECK_AS(DataError, timestamps_.size() == left_images_.size(),
-                  times_path << " has " << timestamps_.size() << " timestamps for " << left_images_.size() << " images");
+    D3VO_CHECK_AS(
+        DataError, timestamps_.size() == left_images_.size(),
+        times_path << " has " << timestamps_.size() << " timestamps for " << left_images_.size() << " images");
   } else {
     for (size_t i = 0; i < left_images_.size(); ++i) timestamps_.push_back(0.1 * static_cast<double>(i));
     D3VO_LOG(Debug) << "no " << times_path << ": assuming 10 Hz";
@@ -335,9 +340,10 @@ std::vector<SplitEntry> ReadSplitFile(const std::string& path) {
   for (const TextLine& line : ReadTextLines(path)) {
     if (Trim(line.text).empty()) continue;
     const std::vector<std::string> fields = SplitFields(line.text);
-    D3VO_CHECK_AS(DataError, fields.size() == 3,
-                  path << " line " << line.number << ": " << fields.size()
-                       << " fields, expected 3 ('folder frame side', e.g. '2011_09_26/2011_09_26_drive_0002_sync 69 l')");
+    D3VO_CHECK_AS(
+        DataError, fields.size() == 3,
+        path << " line " << line.number << ": " << fields.size()
+             << " fields, expected 3 ('folder frame side', e.g. '2011_09_26/2011_09_26_drive_0002_sync 69 l')");
     SplitEntry entry;
     entry.folder = fields[0];
     entry.frame = static_cast<long>(ParseInteger(fields[1], path, line.number, "frame index"));

@@ -32,10 +32,10 @@ class KeyValueFile {
 
 // calib_cam_to_cam.txt + calib_velo_to_cam.txt of a KITTI raw date folder.
 struct KittiRawCalibration {
-  Mat34 p_rect[4];        // P_rect_00..03: rectified projection of camera i (in rectified cam 0 coordinates).
-  Vec2 image_size[4];     // S_rect_0i: (width, height) of the rectified images.
-  Mat3 r_rect_00;         // Rectifying rotation of camera 0.
-  SE3 cam0_from_velo;     // calib_velo_to_cam.txt R, T.
+  Mat34 p_rect[4];     // P_rect_00..03: rectified projection of camera i (in rectified cam 0 coordinates).
+  Vec2 image_size[4];  // S_rect_0i: (width, height) of the rectified images.
+  Mat3 r_rect_00;      // Rectifying rotation of camera 0.
+  SE3 cam0_from_velo;  // calib_velo_to_cam.txt R, T.
 
   // Reads both files from `date_folder`. Throws IoError/CalibrationError naming file and row.
   static KittiRawCalibration Read(const std::string& date_folder);

@@ -93,8 +93,8 @@ Vec3 SO3::Log() const {
   const double sin_half = v.norm();
   const double theta = 2 * std::atan2(sin_half, q.w());
   // theta / sin(theta/2), with its Taylor expansion near 0.
-  const double k = sin_half < kSmallAngle ? 2.0 / q.w() * (1 - sin_half * sin_half / (3 * q.w() * q.w()))
-                                           : theta / sin_half;
+  const double k =
+      sin_half < kSmallAngle ? 2.0 / q.w() * (1 - sin_half * sin_half / (3 * q.w() * q.w())) : theta / sin_half;
   return k * v;
 }
 
@@ -246,15 +246,9 @@ Mat7 Sim3::LeftJacobian(const Vec7& xi) { return JacobianSeries<7>(ad(xi)); }
 
 // ---------------------------------------------------------------- free functions
 
-SO3 Interpolate(const SO3& a, const SO3& b, double alpha) {
-  return a * SO3::Exp(alpha * (a.inverse() * b).Log());
-}
-SE3 Interpolate(const SE3& a, const SE3& b, double alpha) {
-  return a * SE3::Exp(alpha * (a.inverse() * b).Log());
-}
-Sim3 Interpolate(const Sim3& a, const Sim3& b, double alpha) {
-  return a * Sim3::Exp(alpha * (a.inverse() * b).Log());
-}
+SO3 Interpolate(const SO3& a, const SO3& b, double alpha) { return a * SO3::Exp(alpha * (a.inverse() * b).Log()); }
+SE3 Interpolate(const SE3& a, const SE3& b, double alpha) { return a * SE3::Exp(alpha * (a.inverse() * b).Log()); }
+Sim3 Interpolate(const Sim3& a, const Sim3& b, double alpha) { return a * Sim3::Exp(alpha * (a.inverse() * b).Log()); }
 
 SO3 RotationFromEuler(const Vec3& euler_xyz) {
   const Quat q = Eigen::AngleAxisd(euler_xyz.z(), Vec3::UnitZ()) * Eigen::AngleAxisd(euler_xyz.y(), Vec3::UnitY()) *

@@ -18,11 +18,16 @@ std::mutex g_stderr_mutex;
 
 const char* LevelName(LogLevel level) {
   switch (level) {
-    case LogLevel::kDebug: return "debug";
-    case LogLevel::kInfo: return "info";
-    case LogLevel::kWarning: return "warning";
-    case LogLevel::kError: return "error";
-    default: return "";
+    case LogLevel::kDebug:
+      return "debug";
+    case LogLevel::kInfo:
+      return "info";
+    case LogLevel::kWarning:
+      return "warning";
+    case LogLevel::kError:
+      return "error";
+    default:
+      return "";
   }
 }
 }  // namespace
@@ -99,8 +104,7 @@ std::string ProgressBar::Render() const {
     constexpr int kWidth = 24;
     const double fraction = std::min(1.0, static_cast<double>(done_) / total_);
     const int filled = static_cast<int>(fraction * kWidth);
-    out << '[' << std::string(filled, '#') << std::string(kWidth - filled, '.') << "] " << done_ << '/'
-        << total_;
+    out << '[' << std::string(filled, '#') << std::string(kWidth - filled, '.') << "] " << done_ << '/' << total_;
   } else {
     out << done_;
   }

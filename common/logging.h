@@ -79,8 +79,8 @@ std::string FormatDuration(double seconds);
 
 }  // namespace d3vo
 
-#define D3VO_LOG(severity)                                                   \
-  (::d3vo::LogLevel::k##severity < ::d3vo::GetLogLevel())                    \
-      ? (void)0                                                              \
-      : ::d3vo::internal::LogVoidify() &                                     \
+#define D3VO_LOG(severity)                                \
+  (::d3vo::LogLevel::k##severity < ::d3vo::GetLogLevel()) \
+      ? (void)0                                           \
+      : ::d3vo::internal::LogVoidify() &                  \
             ::d3vo::internal::LogMessage(::d3vo::LogLevel::k##severity, __FILE__, __LINE__).stream()

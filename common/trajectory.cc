@@ -49,9 +49,12 @@ void CheckNotEmpty(const Trajectory& trajectory, const std::string& path) {
 
 const char* TrajectoryFormatName(TrajectoryFormat format) {
   switch (format) {
-    case TrajectoryFormat::kKitti: return "kitti";
-    case TrajectoryFormat::kTum: return "tum";
-    case TrajectoryFormat::kEuroc: return "euroc";
+    case TrajectoryFormat::kKitti:
+      return "kitti";
+    case TrajectoryFormat::kTum:
+      return "tum";
+    case TrajectoryFormat::kEuroc:
+      return "euroc";
   }
   return "?";
 }
@@ -102,8 +105,9 @@ Trajectory ReadTumTrajectory(const std::string& path) {
                        << " columns, expected 8 (TUM format: t tx ty tz qx qy qz qw)");
     const std::vector<double> v = ParseNumbers(fields, path, line.number);
     D3VO_CHECK_AS(DataError, trajectory.empty() || v[0] > trajectory.back().timestamp,
-                  path << " line " << line.number << ": timestamp " << v[0] << " is not after " << trajectory.back().timestamp
-                       << " (line " << previous_line << "); timestamps must strictly increase");
+                  path << " line " << line.number << ": timestamp " << v[0] << " is not after "
+                       << trajectory.back().timestamp << " (line " << previous_line
+                       << "); timestamps must strictly increase");
     trajectory.push_back({v[0], PoseFromQuaternion(Vec3(v[1], v[2], v[3]), v[7], v[4], v[5], v[6], path, line.number)});
     previous_line = line.number;
   }
@@ -117,8 +121,8 @@ void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory) {
   for (const StampedPose& pose : trajectory) {
     const Vec3& t = pose.world_from_cam.translation();
     const Quat& q = pose.world_from_cam.rotation().quaternion();
-    out << std::setprecision(9) << pose.timestamp << ' ' << t.x() << ' ' << t.y() << ' ' << t.z() << ' ' << q.x()
-        << ' ' << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+    out << std::setprecision(9) << pose.timestamp << ' ' << t.x() << ' ' << t.y() << ' ' << t.z() << ' ' << q.x() << ' '
+        << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
   }
   WriteFileAtomically(path, out.str());
 }
@@ -165,9 +169,12 @@ TrajectoryFormat DetectTrajectoryFormat(const std::string& path) {
 
 Trajectory ReadTrajectory(const std::string& path, TrajectoryFormat format) {
   switch (format) {
-    case TrajectoryFormat::kKitti: return ReadKittiTrajectory(path);
-    case TrajectoryFormat::kTum: return ReadTumTrajectory(path);
-    case TrajectoryFormat::kEuroc: return ReadEurocGroundTruth(path);
+    case TrajectoryFormat::kKitti:
+      return ReadKittiTrajectory(path);
+    case TrajectoryFormat::kTum:
+      return ReadTumTrajectory(path);
+    case TrajectoryFormat::kEuroc:
+      return ReadEurocGroundTruth(path);
   }
   D3VO_THROW(InternalError, "unknown trajectory format");
 }

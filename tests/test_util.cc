@@ -15,8 +15,8 @@ TempDir::TempDir() {
     if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.') c = '_';
   }
   static int counter = 0;
-  path_ = (fs::temp_directory_path() / ("d3vo_test_" + name + "_" + std::to_string(getpid()) + "_" +
-                                        std::to_string(counter++)))
+  path_ = (fs::temp_directory_path() /
+           ("d3vo_test_" + name + "_" + std::to_string(getpid()) + "_" + std::to_string(counter++)))
               .string();
   fs::remove_all(path_);
   fs::create_directories(path_);

@@ -29,10 +29,10 @@ class TempDir {
 // The real sample data folder (../shared/data relative to the project root).
 std::string SampleDataDir();
 // Skips the calling test (with a message) when the sample data is not present.
-#define D3VO_REQUIRE_SAMPLE_DATA()                                                          \
-  do {                                                                                      \
-    if (!std::filesystem::is_directory(::d3vo::testing::SampleDataDir()))                   \
-      GTEST_SKIP() << "sample data not found at " << ::d3vo::testing::SampleDataDir();      \
+#define D3VO_REQUIRE_SAMPLE_DATA()                                                     \
+  do {                                                                                 \
+    if (!std::filesystem::is_directory(::d3vo::testing::SampleDataDir()))              \
+      GTEST_SKIP() << "sample data not found at " << ::d3vo::testing::SampleDataDir(); \
   } while (false)
 
 // A generator seeded from the test's full name, so each test is reproducible on its own.
@@ -57,13 +57,13 @@ template <class A, class B>
 #define EXPECT_MATRIX_NEAR(actual, expected, tol) EXPECT_TRUE(::d3vo::testing::MatrixNear(actual, expected, tol))
 
 // Expects `statement` to throw `ErrorType` whose message contains `substring`.
-#define EXPECT_THROW_WITH(statement, ErrorType, substring)                                          \
-  do {                                                                                              \
-    try {                                                                                           \
-      statement;                                                                                    \
+#define EXPECT_THROW_WITH(statement, ErrorType, substring)                                             \
+  do {                                                                                                 \
+    try {                                                                                              \
+      statement;                                                                                       \
       ADD_FAILURE() << "expected " #ErrorType " containing \"" << (substring) << "\", nothing thrown"; \
-    } catch (const ErrorType& e) {                                                                  \
-      EXPECT_NE(std::string(e.what()).find(substring), std::string::npos)                          \
-          << "message: " << e.what() << "\nexpected to contain: " << (substring);                  \
-    }                                                                                               \
+    } catch (const ErrorType& e) {                                                                     \
+      EXPECT_NE(std::string(e.what()).find(substring), std::string::npos)                              \
+          << "message: " << e.what() << "\nexpected to contain: " << (substring);                      \
+    }                                                                                                  \
   } while (false)

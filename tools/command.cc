@@ -38,8 +38,9 @@ void PrepareOutputFolder(const CommonFlags& flags) {
   std::error_code ec;
   if (fs::exists(flags.out, ec)) {
     D3VO_CHECK_AS(IoError, fs::is_directory(flags.out, ec), "--out " << flags.out << " exists and is not a folder");
-    D3VO_CHECK_AS(IoError, flags.force || fs::is_empty(flags.out, ec),
-                  "--out " << flags.out << " already holds files; choose another folder or pass --force to write into it");
+    D3VO_CHECK_AS(
+        IoError, flags.force || fs::is_empty(flags.out, ec),
+        "--out " << flags.out << " already holds files; choose another folder or pass --force to write into it");
   }
   CreateDirectories(flags.out);
 }

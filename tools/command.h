@@ -14,14 +14,14 @@ namespace d3vo {
 
 // Flags every subcommand takes.
 struct CommonFlags {
-  std::string config;              // --config FILE.json
-  std::vector<std::string> sets;   // --set key.path=value (repeatable)
-  std::string out;                 // --out DIR
-  int threads = 0;                 // --threads N (0: all cores)
-  std::string device = "cpu";      // --device cpu|cuda
-  uint64_t seed = 1;               // --seed
-  bool verbose = false;            // --verbose
-  bool force = false;              // --force: allow writing into a non-empty --out folder
+  std::string config;             // --config FILE.json
+  std::vector<std::string> sets;  // --set key.path=value (repeatable)
+  std::string out;                // --out DIR
+  int threads = 0;                // --threads N (0: all cores)
+  std::string device = "cpu";     // --device cpu|cuda
+  uint64_t seed = 1;              // --seed
+  bool verbose = false;           // --verbose
+  bool force = false;             // --force: allow writing into a non-empty --out folder
 
   // {"threads": ..., "device": ..., "seed": ..., "verbose": ...}: recorded with every run.
   Json ToJson() const;

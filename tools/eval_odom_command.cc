@@ -27,7 +27,7 @@ struct EvalOdomOptions {
   std::string rpe_unit = "frames";  // frames | m.
   int kitti_step = 10;              // KITTI segments start every N frames (the devkit uses 10).
   std::vector<double> kitti_lengths = {100, 200, 300, 400, 500, 600, 700, 800};  // Segment lengths, metres.
-  bool plots = true;                // Write PNG and SVG plots.
+  bool plots = true;                                                             // Write PNG and SVG plots.
 
   template <class V>
   void VisitFields(V& v) {
@@ -51,8 +51,8 @@ struct EvalOdomOptions {
     CheckRange(prefix, "align_first", align_first, 0, 1 << 30);
     CheckRange(prefix, "rpe_delta", rpe_delta, 1e-6, 1e9);
     CheckOneOf(prefix, "rpe_unit", rpe_unit, {"frames", "m"});
-    CheckOption(rpe_unit != "frames" || rpe_delta == std::floor(rpe_delta), prefix, "rpe_delta",
-                Json(rpe_delta).dump(), "a whole number of frames");
+    CheckOption(rpe_unit != "frames" || rpe_delta == std::floor(rpe_delta), prefix, "rpe_delta", Json(rpe_delta).dump(),
+                "a whole number of frames");
     CheckRange(prefix, "kitti_step", kitti_step, 1, 1 << 20);
     CheckOption(!kitti_lengths.empty(), prefix, "kitti_lengths", "[]", "a non-empty list of lengths");
     for (double l : kitti_lengths) CheckOption(l > 0, prefix, "kitti_lengths", Json(l).dump(), "positive lengths");
@@ -139,9 +139,10 @@ SequenceResult EvaluateSequence(const SequenceInput& input, const EvalOdomOption
             {"kitti", kitti},
             {"ate_m", ate},
             {"align_first", options.align_first},
-            {"rpe", {{"delta", r.rpe.delta_description},
-                     {"translation_m", StatsJson(r.rpe.translation)},
-                     {"rotation_deg", StatsJson(r.rpe.rotation)}}}};
+            {"rpe",
+             {{"delta", r.rpe.delta_description},
+              {"translation_m", StatsJson(r.rpe.translation)},
+              {"rotation_deg", StatsJson(r.rpe.rotation)}}}};
   return r;
 }
 
@@ -164,11 +165,21 @@ void WriteSequencePlots(const SequenceResult& r, Alignment alignment, const std:
   const std::string align_text = std::string(" (") + AlignmentName(alignment) + " aligned)";
   const std::array<int, 3> gt_colour = {40, 40, 40}, est_colour = {214, 39, 40};
   // Camera frames: x right, y down, z forward. Top view: x-z; side view: z against height (-y).
-  PlotSpec top{r.name + ": top view" + align_text, "x [m]", "z [m]", true, 900, 640,
+  PlotSpec top{r.name + ": top view" + align_text,
+               "x [m]",
+               "z [m]",
+               true,
+               900,
+               640,
                {series(r.pairs.ground_truth, 0, 2, 1, "ground truth", gt_colour, true),
                 series(est, 0, 2, 1, "estimate", est_colour, false)}};
   WritePlot(top, (fs::path(out_dir) / (r.name + "_top")).string());
-  PlotSpec side{r.name + ": side view" + align_text, "z [m]", "height -y [m]", false, 900, 400,
+  PlotSpec side{r.name + ": side view" + align_text,
+                "z [m]",
+                "height -y [m]",
+                false,
+                900,
+                400,
                 {series(r.pairs.ground_truth, 2, 1, -1, "ground truth", gt_colour, true),
                  series(est, 2, 1, -1, "estimate", est_colour, false)}};
   WritePlot(side, (fs::path(out_dir) / (r.name + "_side")).string());
@@ -177,8 +188,13 @@ void WriteSequencePlots(const SequenceResult& r, Alignment alignment, const std:
   error.rgb = est_colour;
   error.x = DistanceTravelled(r.pairs.ground_truth);
   error.y = ate.errors;
-  PlotSpec curve{r.name + ": position error vs distance" + align_text, "distance travelled [m]", "error [m]", false,
-                 900, 400, {error}};
+  PlotSpec curve{r.name + ": position error vs distance" + align_text,
+                 "distance travelled [m]",
+                 "error [m]",
+                 false,
+                 900,
+                 400,
+                 {error}};
   WritePlot(curve, (fs::path(out_dir) / (r.name + "_error")).string());
 }
 
@@ -217,9 +233,10 @@ std::vector<SequenceInput> CollectInputs(const std::string& est, const std::stri
 
 void PrintTable(const std::vector<SequenceResult>& results, const Json& mean, const std::string& rpe_delta) {
   std::cout << std::left << std::setw(14) << "sequence" << std::right << std::setw(7) << "poses" << std::setw(11)
-            << "length[m]" << std::setw(10) << "t_rel[%]" << std::setw(12) << "r_rel[d/hm]" << std::setw(11)
-            << "ATE[m]" << std::setw(10) << "ATE-se3" << std::setw(10) << "ATE-sim3" << std::setw(8) << "scale"
-            << std::setw(11) << "RPE-t[m]" << std::setw(11) << "RPE-r[deg]" << "\n";
+            << "length[m]" << std::setw(10) << "t_rel[%]" << std::setw(12) << "r_rel[d/hm]" << std::setw(11) << "ATE[m]"
+            << std::setw(10) << "ATE-se3" << std::setw(10) << "ATE-sim3" << std::setw(8) << "scale" << std::setw(11)
+            << "RPE-t[m]" << std::setw(11) << "RPE-r[deg]"
+            << "\n";
   const auto num = [](double v, int precision, int width) {
     std::ostringstream s;
     s << std::fixed << std::setprecision(precision) << v;
@@ -238,13 +255,15 @@ void PrintTable(const std::vector<SequenceResult>& results, const Json& mean, co
   if (results.size() > 1) {
     std::cout << std::left << std::setw(14) << "mean" << std::right << std::setw(18) << ""
               << (mean["t_rel_percent"].is_null() ? std::string(7, ' ') + "n/a" + std::string(9, ' ') + "n/a"
-                                                   : num(mean["t_rel_percent"].get<double>(), 3, 10) +
-                                                         num(mean["r_rel_deg_per_100m"].get<double>(), 3, 12))
-              << num(mean["ate_rmse_m"]["none"].get<double>(), 4, 11) << num(mean["ate_rmse_m"]["se3"].get<double>(), 4, 10)
+                                                  : num(mean["t_rel_percent"].get<double>(), 3, 10) +
+                                                        num(mean["r_rel_deg_per_100m"].get<double>(), 3, 12))
+              << num(mean["ate_rmse_m"]["none"].get<double>(), 4, 11)
+              << num(mean["ate_rmse_m"]["se3"].get<double>(), 4, 10)
               << num(mean["ate_rmse_m"]["sim3"].get<double>(), 4, 10) << "\n";
   }
-  std::cout << "t_rel/r_rel: KITTI benchmark (segments of 100..800 m, no alignment); ATE: RMSE of positions; RPE: RMSE over "
-            << rpe_delta << "\n";
+  std::cout
+      << "t_rel/r_rel: KITTI benchmark (segments of 100..800 m, no alignment); ATE: RMSE of positions; RPE: RMSE over "
+      << rpe_delta << "\n";
 }
 
 }  // namespace

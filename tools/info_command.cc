@@ -47,7 +47,11 @@ Json Describe(const StereoDataset& dataset) {
             {"duration_s", duration},
             {"rate_hz", n > 1 && duration > 0 ? (n - 1) / duration : 0.0},
             {"camera",
-             {{"width", cam.width()}, {"height", cam.height()}, {"fx", cam.fx()}, {"fy", cam.fy()}, {"cx", cam.cx()},
+             {{"width", cam.width()},
+              {"height", cam.height()},
+              {"fx", cam.fx()},
+              {"fy", cam.fy()},
+              {"cx", cam.cx()},
               {"cy", cam.cy()}}},
             {"baseline_m", rig.baseline()}};
   const std::optional<Trajectory> gt = dataset.GroundTruth();
@@ -67,15 +71,15 @@ void PrintSummary(const Json& info) {
             << "frames         " << info["frames"] << " (" << info["right_images"] << " with a right image), "
             << info["duration_s"].get<double>() << " s at " << std::setprecision(1) << info["rate_hz"].get<double>()
             << " Hz\n"
-            << std::setprecision(3) << "camera         " << cam["width"] << "x" << cam["height"]
-            << "  fx " << cam["fx"].get<double>() << "  fy " << cam["fy"].get<double>() << "  cx "
-            << cam["cx"].get<double>() << "  cy " << cam["cy"].get<double>() << " (rectified)\n"
+            << std::setprecision(3) << "camera         " << cam["width"] << "x" << cam["height"] << "  fx "
+            << cam["fx"].get<double>() << "  fy " << cam["fy"].get<double>() << "  cx " << cam["cx"].get<double>()
+            << "  cy " << cam["cy"].get<double>() << " (rectified)\n"
             << std::setprecision(4) << "baseline       " << info["baseline_m"].get<double>() << " m\n";
   if (info["ground_truth"].is_null()) {
     std::cout << "ground truth   none\n";
   } else {
-    std::cout << "ground truth   " << info["ground_truth"]["poses"] << " poses, path "
-              << std::setprecision(2) << info["ground_truth"]["path_length_m"].get<double>() << " m"
+    std::cout << "ground truth   " << info["ground_truth"]["poses"] << " poses, path " << std::setprecision(2)
+              << info["ground_truth"]["path_length_m"].get<double>() << " m"
               << (info["synthetic_ground_truth"].get<bool>() ? " (synthetic, with depth maps)" : "") << "\n";
   }
 }

@@ -20,7 +20,8 @@ constexpr int kExitNotBuilt = 4;
 
 std::string CommandList(const std::vector<d3vo::Command>& commands) {
   std::string list;
-  for (const d3vo::Command& c : commands) list += "  " + c.name + std::string(12 - std::min<size_t>(11, c.name.size()), ' ') + c.summary + "\n";
+  for (const d3vo::Command& c : commands)
+    list += "  " + c.name + std::string(12 - std::min<size_t>(11, c.name.size()), ' ') + c.summary + "\n";
   return list;
 }
 
@@ -33,9 +34,10 @@ int main(int argc, char** argv) {
   mallopt(M_TRIM_THRESHOLD, INT_MAX);
 
   const std::vector<d3vo::Command> commands = d3vo::AllCommands();
-  CLI::App app("d3vo: self-supervised deep depth, pose and uncertainty for monocular visual odometry.\n"
-               "Run 'd3vo COMMAND --help' for the flags of a command.",
-               "d3vo");
+  CLI::App app(
+      "d3vo: self-supervised deep depth, pose and uncertainty for monocular visual odometry.\n"
+      "Run 'd3vo COMMAND --help' for the flags of a command.",
+      "d3vo");
   app.require_subcommand(1, 1);
   app.footer("Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet.");
   d3vo::CommonFlags flags;

@@ -50,8 +50,8 @@ PosePairs PairByIndex(const Trajectory& estimate, const Trajectory& ground_truth
                       const std::string& gt_name) {
   D3VO_CHECK_AS(DataError, estimate.size() == ground_truth.size(),
                 "KITTI-format trajectories are paired by index, but " << est_name << " has " << estimate.size()
-                                                                       << " poses and " << gt_name << " has "
-                                                                       << ground_truth.size());
+                                                                      << " poses and " << gt_name << " has "
+                                                                      << ground_truth.size());
   PosePairs pairs;
   for (size_t i = 0; i < estimate.size(); ++i) {
     pairs.estimate.push_back(estimate[i].world_from_cam);
@@ -123,7 +123,8 @@ KittiResult EvaluateKitti(const PosePairs& pairs, const std::vector<double>& len
       }
       if (last == n) continue;
       const SE3 error = RelativeError(pairs, first, last);
-      result.segments.push_back({first, length, error.translation().norm() / length, DevkitRotationError(error) / length});
+      result.segments.push_back(
+          {first, length, error.translation().norm() / length, DevkitRotationError(error) / length});
     }
   }
   if (result.segments.empty()) return result;
@@ -155,9 +156,12 @@ KittiResult EvaluateKitti(const PosePairs& pairs, const std::vector<double>& len
 
 const char* AlignmentName(Alignment alignment) {
   switch (alignment) {
-    case Alignment::kNone: return "none";
-    case Alignment::kSE3: return "se3";
-    case Alignment::kSim3: return "sim3";
+    case Alignment::kNone:
+      return "none";
+    case Alignment::kSE3:
+      return "se3";
+    case Alignment::kSim3:
+      return "sim3";
   }
   return "?";
 }
@@ -193,7 +197,8 @@ AteResult EvaluateAte(const PosePairs& pairs, Alignment alignment, size_t align_
   result.gt_from_est = AlignTrajectory(pairs, alignment, align_first_n);
   result.scale = result.gt_from_est.scale();
   for (size_t i = 0; i < pairs.estimate.size(); ++i) {
-    result.errors.push_back((pairs.ground_truth[i].translation() - result.gt_from_est * pairs.estimate[i].translation()).norm());
+    result.errors.push_back(
+        (pairs.ground_truth[i].translation() - result.gt_from_est * pairs.estimate[i].translation()).norm());
   }
   result.translation = ComputeStats(result.errors);
   return result;

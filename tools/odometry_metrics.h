@@ -39,9 +39,9 @@ ErrorStats ComputeStats(std::vector<double> values);
 
 struct KittiSegmentError {
   size_t first_frame = 0;
-  double length = 0;           // Segment length, metres.
-  double translation = 0;      // Translation error / length (m/m).
-  double rotation = 0;         // Rotation error / length (rad/m).
+  double length = 0;       // Segment length, metres.
+  double translation = 0;  // Translation error / length (m/m).
+  double rotation = 0;     // Rotation error / length (rad/m).
 };
 
 struct KittiLengthResult {
@@ -61,7 +61,8 @@ struct KittiResult {
 
 // Exactly the devkit's evaluation: segments of `lengths` metres of ground-truth path, starting
 // every `step` frames, no alignment; error of inv(est_i^-1 est_j) * (gt_i^-1 gt_j).
-KittiResult EvaluateKitti(const PosePairs& pairs, const std::vector<double>& lengths = {100, 200, 300, 400, 500, 600, 700, 800},
+KittiResult EvaluateKitti(const PosePairs& pairs,
+                          const std::vector<double>& lengths = {100, 200, 300, 400, 500, 600, 700, 800},
                           size_t step = 10);
 
 // ---------------------------------------------------------------- ATE

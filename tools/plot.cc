@@ -67,10 +67,14 @@ std::string TickLabel(double v, double step) {
 std::string Escape(const std::string& text) {
   std::string out;
   for (char c : text) {
-    if (c == '<') out += "&lt;";
-    else if (c == '>') out += "&gt;";
-    else if (c == '&') out += "&amp;";
-    else out += c;
+    if (c == '<')
+      out += "&lt;";
+    else if (c == '>')
+      out += "&gt;";
+    else if (c == '&')
+      out += "&amp;";
+    else
+      out += c;
   }
   return out;
 }
@@ -90,14 +94,15 @@ cv::Mat RenderPng(const PlotSpec& spec) {
     const int px = static_cast<int>(std::lround(f.PixelX(x)));
     cv::line(image, {px, kTop}, {px, spec.height - kBottom}, grid, 1);
     const std::string label = TickLabel(x, xstep);
-    cv::putText(image, label, {px - 4 * static_cast<int>(label.size()), spec.height - kBottom + 18}, font, 0.42, axis, 1,
-                cv::LINE_AA);
+    cv::putText(image, label, {px - 4 * static_cast<int>(label.size()), spec.height - kBottom + 18}, font, 0.42, axis,
+                1, cv::LINE_AA);
   }
   for (double y : yt) {
     const int py = static_cast<int>(std::lround(f.PixelY(y)));
     cv::line(image, {kLeft, py}, {spec.width - kRight, py}, grid, 1);
     const std::string label = TickLabel(y, ystep);
-    cv::putText(image, label, {kLeft - 8 - 8 * static_cast<int>(label.size()), py + 4}, font, 0.42, axis, 1, cv::LINE_AA);
+    cv::putText(image, label, {kLeft - 8 - 8 * static_cast<int>(label.size()), py + 4}, font, 0.42, axis, 1,
+                cv::LINE_AA);
   }
   cv::rectangle(image, {kLeft, kTop}, {spec.width - kRight, spec.height - kBottom}, axis, 1);
   for (const PlotSeries& s : spec.series) {
@@ -108,7 +113,8 @@ cv::Mat RenderPng(const PlotSpec& spec) {
                           static_cast<int>(std::lround(f.PixelY(s.y[i]) * 4)));
     }
     if (s.dashed) {
-      for (size_t i = 1; i < points.size(); i += 2) cv::line(image, points[i - 1], points[i], colour, 2, cv::LINE_AA, 2);
+      for (size_t i = 1; i < points.size(); i += 2)
+        cv::line(image, points[i - 1], points[i], colour, 2, cv::LINE_AA, 2);
     } else if (points.size() > 1) {
       cv::polylines(image, points, false, colour, 2, cv::LINE_AA, 2);
     }
@@ -121,7 +127,8 @@ cv::Mat RenderPng(const PlotSpec& spec) {
   cv::putText(y_label, spec.y_label, {2, 17}, font, 0.5, axis, 1, cv::LINE_AA);
   cv::rotate(y_label, y_label, cv::ROTATE_90_COUNTERCLOCKWISE);
   const int ly = std::max(0, spec.height / 2 - y_label.rows / 2);
-  if (ly + y_label.rows <= image.rows && y_label.cols + 6 <= kLeft) y_label.copyTo(image(cv::Rect(6, ly, y_label.cols, y_label.rows)));
+  if (ly + y_label.rows <= image.rows && y_label.cols + 6 <= kLeft)
+    y_label.copyTo(image(cv::Rect(6, ly, y_label.cols, y_label.rows)));
   int legend_y = kTop + 22;
   for (const PlotSeries& s : spec.series) {
     const cv::Scalar colour(s.rgb[2], s.rgb[1], s.rgb[0]);
@@ -172,8 +179,8 @@ std::string RenderSvg(const PlotSpec& spec) {
   }
   svg << "<rect x=\"" << kLeft << "\" y=\"" << kTop << "\" width=\"" << spec.width - kLeft - kRight << "\" height=\""
       << spec.height - kTop - kBottom << "\" fill=\"none\" stroke=\"#3c3c3c\"/>\n";
-  svg << "<clipPath id=\"plot\"><rect x=\"" << kLeft << "\" y=\"" << kTop << "\" width=\"" << spec.width - kLeft - kRight
-      << "\" height=\"" << spec.height - kTop - kBottom << "\"/></clipPath>\n";
+  svg << "<clipPath id=\"plot\"><rect x=\"" << kLeft << "\" y=\"" << kTop << "\" width=\""
+      << spec.width - kLeft - kRight << "\" height=\"" << spec.height - kTop - kBottom << "\"/></clipPath>\n";
   for (const PlotSeries& s : spec.series) {
     svg << "<polyline clip-path=\"url(#plot)\" fill=\"none\" stroke=\"" << Rgb(s.rgb) << "\" stroke-width=\"2\""
         << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << " points=\"";
@@ -187,8 +194,8 @@ std::string RenderSvg(const PlotSpec& spec) {
   svg << "<text x=\"" << kLeft << "\" y=\"" << kTop - 18 << "\" font-size=\"16\">" << Escape(spec.title) << "</text>\n"
       << "<text x=\"" << spec.width / 2 << "\" y=\"" << spec.height - 18
       << "\" font-size=\"13\" text-anchor=\"middle\">" << Escape(spec.x_label) << "</text>\n"
-      << "<text transform=\"translate(20," << spec.height / 2 << ") rotate(-90)\" font-size=\"13\" text-anchor=\"middle\">"
-      << Escape(spec.y_label) << "</text>\n";
+      << "<text transform=\"translate(20," << spec.height / 2
+      << ") rotate(-90)\" font-size=\"13\" text-anchor=\"middle\">" << Escape(spec.y_label) << "</text>\n";
   int legend_y = kTop + 22;
   for (const PlotSeries& s : spec.series) {
     const int x0 = spec.width - kRight - 220;

@@ -54,7 +54,8 @@ TEST(PinholeCamera, JacobiansMatchFiniteDifferences) {
   Mat32 numeric_uv;
   for (int k = 0; k < 2; ++k) {
     numeric_uv.col(k) =
-        (kCamera.Unproject(pixel + h * Vec2::Unit(k), 5.0) - kCamera.Unproject(pixel - h * Vec2::Unit(k), 5.0)) / (2 * h);
+        (kCamera.Unproject(pixel + h * Vec2::Unit(k), 5.0) - kCamera.Unproject(pixel - h * Vec2::Unit(k), 5.0)) /
+        (2 * h);
   }
   EXPECT_MATRIX_NEAR(d_uv, numeric_uv, 1e-7);
   EXPECT_MATRIX_NEAR(d_depth, (kCamera.Unproject(pixel, 5.0 + h) - kCamera.Unproject(pixel, 5.0 - h)) / (2 * h), 1e-7);

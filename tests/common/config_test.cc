@@ -40,7 +40,8 @@ struct ExampleOptions {
 
 TEST(Config, WritesNestedDefaults) {
   const Json json = OptionsToJson(ExampleOptions{});
-  EXPECT_EQ(json.dump(), R"({"huber":9.0,"use_uncertainty":true,"device":"cpu","pyramid":{"levels":4,"weights":[1.0,0.5]}})");
+  EXPECT_EQ(json.dump(),
+            R"({"huber":9.0,"use_uncertainty":true,"device":"cpu","pyramid":{"levels":4,"weights":[1.0,0.5]}})");
 }
 
 TEST(Config, FileThenOverridesThenCheck) {

@@ -187,7 +187,9 @@ class TinyKittiRaw : public ::testing::Test {
     return text + "R_rect_00: 1 0 0 0 1 0 0 0 1\n";
   }
   void WriteCalibration(const std::string& text) { dir_.Write("2011_09_26/calib_cam_to_cam.txt", text); }
-  void WriteTimes(const std::string& text) { dir_.Write("2011_09_26/2011_09_26_drive_0001_sync/image_02/timestamps.txt", text); }
+  void WriteTimes(const std::string& text) {
+    dir_.Write("2011_09_26/2011_09_26_drive_0001_sync/image_02/timestamps.txt", text);
+  }
 
   testing::TempDir dir_;
   std::string date_, drive_;
@@ -294,6 +296,31 @@ TEST(Euroc, MissingAndNonIncreasingCsv) {
   EXPECT_THROW_WITH(EurocSequence{dir.path()}, DataError, "cam1/data.csv line 3");
   fs::remove(dir.File("mav0/cam1/sensor.yaml"));
   EXPECT_THROW_WITH(EurocSequence{dir.path()}, IoError, "cam1/sensor.yaml does not exist");
+}
+
+TEST(Euroc, GroundTruthIsInterpolatedAndMovedToTheRectifiedCamera) {
+  D3VO_REQUIRE_SAMPLE_DATA();
+  testing::TempDir dir;
+  fs::copy(Sample("euroc_V1_01_easy_sample"), dir.path(), fs::copy_options::recursive);
+  // Body moves 1 m along x per second with identity rotation; samples bracket frames 0..3 only.
+  const long long t0 = 1403715273262142976LL;
+  std::string csv = "#timestamp,p_x,p_y,p_z,q_w,q_x,q_y,q_z\n";
+  for (long long k = -1; k <= 3; ++k) {
+    const long long t = t0 + k * 60000000LL;  // 60 ms apart: frames fall between samples.
+    csv += std::to_string(t) + "," + std::to_string(static_cast<double>(t - t0) * 1e-9) + ",0,0,1,0,0,0\n";
+  }
+  dir.Write("mav0/state_groundtruth_estimate0/data.csv", csv);
+  const EurocSequence sequence(dir.path());
+  const std::optional<Trajectory> gt = sequence.GroundTruth();
+  ASSERT_TRUE(gt.has_value());
+  // Frames at 0, 50, 100, 150 ms lie inside [-60, 180] ms; 200 ms and later do not.
+  ASSERT_EQ(gt->size(), 4u);
+  const SE3 body_from_rect = sequence.camera_info(Side::kLeft).body_from_cam * sequence.cam0_from_rect();
+  for (size_t i = 0; i < gt->size(); ++i) {
+    const double t = sequence.Timestamp(i) - sequence.Timestamp(0);
+    const SE3 expected = SE3(SO3(), Vec3(t, 0, 0)) * body_from_rect;
+    EXPECT_MATRIX_NEAR((*gt)[i].world_from_cam.matrix(), expected.matrix(), 1e-6) << i;
+  }
 }
 
 TEST(SyntheticGroundTruth, RoundTripThroughTheKittiOdometryLayout) {

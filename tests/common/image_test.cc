@@ -15,7 +15,8 @@ namespace {
 // A smooth analytic image with a closed-form gradient, so that interpolation error cannot hide a wrong sign.
 double Analytic(double x, double y) { return 100 + 50 * std::sin(0.11 * x) * std::cos(0.07 * y); }
 Vec2 AnalyticGradient(double x, double y) {
-  return Vec2(50 * 0.11 * std::cos(0.11 * x) * std::cos(0.07 * y), -50 * 0.07 * std::sin(0.11 * x) * std::sin(0.07 * y));
+  return Vec2(50 * 0.11 * std::cos(0.11 * x) * std::cos(0.07 * y),
+              -50 * 0.07 * std::sin(0.11 * x) * std::sin(0.07 * y));
 }
 
 GreyImage AnalyticImage(int w, int h) {
@@ -127,7 +128,7 @@ TEST(ImageIo, DepthPngUsesKittiConventionAndPfmIsExact) {
   GreyImage depth(6, 4, 0.0f);
   depth.at(0, 0) = 12.34f;
   depth.at(5, 3) = 80.0f;
-  depth.at(2, 1) = -3.0f;  // Invalid: written as 0.
+  depth.at(2, 1) = -3.0f;   // Invalid: written as 0.
   depth.at(3, 1) = 300.0f;  // Beyond 16-bit range: 0.
   WriteDepthPng(dir.File("d.png"), depth);
   const GreyImage png = ReadDepthPng(dir.File("d.png"));

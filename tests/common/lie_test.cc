@@ -159,10 +159,10 @@ TEST(Sim3, ExpLogRoundTripAndActions) {
     EXPECT_MATRIX_NEAR((s * s.inverse()).matrix(), Mat4::Identity(), 1e-12);
   }
   // Small-angle and small-scale branches.
-  for (const Vec7& xi : {Vec7((Vec7() << 1, 2, 3, 0, 0, 0, 0).finished()),
-                         Vec7((Vec7() << 1, 2, 3, 1e-8, 0, 0, 0.3).finished()),
-                         Vec7((Vec7() << 1, 2, 3, 0.5, 0, 0, 1e-9).finished()),
-                         Vec7((Vec7() << 1, 2, 3, 1e-7, 1e-7, 0, 1e-4).finished())}) {
+  for (const Vec7& xi :
+       {Vec7((Vec7() << 1, 2, 3, 0, 0, 0, 0).finished()), Vec7((Vec7() << 1, 2, 3, 1e-8, 0, 0, 0.3).finished()),
+        Vec7((Vec7() << 1, 2, 3, 0.5, 0, 0, 1e-9).finished()),
+        Vec7((Vec7() << 1, 2, 3, 1e-7, 1e-7, 0, 1e-4).finished())}) {
     EXPECT_MATRIX_NEAR(Sim3::Exp(xi).Log(), xi, 1e-9);
   }
 }

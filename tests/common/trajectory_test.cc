@@ -12,7 +12,8 @@ namespace {
 Trajectory MakeTrajectory(int n) {
   Trajectory trajectory;
   for (int i = 0; i < n; ++i) {
-    const SE3 pose(RotationFromEuler(Vec3(0.01 * i, 0.2 * i, -0.03 * i)), Vec3(0.5 * i, -0.1 * i, 2.0 * i + 0.123456789));
+    const SE3 pose(RotationFromEuler(Vec3(0.01 * i, 0.2 * i, -0.03 * i)),
+                   Vec3(0.5 * i, -0.1 * i, 2.0 * i + 0.123456789));
     trajectory.push_back({1403715273.262142976 + 0.05 * i, pose});
   }
   return trajectory;

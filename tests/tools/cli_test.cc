@@ -201,8 +201,8 @@ TEST(Cli, EvalOdomWritesTableMetricsAndPlots) {
   WriteDrive(dir, "est/09.txt", "gt/09.txt", 1.01);
   WriteDrive(dir, "est/10.txt", "gt/10.txt", 1.0);
   const std::string out = dir.File("eval");
-  const RunResult result = RunD3vo("eval-odom --est " + dir.File("est/09.txt") + " --gt " + dir.File("gt/09.txt") +
-                                   " --out " + out);
+  const RunResult result =
+      RunD3vo("eval-odom --est " + dir.File("est/09.txt") + " --gt " + dir.File("gt/09.txt") + " --out " + out);
   ASSERT_EQ(result.exit_code, 0) << result.output;
   EXPECT_NE(result.output.find("t_rel[%]"), std::string::npos) << result.output;
   const Json metrics = LoadJsonFile(out + "/metrics.json");
@@ -216,8 +216,8 @@ TEST(Cli, EvalOdomWritesTableMetricsAndPlots) {
   }
 
   // Several sequences: a row each and the mean.
-  const RunResult both = RunD3vo("eval-odom --est-dir " + dir.File("est") + " --gt-dir " + dir.File("gt") +
-                                 " --out " + dir.File("both") + " --set plots=false");
+  const RunResult both = RunD3vo("eval-odom --est-dir " + dir.File("est") + " --gt-dir " + dir.File("gt") + " --out " +
+                                 dir.File("both") + " --set plots=false");
   ASSERT_EQ(both.exit_code, 0) << both.output;
   EXPECT_NE(both.output.find("\nmean"), std::string::npos) << both.output;
   const Json mean = LoadJsonFile(dir.File("both/metrics.json"))["mean"];
