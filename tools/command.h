@@ -35,8 +35,6 @@ struct Command {
   std::function<void(CLI::App*)> add_flags;
   // Runs the command and returns its exit code. Throws d3vo::Error on failure.
   std::function<int(const CommonFlags&)> run;
-  // Whether the command writes an --out folder (then --out is required).
-  bool writes_output = false;
 };
 
 // Adds the common flags to `app`.

@@ -33,9 +33,10 @@ Command DemoCommand() {
   command.run = [](const CommonFlags& flags) -> int {
     ResolveCommandOptions<NoOptions>(flags);
     std::cout << "d3vo demo: the end-to-end demo (render -> train -> vo -> eval-odom -> report) is not yet\n"
-                 "available in this version; the parts it needs are listed in the Status section of\n"
-                 "README.md. What works today: 'd3vo info DATASET' on KITTI raw, KITTI odometry and EuRoC\n"
-                 "folders, e.g.  d3vo info /data/kitti/odometry/sequences/00\n";
+                 "available in this version; the Status section of README.md lists what is built.\n"
+                 "What works today:\n"
+                 "  d3vo info DATASET                 describe a KITTI raw / KITTI odometry / EuRoC folder\n"
+                 "  d3vo eval-odom --est E --gt G     KITTI t_rel/r_rel, ATE, RPE, plots\n";
     return 0;
   };
   return command;

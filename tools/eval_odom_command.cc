@@ -279,7 +279,6 @@ Command EvalOdomCommand() {
   Command command;
   command.name = "eval-odom";
   command.summary = "Evaluate trajectories (KITTI t_rel/r_rel, ATE, RPE) with plots";
-  command.writes_output = true;
   command.add_flags = [f](CLI::App* app) {
     app->add_option("--est", f->est, "Estimated trajectory (KITTI, TUM or EuRoC CSV)");
     app->add_option("--gt", f->gt, "Ground-truth trajectory");
