@@ -149,6 +149,19 @@ Trajectory ReadEurocGroundTruth(const std::string& path) {
   return trajectory;
 }
 
+void WriteEurocGroundTruth(const std::string& path, const Trajectory& trajectory) {
+  std::ostringstream out;
+  out << "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []\n"
+      << std::setprecision(9) << std::fixed;
+  for (const StampedPose& pose : trajectory) {
+    const Vec3& t = pose.world_from_cam.translation();
+    const Quat& q = pose.world_from_cam.rotation().quaternion();
+    out << std::llround(pose.timestamp * 1e9) << ',' << t.x() << ',' << t.y() << ',' << t.z() << ',' << q.w() << ','
+        << q.x() << ',' << q.y() << ',' << q.z() << '\n';
+  }
+  WriteFileAtomically(path, out.str());
+}
+
 TrajectoryFormat DetectTrajectoryFormat(const std::string& path) {
   for (const TextLine& line : ReadTextLines(path)) {
     if (IsCommentOrBlank(line.text)) continue;

@@ -35,6 +35,8 @@ void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory);
 // EuRoC state_groundtruth_estimate0/data.csv: "timestamp[ns], px, py, pz, qw, qx, qy, qz, ..." per
 // line (at least 8 columns), '#' header. Poses are world_from_body; timestamps in seconds.
 Trajectory ReadEurocGroundTruth(const std::string& path);
+// Writes the first 8 columns of that format (timestamps rounded to nanoseconds).
+void WriteEurocGroundTruth(const std::string& path, const Trajectory& trajectory);
 
 // Decides the format from the first data line: comma-separated with >= 8 fields -> EuRoC,
 // 12 numbers -> KITTI, 8 numbers -> TUM. Throws DataError naming the file and line otherwise.

@@ -45,6 +45,14 @@ TEST(Trajectory, KittiAndTumRoundTrip) {
   EXPECT_EQ(line.find("  "), std::string::npos);
 }
 
+TEST(Trajectory, EurocRoundTrip) {
+  testing::TempDir dir;
+  const Trajectory original = MakeTrajectory(15);
+  WriteEurocGroundTruth(dir.File("gt.csv"), original);
+  EXPECT_EQ(DetectTrajectoryFormat(dir.File("gt.csv")), TrajectoryFormat::kEuroc);
+  ExpectSameTrajectory(ReadEurocGroundTruth(dir.File("gt.csv")), original, 1e-6, 1e-8);
+}
+
 TEST(Trajectory, EurocGroundTruthCsv) {
   testing::TempDir dir;
   const std::string path = dir.Write("gt.csv",
