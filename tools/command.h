@@ -40,6 +40,9 @@ struct Command {
 // Adds the common flags to `app`.
 void AddCommonFlags(CLI::App* app, CommonFlags* flags);
 
+// "key=<value as JSON>": an override for a command flag, with strings quoted and escaped.
+inline std::string Override(const std::string& key, const Json& value) { return key + "=" + value.dump(); }
+
 // Resolves the command's options from --config and --set (plus `extra_overrides` from the
 // command's own flags, applied last).
 template <class Options>

@@ -273,7 +273,6 @@ Command EvalOdomCommand() {
     std::string est, gt, est_dir, gt_dir, format, gt_format, align;
     double max_dt = -1, offset = 0;
     int align_first = -1;
-    bool offset_given = false;
   };
   auto f = std::make_shared<Flags>();
   Command command;
@@ -293,12 +292,12 @@ Command EvalOdomCommand() {
   };
   command.run = [f](const CommonFlags& flags) -> int {
     std::vector<std::string> overrides;
-    if (!f->format.empty()) overrides.push_back("est_format=\"" + f->format + "\"");
-    if (!f->gt_format.empty()) overrides.push_back("gt_format=\"" + f->gt_format + "\"");
-    if (f->max_dt >= 0) overrides.push_back("max_dt=" + Json(f->max_dt).dump());
-    if (f->offset != 0) overrides.push_back("offset=" + Json(f->offset).dump());
-    if (!f->align.empty()) overrides.push_back("align=\"" + f->align + "\"");
-    if (f->align_first >= 0) overrides.push_back("align_first=" + std::to_string(f->align_first));
+    if (!f->format.empty()) overrides.push_back(Override("est_format", f->format));
+    if (!f->gt_format.empty()) overrides.push_back(Override("gt_format", f->gt_format));
+    if (f->max_dt >= 0) overrides.push_back(Override("max_dt", f->max_dt));
+    if (f->offset != 0) overrides.push_back(Override("offset", f->offset));
+    if (!f->align.empty()) overrides.push_back(Override("align", f->align));
+    if (f->align_first >= 0) overrides.push_back(Override("align_first", f->align_first));
     const EvalOdomOptions options = ResolveCommandOptions<EvalOdomOptions>(flags, overrides);
     const std::vector<SequenceInput> inputs = CollectInputs(f->est, f->gt, f->est_dir, f->gt_dir);
     // Evaluate everything before writing anything, so bad input leaves no partial output.

@@ -104,8 +104,8 @@ Command InfoCommand() {
   };
   command.run = [state](const CommonFlags& flags) -> int {
     std::vector<std::string> overrides;
-    if (!state->layout.empty()) overrides.push_back("layout=\"" + state->layout + "\"");
-    if (state->read_images) overrides.push_back("read_images=true");
+    if (!state->layout.empty()) overrides.push_back(Override("layout", state->layout));
+    if (state->read_images) overrides.push_back(Override("read_images", true));
     const InfoOptions options = ResolveCommandOptions<InfoOptions>(flags, overrides);
     if (!flags.out.empty()) PrepareOutputFolder(flags);
 
