@@ -100,11 +100,12 @@ GreyImage SyntheticGroundTruth::ReadDepth(size_t frame, Side side) const {
   return ReadPfm(DepthPath(frame, side, ".pfm"));
 }
 
-void SyntheticGroundTruth::WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth) {
+void SyntheticGroundTruth::WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth,
+                                     int png_compression) {
   const fs::path dir = fs::path(folder) / DepthFolder(side);
   CreateDirectories(dir.string());
   WritePfm((dir / FrameFileName(frame, ".pfm")).string(), depth);
-  WriteDepthPng((dir / FrameFileName(frame, ".png")).string(), depth);
+  WriteDepthPng((dir / FrameFileName(frame, ".png")).string(), depth, png_compression);
 }
 
 void SyntheticGroundTruth::WritePosesAndExposures(const std::string& folder, const Trajectory& poses,

@@ -66,7 +66,8 @@ class SyntheticGroundTruth {
   std::string DepthPath(size_t frame, Side side, const std::string& extension) const;
 
   // Writers used by the renderer. Depth is written as .pfm (exact) and .png (KITTI 16-bit).
-  static void WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth);
+  static void WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth,
+                         int png_compression = -1);
   static void WritePosesAndExposures(const std::string& folder, const Trajectory& poses,
                                      const std::vector<FrameExposure>& exposures);
 

@@ -16,6 +16,7 @@ namespace d3vo {
 namespace fs = std::filesystem;
 
 struct EurocSequence::Maps {
+  bool identity = false;  // The pair is already rectified and undistorted: images pass through.
   cv::Mat left_x, left_y, right_x, right_y;
 };
 
@@ -158,9 +159,20 @@ EurocSequence::EurocSequence(const std::string& folder) : maps_(std::make_unique
   const auto distortion = [](const EurocCameraInfo& c) {
     return (cv::Mat_<double>(1, 4) << c.distortion(0), c.distortion(1), c.distortion(2), c.distortion(3));
   };
+  const Vec3 t = cam1_from_cam0.translation();
+  const bool rectified = cam0_.distortion.isZero(0) && cam1_.distortion.isZero(0) && cam0_.fx == cam1_.fx &&
+                         cam0_.fy == cam1_.fy && cam0_.cx == cam1_.cx && cam0_.cy == cam1_.cy &&
+                         RotationAngle(cam1_from_cam0.rotation()) < 1e-9 && t.x() < 0 &&
+                         std::abs(t.y()) < 1e-9 && std::abs(t.z()) < 1e-9;
+  if (rectified) {
+    // Ideal pinhole pair (as `d3vo synth` writes): rectification would only resample the images.
+    maps_->identity = true;
+    rig_ = StereoRig(PinholeCamera(cam0_.fx, cam0_.fy, cam0_.cx, cam0_.cy, cam0_.width, cam0_.height), -t.x());
+    cam0_from_rect_ = SE3();
+    return;
+  }
   const cv::Mat k0 = camera_matrix(cam0_), k1 = camera_matrix(cam1_);
   const cv::Mat d0 = distortion(cam0_), d1 = distortion(cam1_);
-  const Vec3 t = cam1_from_cam0.translation();
   const cv::Mat translation = (cv::Mat_<double>(3, 1) << t.x(), t.y(), t.z());
   cv::Mat r1, r2, p1, p2, q;
   cv::stereoRectify(k0, d0, k1, d1, size, ToCv(cam1_from_cam0.rotation().matrix()), translation, r1, r2, p1, p2, q,
@@ -192,6 +204,7 @@ std::string EurocSequence::ImagePath(size_t frame, Side side) const {
 
 GreyImage EurocSequence::Rectify(const GreyImage& raw, Side side) const {
   CheckImageSize(raw, cam0_.width, cam0_.height, "raw EuRoC image");
+  if (maps_->identity) return raw;
   const cv::Mat src(raw.height(), raw.width(), CV_32F, const_cast<float*>(raw.data()));
   GreyImage out(raw.width(), raw.height());
   cv::Mat dst(out.height(), out.width(), CV_32F, out.data());

@@ -46,13 +46,15 @@ cv::Mat ToUnitFloat(const cv::Mat& mat, const std::string& path) {
   return out;
 }
 
-void EncodeAndWrite(const std::string& path, const cv::Mat& mat) {
+void EncodeAndWrite(const std::string& path, const cv::Mat& mat, int png_compression) {
   std::vector<uchar> bytes;
   const std::string ext = fs::path(path).extension().string();
   D3VO_CHECK_AS(IoError, !ext.empty(), "cannot write image " << path << ": no file extension (expected .png)");
   bool ok = false;
   try {
-    ok = cv::imencode(ext, mat, bytes);
+    std::vector<int> params;
+    if (png_compression >= 0 && (ext == ".png" || ext == ".PNG")) params = {cv::IMWRITE_PNG_COMPRESSION, png_compression};
+    ok = cv::imencode(ext, mat, bytes, params);
   } catch (const cv::Exception& e) {
     D3VO_THROW(IoError, "cannot encode image " << path << ": " << e.what());
   }
@@ -91,7 +93,7 @@ RgbImage ReadRgb(const std::string& path) {
   return image;
 }
 
-void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit) {
+void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit, int png_compression) {
   cv::Mat mat(image.height(), image.width(), sixteen_bit ? CV_16U : CV_8U);
   for (int y = 0; y < image.height(); ++y) {
     for (int x = 0; x < image.width(); ++x) {
@@ -103,10 +105,10 @@ void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit
       }
     }
   }
-  EncodeAndWrite(path, mat);
+  EncodeAndWrite(path, mat, png_compression);
 }
 
-void WriteRgb(const std::string& path, const RgbImage& image) {
+void WriteRgb(const std::string& path, const RgbImage& image, int png_compression) {
   cv::Mat mat(image.height(), image.width(), CV_8UC3);
   for (int y = 0; y < image.height(); ++y) {
     for (int x = 0; x < image.width(); ++x) {
@@ -116,7 +118,7 @@ void WriteRgb(const std::string& path, const RgbImage& image) {
       }
     }
   }
-  EncodeAndWrite(path, mat);
+  EncodeAndWrite(path, mat, png_compression);
 }
 
 GreyImage ReadDepthPng(const std::string& path) {
@@ -130,7 +132,7 @@ GreyImage ReadDepthPng(const std::string& path) {
   return depth;
 }
 
-void WriteDepthPng(const std::string& path, const GreyImage& depth) {
+void WriteDepthPng(const std::string& path, const GreyImage& depth, int png_compression) {
   cv::Mat mat(depth.height(), depth.width(), CV_16UC1);
   for (int y = 0; y < depth.height(); ++y) {
     for (int x = 0; x < depth.width(); ++x) {
@@ -139,7 +141,7 @@ void WriteDepthPng(const std::string& path, const GreyImage& depth) {
       mat.at<uint16_t>(y, x) = static_cast<uint16_t>(v > 65535 ? 0 : v);
     }
   }
-  EncodeAndWrite(path, mat);
+  EncodeAndWrite(path, mat, png_compression);
 }
 
 GreyImage ReadPfm(const std::string& path) {

@@ -17,15 +17,16 @@ GreyImage ReadGrey(const std::string& path);
 // RGB in [0, 1] from 8- or 16-bit files; grey files are copied to the three channels.
 RgbImage ReadRgb(const std::string& path);
 
+// Writers take `png_compression`: the zlib level 0..9 of PNG files, -1 for OpenCV's default (3).
 // Writes grey values in [0, 255] (clamped, rounded) as an 8-bit file, or scaled to 16 bit (x257).
-void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit = false);
+void WriteGrey(const std::string& path, const GreyImage& image, bool sixteen_bit = false, int png_compression = -1);
 // Writes RGB in [0, 1] (clamped) as an 8-bit file.
-void WriteRgb(const std::string& path, const RgbImage& image);
+void WriteRgb(const std::string& path, const RgbImage& image, int png_compression = -1);
 
 // KITTI depth convention: uint16 PNG, depth = value / 256 metres, 0 = no depth.
 // Depths <= 0, non-finite or beyond 255.99 m are written as 0.
 GreyImage ReadDepthPng(const std::string& path);
-void WriteDepthPng(const std::string& path, const GreyImage& depth);
+void WriteDepthPng(const std::string& path, const GreyImage& depth, int png_compression = -1);
 
 // Portable Float Map ("Pf", one channel, little endian), exact float32 round trip.
 GreyImage ReadPfm(const std::string& path);

@@ -65,6 +65,7 @@ std::vector<Command> AllCommands();
 
 // Individual commands (tools/*_command.cc).
 Command InfoCommand();
+Command SynthCommand();
 Command EvalOdomCommand();
 
 }  // namespace d3vo

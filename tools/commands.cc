@@ -46,7 +46,7 @@ Command DemoCommand() {
 
 std::vector<Command> AllCommands() {
   return {
-      NotBuilt("synth", "Render a synthetic stereo video with ground truth"),
+      SynthCommand(),
       NotBuilt("train", "Train DepthNet and PoseNet on stereo video"),
       NotBuilt("export", "Export a checkpoint as a model file"),
       NotBuilt("infer", "Predict depth and uncertainty maps for images"),

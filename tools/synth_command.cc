@@ -1,0 +1,260 @@
+// `d3vo synth`: renders a synthetic stereo video with exact ground truth in the KITTI raw, KITTI
+// odometry or EuRoC layout (see tools/synth/ and docs/synth.md).
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <filesystem>
+#include <iomanip>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "common/error.h"
+#include "common/files.h"
+#include "common/image_io.h"
+#include "common/logging.h"
+#include "tools/command.h"
+#include "tools/plot.h"
+#include "tools/synth/layout_writer.h"
+#include "tools/synth/sequence.h"
+
+#ifndef D3VO_VERSION
+#define D3VO_VERSION "unknown"
+#endif
+
+namespace d3vo {
+namespace fs = std::filesystem;
+namespace {
+
+struct SynthFlags {
+  std::string scene, variant, layout, phenomena;
+  int frames = 0;
+};
+
+// Inverse depth as colours (near: yellow, far: dark purple; no depth: black).
+RgbImage ColourizeDepth(const GreyImage& depth) {
+  std::vector<float> inverse;
+  for (int i = 0; i < depth.width() * depth.height(); ++i) {
+    if (depth.data()[i] > 0) inverse.push_back(1.0f / depth.data()[i]);
+  }
+  float top = 1.0f;
+  if (!inverse.empty()) {
+    std::nth_element(inverse.begin(), inverse.begin() + inverse.size() * 95 / 100, inverse.end());
+    top = inverse[inverse.size() * 95 / 100];
+  }
+  static const float kStops[6][3] = {{0.05f, 0.03f, 0.2f}, {0.3f, 0.07f, 0.5f}, {0.7f, 0.15f, 0.45f},
+                                     {0.95f, 0.4f, 0.25f}, {0.99f, 0.75f, 0.2f}, {0.99f, 0.99f, 0.6f}};
+  RgbImage out(depth.width(), depth.height());
+  for (int y = 0; y < depth.height(); ++y) {
+    for (int x = 0; x < depth.width(); ++x) {
+      const float d = depth.at(x, y);
+      if (d <= 0) continue;
+      const float v = std::clamp(1.0f / d / top, 0.0f, 1.0f) * 5.0f;
+      const int k = std::min(static_cast<int>(v), 4);
+      const float t = v - static_cast<float>(k);
+      for (int c = 0; c < 3; ++c) out.at(x, y, c) = kStops[k][c] * (1 - t) + kStops[k + 1][c] * t;
+    }
+  }
+  return out;
+}
+
+// With --force, the dataset folders a previous `d3vo synth` run wrote into --out are removed first,
+// so that no frames of the old sequence stay behind. Nothing else in the folder is touched.
+void RemovePreviousSynthOutput(const std::string& out) {
+  const fs::path manifest = fs::path(out) / "manifest.json";
+  std::error_code ec;
+  if (!fs::is_regular_file(manifest, ec)) return;
+  Json old;
+  try {
+    old = LoadJsonFile(manifest.string());
+  } catch (const Error&) {
+    return;
+  }
+  if (!old.contains("generator") || old["generator"] != "d3vo synth" || !old.contains("paths")) return;
+  for (const char* key : {"dataset", "ground_truth", "splits", "poses", "preview"}) {
+    if (!old["paths"].contains(key) || !old["paths"][key].is_string()) continue;
+    const fs::path rel = fs::path(old["paths"][key].get<std::string>()).lexically_normal();
+    if (rel.empty() || rel.is_absolute() || *rel.begin() == "..") continue;
+    fs::remove_all(fs::path(out) / rel, ec);
+  }
+}
+
+std::string Relative(const std::string& path, const std::string& root) {
+  return path.empty() ? std::string() : fs::path(path).lexically_relative(root).generic_string();
+}
+
+void WritePreviews(const LayoutWriter& writer, const std::vector<SyntheticFrame>& samples, const std::string& folder) {
+  CreateDirectories(folder);
+  for (const SyntheticFrame& f : samples) {
+    std::ostringstream name;
+    name << std::setw(6) << std::setfill('0') << f.index;
+    WriteRgb((fs::path(folder) / ("frame_" + name.str() + ".png")).string(), f.left_rgb);
+    WriteRgb((fs::path(folder) / ("depth_" + name.str() + ".png")).string(), ColourizeDepth(f.left_depth));
+  }
+  PlotSpec top;
+  top.title = "Ground-truth trajectory (top view, first left camera frame)";
+  top.x_label = "x (m)";
+  top.y_label = "z (m)";
+  top.equal_aspect = true;
+  PlotSeries path;
+  path.label = "left camera";
+  path.mark_start = true;
+  for (const StampedPose& p : writer.LeftPoses()) {
+    path.x.push_back(p.world_from_cam.translation().x());
+    path.y.push_back(p.world_from_cam.translation().z());
+  }
+  top.series.push_back(path);
+  WritePlot(top, (fs::path(folder) / "trajectory_top").string());
+}
+
+int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
+  std::vector<std::string> overrides;
+  if (!synth.phenomena.empty()) {
+    for (const auto& [key, value] : OptionsToJson(Phenomena::Preset(synth.phenomena)).items()) {
+      overrides.push_back(Override("phenomena." + key, value));
+    }
+  }
+  overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
+  if (!synth.scene.empty()) overrides.push_back(Override("scene", synth.scene));
+  if (!synth.variant.empty()) overrides.push_back(Override("variant", synth.variant));
+  if (!synth.layout.empty()) overrides.push_back(Override("layout", synth.layout));
+  if (synth.frames != 0) overrides.push_back(Override("frames", synth.frames));
+  const SynthOptions options = ResolveOptions<SynthOptions>(flags.config, overrides);
+
+  PrepareOutputFolder(flags);
+  if (flags.force) RemovePreviousSynthOutput(flags.out);
+  WriteResolvedConfig(flags, "synth", OptionsToJson(options));
+
+  const auto start = std::chrono::steady_clock::now();
+  const SyntheticSequence sequence(options, flags.seed);
+  D3VO_LOG(Info) << sequence.world().summary;
+  const LayoutWriter writer(sequence, flags.out);
+  writer.WriteSequenceFiles();
+  const auto built = std::chrono::steady_clock::now();
+
+  const size_t n = sequence.NumFrames();
+  const int threads =
+      std::max(1, std::min<int>(flags.threads > 0 ? flags.threads : static_cast<int>(std::thread::hardware_concurrency()),
+                                static_cast<int>(n)));
+  const std::vector<size_t> preview_frames = n > 1 ? std::vector<size_t>{0, n / 2} : std::vector<size_t>{0};
+  std::vector<SyntheticFrame> previews;
+  std::atomic<size_t> next{0};
+  std::mutex mutex;
+  std::condition_variable done_signal;
+  size_t done = 0;
+  std::exception_ptr failure;
+  const auto work = [&] {
+    for (size_t i = next++; i < n; i = next++) {
+      try {
+        SyntheticFrame frame = sequence.Render(i, options.right_depth);
+        writer.WriteFrame(frame);
+        std::lock_guard<std::mutex> lock(mutex);
+        if (std::find(preview_frames.begin(), preview_frames.end(), i) != preview_frames.end()) {
+          previews.push_back(std::move(frame));
+        }
+        ++done;
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!failure) failure = std::current_exception();
+        next = n;  // Stop the other workers after their current frame.
+      }
+      done_signal.notify_one();
+    }
+  };
+  {
+    ProgressBar progress("synth", static_cast<long>(n));
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t) pool.emplace_back(work);
+    size_t reported = 0;
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      while (reported < n && !failure) {
+        done_signal.wait_for(lock, std::chrono::milliseconds(200));
+        if (done > reported) {
+          progress.Advance(static_cast<long>(done - reported));
+          reported = done;
+        }
+      }
+    }
+    for (std::thread& t : pool) t.join();
+    if (failure) std::rethrow_exception(failure);
+    progress.Finish();
+  }
+  const auto rendered = std::chrono::steady_clock::now();
+
+  std::sort(previews.begin(), previews.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
+  const std::string preview_folder = (fs::path(flags.out) / "preview").string();
+  WritePreviews(writer, previews, preview_folder);
+
+  // The manifest holds nothing run-dependent (no timings), so equal seeds and options give equal bytes.
+  const Trajectory poses = writer.LeftPoses();
+  double length = 0, max_speed = 0;
+  for (size_t i = 1; i < poses.size(); ++i) {
+    const double step = (poses[i].world_from_cam.translation() - poses[i - 1].world_from_cam.translation()).norm();
+    length += step;
+    max_speed = std::max(max_speed, step * sequence.options().ResolvedFps());
+  }
+  double gain_min = 1e9, gain_max = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const FrameExposure e = sequence.Exposure(i);
+    gain_min = std::min({gain_min, e.left_gain, e.right_gain});
+    gain_max = std::max({gain_max, e.left_gain, e.right_gain});
+  }
+  const PinholeCamera& cam = sequence.rig().left();
+  Json paths{{"dataset", Relative(writer.DatasetFolder(), flags.out)},
+             {"ground_truth", Relative(writer.GroundTruthFolder(), flags.out)},
+             {"preview", "preview"}};
+  if (!writer.SplitsFolder().empty()) paths["splits"] = Relative(writer.SplitsFolder(), flags.out);
+  if (writer.layout() == "kitti-odometry") paths["poses"] = "poses";
+  const Json manifest{
+      {"generator", "d3vo synth"},
+      {"version", D3VO_VERSION},
+      {"seed", flags.seed},
+      {"scene", options.scene},
+      {"variant", options.variant},
+      {"layout", writer.layout()},
+      {"frames", n},
+      {"fps", options.ResolvedFps()},
+      {"image_size", {cam.width(), cam.height()}},
+      {"camera", {{"fx", cam.fx()}, {"fy", cam.fy()}, {"cx", cam.cx()}, {"cy", cam.cy()}}},
+      {"baseline", sequence.rig().baseline()},
+      {"world", sequence.world().summary},
+      {"trajectory", {{"length_m", length}, {"duration_s", sequence.Time(n - 1)}, {"max_speed_m_s", max_speed}}},
+      {"exposure_gain_range", {gain_min, gain_max}},
+      {"paths", paths},
+      {"options", OptionsToJson(options)},
+  };
+  WriteFileAtomically((fs::path(flags.out) / "manifest.json").string(), manifest.dump(2) + "\n");
+
+  const double build_s = std::chrono::duration<double>(built - start).count();
+  const double render_s = std::chrono::duration<double>(rendered - built).count();
+  D3VO_LOG(Info) << "wrote " << n << " stereo frames (" << cam.width() << "x" << cam.height() << ", "
+                 << std::lround(length) << " m) to " << writer.DatasetFolder() << " in "
+                 << FormatDuration(build_s + render_s) << " (" << std::fixed << std::setprecision(1)
+                 << static_cast<double>(n) / std::max(render_s, 1e-9) << " frames/s with " << threads
+                 << " threads); look: d3vo info " << writer.DatasetFolder();
+  return 0;
+}
+
+}  // namespace
+
+Command SynthCommand() {
+  auto synth = std::make_shared<SynthFlags>();
+  Command command;
+  command.name = "synth";
+  command.summary = "Render a synthetic stereo video with ground truth";
+  command.add_flags = [synth](CLI::App* app) {
+    app->add_option("--scene", synth->scene, "road (KITTI-like) | room (EuRoC-like); default road");
+    app->add_option("--variant", synth->variant, "room: default | difficult");
+    app->add_option("--frames", synth->frames, "Number of stereo frames (default 200)");
+    app->add_option("--layout", synth->layout, "auto | kitti-raw | kitti-odometry | euroc (auto: by scene)");
+    app->add_option("--phenomena", synth->phenomena,
+                    "none | mild | strong: preset for exposure changes, saturation, speculars, mirrors, moving "
+                    "objects, low texture, noise, blur (default mild; --set phenomena.KEY=V after it)");
+  };
+  command.run = [synth](const CommonFlags& flags) { return RunSynth(flags, *synth); };
+  return command;
+}
+
+}  // namespace d3vo
