@@ -31,3 +31,8 @@ gtest_discover_tests(tools_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)
 add_executable(eval_tests tools/odometry_metrics_test.cc)
 target_link_libraries(eval_tests PRIVATE d3vo_eval d3vo_test_util GTest::gtest_main)
 gtest_discover_tests(eval_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS eval)
+
+# The synthetic renderer: exact ground truth, layouts, determinism (no libtorch).
+add_executable(synth_tests tools/synth_test.cc)
+target_link_libraries(synth_tests PRIVATE d3vo_synth d3vo_test_util GTest::gtest_main)
+gtest_discover_tests(synth_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS synth)

@@ -55,7 +55,7 @@ void SynthOptions::Check(const std::string& prefix) const {
   CheckOption(speed_min <= speed_max, prefix, "speed_min", Json(speed_min).dump(),
               "at most speed_max (" + Json(speed_max).dump() + ")");
   CheckRange(prefix, "supersample", supersample, 1, 4);
-  phenomena.Check(prefix + "phenomena.");
+  phenomena.Check(prefix.empty() ? "phenomena" : prefix + ".phenomena");
   CheckRange(prefix, "velodyne_azimuth_step", velodyne_azimuth_step, 0.05, 5.0);
   CheckOption(date.size() == 10 && date[4] == '_' && date[7] == '_' &&
                   std::all_of(date.begin(), date.end(), [](char c) { return (c >= '0' && c <= '9') || c == '_'; }),

@@ -153,11 +153,11 @@ Rgb PatternTexel(Pattern pattern, uint64_t seed, int size, int x_index, int y_in
     }
     case Pattern::kMetal: {
       const float brushed = Fbm(x * 0.25f, y * 4.0f, size, 8, 5, seed);
-      return Rgb(0.45f + 0.2f * brushed + 0.03f * grain);
+      return Rgb(0.45f + 0.3f * brushed + 0.04f * grain);
     }
     case Pattern::kGlass: {
-      const float n = Fbm(x, y, size, 2, 4, seed);
-      return Rgb(0.10f + 0.06f * n, 0.13f + 0.06f * n, 0.17f + 0.06f * n);
+      const float n = Fbm(x, y, size, 4, 6, seed) + 0.15f * grain;
+      return Rgb(0.10f + 0.1f * n, 0.13f + 0.1f * n, 0.17f + 0.1f * n);
     }
     case Pattern::kVariation: {
       const float n = Fbm(x, y, size, 2, 4, seed);
