@@ -101,7 +101,7 @@ GreyImage SyntheticGroundTruth::ReadDepth(size_t frame, Side side) const {
 }
 
 void SyntheticGroundTruth::WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth,
-                                     int png_compression) {
+                                      int png_compression) {
   const fs::path dir = fs::path(folder) / DepthFolder(side);
   CreateDirectories(dir.string());
   WritePfm((dir / FrameFileName(frame, ".pfm")).string(), depth);

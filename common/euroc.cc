@@ -162,8 +162,8 @@ EurocSequence::EurocSequence(const std::string& folder) : maps_(std::make_unique
   const Vec3 t = cam1_from_cam0.translation();
   const bool rectified = cam0_.distortion.isZero(0) && cam1_.distortion.isZero(0) && cam0_.fx == cam1_.fx &&
                          cam0_.fy == cam1_.fy && cam0_.cx == cam1_.cx && cam0_.cy == cam1_.cy &&
-                         RotationAngle(cam1_from_cam0.rotation()) < 1e-9 && t.x() < 0 &&
-                         std::abs(t.y()) < 1e-9 && std::abs(t.z()) < 1e-9;
+                         RotationAngle(cam1_from_cam0.rotation()) < 1e-9 && t.x() < 0 && std::abs(t.y()) < 1e-9 &&
+                         std::abs(t.z()) < 1e-9;
   if (rectified) {
     // Ideal pinhole pair (as `d3vo synth` writes): rectification would only resample the images.
     maps_->identity = true;

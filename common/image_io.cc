@@ -53,7 +53,8 @@ void EncodeAndWrite(const std::string& path, const cv::Mat& mat, int png_compres
   bool ok = false;
   try {
     std::vector<int> params;
-    if (png_compression >= 0 && (ext == ".png" || ext == ".PNG")) params = {cv::IMWRITE_PNG_COMPRESSION, png_compression};
+    if (png_compression >= 0 && (ext == ".png" || ext == ".PNG"))
+      params = {cv::IMWRITE_PNG_COMPRESSION, png_compression};
     ok = cv::imencode(ext, mat, bytes, params);
   } catch (const cv::Exception& e) {
     D3VO_THROW(IoError, "cannot encode image " << path << ": " << e.what());

@@ -29,7 +29,7 @@ namespace {
 
 struct SynthFlags {
   std::string scene, variant, layout, phenomena;
-  int frames = 0;
+  int frames = -1;  // -1: not given.
 };
 
 // Inverse depth as colours (near: yellow, far: dark purple; no depth: black).
@@ -43,7 +43,7 @@ RgbImage ColourizeDepth(const GreyImage& depth) {
     std::nth_element(inverse.begin(), inverse.begin() + inverse.size() * 95 / 100, inverse.end());
     top = inverse[inverse.size() * 95 / 100];
   }
-  static const float kStops[6][3] = {{0.05f, 0.03f, 0.2f}, {0.3f, 0.07f, 0.5f}, {0.7f, 0.15f, 0.45f},
+  static const float kStops[6][3] = {{0.05f, 0.03f, 0.2f}, {0.3f, 0.07f, 0.5f},  {0.7f, 0.15f, 0.45f},
                                      {0.95f, 0.4f, 0.25f}, {0.99f, 0.75f, 0.2f}, {0.99f, 0.99f, 0.6f}};
   RgbImage out(depth.width(), depth.height());
   for (int y = 0; y < depth.height(); ++y) {
@@ -119,7 +119,7 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
   if (!synth.scene.empty()) overrides.push_back(Override("scene", synth.scene));
   if (!synth.variant.empty()) overrides.push_back(Override("variant", synth.variant));
   if (!synth.layout.empty()) overrides.push_back(Override("layout", synth.layout));
-  if (synth.frames != 0) overrides.push_back(Override("frames", synth.frames));
+  if (synth.frames != -1) overrides.push_back(Override("frames", synth.frames));
   const SynthOptions options = ResolveOptions<SynthOptions>(flags.config, overrides);
 
   PrepareOutputFolder(flags);
@@ -134,9 +134,9 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
   const auto built = std::chrono::steady_clock::now();
 
   const size_t n = sequence.NumFrames();
-  const int threads =
-      std::max(1, std::min<int>(flags.threads > 0 ? flags.threads : static_cast<int>(std::thread::hardware_concurrency()),
-                                static_cast<int>(n)));
+  const int threads = std::max(
+      1, std::min<int>(flags.threads > 0 ? flags.threads : static_cast<int>(std::thread::hardware_concurrency()),
+                       static_cast<int>(n)));
   const std::vector<size_t> preview_frames = n > 1 ? std::vector<size_t>{0, n / 2} : std::vector<size_t>{0};
   std::vector<SyntheticFrame> previews;
   std::atomic<size_t> next{0};

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 
 #include "common/config.h"
 #include "common/files.h"
@@ -71,7 +72,7 @@ TEST(Cli, UnknownFlagListsTheFlags) {
 }
 
 TEST(Cli, CommandsNotBuiltSaySoAndFail) {
-  for (const char* command : {"synth", "train", "export", "infer", "eval-depth", "vo", "report", "bench"}) {
+  for (const char* command : {"train", "export", "infer", "eval-depth", "vo", "report", "bench"}) {
     const RunResult result = RunD3vo(command);
     EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
     EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
@@ -259,6 +260,90 @@ TEST(Cli, EvalOdomBadInputNamesFileAndLine) {
   result = RunD3vo("eval-odom --est " + dir.File("est.txt"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("--gt"), std::string::npos) << result.output;
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+// Every regular file under `root` with its bytes, keyed by relative path.
+std::map<std::string, std::string> FilesUnder(const std::string& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) {
+      files[fs::relative(entry.path(), root).generic_string()] = ReadTextFile(entry.path().string());
+    }
+  }
+  return files;
+}
+
+const char* kTinySynth = " --frames 3 --set width=96 --set height=48";
+
+TEST(CliSynth, WritesEveryLayoutDeterministically) {
+  testing::TempDir dir;
+  for (const std::string layout : {"kitti-raw", "kitti-odometry", "euroc"}) {
+    const std::string scene = layout == "euroc" ? "room" : "road";
+    const std::string args = "synth --scene " + scene + " --layout " + layout + kTinySynth + " --seed 5 --out ";
+    const RunResult a = RunD3vo(args + dir.File(layout + "_a") + " --threads 2");
+    ASSERT_EQ(a.exit_code, 0) << a.output;
+    EXPECT_NE(a.output.find("synth ["), std::string::npos) << a.output;  // The progress bar.
+    const RunResult b = RunD3vo(args + dir.File(layout + "_b") + " --threads 1");
+    ASSERT_EQ(b.exit_code, 0) << b.output;
+    auto files_a = FilesUnder(dir.File(layout + "_a")), files_b = FilesUnder(dir.File(layout + "_b"));
+    files_a.erase("run.json"), files_b.erase("run.json");  // Records --threads.
+    EXPECT_GT(files_a.size(), 20u);
+    EXPECT_TRUE(files_a == files_b) << layout << ": two runs with the same seed differ";
+    EXPECT_TRUE(files_a.count("manifest.json") && files_a.count("preview/trajectory_top.png")) << layout;
+    const RunResult info = RunD3vo("info " + dir.File(layout + "_a") +
+                                   (layout == "kitti-raw" ? "/2020_06_16/2020_06_16_drive_0001_sync"
+                                    : layout == "euroc"   ? "/mav0"
+                                                          : "/sequences/00"));
+    EXPECT_EQ(info.exit_code, 0) << info.output;
+    EXPECT_NE(info.output.find("3 poses"), std::string::npos) << info.output;
+  }
+  const RunResult other =
+      RunD3vo("synth --layout kitti-odometry" + std::string(kTinySynth) + " --seed 6 --out " + dir.File("other"));
+  ASSERT_EQ(other.exit_code, 0) << other.output;
+  EXPECT_NE(ReadTextFile(dir.File("other/sequences/00/image_2/000001.png")),
+            ReadTextFile(dir.File("kitti-odometry_a/sequences/00/image_2/000001.png")));
+}
+
+TEST(CliSynth, BadOptionsAreClearErrors) {
+  testing::TempDir dir;
+  const auto expect = [&](const std::string& args, int code, const std::string& message) {
+    const RunResult r = RunD3vo("synth " + args);
+    EXPECT_EQ(r.exit_code, code) << args << ": " << r.output;
+    EXPECT_NE(r.output.find(message), std::string::npos) << args << ": " << r.output;
+  };
+  expect("--scene forest --out " + dir.File("a"), 2, "scene");
+  expect("--frames 0 --out " + dir.File("a"), 2, "frames");
+  expect("--set baseline=-0.5 --out " + dir.File("a"), 2, "baseline");
+  expect("--phenomena wild --out " + dir.File("a"), 2, "none|mild|strong");
+  expect("--frames 2", 2, "--out");
+  EXPECT_FALSE(fs::exists(dir.File("a")));  // Nothing written for a bad config.
+  // An output folder that cannot be created.
+  const std::string file = dir.Write("plain_file", "x");
+  expect("--frames 2 --out " + file + "/sub", 3, file);
+}
+
+TEST(CliSynth, ExistingOutputNeedsForceAndForceReplacesTheOldSequence) {
+  testing::TempDir dir;
+  const std::string out = dir.File("run");
+  const std::string keep = dir.Write("run/notes.txt", "mine");
+  const RunResult refused = RunD3vo("synth" + std::string(kTinySynth) + " --out " + out);
+  EXPECT_EQ(refused.exit_code, 3) << refused.output;
+  EXPECT_NE(refused.output.find("--force"), std::string::npos) << refused.output;
+  EXPECT_EQ(FilesUnder(out).size(), 1u);
+  const std::string args = "synth --layout kitti-odometry --set width=96 --set height=48 --out " + out + " --force";
+  ASSERT_EQ(RunD3vo(args + " --frames 4").exit_code, 0);
+  ASSERT_TRUE(fs::exists(out + "/sequences/00/image_2/000003.png"));
+  const RunResult again = RunD3vo(args + " --frames 2");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_FALSE(fs::exists(out + "/sequences/00/image_2/000003.png"));  // No stale frames of the old run.
+  EXPECT_EQ(ReadTextFile(keep), "mine");
+  EXPECT_EQ(RunD3vo("info " + out + "/sequences/00").exit_code, 0);
 }
 
 }  // namespace

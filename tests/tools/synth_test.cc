@@ -119,7 +119,8 @@ TEST(Texture, EveryPatternHasGradientsAtSeveralScales) {
       for (int y = 0; y < n; ++y)
         for (int x = 0; x < n; ++x) sum += std::abs(t.Texel(level, x + 1, y).Luma() - t.Texel(level, x, y).Luma());
       // Glass is dark (its look comes from reflections); everything else has clear texture.
-      EXPECT_GT(sum / (n * n), pattern == Pattern::kGlass ? 0.002 : 0.004) << PatternName(pattern) << " level " << level;
+      EXPECT_GT(sum / (n * n), pattern == Pattern::kGlass ? 0.002 : 0.004)
+          << PatternName(pattern) << " level " << level;
     }
   }
 }
@@ -258,14 +259,14 @@ void ExpectConsistent(const SyntheticSequence& seq, size_t frame, const std::str
   const SyntheticFrame a = seq.Render(frame), b = seq.Render(frame + 1);
   const PinholeCamera& cam = seq.rig().left();
   // Left -> right of the same frame.
-  const WarpStats stereo = Warp(cam, a.left_depth, a.left_grey, a.exposure.left_gain, a.exposure.left_bias,
-                                seq.rig().right_from_left(), a.right_depth, a.right_grey, a.exposure.right_gain,
-                                a.exposure.right_bias);
+  const WarpStats stereo =
+      Warp(cam, a.left_depth, a.left_grey, a.exposure.left_gain, a.exposure.left_bias, seq.rig().right_from_left(),
+           a.right_depth, a.right_grey, a.exposure.right_gain, a.exposure.right_bias);
   // Left of this frame -> left of the next with the ground-truth poses.
   const SE3 next_from_this = b.world_from_left.inverse() * a.world_from_left;
-  const WarpStats temporal = Warp(cam, a.left_depth, a.left_grey, a.exposure.left_gain, a.exposure.left_bias,
-                                  next_from_this, b.left_depth, b.left_grey, b.exposure.left_gain,
-                                  b.exposure.left_bias);
+  const WarpStats temporal =
+      Warp(cam, a.left_depth, a.left_grey, a.exposure.left_gain, a.exposure.left_bias, next_from_this, b.left_depth,
+           b.left_grey, b.exposure.left_gain, b.exposure.left_bias);
   for (const auto& [name, s] : {std::pair<const char*, const WarpStats&>{"stereo", stereo}, {"temporal", temporal}}) {
     ASSERT_GT(s.depth_error.size(), 500u) << what << " " << name;
     // The same surface point: depth agrees to 0.1% at the median, 1% for 90% (the rest: occlusions).
@@ -320,9 +321,9 @@ TEST_F(SynthSequences, PhenomenaBreakPhotometricConsistency) {
                 road_->rig().right_from_left(), c.right_depth, c.right_grey, c.exposure.right_gain,
                 c.exposure.right_bias, 1);
   }();
-  const WarpStats broken = Warp(seq.rig().left(), a.left_depth, a.left_grey, a.exposure.left_gain,
-                                a.exposure.left_bias, seq.rig().right_from_left(), a.right_depth, a.right_grey,
-                                a.exposure.right_gain, a.exposure.right_bias, 1);
+  const WarpStats broken =
+      Warp(seq.rig().left(), a.left_depth, a.left_grey, a.exposure.left_gain, a.exposure.left_bias,
+           seq.rig().right_from_left(), a.right_depth, a.right_grey, a.exposure.right_gain, a.exposure.right_bias, 1);
   // Speculars and mirrors make some surfaces look different from the two cameras.
   EXPECT_GT(Quantile(broken.photometric_error, 0.98), 2.0 * Quantile(clean.photometric_error, 0.98));
 }

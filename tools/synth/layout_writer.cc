@@ -79,7 +79,8 @@ LayoutWriter::LayoutWriter(const SyntheticSequence& sequence, const std::string&
 std::string LayoutWriter::DatasetFolder() const {
   const SynthOptions& o = sequence_.options();
   if (layout_ == "kitti-raw") {
-    return (fs::path(root_) / o.date / (o.date + "_drive_" + Padded(static_cast<size_t>(o.drive), 4) + "_sync")).string();
+    return (fs::path(root_) / o.date / (o.date + "_drive_" + Padded(static_cast<size_t>(o.drive), 4) + "_sync"))
+        .string();
   }
   if (layout_ == "kitti-odometry") return (fs::path(root_) / "sequences" / o.sequence).string();
   return (fs::path(root_) / "mav0").string();
@@ -109,7 +110,8 @@ std::string LayoutWriter::ImagePath(size_t frame, Side side) const {
   if (layout_ == "kitti-raw") {
     return (folder / (left ? "image_02" : "image_03") / "data" / (Padded(frame, 10) + ".png")).string();
   }
-  if (layout_ == "kitti-odometry") return (folder / (left ? "image_2" : "image_3") / (Padded(frame, 6) + ".png")).string();
+  if (layout_ == "kitti-odometry")
+    return (folder / (left ? "image_2" : "image_3") / (Padded(frame, 6) + ".png")).string();
   return (folder / (left ? "cam0" : "cam1") / "data" / (std::to_string(FrameNs(sequence_, frame)) + ".png")).string();
 }
 
@@ -161,9 +163,9 @@ void LayoutWriter::WriteKittiRawFiles() const {
   WriteFileAtomically((date_folder / "calib_velo_to_cam.txt").string(), velo.str());
   // The IMU sits at the velodyne here (the synthetic rig has no IMU data).
   const double zero3[3] = {0, 0, 0};
-  WriteFileAtomically((date_folder / "calib_imu_to_velo.txt").string(),
-                      "calib_time: 16-Jun-2020 12:00:00\nR: " + Matrix3Text(Mat3::Identity()) + "\nT: " +
-                          Numbers(zero3, 3) + "\n");
+  WriteFileAtomically(
+      (date_folder / "calib_imu_to_velo.txt").string(),
+      "calib_time: 16-Jun-2020 12:00:00\nR: " + Matrix3Text(Mat3::Identity()) + "\nT: " + Numbers(zero3, 3) + "\n");
 
   // Timestamps "YYYY-MM-DD hh:mm:ss.nnnnnnnnn", the same for both cameras and the scanner.
   const std::string& d = sequence_.options().date;
@@ -173,8 +175,7 @@ void LayoutWriter::WriteKittiRawFiles() const {
     const long long s = ns / 1000000000LL;
     char line[64];
     std::snprintf(line, sizeof(line), "%s-%s-%s %02lld:%02lld:%02lld.%09lld\n", d.substr(0, 4).c_str(),
-                  d.substr(5, 2).c_str(), d.substr(8, 2).c_str(), s / 3600, (s / 60) % 60, s % 60,
-                  ns % 1000000000LL);
+                  d.substr(5, 2).c_str(), d.substr(8, 2).c_str(), s / 3600, (s / 60) % 60, s % 60, ns % 1000000000LL);
     times << line;
   }
   const fs::path drive(DatasetFolder());

@@ -1,10 +1,10 @@
 #include "tools/synth/renderer.h"
 
-#include "tools/synth/intersect.h"
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
+
+#include "tools/synth/intersect.h"
 
 namespace d3vo {
 namespace {
@@ -208,8 +208,9 @@ Rgb Renderer::SkyRadiance(const Vec3& ray, double pixel_angle) const {
     const double scale = 40.0;  // Texels per unit of the cloud plane.
     const double u = scale * d.x() / d.z(), v = scale * d.y() / d.z();
     const double footprint = scale * pixel_angle / (d.z() * d.z());
-    const float c = clouds.Sample(static_cast<float>(std::fmod(u, 4096.0)), static_cast<float>(std::fmod(v, 4096.0)),
-                                  static_cast<float>(footprint))
+    const float c = clouds
+                        .Sample(static_cast<float>(std::fmod(u, 4096.0)), static_cast<float>(std::fmod(v, 4096.0)),
+                                static_cast<float>(footprint))
                         .r;
     const float cover = std::clamp((c - (1.0f - sky.cloud_cover)) * 2.5f, 0.0f, 1.0f);
     colour = Mix(colour, Rgb(0.97f, 0.97f, 0.98f), cover);
@@ -217,8 +218,8 @@ Rgb Renderer::SkyRadiance(const Vec3& ray, double pixel_angle) const {
   return colour * (sky.brightness * scene_.light_intensity);
 }
 
-Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim, const Vec3& local,
-                                  const Vec3& ray, double footprint, bool allow_reflection) const {
+Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim, const Vec3& local, const Vec3& ray,
+                                  double footprint, bool allow_reflection) const {
   const Material& m = scene_.materials[prim.material];
   Vec3 n_local;
   double u = 0, v = 0;
@@ -230,20 +231,26 @@ Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim
   const double grazing = std::max(std::sqrt(-cos_view), 0.05);
   const double fp_metres = footprint / grazing;
 
+  // Multiplications by precomputed inverses only: divisions dominate this function otherwise.
   const Texture& texture = scene_.textures[m.texture];
-  const double period = static_cast<double>(texture.size());
-  double tu = u / m.texel_size, tv = v / m.texel_size;
-  tu -= period * std::floor(tu / period);
-  tv -= period * std::floor(tv / period);
-  Rgb albedo = texture.Sample(static_cast<float>(tu), static_cast<float>(tv), static_cast<float>(fp_metres / m.texel_size)) * m.tint;
+  const double inv_texel = inv_texel_[prim.material];
+  const double period = static_cast<double>(texture.size()), inv_period = 1.0 / period;  // Power of two: exact.
+  double tu = u * inv_texel, tv = v * inv_texel;
+  tu -= period * std::floor(tu * inv_period);
+  tv -= period * std::floor(tv * inv_period);
+  Rgb albedo =
+      texture.Sample(static_cast<float>(tu), static_cast<float>(tv), static_cast<float>(fp_metres * inv_texel)) *
+      m.tint;
   if (m.variation > 0 && scene_.variation_texture >= 0) {
     const Texture& var = scene_.textures[scene_.variation_texture];
-    const double var_texel = 0.5;  // Metres per texel of the large-scale variation.
-    const double vp = static_cast<double>(var.size());
-    double vu = u / var_texel + 37.0 * prim.material, vv = v / var_texel;
-    vu -= vp * std::floor(vu / vp);
-    vv -= vp * std::floor(vv / vp);
-    const float f = var.SampleCoarse(static_cast<float>(vu), static_cast<float>(vv), static_cast<float>(fp_metres / var_texel)).r;
+    const double texels_per_metre = 2.0;  // The large-scale variation has 0.5 m texels.
+    const double vp = static_cast<double>(var.size()), inv_vp = 1.0 / vp;
+    double vu = u * texels_per_metre + 37.0 * prim.material, vv = v * texels_per_metre;
+    vu -= vp * std::floor(vu * inv_vp);
+    vv -= vp * std::floor(vv * inv_vp);
+    const float f = var.SampleCoarse(static_cast<float>(vu), static_cast<float>(vv),
+                                     static_cast<float>(fp_metres * texels_per_metre))
+                        .r;
     albedo = albedo * (1.0f + m.variation * (f - 1.0f));
   }
   if (m.lane_marks) {
@@ -302,11 +309,21 @@ void Renderer::Render(const PosedScene& posed, const PinholeCamera& camera, cons
     const Mat3 m = p.rotation.transpose() * world_from_cam_r * k_inv;
     const Vec3 o = p.rotation.transpose() * (origin - p.origin);
     switch (p.shape) {
-      case Shape::kQuad: DepthTest<Shape::kQuad>(p, i, box, m, o, w, &buffers); break;
-      case Shape::kRing: DepthTest<Shape::kRing>(p, i, box, m, o, w, &buffers); break;
-      case Shape::kBox: DepthTest<Shape::kBox>(p, i, box, m, o, w, &buffers); break;
-      case Shape::kCylinder: DepthTest<Shape::kCylinder>(p, i, box, m, o, w, &buffers); break;
-      case Shape::kSphere: DepthTest<Shape::kSphere>(p, i, box, m, o, w, &buffers); break;
+      case Shape::kQuad:
+        DepthTest<Shape::kQuad>(p, i, box, m, o, w, &buffers);
+        break;
+      case Shape::kRing:
+        DepthTest<Shape::kRing>(p, i, box, m, o, w, &buffers);
+        break;
+      case Shape::kBox:
+        DepthTest<Shape::kBox>(p, i, box, m, o, w, &buffers);
+        break;
+      case Shape::kCylinder:
+        DepthTest<Shape::kCylinder>(p, i, box, m, o, w, &buffers);
+        break;
+      case Shape::kSphere:
+        DepthTest<Shape::kSphere>(p, i, box, m, o, w, &buffers);
+        break;
     }
   }
   const std::vector<double>& zbuffer = buffers.zbuffer;
@@ -315,7 +332,8 @@ void Renderer::Render(const PosedScene& posed, const PinholeCamera& camera, cons
 
   if (depth != nullptr) {
     *depth = GreyImage(w, h);
-    for (size_t k = 0; k < zbuffer.size(); ++k) depth->data()[k] = owner[k] >= 0 ? static_cast<float>(zbuffer[k]) : 0.0f;
+    for (size_t k = 0; k < zbuffer.size(); ++k)
+      depth->data()[k] = owner[k] >= 0 ? static_cast<float>(zbuffer[k]) : 0.0f;
   }
   if (radiance == nullptr) return;
   *radiance = RgbImage(w, h);

@@ -30,7 +30,7 @@ class PosedScene {
  private:
   struct Node {
     Vec3 lo, hi;
-    int first = 0, count = 0;  // Leaf: primitives order_[first, first + count).
+    int first = 0, count = 0;   // Leaf: primitives order_[first, first + count).
     int left = -1, right = -1;  // Inner node children.
   };
   int Build(int first, int count);
@@ -42,7 +42,9 @@ class PosedScene {
 class Renderer {
  public:
   // Surfaces farther than `max_depth` metres are not drawn (sky shows instead).
-  explicit Renderer(const Scene& scene, double max_depth = 150.0) : scene_(scene), max_depth_(max_depth) {}
+  explicit Renderer(const Scene& scene, double max_depth = 150.0) : scene_(scene), max_depth_(max_depth) {
+    for (const Material& m : scene.materials) inv_texel_.push_back(1.0 / m.texel_size);
+  }
 
   double max_depth() const { return max_depth_; }
   // The scene posed at time t around `centre` (shared by all views of that instant).
@@ -50,13 +52,13 @@ class Renderer {
 
   // Radiance (intensity units, not clamped: light sources and bright sky may exceed 255) and
   // z-depth in metres (0 where no surface: sky) of the view. Either output may be null.
-  void Render(const PosedScene& posed, const PinholeCamera& camera, const SE3& world_from_cam,
-              RgbImage* radiance, GreyImage* depth) const;
+  void Render(const PosedScene& posed, const PinholeCamera& camera, const SE3& world_from_cam, RgbImage* radiance,
+              GreyImage* depth) const;
 
   // Ranges (0: no return within max_range) and surface albedo luma of rays from `origin` along
   // unit `directions` (world frame).
-  void CastRays(const PosedScene& posed, const Vec3& origin, const std::vector<Vec3>& directions,
-                double max_range, std::vector<float>* range, std::vector<float>* albedo) const;
+  void CastRays(const PosedScene& posed, const Vec3& origin, const std::vector<Vec3>& directions, double max_range,
+                std::vector<float>* range, std::vector<float>* albedo) const;
 
   struct Shading {
     Rgb radiance;
@@ -64,14 +66,15 @@ class Renderer {
   };
   // Radiance leaving `prim` at local hit `local` towards the viewer along `ray` (world, any
   // length), for a surface footprint of `footprint` metres per pixel.
-  Shading Shade(const PosedScene& posed, const Primitive& prim, const Vec3& local, const Vec3& ray,
-                double footprint, bool allow_reflection) const;
+  Shading Shade(const PosedScene& posed, const Primitive& prim, const Vec3& local, const Vec3& ray, double footprint,
+                bool allow_reflection) const;
   // Radiance of the sky along world direction `ray` (pixel angle `pixel_angle` radians).
   Rgb SkyRadiance(const Vec3& ray, double pixel_angle) const;
 
  private:
   const Scene& scene_;
   double max_depth_;
+  std::vector<double> inv_texel_;  // Per material: texels per metre.
 };
 
 }  // namespace d3vo

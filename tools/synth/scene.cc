@@ -30,11 +30,21 @@ void Primitive::ComputeBounds() {
     for (double a = std::ceil(angle0 / (kTwoPi / 4)) * (kTwoPi / 4); a < angle1; a += kTwoPi / 4) include(a);
   };
   switch (shape) {
-    case Shape::kQuad: lo = Vec3::Zero(), hi = Vec3(size.x(), size.y(), 0); break;
-    case Shape::kRing: sector_bounds(size.x(), size.y(), 0.0); break;
-    case Shape::kBox: lo = -size, hi = size; break;
-    case Shape::kCylinder: sector_bounds(size.x(), size.x(), size.y()); break;
-    case Shape::kSphere: lo = Vec3::Constant(-size.x()), hi = Vec3::Constant(size.x()); break;
+    case Shape::kQuad:
+      lo = Vec3::Zero(), hi = Vec3(size.x(), size.y(), 0);
+      break;
+    case Shape::kRing:
+      sector_bounds(size.x(), size.y(), 0.0);
+      break;
+    case Shape::kBox:
+      lo = -size, hi = size;
+      break;
+    case Shape::kCylinder:
+      sector_bounds(size.x(), size.x(), size.y());
+      break;
+    case Shape::kSphere:
+      lo = Vec3::Constant(-size.x()), hi = Vec3::Constant(size.x());
+      break;
   }
   box_min = Vec3::Constant(1e300);
   box_max = Vec3::Constant(-1e300);
@@ -48,11 +58,16 @@ void Primitive::ComputeBounds() {
 
 bool Intersect(const Primitive& p, const Vec3& o, const Vec3& d, double t_min, double t_max, Hit* hit) {
   switch (p.shape) {
-    case Shape::kQuad: return IntersectShape<Shape::kQuad>(p, o, d, t_min, t_max, hit);
-    case Shape::kRing: return IntersectShape<Shape::kRing>(p, o, d, t_min, t_max, hit);
-    case Shape::kBox: return IntersectShape<Shape::kBox>(p, o, d, t_min, t_max, hit);
-    case Shape::kCylinder: return IntersectShape<Shape::kCylinder>(p, o, d, t_min, t_max, hit);
-    case Shape::kSphere: return IntersectShape<Shape::kSphere>(p, o, d, t_min, t_max, hit);
+    case Shape::kQuad:
+      return IntersectShape<Shape::kQuad>(p, o, d, t_min, t_max, hit);
+    case Shape::kRing:
+      return IntersectShape<Shape::kRing>(p, o, d, t_min, t_max, hit);
+    case Shape::kBox:
+      return IntersectShape<Shape::kBox>(p, o, d, t_min, t_max, hit);
+    case Shape::kCylinder:
+      return IntersectShape<Shape::kCylinder>(p, o, d, t_min, t_max, hit);
+    case Shape::kSphere:
+      return IntersectShape<Shape::kSphere>(p, o, d, t_min, t_max, hit);
   }
   return false;
 }

@@ -15,15 +15,15 @@
 namespace d3vo {
 
 struct Material {
-  int texture = 0;           // Index into Scene::textures.
-  double texel_size = 0.01;  // Metres per texel.
-  Rgb tint{1, 1, 1};         // Multiplied onto the texture.
-  float variation = 0.0f;    // Strength of the scene's large-scale brightness variation (0..1).
-  float specular = 0.0f;     // Blinn-Phong highlight strength (view dependent; 0 = Lambertian).
-  float shininess = 40.0f;   // Blinn-Phong exponent.
-  float mirror = 0.0f;       // Share of the radiance reflected like a mirror (view dependent).
-  float emission = 0.0f;     // Radiance added regardless of light, in units of the light's intensity.
-  bool lane_marks = false;   // Road surface: paint lane marks from (u = arc length, v = lateral offset).
+  int texture = 0;               // Index into Scene::textures.
+  double texel_size = 0.01;      // Metres per texel.
+  Rgb tint{1, 1, 1};             // Multiplied onto the texture.
+  float variation = 0.0f;        // Strength of the scene's large-scale brightness variation (0..1).
+  float specular = 0.0f;         // Blinn-Phong highlight strength (view dependent; 0 = Lambertian).
+  float shininess = 40.0f;       // Blinn-Phong exponent.
+  float mirror = 0.0f;           // Share of the radiance reflected like a mirror (view dependent).
+  float emission = 0.0f;         // Radiance added regardless of light, in units of the light's intensity.
+  bool lane_marks = false;       // Road surface: paint lane marks from (u = arc length, v = lateral offset).
   double road_half_width = 4.0;  // Lateral offset of the edge lines (with lane_marks).
 };
 
@@ -80,8 +80,8 @@ struct Scene {
   // world_from_body(t) of each moving body.
   std::vector<std::function<SE3(double)>> bodies;
   Vec3 light_direction = Vec3(0.3, -0.4, 0.866);  // Unit vector towards a distant light.
-  float light_intensity = 200.0f;                   // Radiance of a white surface facing the light.
-  float ambient = 0.35f;                            // Share of light reaching surfaces facing away.
+  float light_intensity = 200.0f;                 // Radiance of a white surface facing the light.
+  float ambient = 0.35f;                          // Share of light reaching surfaces facing away.
   bool has_sky = true;
   Sky sky;
 

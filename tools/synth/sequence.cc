@@ -30,6 +30,18 @@ RgbImage BoxDownsample(const RgbImage& big, int factor) {
   return out;
 }
 
+// Standard normal samples, drawn once: sensor noise reads them with random 16-bit indices (a
+// Box-Muller draw per pixel and channel would cost more than shading the pixel).
+const std::vector<float>& NormalTable() {
+  static const std::vector<float> table = [] {
+    std::vector<float> t(1 << 16);
+    Rng rng(0x0015E);
+    for (float& v : t) v = static_cast<float>(rng.Normal());
+    return t;
+  }();
+  return table;
+}
+
 }  // namespace
 
 void SynthOptions::Check(const std::string& prefix) const {
@@ -45,7 +57,8 @@ void SynthOptions::Check(const std::string& prefix) const {
               "0 (scene default) or in [32, 8192]");
   CheckOption(height == 0 || (height >= 32 && height <= 8192), prefix, "height", Json(height).dump(),
               "0 (scene default) or in [32, 8192]");
-  CheckOption(fps == 0 || (fps > 0 && fps <= 1000), prefix, "fps", Json(fps).dump(), "0 (scene default) or in (0, 1000]");
+  CheckOption(fps == 0 || (fps > 0 && fps <= 1000), prefix, "fps", Json(fps).dump(),
+              "0 (scene default) or in (0, 1000]");
   CheckOption(baseline == 0 || (baseline > 0 && baseline <= 10), prefix, "baseline", Json(baseline).dump(),
               "0 (scene default) or a positive length up to 10 m");
   CheckOption(fov == 0 || (fov >= 10 && fov <= 150), prefix, "fov", Json(fov).dump(),
@@ -86,7 +99,8 @@ struct SyntheticSequence::ExposureModel {
     Rng rng(Hash(seed, 0xE790));
     for (int k = 0; k < 4; ++k) {
       std::vector<std::array<double, 3>> signal;
-      for (int i = 0; i < 3; ++i) signal.push_back({rng.Uniform(0.5, 1.0), 2 * kPi * rng.Uniform(0.03, 0.3), rng.Uniform(0, 2 * kPi)});
+      for (int i = 0; i < 3; ++i)
+        signal.push_back({rng.Uniform(0.5, 1.0), 2 * kPi * rng.Uniform(0.03, 0.3), rng.Uniform(0, 2 * kPi)});
       terms.push_back(signal);
     }
   }
@@ -130,8 +144,8 @@ FrameExposure SyntheticSequence::Exposure(size_t frame) const { return exposure_
 
 void SyntheticSequence::RenderRadiance(size_t frame, Side side, RgbImage* radiance, GreyImage* depth) const {
   const int ss = options_.supersample;
-  const PinholeCamera camera = ss == 1 ? rig_.left()
-                                       : rig_.left().Scaled(rig_.left().width() * ss, rig_.left().height() * ss);
+  const PinholeCamera camera =
+      ss == 1 ? rig_.left() : rig_.left().Scaled(rig_.left().width() * ss, rig_.left().height() * ss);
   const SE3 left_from_cam = side == Side::kLeft ? SE3() : rig_.right_from_left().inverse();
   const double t = Time(frame);
   const double shutter = options_.phenomena.motion_blur / fps_;
@@ -184,18 +198,20 @@ SyntheticFrame SyntheticSequence::Render(size_t frame, bool with_right_depth) co
     GreyImage& grey = side == Side::kLeft ? out.left_grey : out.right_grey;
     rgb = RgbImage(radiance.width(), radiance.height());
     grey = GreyImage(radiance.width(), radiance.height());
-    const auto observe = [&](double value) {
+    const std::vector<float>& normal = NormalTable();
+    const auto observe = [&](double value, uint64_t bits, int channel) {
       double v = gain * value + bias;
-      if (sigma > 0) v += sigma * noise.Normal();
+      if (sigma > 0) v += sigma * normal[(bits >> (16 * channel)) & 0xFFFF];
       return static_cast<float>(static_cast<int>(std::clamp(v, 0.0, 255.0) + 0.5));  // Round half up.
     };
     for (int y = 0; y < radiance.height(); ++y) {
       for (int x = 0; x < radiance.width(); ++x) {
         const Rgb c(radiance.at(x, y, 0), radiance.at(x, y, 1), radiance.at(x, y, 2));
-        rgb.at(x, y, 0) = observe(c.r) / 255.0f;
-        rgb.at(x, y, 1) = observe(c.g) / 255.0f;
-        rgb.at(x, y, 2) = observe(c.b) / 255.0f;
-        grey.at(x, y) = observe(c.Luma());
+        const uint64_t bits = sigma > 0 ? noise.Next() : 0;
+        rgb.at(x, y, 0) = observe(c.r, bits, 0) / 255.0f;
+        rgb.at(x, y, 1) = observe(c.g, bits, 1) / 255.0f;
+        rgb.at(x, y, 2) = observe(c.b, bits, 2) / 255.0f;
+        grey.at(x, y) = observe(c.Luma(), bits, 3);
       }
     }
   }

@@ -32,15 +32,15 @@ struct SynthOptions {
   double fov = 0;                   // Horizontal field of view, degrees; 0: road 82, room 79.
   double speed_min = 5.0;           // Road: vehicle speed range, m/s.
   double speed_max = 15.0;
-  int supersample = 1;              // Rays per pixel along each axis (1: mip-mapped textures only).
+  int supersample = 1;  // Rays per pixel along each axis (1: mip-mapped textures only).
   Phenomena phenomena = Phenomena::Preset("mild");
-  bool right_depth = true;                 // Also write ground-truth depth of the right images.
-  bool velodyne = true;                    // kitti-raw: write 64-beam velodyne scans.
-  double velodyne_azimuth_step = 0.2;      // Degrees between velodyne firings.
-  std::string date = "2020_06_16";         // kitti-raw: the DATE of DATE/DATE_drive_XXXX_sync.
-  int drive = 1;                           // kitti-raw: the drive number XXXX.
-  std::string sequence = "00";             // kitti-odometry: the sequence name.
-  int png_compression = 1;                 // PNG zlib level 0..9 (1: fast, files ~10% larger than 9).
+  bool right_depth = true;             // Also write ground-truth depth of the right images.
+  bool velodyne = true;                // kitti-raw: write 64-beam velodyne scans.
+  double velodyne_azimuth_step = 0.2;  // Degrees between velodyne firings.
+  std::string date = "2020_06_16";     // kitti-raw: the DATE of DATE/DATE_drive_XXXX_sync.
+  int drive = 1;                       // kitti-raw: the drive number XXXX.
+  std::string sequence = "00";         // kitti-odometry: the sequence name.
+  int png_compression = 1;             // PNG zlib level 0..9 (1: fast, files ~10% larger than 9).
 
   template <class V>
   void VisitFields(V& v) {
@@ -81,9 +81,9 @@ struct SyntheticFrame {
   double time = 0;  // Seconds since the first frame.
   SE3 world_from_left;
   FrameExposure exposure;
-  RgbImage left_rgb, right_rgb;      // Observed colours in [0, 1] (8-bit values / 255).
-  GreyImage left_grey, right_grey;   // Observed grey in [0, 255] (8-bit values), from the same radiance.
-  GreyImage left_depth, right_depth; // z-depth, metres, 0 where no surface (sky).
+  RgbImage left_rgb, right_rgb;       // Observed colours in [0, 1] (8-bit values / 255).
+  GreyImage left_grey, right_grey;    // Observed grey in [0, 255] (8-bit values), from the same radiance.
+  GreyImage left_depth, right_depth;  // z-depth, metres, 0 where no surface (sky).
 };
 
 class SyntheticSequence {

@@ -93,8 +93,11 @@ Rgb PatternTexel(Pattern pattern, uint64_t seed, int size, int x_index, int y_in
       return Mix(dark, light, leaves) * (1.0f + 0.5f * grain);
     }
     case Pattern::kPlaster: {
-      const Rgb base = Palette(seed, {{0.85f, 0.80f, 0.68f}, {0.75f, 0.78f, 0.80f}, {0.82f, 0.70f, 0.62f},
-                                      {0.70f, 0.74f, 0.62f}, {0.88f, 0.86f, 0.82f}});
+      const Rgb base = Palette(seed, {{0.85f, 0.80f, 0.68f},
+                                      {0.75f, 0.78f, 0.80f},
+                                      {0.82f, 0.70f, 0.62f},
+                                      {0.70f, 0.74f, 0.62f},
+                                      {0.88f, 0.86f, 0.82f}});
       const float n = Fbm(x, y, size, 4, 7, seed);
       return base * (0.82f + 0.36f * n + 0.06f * grain);
     }
@@ -142,7 +145,8 @@ Rgb PatternTexel(Pattern pattern, uint64_t seed, int size, int x_index, int y_in
         const Rgb c(rng.Uniform(0.05, 0.95), rng.Uniform(0.05, 0.95), rng.Uniform(0.05, 0.95));
         const bool disc = rng.Chance(0.4);
         const float dx = x - cx, dy = y - cy;
-        const bool inside = disc ? dx * dx + dy * dy < 0.25f * w * w : std::abs(dx) < w * 0.5f && std::abs(dy) < h * 0.5f;
+        const bool inside =
+            disc ? dx * dx + dy * dy < 0.25f * w * w : std::abs(dx) < w * 0.5f && std::abs(dy) < h * 0.5f;
         if (inside) colour = c;
       }
       return colour * (0.95f + 0.1f * Fbm(x, y, size, 16, 4, seed + 1) + 0.04f * grain);
@@ -171,22 +175,38 @@ Rgb PatternTexel(Pattern pattern, uint64_t seed, int size, int x_index, int y_in
 
 const char* PatternName(Pattern pattern) {
   switch (pattern) {
-    case Pattern::kAsphalt: return "asphalt";
-    case Pattern::kBricks: return "bricks";
-    case Pattern::kTiles: return "tiles";
-    case Pattern::kFoliage: return "foliage";
-    case Pattern::kPlaster: return "plaster";
-    case Pattern::kConcrete: return "concrete";
-    case Pattern::kSmooth: return "smooth";
-    case Pattern::kWood: return "wood";
-    case Pattern::kBark: return "bark";
-    case Pattern::kGrass: return "grass";
-    case Pattern::kCardboard: return "cardboard";
-    case Pattern::kPoster: return "poster";
-    case Pattern::kPaint: return "paint";
-    case Pattern::kMetal: return "metal";
-    case Pattern::kGlass: return "glass";
-    case Pattern::kVariation: return "variation";
+    case Pattern::kAsphalt:
+      return "asphalt";
+    case Pattern::kBricks:
+      return "bricks";
+    case Pattern::kTiles:
+      return "tiles";
+    case Pattern::kFoliage:
+      return "foliage";
+    case Pattern::kPlaster:
+      return "plaster";
+    case Pattern::kConcrete:
+      return "concrete";
+    case Pattern::kSmooth:
+      return "smooth";
+    case Pattern::kWood:
+      return "wood";
+    case Pattern::kBark:
+      return "bark";
+    case Pattern::kGrass:
+      return "grass";
+    case Pattern::kCardboard:
+      return "cardboard";
+    case Pattern::kPoster:
+      return "poster";
+    case Pattern::kPaint:
+      return "paint";
+    case Pattern::kMetal:
+      return "metal";
+    case Pattern::kGlass:
+      return "glass";
+    case Pattern::kVariation:
+      return "variation";
   }
   return "?";
 }
@@ -218,51 +238,6 @@ Rgb Texture::Texel(int level, int x, int y) const {
   const int mask = l.size - 1;
   const float* p = &l.rgb[(static_cast<size_t>(y & mask) * l.size + (x & mask)) * 3];
   return Rgb(p[0], p[1], p[2]);
-}
-
-Rgb Texture::Bilinear(const Level& level, float u, float v) const {
-  const float x = u - 0.5f, y = v - 0.5f;
-  const float fx = std::floor(x), fy = std::floor(y);
-  const float tx = x - fx, ty = y - fy;
-  const int mask = level.size - 1;
-  const int x0 = static_cast<int>(static_cast<long long>(fx) & mask), y0 = static_cast<int>(static_cast<long long>(fy) & mask);
-  const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
-  const float* r0 = &level.rgb[static_cast<size_t>(y0) * level.size * 3];
-  const float* r1 = &level.rgb[static_cast<size_t>(y1) * level.size * 3];
-  const float w00 = (1 - tx) * (1 - ty), w10 = tx * (1 - ty), w01 = (1 - tx) * ty, w11 = tx * ty;
-  Rgb out;
-  out.r = w00 * r0[x0 * 3] + w10 * r0[x1 * 3] + w01 * r1[x0 * 3] + w11 * r1[x1 * 3];
-  out.g = w00 * r0[x0 * 3 + 1] + w10 * r0[x1 * 3 + 1] + w01 * r1[x0 * 3 + 1] + w11 * r1[x1 * 3 + 1];
-  out.b = w00 * r0[x0 * 3 + 2] + w10 * r0[x1 * 3 + 2] + w01 * r1[x0 * 3 + 2] + w11 * r1[x1 * 3 + 2];
-  return out;
-}
-
-namespace {
-// log2(x) for x >= 1, piecewise linear between powers of two (exact at them; error < 0.09).
-float FastLog2(float x) {
-  int e = 0;
-  const float m = std::frexp(x, &e);  // x = m * 2^e, m in [0.5, 1).
-  return static_cast<float>(e - 1) + (2.0f * m - 1.0f);
-}
-}  // namespace
-
-Rgb Texture::SampleCoarse(float u, float v, float footprint) const {
-  const int last = num_levels() - 1;
-  const int level = footprint > 1.0f ? std::min(static_cast<int>(FastLog2(footprint) + 0.5f), last) : 0;
-  const float s = 1.0f / static_cast<float>(1 << level);
-  return Bilinear(levels_[level], u * s, v * s);
-}
-
-Rgb Texture::Sample(float u, float v, float footprint) const {
-  const int last = num_levels() - 1;
-  const float lod = footprint > 1.0f ? std::min(FastLog2(footprint), static_cast<float>(last)) : 0.0f;
-  const int l0 = std::min(static_cast<int>(lod), last);
-  const float t = lod - static_cast<float>(l0);
-  const float s0 = 1.0f / static_cast<float>(1 << l0);
-  const Rgb a = Bilinear(levels_[l0], u * s0, v * s0);
-  if (t <= 1e-3f || l0 == last) return a;
-  const Rgb b = Bilinear(levels_[l0 + 1], u * s0 * 0.5f, v * s0 * 0.5f);
-  return Mix(a, b, t);
 }
 
 Texture MakeTexture(Pattern pattern, uint64_t seed, int size) {

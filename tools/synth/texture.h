@@ -5,6 +5,8 @@
 // the two mip levels that bracket the pixel's footprint, which keeps distant surfaces from aliasing.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -73,6 +75,52 @@ class Texture {
   Rgb Bilinear(const Level& level, float u, float v) const;
   std::vector<Level> levels_;
 };
+
+// ---------------------------------------------------------------- inline lookups (hot in the renderer)
+
+inline Rgb Texture::Bilinear(const Level& level, float u, float v) const {
+  const float x = u - 0.5f, y = v - 0.5f;
+  const float fx = std::floor(x), fy = std::floor(y);
+  const float tx = x - fx, ty = y - fy;
+  const int mask = level.size - 1;
+  const int x0 = static_cast<int>(static_cast<long long>(fx) & mask),
+            y0 = static_cast<int>(static_cast<long long>(fy) & mask);
+  const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
+  const float* r0 = &level.rgb[static_cast<size_t>(y0) * level.size * 3];
+  const float* r1 = &level.rgb[static_cast<size_t>(y1) * level.size * 3];
+  const float w00 = (1 - tx) * (1 - ty), w10 = tx * (1 - ty), w01 = (1 - tx) * ty, w11 = tx * ty;
+  Rgb out;
+  out.r = w00 * r0[x0 * 3] + w10 * r0[x1 * 3] + w01 * r1[x0 * 3] + w11 * r1[x1 * 3];
+  out.g = w00 * r0[x0 * 3 + 1] + w10 * r0[x1 * 3 + 1] + w01 * r1[x0 * 3 + 1] + w11 * r1[x1 * 3 + 1];
+  out.b = w00 * r0[x0 * 3 + 2] + w10 * r0[x1 * 3 + 2] + w01 * r1[x0 * 3 + 2] + w11 * r1[x1 * 3 + 2];
+  return out;
+}
+
+// log2(x) for x >= 1, piecewise linear between powers of two (exact at them; error < 0.09).
+inline float FastLog2(float x) {
+  int e = 0;
+  const float m = std::frexp(x, &e);  // x = m * 2^e, m in [0.5, 1).
+  return static_cast<float>(e - 1) + (2.0f * m - 1.0f);
+}
+
+inline Rgb Texture::SampleCoarse(float u, float v, float footprint) const {
+  const int last = num_levels() - 1;
+  const int level = footprint > 1.0f ? std::min(static_cast<int>(FastLog2(footprint) + 0.5f), last) : 0;
+  const float s = 1.0f / static_cast<float>(1 << level);
+  return Bilinear(levels_[level], u * s, v * s);
+}
+
+inline Rgb Texture::Sample(float u, float v, float footprint) const {
+  const int last = num_levels() - 1;
+  const float lod = footprint > 1.0f ? std::min(FastLog2(footprint), static_cast<float>(last)) : 0.0f;
+  const int l0 = std::min(static_cast<int>(lod), last);
+  const float t = lod - static_cast<float>(l0);
+  const float s0 = 1.0f / static_cast<float>(1 << l0);
+  const Rgb a = Bilinear(levels_[l0], u * s0, v * s0);
+  if (t <= 1e-3f || l0 == last) return a;
+  const Rgb b = Bilinear(levels_[l0 + 1], u * s0 * 0.5f, v * s0 * 0.5f);
+  return Mix(a, b, t);
+}
 
 // The pattern rendered into a `size` x `size` texture; `seed` varies colours and layout.
 Texture MakeTexture(Pattern pattern, uint64_t seed, int size = 256);

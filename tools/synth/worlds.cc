@@ -201,9 +201,9 @@ struct RoadMaterials {
   std::vector<int> car_paints;
 };
 
-constexpr double kRoadHalfWidth = 5.5;   // Two 3.5 m lanes and two parking strips.
-constexpr double kLaneCentre = 1.75;     // The ego car drives at -kLaneCentre (right lane).
-constexpr double kSidewalkOuter = 8.0;   // Sidewalk from the curb to here, raised kCurbHeight.
+constexpr double kRoadHalfWidth = 5.5;  // Two 3.5 m lanes and two parking strips.
+constexpr double kLaneCentre = 1.75;    // The ego car drives at -kLaneCentre (right lane).
+constexpr double kSidewalkOuter = 8.0;  // Sidewalk from the curb to here, raised kCurbHeight.
 constexpr double kCurbHeight = 0.12;
 constexpr double kCameraHeight = 1.65;
 
@@ -250,7 +250,7 @@ RoadMaterials AddRoadMaterials(Scene* scene, uint64_t seed, const Phenomena& ph)
   m.facades.push_back(scene->AddMaterial(material(Pattern::kPlaster, 14, 0.015)));
   m.facades.push_back(scene->AddMaterial(material(Pattern::kPlaster, 15, 0.02)));
   m.facades.push_back(scene->AddMaterial(material(Pattern::kConcrete, 16, 0.012)));
-  const Rgb paints[] = {{0.75f, 0.1f, 0.1f}, {0.1f, 0.2f, 0.6f}, {0.85f, 0.85f, 0.85f},
+  const Rgb paints[] = {{0.75f, 0.1f, 0.1f},   {0.1f, 0.2f, 0.6f},  {0.85f, 0.85f, 0.85f},
                         {0.15f, 0.15f, 0.15f}, {0.5f, 0.55f, 0.6f}, {0.2f, 0.45f, 0.25f}};
   for (const Rgb& paint : paints) {
     Material car = material(Pattern::kPaint, 17, 0.01);
@@ -319,8 +319,8 @@ World BuildRoad(const WorldSpec& spec) {
   };
 
   // Terrain under everything.
-  Primitive terrain = MakePrimitive(Shape::kQuad, Mat3::Identity(), Vec3(-5000, -5000, -0.02),
-                                    Vec3(10000, 10000, 0), mat.grass);
+  Primitive terrain =
+      MakePrimitive(Shape::kQuad, Mat3::Identity(), Vec3(-5000, -5000, -0.02), Vec3(10000, 10000, 0), mat.grass);
   scene.Add(terrain);
 
   // Road, curbs and sidewalks in pieces (quads on straights, ring sectors on arcs).
@@ -366,7 +366,8 @@ World BuildRoad(const WorldSpec& spec) {
     const int count = std::max(1, static_cast<int>(std::ceil(seg.length / piece)));
     for (int k = 0; k < count; ++k) {
       const double s_a = seg.s0 + seg.length * k / count, s_b = seg.s0 + seg.length * (k + 1) / count;
-      add_band(seg, s_a, s_b, -kRoadHalfWidth, kRoadHalfWidth, 0.0, is_plain(0.5 * (s_a + s_b)) ? mat.asphalt_plain : mat.asphalt);
+      add_band(seg, s_a, s_b, -kRoadHalfWidth, kRoadHalfWidth, 0.0,
+               is_plain(0.5 * (s_a + s_b)) ? mat.asphalt_plain : mat.asphalt);
       for (const int side : {-1, 1}) {
         const double d0 = side * kRoadHalfWidth, d1 = side * kSidewalkOuter;
         add_band(seg, s_a, s_b, std::min(d0, d1), std::max(d0, d1), kCurbHeight, mat.sidewalk);
@@ -457,8 +458,7 @@ World BuildRoad(const WorldSpec& spec) {
       scene.Add(MakePrimitive(Shape::kCylinder, Mat3::Identity(), Vec3(p.x(), p.y(), 0), Vec3(0.08, h, 0), mat.metal));
       const Vec2 toward = path->Point(sp, side * 5.2);
       const Mat3 r = Yaw(path->Heading(sp));
-      scene.Add(MakePrimitive(Shape::kBox, r, Vec3(toward.x(), toward.y(), h - 0.1), Vec3(0.25, 0.6, 0.08),
-                              mat.lamp));
+      scene.Add(MakePrimitive(Shape::kBox, r, Vec3(toward.x(), toward.y(), h - 0.1), Vec3(0.25, 0.6, 0.08), mat.lamp));
     }
     // Parked cars on the straights.
     for (const PathSegment& seg : path->segments()) {
@@ -467,8 +467,8 @@ World BuildRoad(const WorldSpec& spec) {
         if (!rng.Chance(0.45) || (sp > start_s - 10 && sp < start_s + 10)) continue;
         const Vec2 p = path->Point(sp, side * 4.5);
         const double yaw = seg.heading0 + (side > 0 ? kPi : 0.0);
-        AddCar(&scene, Yaw(yaw), Vec3(p.x(), p.y(), 0), mat.car_paints[rng.Index(static_cast<int>(mat.car_paints.size()))],
-               mat.car_glass, -1);
+        AddCar(&scene, Yaw(yaw), Vec3(p.x(), p.y(), 0),
+               mat.car_paints[rng.Index(static_cast<int>(mat.car_paints.size()))], mat.car_glass, -1);
       }
     }
   }
@@ -633,8 +633,8 @@ World BuildRoom(const WorldSpec& spec) {
           for (double bx = -width / 2 + 0.25; bx < width / 2 - 0.2; bx += rng.Uniform(0.35, 0.6)) {
             const double bh = rng.Uniform(0.12, 0.25);
             scene.Add(MakePrimitive(Shape::kBox, rs * Yaw(rng.Uniform(-0.2, 0.2)),
-                                    base + wall.along * bx + Vec3::UnitZ() * (z + 0.02 + bh),
-                                    Vec3(0.12, 0.15, bh), boxes[rng.Index(3)]));
+                                    base + wall.along * bx + Vec3::UnitZ() * (z + 0.02 + bh), Vec3(0.12, 0.15, bh),
+                                    boxes[rng.Index(3)]));
           }
         }
       }
@@ -672,8 +672,9 @@ World BuildRoom(const WorldSpec& spec) {
       scene.bodies.push_back([=](double t) {
         return SE3(RotationFromEuler(Vec3(0, 0, 0.5 * t)), Vec3(amplitude * std::sin(omega * t + phase), y, z));
       });
-      Primitive p = i % 2 == 0 ? MakePrimitive(Shape::kSphere, Mat3::Identity(), Vec3::Zero(), Vec3(0.3, 0, 0), ball_mat)
-                               : MakePrimitive(Shape::kBox, Mat3::Identity(), Vec3::Zero(), Vec3::Constant(0.25), boxes[0]);
+      Primitive p = i % 2 == 0
+                        ? MakePrimitive(Shape::kSphere, Mat3::Identity(), Vec3::Zero(), Vec3(0.3, 0, 0), ball_mat)
+                        : MakePrimitive(Shape::kBox, Mat3::Identity(), Vec3::Zero(), Vec3::Constant(0.25), boxes[0]);
       p.body = body;
       scene.Add(p);
     }

@@ -40,9 +40,9 @@ struct Phenomena {
 };
 
 struct WorldSpec {
-  std::string scene = "road";       // road | room
-  std::string variant = "default";  // room: default | difficult
-  double duration = 10.0;           // Seconds of trajectory needed.
+  std::string scene = "road";                // road | room
+  std::string variant = "default";           // room: default | difficult
+  double duration = 10.0;                    // Seconds of trajectory needed.
   double speed_min = 5.0, speed_max = 15.0;  // Road: vehicle speed range, m/s.
   uint64_t seed = 1;
   Phenomena phenomena;
