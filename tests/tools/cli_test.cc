@@ -127,7 +127,7 @@ TEST(Cli, ConfigErrorsNameTheKey) {
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("'layout' = 'tum' must be one of"), std::string::npos) << result.output;
 
-  result = RunD3vo("synth --set scene.name=road");
+  result = RunD3vo("train --set scene.name=road");
   EXPECT_EQ(result.exit_code, 2) << "config is checked before 'not built yet'";
   EXPECT_NE(result.output.find("unknown config key 'scene'"), std::string::npos) << result.output;
 }
