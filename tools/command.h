@@ -60,6 +60,14 @@ void PrepareOutputFolder(const CommonFlags& flags);
 // <out>/run.json ({"command", "version", "flags": the shared flags}).
 void WriteResolvedConfig(const CommonFlags& flags, const std::string& command, const Json& options);
 
+// `d3vo synth`'s own flags; empty / -1 means "not given" (the config decides).
+struct SynthFlags {
+  std::string scene, variant, layout, phenomena;
+  int frames = -1;
+};
+// Renders a synthetic sequence into flags.out (the synth command, also used by the demo).
+int RunSynth(const CommonFlags& flags, const SynthFlags& synth);
+
 // The commands of this build, in the order `d3vo --help` lists them.
 std::vector<Command> AllCommands();
 

@@ -27,11 +27,6 @@ namespace d3vo {
 namespace fs = std::filesystem;
 namespace {
 
-struct SynthFlags {
-  std::string scene, variant, layout, phenomena;
-  int frames = -1;  // -1: not given.
-};
-
 // Inverse depth as colours (near: yellow, far: dark purple; no depth: black).
 RgbImage ColourizeDepth(const GreyImage& depth) {
   std::vector<float> inverse;
@@ -89,7 +84,12 @@ void WritePreviews(const LayoutWriter& writer, const std::vector<SyntheticFrame>
   for (const SyntheticFrame& f : samples) {
     std::ostringstream name;
     name << std::setw(6) << std::setfill('0') << f.index;
-    WriteRgb((fs::path(folder) / ("frame_" + name.str() + ".png")).string(), f.left_rgb);
+    const std::string frame_path = (fs::path(folder) / ("frame_" + name.str() + ".png")).string();
+    if (writer.layout() == "euroc") {
+      WriteGrey(frame_path, f.left_grey);  // As the layout stores it.
+    } else {
+      WriteRgb(frame_path, f.left_rgb);
+    }
     WriteRgb((fs::path(folder) / ("depth_" + name.str() + ".png")).string(), ColourizeDepth(f.left_depth));
   }
   PlotSpec top;
@@ -107,6 +107,8 @@ void WritePreviews(const LayoutWriter& writer, const std::vector<SyntheticFrame>
   top.series.push_back(path);
   WritePlot(top, (fs::path(folder) / "trajectory_top").string());
 }
+
+}  // namespace
 
 int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
   std::vector<std::string> overrides;
@@ -236,8 +238,6 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
                  << " threads); look: d3vo info " << writer.DatasetFolder();
   return 0;
 }
-
-}  // namespace
 
 Command SynthCommand() {
   auto synth = std::make_shared<SynthFlags>();

@@ -79,10 +79,15 @@ TEST(Cli, CommandsNotBuiltSaySoAndFail) {
   }
 }
 
-TEST(Cli, DemoExitsCleanly) {
-  const RunResult result = RunD3vo("demo");
-  EXPECT_EQ(result.exit_code, 0) << result.output;
-  EXPECT_NE(result.output.find("not yet"), std::string::npos);
+TEST(Cli, DemoRendersTheSyntheticDefaultAndCanRunAgain) {
+  testing::TempDir dir;
+  for (int run = 0; run < 2; ++run) {
+    const RunResult result = RunD3vo("demo --frames 3 --out " + dir.File("demo"));
+    EXPECT_EQ(result.exit_code, 0) << result.output;
+    EXPECT_NE(result.output.find("rendered 3 stereo frames"), std::string::npos) << result.output;
+  }
+  EXPECT_TRUE(fs::exists(dir.File("demo/2020_06_16/2020_06_16_drive_0001_sync/image_02/data/0000000002.png")));
+  EXPECT_TRUE(fs::exists(dir.File("demo/manifest.json")));
 }
 
 TEST(Cli, InfoDescribesTheRealSampleAndRecordsItsConfig) {
