@@ -10,6 +10,8 @@ namespace d3vo {
 namespace {
 
 constexpr double kNear = 0.05;
+// Mirrors reflect the scene within this distance and the sky beyond it.
+constexpr double kReflectionRange = 40.0;
 
 struct PixelBox {
   int x0 = 0, y0 = 0, x1 = -1, y1 = -1;  // Inclusive; empty when x1 < x0.
@@ -66,7 +68,7 @@ double LaneMarkCoverage(double s, double d, double footprint, double half_width)
   const double w = std::max(footprint, 1e-3);
   // Dashed centre line: 3 m of paint every 9 m, 12 cm wide.
   const double period = 9.0, dash = 3.0;
-  const double phase = s - period * std::floor(s / period);
+  const double phase = s - period * FloorFast(s / period);
   const double along = std::max(Coverage(phase, w, 0.0, dash), Coverage(phase, w, period, period + dash));
   double c = along * Coverage(d, w, -0.06, 0.06);
   // Solid edge lines, 15 cm wide, 25 cm inside the road's edge.
@@ -108,11 +110,13 @@ inline void ToLocal(const Primitive& p, const Vec3& o, const Vec3& d, Vec3* lo, 
 
 }  // namespace
 
-PosedScene::PosedScene(std::vector<Primitive> primitives) : primitives_(std::move(primitives)) {
-  order_.resize(primitives_.size());
-  for (size_t i = 0; i < order_.size(); ++i) order_[i] = static_cast<int>(i);
-  nodes_.reserve(2 * primitives_.size() + 1);
-  if (!primitives_.empty()) Build(0, static_cast<int>(primitives_.size()));
+PosedScene::PosedScene(std::vector<Primitive> primitives, const std::function<bool(const Primitive&)>& traceable)
+    : primitives_(std::move(primitives)) {
+  for (size_t i = 0; i < primitives_.size(); ++i) {
+    if (!traceable || traceable(primitives_[i])) order_.push_back(static_cast<int>(i));
+  }
+  nodes_.reserve(2 * order_.size() + 1);
+  if (!order_.empty()) Build(0, static_cast<int>(order_.size()));
 }
 
 int PosedScene::Build(int first, int count) {
@@ -195,7 +199,9 @@ bool PosedScene::Trace(const Vec3& origin, const Vec3& ray, double t_min, double
 }
 
 PosedScene Renderer::Pose(const Vec3& centre, double t) const {
-  return PosedScene(scene_.PosedNear(centre, max_depth_ + 5.0, t));
+  // Reflections need not show other mirrors (windows are most of the primitives of a street).
+  return PosedScene(scene_.PosedNear(centre, max_depth_ + 5.0, t),
+                    [this](const Primitive& p) { return scene_.materials[p.material].mirror == 0.0f; });
 }
 
 Rgb Renderer::SkyRadiance(const Vec3& ray, double pixel_angle) const {
@@ -236,8 +242,8 @@ Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim
   const double inv_texel = inv_texel_[prim.material];
   const double period = static_cast<double>(texture.size()), inv_period = 1.0 / period;  // Power of two: exact.
   double tu = u * inv_texel, tv = v * inv_texel;
-  tu -= period * std::floor(tu * inv_period);
-  tv -= period * std::floor(tv * inv_period);
+  tu -= period * FloorFast(tu * inv_period);
+  tv -= period * FloorFast(tv * inv_period);
   Rgb albedo =
       texture.Sample(static_cast<float>(tu), static_cast<float>(tv), static_cast<float>(fp_metres * inv_texel)) *
       m.tint;
@@ -246,8 +252,8 @@ Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim
     const double texels_per_metre = 2.0;  // The large-scale variation has 0.5 m texels.
     const double vp = static_cast<double>(var.size()), inv_vp = 1.0 / vp;
     double vu = u * texels_per_metre + 37.0 * prim.material, vv = v * texels_per_metre;
-    vu -= vp * std::floor(vu * inv_vp);
-    vv -= vp * std::floor(vv * inv_vp);
+    vu -= vp * FloorFast(vu * inv_vp);
+    vv -= vp * FloorFast(vv * inv_vp);
     const float f = var.SampleCoarse(static_cast<float>(vu), static_cast<float>(vv),
                                      static_cast<float>(fp_metres * texels_per_metre))
                         .r;
@@ -275,7 +281,7 @@ Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim
     int index = -1;
     Hit hit;
     Rgb mirrored;
-    if (posed.Trace(world + 1e-3 * n, reflected, 1e-4, max_depth_, &index, &hit)) {
+    if (posed.Trace(world + 1e-3 * n, reflected, 1e-4, kReflectionRange, &index, &hit)) {
       mirrored = Shade(posed, posed[index], hit.local, reflected, footprint + hit.t * 1e-3, false).radiance;
     } else {
       mirrored = scene_.has_sky ? SkyRadiance(reflected, 1e-3) : Rgb(0.0f);

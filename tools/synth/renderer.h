@@ -3,6 +3,7 @@
 // primitives that can cover it; textures are mip-mapped against aliasing.
 #pragma once
 
+#include <functional>
 #include <vector>
 
 #include "common/camera.h"
@@ -16,7 +17,8 @@ namespace d3vo {
 class PosedScene {
  public:
   PosedScene() = default;
-  explicit PosedScene(std::vector<Primitive> primitives);
+  // `traceable`: which primitives the hierarchy (and so Trace) includes; all when empty.
+  explicit PosedScene(std::vector<Primitive> primitives, const std::function<bool(const Primitive&)>& traceable = {});
 
   size_t size() const { return primitives_.size(); }
   const Primitive& operator[](size_t i) const { return primitives_[i]; }
@@ -24,7 +26,7 @@ class PosedScene {
   std::vector<Primitive>::const_iterator begin() const { return primitives_.begin(); }
   std::vector<Primitive>::const_iterator end() const { return primitives_.end(); }
 
-  // Nearest hit along origin + t * ray, t in (t_min, t_max).
+  // Nearest hit along origin + t * ray, t in (t_min, t_max), among the traceable primitives.
   bool Trace(const Vec3& origin, const Vec3& ray, double t_min, double t_max, int* index, Hit* hit) const;
 
  private:

@@ -78,13 +78,23 @@ class Texture {
 
 // ---------------------------------------------------------------- inline lookups (hot in the renderer)
 
+// floor() through an integer conversion: std::floor compiles to a slow sequence without SSE4.1,
+// and these run several times per pixel. Valid for |x| < 2^31.
+inline int FloorToInt(float x) {
+  const int i = static_cast<int>(x);
+  return i - (x < static_cast<float>(i));
+}
+inline double FloorFast(double x) {
+  const long long i = static_cast<long long>(x);
+  return static_cast<double>(i - (x < static_cast<double>(i)));
+}
+
 inline Rgb Texture::Bilinear(const Level& level, float u, float v) const {
   const float x = u - 0.5f, y = v - 0.5f;
-  const float fx = std::floor(x), fy = std::floor(y);
-  const float tx = x - fx, ty = y - fy;
+  const int ix = FloorToInt(x), iy = FloorToInt(y);
+  const float tx = x - static_cast<float>(ix), ty = y - static_cast<float>(iy);
   const int mask = level.size - 1;
-  const int x0 = static_cast<int>(static_cast<long long>(fx) & mask),
-            y0 = static_cast<int>(static_cast<long long>(fy) & mask);
+  const int x0 = ix & mask, y0 = iy & mask;
   const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
   const float* r0 = &level.rgb[static_cast<size_t>(y0) * level.size * 3];
   const float* r1 = &level.rgb[static_cast<size_t>(y1) * level.size * 3];
