@@ -414,10 +414,17 @@ World BuildRoad(const WorldSpec& spec) {
         s += w;
         continue;
       }
-      if (rng.Chance(0.22)) {  // A gap with a tree or two.
+      if (rng.Chance(0.22)) {  // A gap with a tree or two and a row of bushes.
         const double gap = rng.Uniform(6, 16);
         add_tree(s + gap * 0.3, side);
         if (gap > 10) add_tree(s + gap * 0.75, side);
+        for (double b = s + 1.0; b < s + gap - 1.0; b += rng.Uniform(1.2, 2.2)) {
+          const double r = rng.Uniform(0.45, 0.85);
+          const Vec2 p = path->Point(b, side * (kSidewalkOuter + 0.6 + r));
+          if (path->Distance(p) < kSidewalkOuter + 0.2) continue;
+          scene.Add(MakePrimitive(Shape::kSphere, Yaw(rng.Uniform(0, 2 * kPi)), Vec3(p.x(), p.y(), 0.55 * r),
+                                  Vec3(r, 0, 0), mat.foliage));
+        }
         s += gap;
         continue;
       }

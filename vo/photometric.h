@@ -1,0 +1,63 @@
+// The photometric residual of DSO with affine brightness, its analytic Jacobians, and the
+// robust weights. Derivation: docs/photometric_residual.md.
+//
+// A point hosted in frame h at pixel u (pyramid level l) with inverse depth d is seen in frame t at
+//   p_t = pi(K (R_th K^-1 [u; 1] / d + t_th)).
+// For each pixel u + delta of the 8-pixel pattern (all with the point's inverse depth):
+//   r = I_t(p_t) - (e^a I_h(u + delta) + b),
+// with (a, b) the affine brightness of t relative to h (I_t ~ e^a I_h + b). With absolute per-frame
+// parameters (a_k, b_k) of DSO's model (I_t - b_t) = e^(a_t - a_h) (I_h - b_h), the relative ones are
+// a = a_t - a_h and b = b_t - e^a b_h.
+#pragma once
+
+#include <array>
+
+#include "common/camera.h"
+#include "vo/frame.h"
+
+namespace d3vo {
+
+// DSO's residual pattern: 8 pixels in a diamond of radius 2 (pixel offsets).
+constexpr int kPatternSize = 8;
+constexpr std::array<std::array<int, 2>, kPatternSize> kPattern = {
+    {{0, -2}, {-1, -1}, {1, -1}, {-2, 0}, {0, 0}, {2, 0}, {-1, 1}, {0, 2}}};
+constexpr int kPatternRadius = 2;
+
+// Relative affine brightness: I_target ~ e^a I_host + b.
+struct AffineBrightness {
+  double a = 0.0, b = 0.0;
+  // The relative parameters between frames with absolute parameters (a_h, b_h) and (a_t, b_t).
+  static AffineBrightness Relative(double a_host, double b_host, double a_target, double b_target);
+};
+
+// Huber IRLS weight: 1 inside [-k, k], k / |r| outside.
+inline double HuberWeight(double r, double k) {
+  const double abs_r = r < 0 ? -r : r;
+  return abs_r <= k ? 1.0 : k / abs_r;
+}
+// Huber cost: r^2 / 2 inside, k (|r| - k / 2) outside.
+inline double HuberCost(double r, double k) {
+  const double abs_r = r < 0 ? -r : r;
+  return abs_r <= k ? 0.5 * r * r : k * (abs_r - 0.5 * k);
+}
+// DSO's gradient-dependent weight: c^2 / (c^2 + |grad I|^2); down-weights pixels on strong edges,
+// where small geometric errors cause large photometric ones.
+inline double GradientWeight(double gx, double gy, double c) { return c * c / (c * c + gx * gx + gy * gy); }
+
+struct PixelResidual {
+  double r = 0.0;                     // Residual in grey levels.
+  Eigen::Matrix<double, 1, 6> d_xi;   // dr / d xi, left perturbation of target_from_host, [v; w].
+  double d_a = 0.0, d_b = 0.0;        // dr / da, dr / db.
+  double d_idepth = 0.0;              // dr / d (inverse depth).
+  Vec2 target_uv = Vec2::Zero();      // Where the pixel landed.
+  float target_gx = 0, target_gy = 0; // Target gradient there.
+};
+
+// Evaluates one pattern pixel. `ray` = K^-1 [u + delta; 1] in the host (z = 1); `host_intensity`
+// = I_h(u + delta). Returns false (residual unusable) when the point is behind the target camera
+// or lands outside [border, size - 1 - border]. Jacobians only when `jacobians`.
+bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th,
+                           const Vec3& t_th, const Vec3& ray, double idepth, double host_intensity,
+                           const AffineBrightness& affine, bool jacobians, PixelResidual* out, double border = 1.0);
+
+}  // namespace d3vo
