@@ -11,9 +11,9 @@ AffineBrightness AffineBrightness::Relative(double a_host, double b_host, double
   return rel;
 }
 
-bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th,
-                           const Vec3& t_th, const Vec3& ray, double idepth, double host_intensity,
-                           const AffineBrightness& affine, bool jacobians, PixelResidual* out, double border) {
+bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th, const Vec3& t_th,
+                           const Vec3& ray, double idepth, double host_intensity, const AffineBrightness& affine,
+                           bool jacobians, PixelResidual* out, double border) {
   // Y = R ray + d t is the target point scaled by d (projection is scale invariant); X = Y / d.
   const Vec3 y = r_th * ray + idepth * t_th;
   if (!(y.z() > 1e-9)) return false;  // Behind the target camera.

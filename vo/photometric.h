@@ -45,19 +45,19 @@ inline double HuberCost(double r, double k) {
 inline double GradientWeight(double gx, double gy, double c) { return c * c / (c * c + gx * gx + gy * gy); }
 
 struct PixelResidual {
-  double r = 0.0;                     // Residual in grey levels.
-  Eigen::Matrix<double, 1, 6> d_xi;   // dr / d xi, left perturbation of target_from_host, [v; w].
-  double d_a = 0.0, d_b = 0.0;        // dr / da, dr / db.
-  double d_idepth = 0.0;              // dr / d (inverse depth).
-  Vec2 target_uv = Vec2::Zero();      // Where the pixel landed.
-  float target_gx = 0, target_gy = 0; // Target gradient there.
+  double r = 0.0;                      // Residual in grey levels.
+  Eigen::Matrix<double, 1, 6> d_xi;    // dr / d xi, left perturbation of target_from_host, [v; w].
+  double d_a = 0.0, d_b = 0.0;         // dr / da, dr / db.
+  double d_idepth = 0.0;               // dr / d (inverse depth).
+  Vec2 target_uv = Vec2::Zero();       // Where the pixel landed.
+  float target_gx = 0, target_gy = 0;  // Target gradient there.
 };
 
 // Evaluates one pattern pixel. `ray` = K^-1 [u + delta; 1] in the host (z = 1); `host_intensity`
 // = I_h(u + delta). Returns false (residual unusable) when the point is behind the target camera
 // or lands outside [border, size - 1 - border]. Jacobians only when `jacobians`.
-bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th,
-                           const Vec3& t_th, const Vec3& ray, double idepth, double host_intensity,
-                           const AffineBrightness& affine, bool jacobians, PixelResidual* out, double border = 1.0);
+bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th, const Vec3& t_th,
+                           const Vec3& ray, double idepth, double host_intensity, const AffineBrightness& affine,
+                           bool jacobians, PixelResidual* out, double border = 1.0);
 
 }  // namespace d3vo

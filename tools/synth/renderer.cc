@@ -344,16 +344,73 @@ void Renderer::Render(const PosedScene& posed, const PinholeCamera& camera, cons
   if (radiance == nullptr) return;
   *radiance = RgbImage(w, h);
   const double pixel_angle = 1.0 / camera.fx();
+  // Pixels whose 4-neighbours see another primitive (or the sky) lie on a geometric edge; there
+  // four sub-pixel rays, tested against the primitives seen in the 3x3 neighbourhood, give the
+  // edge its partial coverage, as a real camera's pixel area would.
+  // Seams between pieces of one surface (same material, continuous depth) are not edges.
+  const auto owner_at = [&](int x, int y) { return owner[static_cast<size_t>(y) * w + x]; };
+  const auto differs = [&](size_t a, size_t b) {
+    if (owner[a] == owner[b]) return false;
+    if (owner[a] < 0 || owner[b] < 0) return true;
+    if (posed[owner[a]].material != posed[owner[b]].material) return true;
+    return std::abs(zbuffer[a] - zbuffer[b]) > 0.02 * std::min(zbuffer[a], zbuffer[b]);
+  };
+  const auto on_edge = [&](int x, int y) {
+    const size_t k = static_cast<size_t>(y) * w + x;
+    return (x > 0 && differs(k, k - 1)) || (x + 1 < w && differs(k, k + 1)) || (y > 0 && differs(k, k - w)) ||
+           (y + 1 < h && differs(k, k + w));
+  };
+  const auto shade_ray = [&](int index, const Vec3& local_hit, double depth_z, const Vec3& ray) {
+    if (index >= 0)
+      return Shade(posed, posed[index], local_hit, ray, depth_z * pixel_angle * ray.norm(), true).radiance;
+    return scene_.has_sky ? SkyRadiance(ray, pixel_angle) : Rgb(0.0f);
+  };
+  static constexpr double kSubPixel[4][2] = {{-0.25, -0.25}, {0.25, -0.25}, {-0.25, 0.25}, {0.25, 0.25}};
   for (int y = 0; y < h; ++y) {
     float* out = radiance->row(y);
     for (int x = 0; x < w; ++x) {
       const size_t k = static_cast<size_t>(y) * w + x;
-      const Vec3 ray = world_from_cam_r * (k_inv * Vec3(x, y, 1.0));
       Rgb c;
-      if (owner[k] >= 0) {
-        c = Shade(posed, posed[owner[k]], local[k], ray, zbuffer[k] * pixel_angle * ray.norm(), true).radiance;
-      } else if (scene_.has_sky) {
-        c = SkyRadiance(ray, pixel_angle);
+      if (!edge_antialiasing_ || !on_edge(x, y)) {
+        c = shade_ray(owner[k], local[k], zbuffer[k], world_from_cam_r * (k_inv * Vec3(x, y, 1.0)));
+      } else {
+        int candidates[9], count = 0;
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            if (x + dx < 0 || y + dy < 0 || x + dx >= w || y + dy >= h) continue;
+            const int o = owner_at(x + dx, y + dy);
+            if (o >= 0 && std::find(candidates, candidates + count, o) == candidates + count) candidates[count++] = o;
+          }
+        }
+        // Coverage per surface from the four sub-rays; each surface is shaded once (at its first
+        // sub-ray) and weighted by its share.
+        int hit_index[4];
+        Hit hit_local[4];
+        double hit_t[4];
+        Vec3 hit_ray[4];
+        for (int s = 0; s < 4; ++s) {
+          const Vec3 cam_ray = k_inv * Vec3(x + kSubPixel[s][0], y + kSubPixel[s][1], 1.0);  // z = 1: t is depth.
+          hit_ray[s] = world_from_cam_r * cam_ray;
+          hit_index[s] = -1;
+          hit_t[s] = max_depth_;
+          for (int i = 0; i < count; ++i) {
+            const Primitive& p = posed[candidates[i]];
+            const Vec3 o = p.rotation.transpose() * (origin - p.origin);
+            const Vec3 d = p.rotation.transpose() * hit_ray[s];
+            Hit hit;
+            if (Intersect(p, o, d, kNear, hit_t[s], &hit))
+              hit_t[s] = hit.t, hit_index[s] = candidates[i], hit_local[s] = hit;
+          }
+        }
+        bool done[4] = {false, false, false, false};
+        for (int s = 0; s < 4; ++s) {
+          if (done[s]) continue;
+          int share = 0;
+          for (int q = s; q < 4; ++q) {
+            if (!done[q] && hit_index[q] == hit_index[s]) done[q] = true, ++share;
+          }
+          c += shade_ray(hit_index[s], hit_local[s].local, hit_t[s], hit_ray[s]) * (0.25f * static_cast<float>(share));
+        }
       }
       out[3 * x] = c.r, out[3 * x + 1] = c.g, out[3 * x + 2] = c.b;
     }

@@ -49,6 +49,8 @@ class Renderer {
   }
 
   double max_depth() const { return max_depth_; }
+  // Four sub-pixel rays on geometric edges (on by default); off gives one ray per pixel.
+  void set_edge_antialiasing(bool on) { edge_antialiasing_ = on; }
   // The scene posed at time t around `centre` (shared by all views of that instant).
   PosedScene Pose(const Vec3& centre, double t) const;
 
@@ -77,6 +79,7 @@ class Renderer {
   const Scene& scene_;
   double max_depth_;
   std::vector<double> inv_texel_;  // Per material: texels per metre.
+  bool edge_antialiasing_ = true;
 };
 
 }  // namespace d3vo

@@ -137,6 +137,7 @@ SyntheticSequence::SyntheticSequence(const SynthOptions& options, uint64_t seed)
   spec.phenomena = options_.phenomena;
   world_ = std::make_unique<World>(BuildWorld(spec));
   renderer_ = std::make_unique<Renderer>(world_->scene, IsRoad(options_) ? 150.0 : 40.0);
+  renderer_->set_edge_antialiasing(options_.antialias && options_.supersample == 1);
   exposure_model_ = std::make_shared<ExposureModel>(options_.phenomena.exposure, seed);
 }
 

@@ -32,7 +32,8 @@ struct SynthOptions {
   double fov = 0;                   // Horizontal field of view, degrees; 0: road 82, room 79.
   double speed_min = 5.0;           // Road: vehicle speed range, m/s.
   double speed_max = 15.0;
-  int supersample = 1;  // Rays per pixel along each axis (1: mip-mapped textures only).
+  int supersample = 1;    // Rays per pixel along each axis (1: mip-mapped textures only).
+  bool antialias = true;  // Four sub-pixel rays on geometric edges (partial pixel coverage).
   Phenomena phenomena = Phenomena::Preset("mild");
   bool right_depth = true;             // Also write ground-truth depth of the right images.
   bool velodyne = true;                // kitti-raw: write 64-beam velodyne scans.
@@ -56,6 +57,7 @@ struct SynthOptions {
     v("speed_min", speed_min);
     v("speed_max", speed_max);
     v("supersample", supersample);
+    v("antialias", antialias);
     v("phenomena", phenomena);
     v("right_depth", right_depth);
     v("velodyne", velodyne);

@@ -1,0 +1,267 @@
+// The VO's front end: residual Jacobians against an analytic image, pixel selection, and the
+// coarse tracker recovering known motion on rendered frames.
+#include <cmath>
+#include <memory>
+
+#include "tests/test_util.h"
+#include "tools/synth/sequence.h"
+#include "vo/coarse_tracker.h"
+#include "vo/frame.h"
+#include "vo/photometric.h"
+#include "vo/pixel_selector.h"
+
+namespace d3vo {
+namespace {
+
+// A smooth image with a closed-form value everywhere.
+double Analytic(double x, double y) {
+  return 128.0 + 60.0 * std::sin(0.07 * x + 0.3) * std::cos(0.05 * y) + 30.0 * std::sin(0.02 * x + 0.04 * y + 1.0);
+}
+
+GreyImage AnalyticImage(int w, int h) {
+  GreyImage image(w, h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) image.at(x, y) = static_cast<float>(Analytic(x, y));
+  return image;
+}
+
+// The residual with the analytic image in place of the interpolated one.
+double AnalyticResidual(const PinholeCamera& cam, const SE3& t_th, const Vec3& ray, double idepth, double host,
+                        const AffineBrightness& ab) {
+  const Vec3 x = t_th * (ray / idepth);
+  const double u = cam.fx() * x.x() / x.z() + cam.cx(), v = cam.fy() * x.y() / x.z() + cam.cy();
+  return Analytic(u, v) - (std::exp(ab.a) * host + ab.b);
+}
+
+TEST(PhotometricResidual, JacobiansMatchCentralDifferences) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  const Frame target(1, 0.0, AnalyticImage(200, 150), CameraPyramid(cam, 1));
+  std::mt19937_64 rng = testing::SeededRng();
+  std::uniform_real_distribution<double> u(-1, 1);
+  int checked = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const SE3 t_th(SO3::Exp(Vec3(u(rng), u(rng), u(rng)) * 0.05), Vec3(u(rng), u(rng), u(rng)) * 0.2);
+    const Vec3 ray = cam.Ray(Vec2(60 + 80 * (0.5 + 0.5 * u(rng)), 40 + 70 * (0.5 + 0.5 * u(rng))));
+    const double idepth = 0.2 + 0.3 * (0.5 + 0.5 * u(rng));
+    const AffineBrightness ab{0.1 * u(rng), 5 * u(rng)};
+    const double host = 100 + 50 * u(rng);
+    PixelResidual res;
+    if (!EvaluatePixelResidual(cam, target.level(0), t_th.rotation().matrix(), t_th.translation(), ray, idepth, host,
+                               ab, true, &res, 3.0)) {
+      continue;
+    }
+    ++checked;
+    EXPECT_NEAR(res.r, AnalyticResidual(cam, t_th, ray, idepth, host, ab), 0.2);
+    const double eps = 1e-5;
+    for (int k = 0; k < 6; ++k) {
+      Vec6 d = Vec6::Zero();
+      d(k) = eps;
+      const double numeric = (AnalyticResidual(cam, SE3::Exp(d) * t_th, ray, idepth, host, ab) -
+                              AnalyticResidual(cam, SE3::Exp(-d) * t_th, ray, idepth, host, ab)) /
+                             (2 * eps);
+      // Central-difference image gradients vs the exact derivative: about 1% apart on this image.
+      EXPECT_NEAR(res.d_xi(k), numeric, 0.02 * std::abs(numeric) + 0.5) << "xi " << k;
+    }
+    const double numeric_d = (AnalyticResidual(cam, t_th, ray, idepth + eps, host, ab) -
+                              AnalyticResidual(cam, t_th, ray, idepth - eps, host, ab)) /
+                             (2 * eps);
+    EXPECT_NEAR(res.d_idepth, numeric_d, 0.02 * std::abs(numeric_d) + 0.5);
+    const AffineBrightness a_plus{ab.a + eps, ab.b}, a_minus{ab.a - eps, ab.b};
+    EXPECT_NEAR(res.d_a,
+                (AnalyticResidual(cam, t_th, ray, idepth, host, a_plus) -
+                 AnalyticResidual(cam, t_th, ray, idepth, host, a_minus)) /
+                    (2 * eps),
+                1e-4);
+    EXPECT_DOUBLE_EQ(res.d_b, -1.0);
+  }
+  EXPECT_GT(checked, 25);
+}
+
+TEST(PhotometricResidual, AffineRelativeParametersCancelTheExposure) {
+  // I_k = g_k R + c_k has absolute parameters (ln g_k, c_k); the relative ones map I_h to I_t.
+  const double gh = 1.3, ch = 8, gt = 0.7, ct = -5, radiance = 90;
+  const AffineBrightness rel = AffineBrightness::Relative(std::log(gh), ch, std::log(gt), ct);
+  EXPECT_NEAR(std::exp(rel.a) * (gh * radiance + ch) + rel.b, gt * radiance + ct, 1e-9);
+}
+
+TEST(PhotometricResidual, PointsAtInfinityHaveRotationJacobiansOnly) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  const Frame target(1, 0.0, AnalyticImage(200, 150), CameraPyramid(cam, 1));
+  PixelResidual res;
+  ASSERT_TRUE(EvaluatePixelResidual(cam, target.level(0), Mat3::Identity(), Vec3(0.3, 0, 0), cam.Ray(Vec2(90, 70)), 0.0,
+                                    100.0, AffineBrightness(), true, &res));
+  EXPECT_MATRIX_NEAR(res.d_xi.head<3>(), Eigen::RowVector3d::Zero(), 1e-12);
+  EXPECT_GT(res.d_xi.tail<3>().norm(), 1.0);
+  EXPECT_TRUE(std::isfinite(res.d_idepth));
+}
+
+// ---------------------------------------------------------------- rendered frames
+
+struct RenderedPair {
+  std::unique_ptr<SyntheticSequence> seq;
+  std::shared_ptr<Frame> ref, cur;
+  SyntheticFrame ref_frame, cur_frame;
+  std::vector<PinholeCamera> cameras;
+};
+
+RenderedPair Render(const std::string& scene, size_t ref, size_t cur, int levels) {
+  SynthOptions o;
+  o.scene = scene;
+  o.frames = static_cast<int>(cur) + 1;
+  o.phenomena = Phenomena::Preset("none");
+  o.phenomena.exposure = 1.0;
+  o.width = scene == "road" ? 512 : 320;
+  o.height = scene == "road" ? 256 : 240;
+  RenderedPair p;
+  p.seq = std::make_unique<SyntheticSequence>(o, 7);
+  p.cameras = CameraPyramid(p.seq->rig().left(), levels);
+  p.ref_frame = p.seq->Render(ref, false);
+  p.cur_frame = p.seq->Render(cur, false);
+  p.ref = std::make_shared<Frame>(0, p.ref_frame.time, p.ref_frame.left_grey, p.cameras);
+  p.cur = std::make_shared<Frame>(1, p.cur_frame.time, p.cur_frame.left_grey, p.cameras);
+  return p;
+}
+
+std::vector<TrackPoint> PointsWithTrueDepth(const Frame& frame, const GreyImage& depth, int count) {
+  PixelSelectorOptions o;
+  o.target_points = count;
+  std::vector<TrackPoint> points;
+  for (const SelectedPixel& s : SelectPixels(frame, o)) {
+    const float z = depth.at(static_cast<int>(s.uv.x()), static_cast<int>(s.uv.y()));
+    if (z > 0) points.push_back({s.uv, 1.0 / z});
+  }
+  return points;
+}
+
+TEST(PixelSelector, ReachesTheTargetAndSpreadsOverTheImage) {
+  const RenderedPair p = Render("road", 0, 1, 4);
+  PixelSelectorOptions o;
+  o.target_points = 2000;
+  const std::vector<SelectedPixel> picks = SelectPixels(*p.ref, o);
+  EXPECT_GT(picks.size(), 1500u);
+  EXPECT_LE(picks.size(), 2000u);
+  const int w = p.ref->camera(0).width(), h = p.ref->camera(0).height();
+  std::vector<int> cells(8 * 4, 0);
+  std::vector<float> texture(8 * 4, 0.0f);  // Strongest gradient per cell: the sky has none.
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      float& t = texture[(y * 4 / h) * 8 + x * 8 / w];
+      t = std::max(t, std::hypot(p.ref->level(0).at(x, y, 1), p.ref->level(0).at(x, y, 2)));
+    }
+  }
+  for (const SelectedPixel& s : picks) {
+    EXPECT_GE(s.uv.x(), o.border);
+    EXPECT_LT(s.uv.x(), w - o.border);
+    EXPECT_GE(s.uv.y(), o.border);
+    EXPECT_LT(s.uv.y(), h - o.border);
+    ++cells[static_cast<int>(s.uv.y() * 4 / h) * 8 + static_cast<int>(s.uv.x() * 8 / w)];
+  }
+  for (int c = 0; c < 32; ++c) {
+    if (texture[c] > 30) EXPECT_GT(cells[c], 0) << "a textured cell without points: " << c;
+  }
+  // Deterministic.
+  const std::vector<SelectedPixel> again = SelectPixels(*p.ref, o);
+  ASSERT_EQ(again.size(), picks.size());
+  for (size_t i = 0; i < picks.size(); ++i) EXPECT_EQ(again[i].uv, picks[i].uv);
+  o.target_points = 500;
+  EXPECT_NEAR(static_cast<double>(SelectPixels(*p.ref, o).size()), 500.0, 125.0);
+}
+
+void ExpectTracks(const std::string& scene, size_t ref, size_t cur, double max_translation_error,
+                  double max_rotation_error_deg) {
+  const RenderedPair p = Render(scene, ref, cur, 4);
+  CoarseTracker tracker(TrackerOptions{});
+  tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  // Start from rest: the tracker must find the whole motion.
+  const TrackResult r = tracker.Track(*p.cur, {SE3()});
+  ASSERT_EQ(r.status, TrackResult::Status::kOk) << scene << ": " << r.reason << " rmse " << r.rmse;
+  const SE3 error = r.cur_from_ref * truth.inverse();
+  EXPECT_LT(error.translation().norm(), max_translation_error)
+      << scene << " moved " << truth.translation().norm() << " m";
+  EXPECT_LT(RotationAngle(error.rotation()) * 180 / M_PI, max_rotation_error_deg) << scene;
+  const FrameExposure er = p.ref_frame.exposure, ec = p.cur_frame.exposure;
+  const AffineBrightness expected =
+      AffineBrightness::Relative(std::log(er.left_gain), er.left_bias, std::log(ec.left_gain), ec.left_bias);
+  // Gain and bias trade off over the intensities a pair shows, and bilinear lookups in the target
+  // (host pixels are exact) flatten contrast a little, which biases the gain low by a few percent:
+  // check both loosely here; RecoversAPureExposureChangeExactly checks them without interpolation.
+  EXPECT_NEAR(r.affine.a, expected.a, 0.05) << scene;
+  EXPECT_NEAR(std::exp(r.affine.a) * 128 + r.affine.b, std::exp(expected.a) * 128 + expected.b, 3.0) << scene;
+  // The optimum is at least as good as the truth (selected pixels sit on edges, hence the RMSE).
+  const CoarseTracker::LevelSystem at_truth = tracker.Linearize(*p.cur, 0, truth, expected, false);
+  const CoarseTracker::LevelSystem at_result = tracker.Linearize(*p.cur, 0, r.cur_from_ref, r.affine, false);
+  EXPECT_LE(at_result.cost / at_result.residuals, 1.001 * at_truth.cost / at_truth.residuals) << scene;
+  EXPECT_LT(r.rmse, 12.0) << scene;
+}
+
+TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks("road", 10, 11, 0.01, 0.05); }
+TEST(CoarseTracker, RecoversRoomMotionFromRest) { ExpectTracks("room", 10, 12, 0.005, 0.1); }
+
+TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
+  const RenderedPair p = Render("road", 20, 22, 4);
+  CoarseTracker tracker(TrackerOptions{});
+  tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  Vec6 perturbation;
+  perturbation << 0.2, -0.1, 0.3, 0.02, -0.015, 0.01;  // 39 cm and 1.5 degrees off.
+  const SE3 bad(SO3::Exp(Vec3(0.3, 0.3, 0.3)), Vec3(3, 2, -4));
+  const TrackResult r = tracker.Track(*p.cur, {bad, SE3::Exp(perturbation) * truth});
+  ASSERT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
+  EXPECT_EQ(r.hypothesis, 1);
+  EXPECT_LT((r.cur_from_ref * truth.inverse()).translation().norm(), 0.01);
+  // Deterministic: the same bits again.
+  const TrackResult again = tracker.Track(*p.cur, {bad, SE3::Exp(perturbation) * truth});
+  EXPECT_EQ(again.cur_from_ref.matrix(), r.cur_from_ref.matrix());
+}
+
+TEST(CoarseTracker, ReportsLossOnAnUnrelatedImage) {
+  const RenderedPair p = Render("road", 0, 1, 4);
+  CoarseTracker tracker(TrackerOptions{});
+  tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
+  GreyImage noise(p.cameras[0].width(), p.cameras[0].height());
+  std::mt19937_64 rng = testing::SeededRng();
+  std::uniform_real_distribution<float> u(0, 255);
+  for (int i = 0; i < noise.width() * noise.height(); ++i) noise.data()[i] = u(rng);
+  const Frame unrelated(5, 1.0, noise, p.cameras);
+  const TrackResult r = tracker.Track(unrelated, {SE3()});
+  EXPECT_NE(r.status, TrackResult::Status::kOk) << r.rmse;
+  EXPECT_FALSE(r.reason.empty());
+  // A frame of another size is a clear error.
+  const std::vector<PinholeCamera> small = CameraPyramid(p.cameras[0].Scaled(256, 128), 4);
+  const Frame wrong(6, 1.0, GreyImage(256, 128, 100.0f), small);
+  EXPECT_THROW_WITH(tracker.Track(wrong, {SE3()}), DataError, "256x128");
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+TEST(CoarseTracker, RecoversAPureExposureChangeExactly) {
+  // The same frame rendered with and without the exposure model: identity motion, and the affine
+  // brightness (up to 8-bit rounding) with no interpolation involved.
+  SynthOptions o;
+  o.frames = 12;
+  o.width = 512, o.height = 256;
+  o.phenomena = Phenomena::Preset("none");
+  const SyntheticSequence flat(o, 7);
+  o.phenomena.exposure = 1.0;
+  const SyntheticSequence exposed(o, 7);
+  const std::vector<PinholeCamera> cameras = CameraPyramid(flat.rig().left(), 4);
+  const SyntheticFrame a = flat.Render(10, false), b = exposed.Render(10, false);
+  auto ref = std::make_shared<Frame>(0, 0.0, a.left_grey, cameras);
+  const Frame cur(1, 0.0, b.left_grey, cameras);
+  CoarseTracker tracker(TrackerOptions{});
+  tracker.SetReference(ref, PointsWithTrueDepth(*ref, a.left_depth, 2000));
+  const TrackResult r = tracker.Track(cur, {SE3()});
+  ASSERT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
+  EXPECT_LT(r.cur_from_ref.translation().norm(), 1e-3);
+  EXPECT_NEAR(r.affine.a, std::log(b.exposure.left_gain), 2e-3);
+  EXPECT_NEAR(r.affine.b, b.exposure.left_bias, 0.3);
+  EXPECT_LT(r.rmse, 1.0);
+}
+
+}  // namespace
+}  // namespace d3vo

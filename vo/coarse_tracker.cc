@@ -1,0 +1,216 @@
+#include "vo/coarse_tracker.h"
+
+#include <cmath>
+#include <map>
+
+#include "common/config.h"
+#include "common/error.h"
+
+namespace d3vo {
+
+void TrackerOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "levels", levels, 0, 12);
+  CheckOption(!max_iterations.empty(), prefix, "max_iterations", "[]", "one count per level (finest first)");
+  for (int n : max_iterations) CheckOption(n >= 0, prefix, "max_iterations", Json(n).dump(), "non-negative counts");
+  CheckRange(prefix, "huber", huber, 0.1, 255.0);
+  CheckRange(prefix, "outlier_threshold", outlier_threshold, huber, 1000.0);
+  CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
+  CheckRange(prefix, "lambda", lambda, 0.0, 1e6);
+  CheckRange(prefix, "affine_prior", affine_prior, 0.0, 1e12);
+  CheckRange(prefix, "max_rmse", max_rmse, 0.0, 255.0);
+  CheckRange(prefix, "min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
+  CheckRange(prefix, "min_residuals", min_residuals, 0, 1 << 30);
+}
+
+const char* StatusName(TrackResult::Status status) {
+  switch (status) {
+    case TrackResult::Status::kOk:
+      return "ok";
+    case TrackResult::Status::kLost:
+      return "lost";
+    case TrackResult::Status::kDiverged:
+      return "diverged";
+  }
+  return "?";
+}
+
+CoarseTracker::CoarseTracker(const TrackerOptions& options) : options_(options) { options_.Check("tracker"); }
+
+void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const std::vector<TrackPoint>& points) {
+  D3VO_CHECK(reference != nullptr, "no reference frame");
+  reference_ = std::move(reference);
+  const int levels =
+      options_.levels > 0 ? std::min(options_.levels, reference_->num_levels()) : reference_->num_levels();
+  levels_.assign(levels, {});
+  for (int l = 0; l < levels; ++l) {
+    const PinholeCamera& cam = reference_->camera(l);
+    const GradientImage& image = reference_->level(l);
+    const double scale = 1.0 / static_cast<double>(1 << l);
+    // At coarse levels several points fall into one pixel: merge them (mean inverse depth), so
+    // that no area is counted many times.
+    std::map<std::pair<int, int>, std::pair<Vec2, std::pair<double, int>>> cells;
+    for (const TrackPoint& p : points) {
+      if (!(p.idepth > 0) || !std::isfinite(p.idepth)) continue;
+      const Vec2 uv = (p.uv + Vec2(0.5, 0.5)) * scale - Vec2(0.5, 0.5);
+      const std::pair<int, int> key(static_cast<int>(std::lround(uv.x())), static_cast<int>(std::lround(uv.y())));
+      auto& cell = cells[key];
+      if (cell.second.second == 0) cell.first = Vec2::Zero();
+      cell.first += uv;
+      cell.second.first += p.idepth;
+      cell.second.second += 1;
+    }
+    for (const auto& [key, cell] : cells) {
+      const int n = cell.second.second;
+      const Vec2 uv = cell.first / n;
+      const double idepth = cell.second.first / n;
+      for (const auto& offset : kPattern) {
+        const double x = uv.x() + offset[0], y = uv.y() + offset[1];
+        Vec3f sample;
+        if (!SampleIntensityAndGradient(image, x, y, &sample)) continue;
+        LevelPoint lp;
+        lp.ray = cam.Ray(Vec2(x, y));
+        lp.idepth = idepth;
+        lp.host_intensity = sample[0];
+        lp.weight = options_.gradient_weight > 0
+                        ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
+                        : 1.0f;
+        levels_[l].push_back(lp);
+      }
+    }
+  }
+}
+
+CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int level, const SE3& cur_from_ref,
+                                                    const AffineBrightness& affine, bool with_system) const {
+  LevelSystem s;
+  const PinholeCamera& cam = frame.camera(level);
+  const GradientImage& image = frame.level(level);
+  const Mat3 r = cur_from_ref.rotation().matrix();
+  const Vec3& t = cur_from_ref.translation();
+  Eigen::Matrix<double, 1, 8> j;
+  for (const LevelPoint& p : levels_[level]) {
+    PixelResidual res;
+    if (!EvaluatePixelResidual(cam, image, r, t, p.ray, p.idepth, p.host_intensity, affine, with_system, &res, 2.0)) {
+      continue;
+    }
+    ++s.residuals;
+    const double abs_r = std::abs(res.r);
+    if (abs_r > options_.outlier_threshold) {
+      s.cost += p.weight * HuberCost(options_.outlier_threshold, options_.huber);
+      continue;
+    }
+    ++s.inliers;
+    s.cost += p.weight * HuberCost(res.r, options_.huber);
+    s.squared_sum += res.r * res.r;
+    if (!with_system) continue;
+    const double w = p.weight * HuberWeight(res.r, options_.huber);
+    j.head<6>() = res.d_xi;
+    j(6) = options_.estimate_affine ? res.d_a : 0.0;
+    j(7) = options_.estimate_affine ? res.d_b : 0.0;
+    s.h.selfadjointView<Eigen::Upper>().rankUpdate(j.transpose(), w);
+    s.g += w * res.r * j.transpose();
+  }
+  if (with_system) s.h = s.h.selfadjointView<Eigen::Upper>();
+  return s;
+}
+
+TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels) const {
+  TrackResult result;
+  const AffineBrightness prior = affine;
+  result.level_rmse.assign(levels, 0.0);
+  for (int level = levels - 1; level >= 0; --level) {
+    const int max_iterations =
+        options_.max_iterations[std::min<size_t>(static_cast<size_t>(level), options_.max_iterations.size() - 1)];
+    double lambda = options_.lambda;
+    LevelSystem current = Linearize(frame, level, cur_from_ref, affine, true);
+    const auto add_prior = [&](LevelSystem* s, const AffineBrightness& at) {
+      if (options_.affine_prior <= 0 || !options_.estimate_affine) return;
+      s->h(6, 6) += options_.affine_prior, s->h(7, 7) += options_.affine_prior;
+      s->g(6) += options_.affine_prior * (at.a - prior.a), s->g(7) += options_.affine_prior * (at.b - prior.b);
+      s->cost +=
+          0.5 * options_.affine_prior * ((at.a - prior.a) * (at.a - prior.a) + (at.b - prior.b) * (at.b - prior.b));
+    };
+    add_prior(&current, affine);
+    for (int it = 0; it < max_iterations && current.residuals > 8; ++it) {
+      Eigen::Matrix<double, 8, 8> h = current.h;
+      for (int k = 0; k < 8; ++k) h(k, k) *= 1.0 + lambda;
+      if (!options_.estimate_affine) h(6, 6) = h(7, 7) = 1.0;
+      const Eigen::Matrix<double, 8, 1> step = -h.ldlt().solve(current.g);
+      if (!step.allFinite()) {
+        result.status = TrackResult::Status::kDiverged;
+        result.reason = "non-finite step";
+        return result;
+      }
+      const SE3 candidate = SE3::Exp(Vec6(step.head<6>())) * cur_from_ref;
+      AffineBrightness candidate_affine = affine;
+      if (options_.estimate_affine) candidate_affine.a += step(6), candidate_affine.b += step(7);
+      LevelSystem next = Linearize(frame, level, candidate, candidate_affine, true);
+      add_prior(&next, candidate_affine);
+      ++result.iterations;
+      // Accept when the cost per usable residual falls (the set of usable residuals may change).
+      const double cost_now = current.cost / std::max(current.residuals, 1);
+      const double cost_next = next.cost / std::max(next.residuals, 1);
+      if (next.residuals > 8 && cost_next < cost_now) {
+        cur_from_ref = candidate;
+        affine = candidate_affine;
+        current = next;
+        lambda = std::max(lambda * 0.5, 1e-6);
+        if (step.head<6>().norm() < 1e-6 && std::abs(step(6)) < 1e-6 && std::abs(step(7)) < 1e-4) break;
+      } else {
+        lambda *= 4.0;
+        if (lambda > 1e5) break;
+      }
+    }
+    result.level_rmse[level] = current.inliers > 0 ? std::sqrt(current.squared_sum / current.inliers) : 1e9;
+    if (level == 0) {
+      result.residuals = current.residuals;
+      result.inlier_ratio = current.residuals > 0 ? static_cast<double>(current.inliers) / current.residuals : 0.0;
+    }
+  }
+  result.cur_from_ref = cur_from_ref;
+  result.affine = affine;
+  result.rmse = result.level_rmse[0];
+  const double translation = cur_from_ref.translation().norm();
+  if (!std::isfinite(result.rmse) || !std::isfinite(translation) || !std::isfinite(affine.a)) {
+    result.status = TrackResult::Status::kDiverged;
+    result.reason = "non-finite estimate";
+  } else if (result.residuals < options_.min_residuals) {
+    result.status = TrackResult::Status::kLost;
+    result.reason = "only " + std::to_string(result.residuals) + " usable residuals";
+  } else if (result.inlier_ratio < options_.min_inlier_ratio) {
+    result.status = TrackResult::Status::kLost;
+    result.reason = "inlier ratio " + std::to_string(result.inlier_ratio);
+  } else if (result.rmse > options_.max_rmse) {
+    result.status = TrackResult::Status::kLost;
+    result.reason = "RMSE " + std::to_string(result.rmse) + " above " + std::to_string(options_.max_rmse);
+  } else {
+    result.status = TrackResult::Status::kOk;
+  }
+  return result;
+}
+
+TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hypotheses,
+                                 const AffineBrightness& affine) const {
+  D3VO_CHECK(reference_ != nullptr, "Track() before SetReference()");
+  D3VO_CHECK_AS(DataError,
+                frame.camera(0).width() == reference_->camera(0).width() &&
+                    frame.camera(0).height() == reference_->camera(0).height(),
+                "frame " << frame.id() << " is " << frame.camera(0).width() << "x" << frame.camera(0).height()
+                         << " but the keyframe is " << reference_->camera(0).width() << "x"
+                         << reference_->camera(0).height());
+  const int levels = std::min<int>(static_cast<int>(levels_.size()), frame.num_levels());
+  TrackResult best;
+  best.rmse = 1e300;
+  for (size_t i = 0; i < hypotheses.size(); ++i) {
+    TrackResult r = Align(frame, hypotheses[i], affine, levels);
+    r.hypothesis = static_cast<int>(i);
+    const bool better =
+        (r.status == TrackResult::Status::kOk && best.status != TrackResult::Status::kOk) ||
+        ((r.status == TrackResult::Status::kOk) == (best.status == TrackResult::Status::kOk) && r.rmse < best.rmse);
+    if (best.hypothesis < 0 || better) best = r;
+  }
+  if (hypotheses.empty()) best.reason = "no motion hypothesis";
+  return best;
+}
+
+}  // namespace d3vo

@@ -1,0 +1,105 @@
+// Front-end tracking: direct image alignment of a frame against the newest keyframe, over the
+// image pyramid from coarse to fine, estimating cur_from_ref (SE(3)) and the relative affine
+// brightness (a, b) by Levenberg-Marquardt on Huber-weighted photometric residuals (DSO's
+// 8-pixel pattern around each reference point, all with the point's inverse depth).
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/lie.h"
+#include "vo/frame.h"
+#include "vo/photometric.h"
+
+namespace d3vo {
+
+struct TrackerOptions {
+  int levels = 0;                                              // Pyramid levels used (0: all the frames have).
+  std::vector<int> max_iterations = {50, 50, 50, 20, 10, 10};  // Per level, finest first.
+  double huber = 9.0;                                          // Huber threshold, grey levels.
+  double outlier_threshold = 60.0;  // Residuals above this are outliers (no weight, capped cost).
+  double gradient_weight = 50.0;    // c of the gradient weight c^2 / (c^2 + |grad I|^2); 0: off.
+  double lambda = 0.01;             // Initial Levenberg-Marquardt damping.
+  double affine_prior = 0.0;        // Weight pulling (a, b) to the initial guess (0: free).
+  bool estimate_affine = true;      // Estimate (a, b); false keeps the initial values.
+  double max_rmse = 25.0;           // Final RMSE above this (grey levels): lost.
+  double min_inlier_ratio = 0.3;    // Share of usable residuals that must be inliers.
+  int min_residuals = 200;          // Fewer usable residuals at the finest level: lost.
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("levels", levels);
+    v("max_iterations", max_iterations);
+    v("huber", huber);
+    v("outlier_threshold", outlier_threshold);
+    v("gradient_weight", gradient_weight);
+    v("lambda", lambda);
+    v("affine_prior", affine_prior);
+    v("estimate_affine", estimate_affine);
+    v("max_rmse", max_rmse);
+    v("min_inlier_ratio", min_inlier_ratio);
+    v("min_residuals", min_residuals);
+  }
+  void Check(const std::string& prefix) const;
+};
+
+// A reference point: level-0 pixel of the keyframe and its inverse depth (1 / z, metres^-1).
+struct TrackPoint {
+  Vec2 uv = Vec2::Zero();
+  double idepth = 0.0;
+};
+
+struct TrackResult {
+  enum class Status { kOk, kLost, kDiverged };
+  Status status = Status::kLost;
+  SE3 cur_from_ref;
+  AffineBrightness affine;
+  double rmse = 0.0;               // Finest level, over the inliers (grey levels).
+  std::vector<double> level_rmse;  // Finest first.
+  int residuals = 0;               // Usable residuals at the finest level.
+  double inlier_ratio = 0.0;
+  int iterations = 0;   // Over all levels.
+  int hypothesis = -1;  // Which initial guess won.
+  std::string reason;   // Why it is not kOk.
+};
+const char* StatusName(TrackResult::Status status);
+
+class CoarseTracker {
+ public:
+  explicit CoarseTracker(const TrackerOptions& options);
+
+  // The keyframe and its points. Points outside the image or with idepth <= 0 are ignored.
+  void SetReference(std::shared_ptr<const Frame> reference, const std::vector<TrackPoint>& points);
+  const Frame* reference() const { return reference_.get(); }
+
+  // Aligns `frame` from each hypothesis (cur_from_ref) and keeps the best (lowest RMSE).
+  TrackResult Track(const Frame& frame, const std::vector<SE3>& hypotheses,
+                    const AffineBrightness& affine = AffineBrightness()) const;
+
+  // Energy and (when given) the 8x8 normal equations at a state, level `level` (tests, benchmarks).
+  struct LevelSystem {
+    Eigen::Matrix<double, 8, 8> h = Eigen::Matrix<double, 8, 8>::Zero();
+    Eigen::Matrix<double, 8, 1> g = Eigen::Matrix<double, 8, 1>::Zero();
+    double cost = 0.0;
+    double squared_sum = 0.0;  // Sum of the inliers' r^2, for the RMSE.
+    int residuals = 0, inliers = 0;
+  };
+  LevelSystem Linearize(const Frame& frame, int level, const SE3& cur_from_ref, const AffineBrightness& affine,
+                        bool with_system) const;
+
+ private:
+  struct LevelPoint {
+    Vec3 ray;  // K_l^-1 [u + delta; 1].
+    double idepth;
+    float host_intensity;
+    float weight;  // Gradient weight of the host pixel.
+  };
+  TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels) const;
+
+  TrackerOptions options_;
+  std::shared_ptr<const Frame> reference_;
+  std::vector<std::vector<LevelPoint>> levels_;  // Per level: pattern pixels of the points.
+};
+
+}  // namespace d3vo
