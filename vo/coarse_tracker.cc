@@ -12,6 +12,7 @@ void TrackerOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "levels", levels, 0, 12);
   CheckOption(!max_iterations.empty(), prefix, "max_iterations", "[]", "one count per level (finest first)");
   for (int n : max_iterations) CheckOption(n >= 0, prefix, "max_iterations", Json(n).dump(), "non-negative counts");
+  CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
   CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_threshold", outlier_threshold, huber, 1000.0);
   CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
@@ -155,7 +156,8 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
         affine = candidate_affine;
         current = next;
         lambda = std::max(lambda * 0.5, 1e-6);
-        if (step.head<6>().norm() < 1e-6 && std::abs(step(6)) < 1e-6 && std::abs(step(7)) < 1e-4) break;
+        const bool tiny_step = step.head<6>().norm() < 1e-6 && std::abs(step(6)) < 1e-6 && std::abs(step(7)) < 1e-4;
+        if (tiny_step || cost_now - cost_next < options_.min_relative_decrease * cost_now) break;
       } else {
         lambda *= 4.0;
         if (lambda > 1e5) break;

@@ -157,7 +157,9 @@ TEST(PixelSelector, ReachesTheTargetAndSpreadsOverTheImage) {
     ++cells[static_cast<int>(s.uv.y() * 4 / h) * 8 + static_cast<int>(s.uv.x() * 8 / w)];
   }
   for (int c = 0; c < 32; ++c) {
-    if (texture[c] > 30) EXPECT_GT(cells[c], 0) << "a textured cell without points: " << c;
+    if (texture[c] > 30) {
+      EXPECT_GT(cells[c], 0) << "a textured cell without points: " << c;
+    }
   }
   // Deterministic.
   const std::vector<SelectedPixel> again = SelectPixels(*p.ref, o);
