@@ -1,6 +1,7 @@
 # The direct sparse odometry engine. Uses common and Ceres; never libtorch headers.
 add_library(d3vo_vo STATIC
   coarse_tracker.cc
+  schur_system.cc
   frame.cc
   photometric.cc
   pixel_selector.cc

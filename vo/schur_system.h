@@ -1,0 +1,61 @@
+// The normal equations of the windowed photometric bundle adjustment, kept in the block structure
+// that makes them cheap: frame blocks of 8 parameters (pose tangent [v; w], affine a, b) are dense,
+// each point's inverse depth couples only with the frames it is seen in, so the point part is
+// diagonal and is eliminated through the Schur complement. Also marginalization: eliminating a
+// frame and its points leaves a dense prior on the remaining frames.
+//
+// Conventions: the energy is E(x + dx) ~ E + g^T dx + 1/2 dx^T H dx; a step solves H dx = -g.
+#pragma once
+
+#include <Eigen/Core>
+#include <unordered_map>
+#include <vector>
+
+namespace d3vo {
+
+constexpr int kFrameParams = 8;
+using Vec8 = Eigen::Matrix<double, 8, 1>;
+using Mat8 = Eigen::Matrix<double, 8, 8>;
+using RowVec8 = Eigen::Matrix<double, 1, 8>;
+using MatX = Eigen::MatrixXd;
+using VecX = Eigen::VectorXd;
+
+class SchurSystem {
+ public:
+  SchurSystem(int num_frames, int num_points);
+
+  int num_frames() const { return num_frames_; }
+  int num_points() const { return static_cast<int>(hdd_.size()); }
+
+  // One weighted residual r (weight w) of `point` between frames `host` and `target` (host may be
+  // -1 for residuals that involve one frame only), with its Jacobian blocks.
+  void AddResidual(int host, const RowVec8& j_host, int target, const RowVec8& j_target, int point, double j_point,
+                   double r, double w);
+  // A prior on one point's inverse depth: w (d - d0)^2 / 2 with residual (d - d0).
+  void AddPointPrior(int point, double residual, double w);
+  // A dense prior 1/2 dx^T H dx + g^T dx on all frame parameters (8 * num_frames).
+  void AddFramePrior(const MatX& h, const VecX& g);
+  // A prior on one frame's parameters (diagonal weights), e.g. the gauge of the first keyframe.
+  void AddFrameDiagonalPrior(int frame, const Vec8& weights, const Vec8& residual);
+
+  // Solves (H + lambda diag(H)) dx = -g with the points eliminated. Returns false when the reduced
+  // system is not positive definite.
+  bool Solve(double lambda, VecX* frame_step, VecX* point_step) const;
+  // Eliminates all points and then frame `frame`: the information the system holds on the other
+  // frames (8 * (num_frames - 1) parameters, frames in order without `frame`).
+  void MarginalizeFrame(int frame, MatX* h_prior, VecX* g_prior) const;
+
+  // The full dense system over [frames; points] (tests).
+  void Dense(MatX* h, VecX* g) const;
+  // The reduced (Schur complement) system over the frames, with damping lambda.
+  void Reduced(double lambda, MatX* h, VecX* g) const;
+
+ private:
+  int num_frames_;
+  MatX hff_;                                        // 8F x 8F.
+  VecX gf_;                                         // 8F.
+  std::vector<double> hdd_, gd_;                    // Per point.
+  std::vector<std::unordered_map<int, Vec8>> hfd_;  // Per point: frame -> coupling column.
+};
+
+}  // namespace d3vo
