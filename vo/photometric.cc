@@ -48,4 +48,15 @@ bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& tar
   return true;
 }
 
+void AbsoluteJacobians(const PixelResidual& residual, const Mat6& adjoint_th, double a_relative, double host_intensity,
+                       double host_b, Eigen::Matrix<double, 1, 8>* j_host, Eigen::Matrix<double, 1, 8>* j_target) {
+  const double scale = std::exp(a_relative);
+  j_target->head<6>() = residual.d_xi;
+  (*j_target)(6) = -scale * (host_intensity - host_b);
+  (*j_target)(7) = -1.0;
+  j_host->head<6>() = -residual.d_xi * adjoint_th;
+  (*j_host)(6) = scale * (host_intensity - host_b);
+  (*j_host)(7) = scale;
+}
+
 }  // namespace d3vo

@@ -60,4 +60,12 @@ bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& tar
                            const Vec3& ray, double idepth, double host_intensity, const AffineBrightness& affine,
                            bool jacobians, PixelResidual* out, double border = 1.0);
 
+// Chain rule from the relative residual to the absolute parameters of host h and target t
+// (left increments of cam_from_world, then a, b): with T_th = T_t T_h^-1,
+//   dr/dxi_t = dr/dxi_th,  dr/dxi_h = -dr/dxi_th Ad(T_th),
+//   dr/da_t = -e^a (I_h - b_h), dr/da_h = e^a (I_h - b_h), dr/db_t = -1, dr/db_h = e^a,
+// where a = a_t - a_h (DSO's model (I_t - b_t) = e^(a_t - a_h) (I_h - b_h)).
+void AbsoluteJacobians(const PixelResidual& residual, const Mat6& adjoint_th, double a_relative, double host_intensity,
+                       double host_b, Eigen::Matrix<double, 1, 8>* j_host, Eigen::Matrix<double, 1, 8>* j_target);
+
 }  // namespace d3vo

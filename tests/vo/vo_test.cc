@@ -77,6 +77,57 @@ TEST(PhotometricResidual, JacobiansMatchCentralDifferences) {
   EXPECT_GT(checked, 25);
 }
 
+// The residual as a function of absolute host / target parameters, on the analytic image.
+double AbsoluteResidual(const PinholeCamera& cam, const SE3& host_cw, const SE3& target_cw, double ah, double bh,
+                        double at, double bt, const Vec3& ray, double idepth, double host) {
+  return AnalyticResidual(cam, target_cw * host_cw.inverse(), ray, idepth, host,
+                          AffineBrightness::Relative(ah, bh, at, bt));
+}
+
+TEST(PhotometricResidual, AbsoluteJacobiansMatchCentralDifferences) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  const Frame target(1, 0.0, AnalyticImage(200, 150), CameraPyramid(cam, 1));
+  std::mt19937_64 rng = testing::SeededRng();
+  std::uniform_real_distribution<double> u(-1, 1);
+  int checked = 0;
+  for (int trial = 0; trial < 30; ++trial) {
+    const SE3 host(SO3::Exp(Vec3(u(rng), u(rng), u(rng)) * 0.1), Vec3(u(rng), u(rng), u(rng)));
+    const SE3 target_cw = SE3(SO3::Exp(Vec3(u(rng), u(rng), u(rng)) * 0.03), Vec3(u(rng), u(rng), u(rng)) * 0.1) * host;
+    const double ah = 0.1 * u(rng), bh = 5 * u(rng), at = 0.1 * u(rng), bt = 5 * u(rng);
+    const Vec3 ray = cam.Ray(Vec2(70 + 60 * (0.5 + 0.5 * u(rng)), 50 + 50 * (0.5 + 0.5 * u(rng))));
+    const double idepth = 0.3, intensity = 120 + 40 * u(rng);
+    const SE3 t_th = target_cw * host.inverse();
+    const AffineBrightness rel = AffineBrightness::Relative(ah, bh, at, bt);
+    PixelResidual res;
+    if (!EvaluatePixelResidual(cam, target.level(0), t_th.rotation().matrix(), t_th.translation(), ray, idepth,
+                               intensity, rel, true, &res, 3.0)) {
+      continue;
+    }
+    ++checked;
+    Eigen::Matrix<double, 1, 8> j_host, j_target;
+    AbsoluteJacobians(res, t_th.Adjoint(), rel.a, intensity, bh, &j_host, &j_target);
+    const double eps = 1e-5;
+    for (int k = 0; k < 8; ++k) {
+      const auto at_delta = [&](double s, bool move_host) {
+        Vec6 d = Vec6::Zero();
+        double da = 0, db = 0;
+        if (k < 6) d(k) = s;
+        if (k == 6) da = s;
+        if (k == 7) db = s;
+        const SE3 h = move_host ? SE3::Exp(d) * host : host;
+        const SE3 t = move_host ? target_cw : SE3::Exp(d) * target_cw;
+        return AbsoluteResidual(cam, h, t, ah + (move_host ? da : 0), bh + (move_host ? db : 0),
+                                at + (move_host ? 0 : da), bt + (move_host ? 0 : db), ray, idepth, intensity);
+      };
+      const double num_host = (at_delta(eps, true) - at_delta(-eps, true)) / (2 * eps);
+      const double num_target = (at_delta(eps, false) - at_delta(-eps, false)) / (2 * eps);
+      EXPECT_NEAR(j_host(k), num_host, 0.02 * std::abs(num_host) + 0.5) << "host " << k;
+      EXPECT_NEAR(j_target(k), num_target, 0.02 * std::abs(num_target) + 0.5) << "target " << k;
+    }
+  }
+  EXPECT_GT(checked, 15);
+}
+
 TEST(PhotometricResidual, AffineRelativeParametersCancelTheExposure) {
   // I_k = g_k R + c_k has absolute parameters (ln g_k, c_k); the relative ones map I_h to I_t.
   const double gh = 1.3, ch = 8, gt = 0.7, ct = -5, radiance = 90;

@@ -366,13 +366,16 @@ void Renderer::Render(const PosedScene& posed, const PinholeCamera& camera, cons
     return scene_.has_sky ? SkyRadiance(ray, pixel_angle) : Rgb(0.0f);
   };
   static constexpr double kSubPixel[4][2] = {{-0.25, -0.25}, {0.25, -0.25}, {-0.25, 0.25}, {0.25, 0.25}};
+  // World ray of pixel (x, y): A (x, y, 1) with A = R_world_from_cam K^-1, stepped along the row.
+  const Mat3 pixel_to_ray = world_from_cam_r * k_inv;
   for (int y = 0; y < h; ++y) {
     float* out = radiance->row(y);
-    for (int x = 0; x < w; ++x) {
+    Vec3 row_ray = pixel_to_ray.col(1) * y + pixel_to_ray.col(2);
+    for (int x = 0; x < w; ++x, row_ray += pixel_to_ray.col(0)) {
       const size_t k = static_cast<size_t>(y) * w + x;
       Rgb c;
       if (!edge_antialiasing_ || !on_edge(x, y)) {
-        c = shade_ray(owner[k], local[k], zbuffer[k], world_from_cam_r * (k_inv * Vec3(x, y, 1.0)));
+        c = shade_ray(owner[k], local[k], zbuffer[k], row_ray);
       } else {
         int candidates[9], count = 0;
         for (int dy = -1; dy <= 1; ++dy) {

@@ -42,6 +42,48 @@ const std::vector<float>& NormalTable() {
   return table;
 }
 
+// The lens' point-spread function: a separable Gaussian blur of the radiance (sigma in pixels),
+// edges clamped. Rows are convolved on the interleaved RGB array, columns as whole rows, so that
+// both loops vectorise.
+void BlurInPlace(RgbImage* image, double sigma) {
+  if (sigma <= 0) return;
+  const int radius = std::max(1, static_cast<int>(std::ceil(2.5 * sigma)));
+  std::vector<float> kernel(2 * radius + 1);
+  float sum = 0;
+  for (int i = -radius; i <= radius; ++i) {
+    sum += kernel[i + radius] = static_cast<float>(std::exp(-0.5 * i * i / (sigma * sigma)));
+  }
+  for (float& k : kernel) k /= sum;
+  const int w = image->width(), h = image->height(), stride = 3 * w;
+  // Horizontal: pad each row by `radius` clamped pixels.
+  std::vector<float> padded(3 * (w + 2 * radius));
+  RgbImage tmp(w, h);
+  for (int y = 0; y < h; ++y) {
+    const float* in = image->row(y);
+    for (int x = -radius; x < w + radius; ++x) {
+      const int src = std::clamp(x, 0, w - 1);
+      for (int c = 0; c < 3; ++c) padded[3 * (x + radius) + c] = in[3 * src + c];
+    }
+    float* out = tmp.row(y);
+    for (int i = 0; i < stride; ++i) out[i] = 0.0f;
+    for (int j = 0; j <= 2 * radius; ++j) {
+      const float k = kernel[j];
+      const float* p = padded.data() + 3 * j;
+      for (int i = 0; i < stride; ++i) out[i] += k * p[i];
+    }
+  }
+  // Vertical: weighted sums of whole rows.
+  for (int y = 0; y < h; ++y) {
+    float* out = image->row(y);
+    for (int i = 0; i < stride; ++i) out[i] = 0.0f;
+    for (int j = -radius; j <= radius; ++j) {
+      const float k = kernel[j + radius];
+      const float* p = tmp.row(std::clamp(y + j, 0, h - 1));
+      for (int i = 0; i < stride; ++i) out[i] += k * p[i];
+    }
+  }
+}
+
 }  // namespace
 
 void SynthOptions::Check(const std::string& prefix) const {
@@ -68,6 +110,7 @@ void SynthOptions::Check(const std::string& prefix) const {
   CheckOption(speed_min <= speed_max, prefix, "speed_min", Json(speed_min).dump(),
               "at most speed_max (" + Json(speed_max).dump() + ")");
   CheckRange(prefix, "supersample", supersample, 1, 4);
+  CheckRange(prefix, "blur", blur, 0.0, 5.0);
   phenomena.Check(prefix.empty() ? "phenomena" : prefix + ".phenomena");
   CheckRange(prefix, "velodyne_azimuth_step", velodyne_azimuth_step, 0.05, 5.0);
   CheckOption(date.size() == 10 && date[4] == '_' && date[7] == '_' &&
@@ -191,6 +234,7 @@ SyntheticFrame SyntheticSequence::Render(size_t frame, bool with_right_depth) co
     RgbImage radiance;
     GreyImage* depth = side == Side::kLeft ? &out.left_depth : (with_right_depth ? &out.right_depth : nullptr);
     RenderRadiance(frame, side, &radiance, depth_separately ? nullptr : depth);
+    BlurInPlace(&radiance, options_.blur);
     const double gain = side == Side::kLeft ? out.exposure.left_gain : out.exposure.right_gain;
     const double bias = side == Side::kLeft ? out.exposure.left_bias : out.exposure.right_bias;
     Rng noise(Hash(seed_, frame, side == Side::kLeft ? 0x1EF7 : 0x5167));

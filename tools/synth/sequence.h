@@ -34,6 +34,7 @@ struct SynthOptions {
   double speed_max = 15.0;
   int supersample = 1;    // Rays per pixel along each axis (1: mip-mapped textures only).
   bool antialias = true;  // Four sub-pixel rays on geometric edges (partial pixel coverage).
+  double blur = 0.0;      // Lens blur: Gaussian point-spread function, sigma in pixels (0: none).
   Phenomena phenomena = Phenomena::Preset("mild");
   bool right_depth = true;             // Also write ground-truth depth of the right images.
   bool velodyne = true;                // kitti-raw: write 64-beam velodyne scans.
@@ -58,6 +59,7 @@ struct SynthOptions {
     v("speed_max", speed_max);
     v("supersample", supersample);
     v("antialias", antialias);
+    v("blur", blur);
     v("phenomena", phenomena);
     v("right_depth", right_depth);
     v("velodyne", velodyne);

@@ -90,7 +90,7 @@ Rgb PatternTexel(Pattern pattern, uint64_t seed, int size, int x_index, int y_in
       const float n = Fbm(x, y, size, 8, 6, seed, 0.6f);
       const float leaves = Smoothstep(0.38f, 0.62f, n);
       const Rgb dark(0.05f, 0.13f, 0.04f), light(0.28f, 0.48f, 0.14f);
-      return Mix(dark, light, leaves) * (1.0f + 0.5f * grain);
+      return Mix(dark, light, leaves) * (1.0f + 0.15f * grain);
     }
     case Pattern::kPlaster: {
       const Rgb base = Palette(seed, {{0.85f, 0.80f, 0.68f},

@@ -1,0 +1,164 @@
+// The windowed bundle adjustment on rendered keyframes with ground-truth depth: it pulls perturbed
+// poses back to the truth, keeps them through marginalization, and is deterministic.
+#include "vo/window.h"
+
+#include <cmath>
+#include <memory>
+
+#include "tests/test_util.h"
+#include "tools/synth/sequence.h"
+#include "vo/pixel_selector.h"
+
+namespace d3vo {
+namespace {
+
+struct Keyframes {
+  std::unique_ptr<SyntheticSequence> seq;
+  std::vector<std::shared_ptr<Frame>> frames;
+  std::vector<SyntheticFrame> rendered;
+};
+
+Keyframes RenderKeyframes(const std::vector<size_t>& indices) {
+  SynthOptions o;
+  o.scene = "room";
+  o.frames = static_cast<int>(indices.back()) + 1;
+  o.width = 320, o.height = 240;
+  o.phenomena = Phenomena::Preset("none");
+  o.phenomena.exposure = 1.0;
+  Keyframes k;
+  k.seq = std::make_unique<SyntheticSequence>(o, 5);
+  const std::vector<PinholeCamera> cams = CameraPyramid(k.seq->rig().left(), 1);
+  for (size_t i : indices) {
+    k.rendered.push_back(k.seq->Render(i, false));
+    k.frames.push_back(
+        std::make_shared<Frame>(static_cast<int>(i), k.rendered.back().time, k.rendered.back().left_grey, cams));
+  }
+  return k;
+}
+
+// Truth relative to the first keyframe: cam_from_world with world = first camera.
+SE3 TrueCamFromWorld(const Keyframes& k, size_t i) {
+  return k.rendered[i].world_from_left.inverse() * k.rendered[0].world_from_left;
+}
+
+void AddPoints(WindowedBundleAdjustment* ba, const Keyframes& k, size_t i, int count) {
+  PixelSelectorOptions o;
+  o.target_points = count;
+  for (const SelectedPixel& s : SelectPixels(*k.frames[i], o)) {
+    const float z = k.rendered[i].left_depth.at(static_cast<int>(s.uv.x()), static_cast<int>(s.uv.y()));
+    if (z > 0) ba->AddPoint(k.frames[i]->id(), s.uv, 1.0 / z, 1.0 / z, &k.rendered[i].left_depth);
+  }
+}
+
+double MaxTranslationError(const WindowedBundleAdjustment& ba, const Keyframes& k, const std::vector<size_t>& which) {
+  double worst = 0;
+  for (const WindowKeyframe& kf : ba.keyframes()) {
+    for (size_t i = 0; i < which.size(); ++i) {
+      if (k.frames[which[i]]->id() != kf.id) continue;
+      const SE3 truth = TrueCamFromWorld(k, which[i]);
+      worst = std::max(worst, (kf.cam_from_world.inverse().translation() - truth.inverse().translation()).norm());
+    }
+  }
+  return worst;
+}
+
+TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginalization) {
+  const std::vector<size_t> indices = {0, 2, 4, 6, 8, 10};
+  const Keyframes k = RenderKeyframes(indices);
+  WindowOptions options;
+  options.depth_prior_sigma = 0.01;  // The predictor is the renderer's exact depth.
+  options.max_keyframes = 5;
+  options.iterations = 30;
+  WindowedBundleAdjustment ba(options);
+  std::mt19937_64 rng = testing::SeededRng();
+  std::normal_distribution<double> n(0, 1);
+  std::vector<size_t> all(indices.size());
+  for (size_t i = 0; i < indices.size(); ++i) all[i] = i;
+  for (size_t i = 0; i < 5; ++i) {
+    SE3 start = TrueCamFromWorld(k, i);
+    if (i > 0) {
+      Vec6 noise;
+      noise << 0.015 * n(rng), 0.015 * n(rng), 0.015 * n(rng), 0.003 * n(rng), 0.003 * n(rng), 0.003 * n(rng);
+      start = SE3::Exp(noise) * start;
+    }
+    ba.AddKeyframe(k.frames[i], k.frames[i]->id(), start, 0.0, 0.0);
+    AddPoints(&ba, k, i, 300);
+  }
+  const double before = MaxTranslationError(ba, k, all);
+  const WindowSummary s = ba.Optimize();
+  EXPECT_LT(s.final_cost, s.initial_cost);
+  EXPECT_GT(s.accepted, 0);
+  const double after = MaxTranslationError(ba, k, all);
+  EXPECT_GT(before, 0.015);
+  EXPECT_LT(after, 0.004) << "before " << before;
+  // Absolute affine: a_k - a_0 = ln(g_k / g_0).
+  for (size_t i = 1; i < 5; ++i) {
+    const double expected = std::log(k.rendered[i].exposure.left_gain / k.rendered[0].exposure.left_gain);
+    EXPECT_NEAR(ba.keyframes()[i].a - ba.keyframes()[0].a, expected, 0.05) << i;
+  }
+  // Marginalize the oldest keyframe (the gauge), add the next, optimize: the rest stays right.
+  std::vector<WindowPoint> gone;
+  const WindowKeyframe removed = ba.MarginalizeOldest(&gone);
+  EXPECT_EQ(removed.id, 0);
+  EXPECT_GT(gone.size(), 100u);
+  // The prior keeps the window where it was: optimizing again moves nothing much.
+  const double kept = MaxTranslationError(ba, k, all);
+  ba.Optimize();
+  EXPECT_LT(MaxTranslationError(ba, k, all), kept + 0.002);
+  // The front end would start the new keyframe within a few millimetres; here: the truth, 1 cm off.
+  const SE3 start5 = SE3::Exp((Vec6() << 0.01, 0.0, -0.005, 0.001, 0.0, 0.0).finished()) * TrueCamFromWorld(k, 5);
+  ba.AddKeyframe(k.frames[5], k.frames[5]->id(), start5, ba.keyframes().back().a, ba.keyframes().back().b);
+  AddPoints(&ba, k, 5, 300);
+  ba.Optimize();
+  EXPECT_EQ(ba.keyframes().size(), 5u);
+  EXPECT_LT(MaxTranslationError(ba, k, all), 0.006);
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+// A smooth image with a closed-form value: image gradients from central differences then match
+// the derivative of the interpolated image, so analytic and numeric gradients can be compared.
+GreyImage SmoothImage(int w, int h, double phase) {
+  GreyImage image(w, h);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      image.at(x, y) = static_cast<float>(128.0 + 60.0 * std::sin(0.07 * x + phase) * std::cos(0.05 * y) +
+                                          30.0 * std::sin(0.02 * x + 0.04 * y + 1.0));
+    }
+  }
+  return image;
+}
+
+TEST(WindowedBundleAdjustment, GradientMatchesFiniteDifferencesOnASmoothImage) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  WindowOptions options;
+  options.gauge_weight = 0;
+  options.huber = 255;  // Quadratic over these residuals: the energy is smooth.
+  options.outlier_threshold = 500;
+  WindowedBundleAdjustment ba(options);
+  for (int i = 0; i < 3; ++i) {
+    auto frame = std::make_shared<Frame>(i, 0.1 * i, SmoothImage(200, 150, 0.3 * i), CameraPyramid(cam, 1));
+    const SE3 pose = SE3::Exp((Vec6() << 0.02 * i, -0.01 * i, 0.03 * i, 0.002 * i, -0.001 * i, 0.001 * i).finished());
+    ba.AddKeyframe(frame, i, pose, 0.02 * i, 1.5 * i);
+    for (int y = 50; y < 100; y += 12)
+      for (int x = 60; x < 140; x += 12) ba.AddPoint(i, Vec2(x, y), 0.25 + 0.001 * x, 0.25);
+  }
+  const VecX g = ba.Gradient();
+  for (int kf = 0; kf < 3; ++kf) {
+    for (int p = 0; p < 8; ++p) {
+      const double eps = p == 7 ? 1e-3 : 1e-6;
+      Vec8 d = Vec8::Zero();
+      d(p) = eps;
+      const double numeric = (ba.EnergyAfter(kf, d) - ba.EnergyAfter(kf, -d)) / (2 * eps);
+      EXPECT_NEAR(g(8 * kf + p), numeric, 0.03 * std::abs(numeric) + 1e-3 * g.head(24).cwiseAbs().maxCoeff())
+          << "keyframe " << kf << " parameter " << p;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace d3vo

@@ -1,0 +1,394 @@
+#include "vo/window.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/config.h"
+#include "common/error.h"
+
+namespace d3vo {
+namespace {
+
+Vec8 KeyframeDelta(const WindowKeyframe& now, const WindowKeyframe& at) {
+  Vec8 d;
+  d.head<6>() = (now.cam_from_world * at.cam_from_world.inverse()).Log();
+  d(6) = now.a - at.a;
+  d(7) = now.b - at.b;
+  return d;
+}
+
+}  // namespace
+
+void WindowOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "max_keyframes", max_keyframes, 2, 50);
+  CheckRange(prefix, "iterations", iterations, 0, 1000);
+  CheckRange(prefix, "lambda", lambda, 0.0, 1e6);
+  CheckRange(prefix, "huber", huber, 0.1, 255.0);
+  CheckRange(prefix, "outlier_threshold", outlier_threshold, 1.0, 1000.0);
+  CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
+  CheckRange(prefix, "depth_prior_weight", depth_prior_weight, 0.0, 1e12);
+  CheckRange(prefix, "depth_prior_sigma", depth_prior_sigma, 1e-6, 10.0);
+  CheckRange(prefix, "gauge_weight", gauge_weight, 0.0, 1e15);
+  CheckRange(prefix, "affine_prior_weight", affine_prior_weight, 0.0, 1e15);
+  CheckRange(prefix, "min_good_residuals", min_good_residuals, 0, 100);
+}
+
+WindowedBundleAdjustment::WindowedBundleAdjustment(const WindowOptions& options) : options_(options) {
+  options_.Check("window");
+}
+
+int WindowedBundleAdjustment::KeyframeIndex(int id) const {
+  for (size_t k = 0; k < keyframes_.size(); ++k) {
+    if (keyframes_[k].id == id) return static_cast<int>(k);
+  }
+  return -1;
+}
+
+int WindowedBundleAdjustment::num_active_points() const {
+  return static_cast<int>(std::count_if(points_.begin(), points_.end(),
+                                        [](const WindowPoint& p) { return p.state == PointState::kActive; }));
+}
+
+void WindowedBundleAdjustment::AddKeyframe(std::shared_ptr<const Frame> frame, int id, const SE3& cam_from_world,
+                                           double a, double b) {
+  D3VO_CHECK(frame != nullptr, "no frame");
+  D3VO_CHECK(KeyframeIndex(id) < 0, "keyframe " << id << " is already in the window");
+  WindowKeyframe kf;
+  kf.id = id;
+  kf.frame = std::move(frame);
+  kf.cam_from_world = cam_from_world;
+  kf.a = a, kf.b = b;
+  keyframes_.push_back(kf);
+  prior_at_.push_back(kf);
+  const int n = kFrameParams * static_cast<int>(keyframes_.size());
+  MatX h = MatX::Zero(n, n);
+  VecX g = VecX::Zero(n);
+  if (prior_h_.size() > 0) {
+    h.topLeftCorner(prior_h_.rows(), prior_h_.cols()) = prior_h_;
+    g.head(prior_g_.size()) = prior_g_;
+  }
+  prior_h_ = h, prior_g_ = g;
+  if (gauge_id_ < 0 && keyframes_.size() == 1) {
+    gauge_id_ = id, gauge_pose_ = cam_from_world, gauge_a_ = a, gauge_b_ = b;
+  }
+}
+
+bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
+                                        const GreyImage* predicted_depth) {
+  const int k = KeyframeIndex(host_id);
+  D3VO_CHECK(k >= 0, "host keyframe " << host_id << " is not in the window");
+  const Frame& frame = *keyframes_[k].frame;
+  WindowPoint p;
+  p.host_id = host_id;
+  p.uv = uv;
+  p.idepth = idepth;
+  p.idepth_prior = idepth_prior;
+  for (int j = 0; j < kPatternSize; ++j) {
+    const Vec2 q = uv + Vec2(kPattern[j][0], kPattern[j][1]);
+    Vec3f sample;
+    if (!SampleIntensityAndGradient(frame.level(0), q.x(), q.y(), &sample)) return false;
+    p.rays[j] = frame.camera(0).Ray(q);
+    p.host_intensity[j] = sample[0];
+    p.weight[j] = options_.gradient_weight > 0
+                      ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
+                      : 1.0f;
+  }
+  p.idepth_ratio.fill(1.0f);
+  if (predicted_depth != nullptr) {
+    const float centre = predicted_depth->at(static_cast<int>(uv.x()), static_cast<int>(uv.y()));
+    for (int j = 0; j < kPatternSize && centre > 0; ++j) {
+      const float z =
+          predicted_depth->at(static_cast<int>(uv.x()) + kPattern[j][0], static_cast<int>(uv.y()) + kPattern[j][1]);
+      // Keep the shape only within a smooth surface (depth edges: one depth, as DSO).
+      if (z > 0 && std::abs(z - centre) < 0.2f * centre) p.idepth_ratio[j] = centre / z;
+    }
+  }
+  p.valid_pixels = kPatternSize;
+  points_.push_back(p);
+  return true;
+}
+
+double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& keyframes,
+                                          const std::vector<double>& idepths, SchurSystem* system,
+                                          std::vector<uint8_t>* pixel_masks, int* used_blocks,
+                                          int* dropped_blocks) const {
+  // pixel_masks: per active point and keyframe, which pattern pixels take part (0: block unused).
+  // Filled when empty; with a fixed set, a pixel that has left the target costs what an outlier
+  // does, and one that was outside at linearization is ignored, so energies stay comparable.
+  const int nk = static_cast<int>(keyframes.size());
+  const bool decide = pixel_masks->empty();
+  double energy = 0.0;
+  int active = 0;
+  std::vector<int> index_of(points_.size(), -1), host_index(points_.size(), -1);
+  for (size_t i = 0; i < points_.size(); ++i) {
+    if (points_[i].state != PointState::kActive) continue;
+    index_of[i] = active++;
+    for (int k = 0; k < nk; ++k) {
+      if (keyframes[k].id == points_[i].host_id) host_index[i] = k;
+    }
+  }
+  if (decide) pixel_masks->assign(static_cast<size_t>(active) * nk, 0);
+  PixelResidual res[kPatternSize];
+  bool ok[kPatternSize];
+  const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
+  for (size_t i = 0; i < points_.size(); ++i) {
+    const int pi = index_of[i];
+    if (pi < 0) continue;
+    const WindowPoint& p = points_[i];
+    const int h = host_index[i];
+    const WindowKeyframe& host = keyframes[h];
+    const double idepth = idepths[pi];
+    for (int t = 0; t < nk; ++t) {
+      if (t == h) continue;
+      uint8_t& mask = (*pixel_masks)[static_cast<size_t>(pi) * nk + t];
+      if (!decide && mask == 0) continue;
+      const WindowKeyframe& target = keyframes[t];
+      const SE3 t_th = target.cam_from_world * host.cam_from_world.inverse();
+      const Mat3 r = t_th.rotation().matrix();
+      const AffineBrightness rel = AffineBrightness::Relative(host.a, host.b, target.a, target.b);
+      int valid = 0;
+      double squared = 0.0;
+      for (int j = 0; j < kPatternSize; ++j) {
+        ok[j] = EvaluatePixelResidual(target.frame->camera(0), target.frame->level(0), r, t_th.translation(), p.rays[j],
+                                      idepth * p.idepth_ratio[j], p.host_intensity[j], rel, system != nullptr, &res[j],
+                                      2.0);
+        if (ok[j]) ++valid, squared += res[j].r * res[j].r;
+      }
+      if (decide) {
+        if (valid < kPatternSize / 2) continue;  // Mostly outside the target: not observed there.
+        if (std::sqrt(squared / valid) > options_.outlier_threshold) {
+          if (dropped_blocks) ++*dropped_blocks;
+          continue;
+        }
+        for (int j = 0; j < kPatternSize; ++j) mask |= ok[j] ? (1 << j) : 0;
+      }
+      if (used_blocks) ++*used_blocks;
+      Mat6 adjoint;
+      if (system) adjoint = t_th.Adjoint();
+      for (int j = 0; j < kPatternSize; ++j) {
+        if (!(mask >> j & 1)) continue;
+        if (!ok[j]) {
+          energy += p.weight[j] * outlier_cost;
+          continue;
+        }
+        energy += p.weight[j] * HuberCost(res[j].r, options_.huber);
+        if (!system) continue;
+        const double w = p.weight[j] * HuberWeight(res[j].r, options_.huber);
+        RowVec8 j_target, j_host;
+        AbsoluteJacobians(res[j], adjoint, rel.a, p.host_intensity[j], host.b, &j_host, &j_target);
+        system->AddResidual(h, j_host, t, j_target, pi, res[j].d_idepth * p.idepth_ratio[j], res[j].r, w);
+      }
+    }
+  }
+  return energy;
+}
+
+Vec8 WindowedBundleAdjustment::PriorDelta(const std::vector<WindowKeyframe>& keyframes, int k) const {
+  return KeyframeDelta(keyframes[k], prior_at_[k]);
+}
+
+double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& keyframes,
+                                             const std::vector<double>& idepths, SchurSystem* system,
+                                             int only_frame) const {
+  double energy = 0.0;
+  // Inverse-depth priors from the predictor.
+  int pi = 0;
+  for (const WindowPoint& p : points_) {
+    if (p.state != PointState::kActive) continue;
+    if (options_.depth_prior_weight > 0 && p.idepth_prior > 0) {
+      const double sigma = options_.depth_prior_sigma * p.idepth_prior;
+      const double w = options_.depth_prior_weight / (sigma * sigma);
+      const double r = idepths[pi] - p.idepth_prior;
+      energy += 0.5 * w * r * r;
+      if (system) system->AddPointPrior(pi, r, w);
+    }
+    ++pi;
+  }
+  const int nk = static_cast<int>(keyframes.size());
+  for (int k = 0; k < nk; ++k) {
+    if (only_frame >= 0 && k != only_frame) continue;
+    // The gauge: the first keyframe stays where it started.
+    if (keyframes[k].id == gauge_id_ && options_.gauge_weight > 0) {
+      WindowKeyframe at = keyframes[k];
+      at.cam_from_world = gauge_pose_, at.a = gauge_a_, at.b = gauge_b_;
+      const Vec8 d = KeyframeDelta(keyframes[k], at);
+      energy += 0.5 * options_.gauge_weight * d.squaredNorm();
+      if (system) system->AddFrameDiagonalPrior(k, Vec8::Constant(options_.gauge_weight), d);
+    }
+    if (options_.affine_prior_weight > 0) {
+      Vec8 w = Vec8::Zero();
+      w(6) = options_.affine_prior_weight, w(7) = options_.affine_prior_weight * 1e-4;
+      Vec8 d = Vec8::Zero();
+      d(6) = keyframes[k].a, d(7) = keyframes[k].b;
+      energy += 0.5 * (w(6) * d(6) * d(6) + w(7) * d(7) * d(7));
+      if (system) system->AddFrameDiagonalPrior(k, w, d);
+    }
+  }
+  // The marginalization prior: g^T dx + dx^T H dx / 2 around its linearization point.
+  if (prior_h_.size() > 0 && !prior_h_.isZero(0)) {
+    VecX dx(kFrameParams * nk);
+    for (int k = 0; k < nk; ++k) dx.segment<8>(kFrameParams * k) = PriorDelta(keyframes, k);
+    energy += prior_g_.dot(dx) + 0.5 * dx.dot(prior_h_ * dx);
+    if (system) system->AddFramePrior(prior_h_, prior_g_ + prior_h_ * dx);
+  }
+  return energy;
+}
+
+double WindowedBundleAdjustment::Energy() const {
+  std::vector<double> idepths;
+  for (const WindowPoint& p : points_) {
+    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
+  }
+  std::vector<uint8_t> blocks;
+  return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
+}
+
+VecX WindowedBundleAdjustment::Gradient() const {
+  std::vector<double> idepths;
+  for (const WindowPoint& p : points_) {
+    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
+  }
+  SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
+  std::vector<uint8_t> blocks;
+  Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
+  PriorEnergy(keyframes_, idepths, &system);
+  MatX h;
+  VecX g;
+  system.Dense(&h, &g);
+  return g;
+}
+
+double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
+  std::vector<double> idepths;
+  for (const WindowPoint& p : points_) {
+    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
+  }
+  std::vector<uint8_t> blocks;
+  Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr);
+  std::vector<WindowKeyframe> moved = keyframes_;
+  moved[k].cam_from_world = SE3::Exp(Vec6(delta.head<6>())) * moved[k].cam_from_world;
+  moved[k].a += delta(6);
+  moved[k].b += delta(7);
+  return Evaluate(moved, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(moved, idepths, nullptr);
+}
+
+WindowSummary WindowedBundleAdjustment::Optimize() {
+  WindowSummary summary;
+  std::vector<double> idepths;
+  for (const WindowPoint& p : points_) {
+    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
+  }
+  const int nk = static_cast<int>(keyframes_.size());
+  summary.active_points = static_cast<int>(idepths.size());
+  if (nk < 2 || idepths.empty()) return summary;
+  double lambda = options_.lambda;
+  std::vector<uint8_t> blocks;
+  for (int it = 0; it < options_.iterations; ++it) {
+    SchurSystem system(nk, static_cast<int>(idepths.size()));
+    blocks.clear();
+    int used = 0, dropped = 0;
+    const double energy =
+        Evaluate(keyframes_, idepths, &system, &blocks, &used, &dropped) + PriorEnergy(keyframes_, idepths, &system);
+    if (it == 0) {
+      summary.initial_cost = energy;
+      summary.residual_blocks = used, summary.dropped_blocks = dropped;
+    }
+    summary.final_cost = energy;
+    ++summary.iterations;
+    bool accepted = false;
+    for (int attempt = 0; attempt < 4 && !accepted; ++attempt) {
+      VecX frame_step, point_step;
+      if (!system.Solve(lambda, &frame_step, &point_step)) {
+        lambda *= 10;
+        continue;
+      }
+      std::vector<WindowKeyframe> candidate = keyframes_;
+      for (int k = 0; k < nk; ++k) {
+        const Vec8 s = frame_step.segment<8>(kFrameParams * k);
+        candidate[k].cam_from_world = SE3::Exp(Vec6(s.head<6>())) * candidate[k].cam_from_world;
+        candidate[k].a += s(6);
+        candidate[k].b += s(7);
+      }
+      std::vector<double> candidate_idepths = idepths;
+      for (size_t i = 0; i < idepths.size(); ++i) {
+        candidate_idepths[i] = std::max(1e-5, idepths[i] + point_step(static_cast<Eigen::Index>(i)));
+      }
+      const double next = Evaluate(candidate, candidate_idepths, nullptr, &blocks, nullptr, nullptr) +
+                          PriorEnergy(candidate, candidate_idepths, nullptr);
+      if (next < energy) {
+        keyframes_ = candidate;
+        idepths = candidate_idepths;
+        summary.final_cost = next;
+        ++summary.accepted;
+        lambda = std::max(lambda * 0.5, 1e-8);
+        accepted = true;
+        if (energy - next < 1e-6 * energy) it = options_.iterations;  // Converged.
+      } else {
+        lambda *= 4;
+      }
+    }
+    if (!accepted) break;
+  }
+  // Write back; points seen nowhere any more become outliers.
+  std::vector<uint8_t> final_blocks;
+  Evaluate(keyframes_, idepths, nullptr, &final_blocks, nullptr, nullptr);
+  int pi = 0;
+  for (WindowPoint& p : points_) {
+    if (p.state != PointState::kActive) continue;
+    p.idepth = idepths[pi];
+    int good = 0;
+    for (int k = 0; k < nk; ++k) good += final_blocks[static_cast<size_t>(pi) * nk + k] != 0;
+    if (good < options_.min_good_residuals) {
+      p.state = PointState::kOutlier;
+      ++summary.new_outliers;
+    }
+    ++pi;
+  }
+  return summary;
+}
+
+WindowKeyframe WindowedBundleAdjustment::MarginalizeOldest(std::vector<WindowPoint>* marginalized_points) {
+  D3VO_CHECK(!keyframes_.empty(), "empty window");
+  const int nk = static_cast<int>(keyframes_.size());
+  const int old_id = keyframes_.front().id;
+  // The system of what leaves: the points hosted in the oldest keyframe (with their residuals into
+  // every other keyframe and their depth priors) and all priors.
+  std::vector<WindowPoint> kept_points, leaving;
+  for (const WindowPoint& p : points_) {
+    if (p.host_id == old_id && p.state == PointState::kActive) {
+      leaving.push_back(p);
+    } else if (p.host_id != old_id) {
+      kept_points.push_back(p);
+    }
+  }
+  std::vector<WindowPoint> all = points_;
+  points_ = leaving;
+  std::vector<double> idepths;
+  for (const WindowPoint& p : points_) idepths.push_back(p.idepth);
+  SchurSystem system(nk, static_cast<int>(idepths.size()));
+  std::vector<uint8_t> blocks;
+  Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
+  // Only the priors that involve what leaves (frame priors of the oldest keyframe, the leaving
+  // points' depth priors, the previous marginalization prior); the others keep applying as they are.
+  PriorEnergy(keyframes_, idepths, &system, 0);
+  MatX h;
+  VecX g;
+  system.MarginalizeFrame(0, &h, &g);
+  points_ = kept_points;
+  if (marginalized_points) {
+    for (WindowPoint p : leaving) {
+      p.state = PointState::kMarginalized;
+      marginalized_points->push_back(p);
+    }
+  }
+  (void)all;
+  const WindowKeyframe removed = keyframes_.front();
+  keyframes_.erase(keyframes_.begin());
+  prior_h_ = h;
+  prior_g_ = g;
+  prior_at_ = keyframes_;                   // The new prior is linearized at the current estimates.
+  if (old_id == gauge_id_) gauge_id_ = -1;  // Its information now lives in the prior.
+  return removed;
+}
+
+}  // namespace d3vo

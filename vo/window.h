@@ -1,0 +1,144 @@
+// The backend: windowed photometric bundle adjustment over up to N keyframes (poses, absolute
+// affine brightness a, b, and the inverse depths of the points they host), Levenberg-Marquardt
+// on the block normal equations with the points eliminated through the Schur complement
+// (SchurSystem), and marginalization of old keyframes (and their points) into a prior.
+//
+// Keyframe parameters: cam_from_world T_k (left increments), a_k, b_k with DSO's model
+// (I_t - b_t) = e^(a_t - a_h) (I_h - b_h). Residuals: every active point against every other
+// keyframe of the window, 8-pixel pattern, Huber and gradient weights (vo/photometric.h).
+// The prior from marginalization is a fixed quadratic in the tangent coordinates at its
+// linearization point (first estimates), re-centred exactly when the window changes.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/lie.h"
+#include "vo/frame.h"
+#include "vo/photometric.h"
+#include "vo/schur_system.h"
+
+namespace d3vo {
+
+struct WindowOptions {
+  int max_keyframes = 7;             // Window size; older keyframes are marginalized.
+  int iterations = 6;                // Levenberg-Marquardt iterations per optimization.
+  double lambda = 1e-3;              // Initial damping.
+  double huber = 9.0;                // Huber threshold, grey levels.
+  double outlier_threshold = 40.0;   // A point-frame residual block with RMS above this is dropped.
+  double gradient_weight = 50.0;     // c of the gradient weight; 0: off.
+  double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
+  double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
+  double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
+  double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
+  int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("max_keyframes", max_keyframes);
+    v("iterations", iterations);
+    v("lambda", lambda);
+    v("huber", huber);
+    v("outlier_threshold", outlier_threshold);
+    v("gradient_weight", gradient_weight);
+    v("depth_prior_weight", depth_prior_weight);
+    v("depth_prior_sigma", depth_prior_sigma);
+    v("gauge_weight", gauge_weight);
+    v("affine_prior_weight", affine_prior_weight);
+    v("min_good_residuals", min_good_residuals);
+  }
+  void Check(const std::string& prefix) const;
+};
+
+struct WindowKeyframe {
+  int id = -1;  // Caller's frame id.
+  std::shared_ptr<const Frame> frame;
+  SE3 cam_from_world;
+  double a = 0.0, b = 0.0;  // Absolute affine brightness.
+};
+
+enum class PointState { kActive, kOutlier, kMarginalized };
+
+struct WindowPoint {
+  int host_id = -1;        // Keyframe id of the host.
+  Vec2 uv = Vec2::Zero();  // Level-0 pixel in the host.
+  double idepth = 0.0;
+  double idepth_prior = 0.0;  // From the predictor (0: none).
+  PointState state = PointState::kActive;
+  std::array<Vec3, kPatternSize> rays;
+  std::array<float, kPatternSize> host_intensity;
+  std::array<float, kPatternSize> weight;
+  // Inverse depth of pattern pixel j = idepth * idepth_ratio[j]: 1 (DSO: one depth per point) or
+  // the shape of the predicted depth map around the point, so that slanted surfaces warp right.
+  std::array<float, kPatternSize> idepth_ratio;
+  int valid_pixels = 0;  // Pattern pixels inside the host image.
+};
+
+struct WindowSummary {
+  double initial_cost = 0.0, final_cost = 0.0;
+  int iterations = 0, accepted = 0;
+  int residual_blocks = 0, dropped_blocks = 0;  // Point-frame blocks used / dropped as outliers.
+  int active_points = 0, new_outliers = 0;
+};
+
+class WindowedBundleAdjustment {
+ public:
+  explicit WindowedBundleAdjustment(const WindowOptions& options);
+
+  // Adds a keyframe at the newest end of the window with its initial estimate.
+  void AddKeyframe(std::shared_ptr<const Frame> frame, int id, const SE3& cam_from_world, double a, double b);
+  // Adds a point hosted in keyframe `host_id` (level-0 pixel, inverse depth, predictor prior).
+  // Returns false when the pattern leaves the host image.
+  // `predicted_depth` (optional): the predictor's depth map of the host, for the pattern's shape.
+  bool AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
+                const GreyImage* predicted_depth = nullptr);
+
+  WindowSummary Optimize();
+  // Marginalizes the oldest keyframe and the points it hosts into the prior; residuals of other
+  // points in it are dropped. Returns the removed keyframe.
+  WindowKeyframe MarginalizeOldest(std::vector<WindowPoint>* marginalized_points = nullptr);
+
+  const std::vector<WindowKeyframe>& keyframes() const { return keyframes_; }
+  const std::vector<WindowPoint>& points() const { return points_; }
+  int KeyframeIndex(int id) const;
+  int num_active_points() const;
+  // Total energy at the current state (photometric + priors).
+  double Energy() const;
+  // The gradient of Energy() over [keyframe params (8 each); active point inverse depths] from the
+  // analytic Jacobians, with the residual blocks chosen at the current state (tests).
+  VecX Gradient() const;
+  // Energy after moving keyframe k by `delta` (left increment; a, b added) with the residual
+  // blocks of the current state (tests).
+  double EnergyAfter(int k, const Vec8& delta) const;
+
+ private:
+  struct State {
+    std::vector<WindowKeyframe> keyframes;
+    std::vector<double> idepths;
+  };
+  // Photometric energy and (when `system`) the normal equations at a state.
+  double Evaluate(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths, SchurSystem* system,
+                  std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks) const;
+  // Priors: depth priors of the active points, per-frame priors (gauge, affine) of every keyframe
+  // or only of keyframe `only_frame`, and the marginalization prior.
+  double PriorEnergy(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
+                     SchurSystem* system, int only_frame = -1) const;
+  // Tangent of keyframe k relative to the prior's linearization point.
+  Vec8 PriorDelta(const std::vector<WindowKeyframe>& keyframes, int k) const;
+
+  WindowOptions options_;
+  std::vector<WindowKeyframe> keyframes_;
+  std::vector<WindowPoint> points_;
+  // Marginalization prior over keyframes_ (8 per keyframe), its linearization point.
+  MatX prior_h_;
+  VecX prior_g_;
+  std::vector<WindowKeyframe> prior_at_;
+  int gauge_id_ = -1;  // The first keyframe, held by the gauge prior until it is marginalized.
+  SE3 gauge_pose_;
+  double gauge_a_ = 0.0, gauge_b_ = 0.0;
+};
+
+}  // namespace d3vo
