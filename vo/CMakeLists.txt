@@ -2,6 +2,7 @@
 add_library(d3vo_vo STATIC
   coarse_tracker.cc
   schur_system.cc
+  system.cc
   window.cc
   frame.cc
   photometric.cc

@@ -1,0 +1,77 @@
+// The whole VO on rendered sequences with the renderer's exact depth as the predictor.
+#include "vo/system.h"
+
+#include <chrono>
+#include <iostream>
+#include <memory>
+
+#include "tests/test_util.h"
+#include "tools/odometry_metrics.h"
+#include "tools/synth/sequence.h"
+
+namespace d3vo {
+namespace {
+
+// The oracle: the renderer's ground-truth depth of the frame just rendered.
+class TrueDepth : public DepthPredictor {
+ public:
+  void Set(size_t index, const GreyImage& depth) { index_ = index, depth_ = depth; }
+  GreyImage PredictDepth(size_t index, const GreyImage&) override {
+    EXPECT_EQ(index, index_);
+    return depth_;
+  }
+
+ private:
+  size_t index_ = 0;
+  GreyImage depth_;
+};
+
+struct RunResult {
+  double ate_rmse = 0, length = 0;
+  int keyframes = 0, lost = 0;
+  double ms_per_frame = 0;
+};
+
+RunResult RunOn(const std::string& scene, int frames, int width, int height) {
+  SynthOptions o;
+  o.scene = scene;
+  o.frames = frames;
+  o.width = width, o.height = height;
+  o.phenomena = Phenomena::Preset("none");
+  const SyntheticSequence seq(o, 2);
+  TrueDepth predictor;
+  VoOptions vo;
+  vo.window.depth_prior_sigma = 0.01;  // The predictor is exact.
+  VisualOdometry system(seq.rig().left(), vo, &predictor);
+  RunResult result;
+  Trajectory truth;
+  const SE3 first_inv = seq.WorldFromLeft(0).inverse();
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < frames; ++i) {
+    const SyntheticFrame f = seq.Render(i, false);
+    predictor.Set(i, f.left_depth);
+    const FrameStats s = system.AddFrame(f.left_grey, f.time);
+    result.keyframes += s.keyframe;
+    result.lost += s.status == "lost" || s.status == "diverged";
+    truth.push_back({f.time, first_inv * f.world_from_left});
+  }
+  result.ms_per_frame =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / frames;
+  const Trajectory estimate = system.Poses();
+  const PosePairs pairs = PairByIndex(estimate, truth, "vo", "truth");
+  result.length = DistanceTravelled(pairs.ground_truth).back();
+  result.ate_rmse = EvaluateAte(pairs, Alignment::kSE3).translation.rmse;
+  return result;
+}
+
+TEST(VisualOdometry, TracksARoadSequenceWithTrueDepth) {
+  const RunResult r = RunOn("road", 80, 320, 160);
+  std::cout << "road: ATE " << r.ate_rmse << " m over " << r.length << " m, " << r.keyframes << " keyframes, " << r.lost
+            << " lost, " << r.ms_per_frame << " ms/frame (incl. rendering)\n";
+  EXPECT_EQ(r.lost, 0);
+  // An interim bound while the backend is tuned (the target is 0.5% over 500+ frames).
+  EXPECT_LT(r.ate_rmse, 0.01 * r.length);
+}
+
+}  // namespace
+}  // namespace d3vo

@@ -1,0 +1,189 @@
+#include "vo/system.h"
+
+#include <cmath>
+
+#include "common/config.h"
+#include "common/error.h"
+#include "common/image_io.h"
+
+namespace d3vo {
+namespace {
+
+double Milliseconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
+void KeyframePolicyOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "flow_translation_weight", flow_translation_weight, 0.0, 100.0);
+  CheckRange(prefix, "flow_weight", flow_weight, 0.0, 100.0);
+  CheckRange(prefix, "exposure_weight", exposure_weight, 0.0, 1000.0);
+  CheckRange(prefix, "residual_growth", residual_growth, 1.0, 100.0);
+  CheckRange(prefix, "max_interval", max_interval, 1, 100000);
+}
+
+void VoOptions::Check(const std::string& prefix) const {
+  const auto sub = [&](const char* key) { return prefix.empty() ? std::string(key) : prefix + "." + key; };
+  CheckRange(prefix, "pyramid_levels", pyramid_levels, 0, 10);
+  CheckRange(prefix, "points_per_keyframe", points_per_keyframe, 1, 100000);
+  selector.Check(sub("selector"));
+  tracker.Check(sub("tracker"));
+  window.Check(sub("window"));
+  keyframes.Check(sub("keyframes"));
+}
+
+VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& options, DepthPredictor* predictor)
+    : options_(options), predictor_(predictor), tracker_(options.tracker), window_(options.window) {
+  options_.Check("vo");
+  D3VO_CHECK_AS(ConfigError, predictor != nullptr, "the VO needs a depth predictor");
+  int levels = options_.pyramid_levels;
+  if (levels == 0) {
+    levels = 1;
+    while (levels < 6 && (camera.height() >> levels) >= 24 && (camera.width() >> levels) >= 24) ++levels;
+  }
+  cameras_ = CameraPyramid(camera, levels);
+}
+
+SE3 VisualOdometry::KeyframeCamFromWorld(int id) const {
+  const int k = window_.KeyframeIndex(id);
+  if (k >= 0) return window_.keyframes()[k].cam_from_world;
+  for (const auto& [kf_id, pose] : final_keyframes_) {
+    if (kf_id == id) return pose;
+  }
+  D3VO_THROW(InternalError, "keyframe " << id << " is unknown");
+}
+
+double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const {
+  const PinholeCamera& cam = cameras_[0];
+  double sum_t = 0, sum_full = 0;
+  int n = 0;
+  for (size_t i = 0; i < reference_points_.size(); i += 8) {
+    const TrackPoint& p = reference_points_[i];
+    const Vec3 x = cam.Unproject(p.uv, 1.0 / p.idepth);
+    Vec2 full, translated;
+    if (!cam.Project(cur_from_ref * x, &full) || !cam.Project(x + cur_from_ref.translation(), &translated)) continue;
+    sum_full += (full - p.uv).squaredNorm();
+    sum_t += (translated - p.uv).squaredNorm();
+    ++n;
+  }
+  if (n == 0) return 1e9;
+  const double scale = (640.0 + 480.0) / (cam.width() + cam.height());
+  const KeyframePolicyOptions& o = options_.keyframes;
+  return o.flow_translation_weight * scale * std::sqrt(sum_t / n) + o.flow_weight * scale * std::sqrt(sum_full / n) +
+         o.exposure_weight * std::abs(affine.a);
+}
+
+void VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world,
+                                  double a, double b) {
+  const int id = static_cast<int>(index);
+  window_.AddKeyframe(frame, id, cam_from_world, a, b);
+  const GreyImage depth = predictor_->PredictDepth(index, frame->image());
+  CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
+  const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
+  reference_points_.clear();
+  std::vector<const SelectedPixel*> with_depth;
+  for (const SelectedPixel& p : pixels) {
+    const float z = depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
+    if (!(z > 0) || !std::isfinite(z)) continue;
+    reference_points_.push_back({p.uv, 1.0 / z});
+    with_depth.push_back(&p);
+  }
+  // An even share of the keyframe's pixels enters the bundle adjustment.
+  const double stride = std::max(1.0, static_cast<double>(with_depth.size()) / options_.points_per_keyframe);
+  for (double s = 0; s < with_depth.size(); s += stride) {
+    const SelectedPixel& p = *with_depth[static_cast<size_t>(s)];
+    const double idepth = 1.0 / depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
+    window_.AddPoint(id, p.uv, idepth, idepth, &depth);
+  }
+  if (window_.keyframes().size() >= 2) window_.Optimize();
+  while (static_cast<int>(window_.keyframes().size()) > options_.window.max_keyframes) {
+    std::vector<WindowPoint> points;
+    const WindowKeyframe removed = window_.MarginalizeOldest(&points);
+    final_keyframes_.push_back({removed.id, removed.cam_from_world});
+    for (VoObserver* o : observers_) o->OnKeyframeMarginalized(removed, points);
+  }
+  tracker_.SetReference(frame, reference_points_);
+  reference_id_ = id;
+  reference_rmse_ = -1;
+  frames_since_keyframe_ = 0;
+}
+
+FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
+  const auto start = std::chrono::steady_clock::now();
+  FrameStats stats;
+  stats.index = records_.size();
+  stats.timestamp = timestamp;
+  CheckImageSize(image, cameras_[0].width(), cameras_[0].height(), "VO frame " + std::to_string(stats.index));
+  auto frame = std::make_shared<Frame>(static_cast<int>(stats.index), timestamp, image, cameras_);
+  if (stats.index == 0) {
+    records_.push_back({timestamp, 0, SE3()});
+    MakeKeyframe(frame, 0, SE3(), 0.0, 0.0);
+    stats.keyframe = true;
+    stats.status = "first";
+  } else {
+    const SE3 ref_cw = KeyframeCamFromWorld(reference_id_);
+    const FrameRecord& last = records_.back();
+    const SE3 last_cw = last.cur_from_ref * KeyframeCamFromWorld(last.reference_id);
+    SE3 velocity;  // cur_from_last under constant velocity.
+    if (records_.size() >= 2) {
+      const FrameRecord& prev = records_[records_.size() - 2];
+      velocity = last_cw * (prev.cur_from_ref * KeyframeCamFromWorld(prev.reference_id)).inverse();
+    }
+    const std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
+    const TrackResult r = tracker_.Track(*frame, hypotheses);
+    const auto tracked = std::chrono::steady_clock::now();
+    stats.ms_tracking = Milliseconds(start, tracked);
+    stats.status = StatusName(r.status);
+    stats.rmse = r.rmse;
+    stats.residuals = r.residuals;
+    stats.inlier_ratio = r.inlier_ratio;
+    stats.tracker_iterations = r.iterations;
+    stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
+    const bool ok = r.status == TrackResult::Status::kOk;
+    const SE3 cur_from_ref = ok ? r.cur_from_ref : hypotheses[0];
+    records_.push_back({timestamp, reference_id_, cur_from_ref});
+    ++frames_since_keyframe_;
+    stats.keyframe_score = KeyframeScore(cur_from_ref, r.affine);
+    if (ok && reference_rmse_ < 0) reference_rmse_ = r.rmse;
+    const bool need = !ok || stats.keyframe_score > 1.0 || frames_since_keyframe_ >= options_.keyframes.max_interval ||
+                      (reference_rmse_ > 0 && r.rmse > options_.keyframes.residual_growth * reference_rmse_);
+    if (need) {
+      const WindowKeyframe& ref = window_.keyframes()[window_.KeyframeIndex(reference_id_)];
+      const AffineBrightness affine = ok ? r.affine : AffineBrightness();
+      const double a = ref.a + affine.a, b = affine.b + std::exp(affine.a) * ref.b;
+      records_.back() = {timestamp, static_cast<int>(stats.index), SE3()};
+      MakeKeyframe(frame, stats.index, cur_from_ref * ref_cw, a, b);
+      stats.keyframe = true;
+      stats.ms_backend = Milliseconds(tracked, std::chrono::steady_clock::now());
+    }
+  }
+  stats.active_points = window_.num_active_points();
+  stats.ms_total = Milliseconds(start, std::chrono::steady_clock::now());
+  if (!observers_.empty()) {
+    const FrameRecord& rec = records_.back();
+    const SE3 world_from_cam = (rec.cur_from_ref * KeyframeCamFromWorld(rec.reference_id)).inverse();
+    for (VoObserver* o : observers_) o->OnFrame(stats, world_from_cam);
+  }
+  return stats;
+}
+
+Trajectory VisualOdometry::Poses() const {
+  Trajectory poses;
+  for (const FrameRecord& r : records_) {
+    poses.push_back({r.timestamp, (r.cur_from_ref * KeyframeCamFromWorld(r.reference_id)).inverse()});
+  }
+  return poses;
+}
+
+void VisualOdometry::Finish() {
+  for (const WindowKeyframe& kf : window_.keyframes()) {
+    std::vector<WindowPoint> points;
+    for (const WindowPoint& p : window_.points()) {
+      if (p.host_id == kf.id && p.state == PointState::kActive) points.push_back(p);
+    }
+    for (VoObserver* o : observers_) o->OnKeyframeMarginalized(kf, points);
+  }
+}
+
+}  // namespace d3vo

@@ -1,0 +1,126 @@
+// The monocular VO system: coarse tracking of every frame against the newest keyframe, DSO's
+// keyframe criteria, keyframes with points whose inverse depth comes from a depth predictor, and
+// the windowed bundle adjustment with marginalization. Single thread, deterministic.
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/camera.h"
+#include "common/trajectory.h"
+#include "vo/coarse_tracker.h"
+#include "vo/pixel_selector.h"
+#include "vo/window.h"
+
+namespace d3vo {
+
+// Where new points get their depth (the torch model, or ground truth in tests): torch-free.
+class DepthPredictor {
+ public:
+  virtual ~DepthPredictor() = default;
+  // Metric z-depth (0 = unknown) of frame `index`'s image, the image's size.
+  virtual GreyImage PredictDepth(size_t index, const GreyImage& image) = 0;
+};
+
+struct KeyframePolicyOptions {
+  double flow_translation_weight = 0.04;  // x (640 + 480) / (w + h): RMS flow (translation only) share.
+  double flow_weight = 0.02;              // x (640 + 480) / (w + h): RMS flow (full motion) share.
+  double exposure_weight = 2.0;           // x |a| (relative log gain to the keyframe).
+  double residual_growth = 2.0;           // New keyframe when the RMSE exceeds this x the first one.
+  int max_interval = 10;                  // Frames between keyframes at most.
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("flow_translation_weight", flow_translation_weight);
+    v("flow_weight", flow_weight);
+    v("exposure_weight", exposure_weight);
+    v("residual_growth", residual_growth);
+    v("max_interval", max_interval);
+  }
+  void Check(const std::string& prefix) const;
+};
+
+struct VoOptions {
+  int pyramid_levels = 0;         // 0: as many as keep the coarsest level >= 24 pixels high.
+  int points_per_keyframe = 400;  // Points each keyframe adds to the bundle adjustment.
+  PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
+  TrackerOptions tracker;
+  WindowOptions window;
+  KeyframePolicyOptions keyframes;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("pyramid_levels", pyramid_levels);
+    v("points_per_keyframe", points_per_keyframe);
+    v("selector", selector);
+    v("tracker", tracker);
+    v("window", window);
+    v("keyframes", keyframes);
+  }
+  void Check(const std::string& prefix) const;
+};
+
+struct FrameStats {
+  size_t index = 0;
+  double timestamp = 0.0;
+  bool keyframe = false;
+  std::string status;  // ok | lost | diverged | first
+  double rmse = 0.0;   // Tracking RMSE (grey levels).
+  int residuals = 0;
+  double inlier_ratio = 0.0;
+  int tracker_iterations = 0;
+  double keyframe_score = 0.0;
+  int active_points = 0;                  // In the window after this frame.
+  double affine_a = 0.0, affine_b = 0.0;  // Relative to the reference keyframe.
+  double ms_tracking = 0.0, ms_backend = 0.0, ms_total = 0.0;
+};
+
+// Receives read-only snapshots after every frame.
+class VoObserver {
+ public:
+  virtual ~VoObserver() = default;
+  virtual void OnFrame(const FrameStats& stats, const SE3& world_from_cam) = 0;
+  virtual void OnKeyframeMarginalized(const WindowKeyframe& keyframe, const std::vector<WindowPoint>& points) = 0;
+};
+
+class VisualOdometry {
+ public:
+  VisualOdometry(const PinholeCamera& camera, const VoOptions& options, DepthPredictor* predictor);
+
+  // Processes the next frame (grey, [0, 255], the camera's size). Throws DataError on a wrong size.
+  FrameStats AddFrame(const GreyImage& image, double timestamp);
+  // world_from_cam of every frame so far (world = the first camera), keyframes at their latest
+  // estimates and other frames relative to their reference keyframe.
+  Trajectory Poses() const;
+  void AddObserver(VoObserver* observer) { observers_.push_back(observer); }
+  // Marginalizes what is left in the window (observers receive its keyframes).
+  void Finish();
+  const std::vector<PinholeCamera>& cameras() const { return cameras_; }
+
+ private:
+  struct FrameRecord {
+    double timestamp;
+    int reference_id;  // Keyframe the pose is relative to.
+    SE3 cur_from_ref;
+  };
+  void MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a, double b);
+  SE3 KeyframeCamFromWorld(int id) const;
+  double KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const;
+
+  std::vector<PinholeCamera> cameras_;
+  VoOptions options_;
+  DepthPredictor* predictor_;
+  CoarseTracker tracker_;
+  WindowedBundleAdjustment window_;
+  std::vector<FrameRecord> records_;
+  std::vector<std::pair<int, SE3>> final_keyframes_;  // Marginalized keyframes: id, cam_from_world.
+  std::vector<TrackPoint> reference_points_;
+  int reference_id_ = -1;
+  double reference_rmse_ = -1;  // First tracking RMSE against the current reference.
+  int frames_since_keyframe_ = 0;
+  std::vector<VoObserver*> observers_;
+};
+
+}  // namespace d3vo
