@@ -68,12 +68,17 @@ struct SynthFlags {
 // Renders a synthetic sequence into flags.out (the synth command, also used by the demo).
 int RunSynth(const CommonFlags& flags, const SynthFlags& synth);
 
+// Runs the VO on a dataset folder into flags.out (the vo command, also used by the demo);
+// `extra_sets` are --set overrides applied after the user's.
+int RunVo(const CommonFlags& flags, const std::string& dataset, const std::vector<std::string>& extra_sets);
+
 // The commands of this build, in the order `d3vo --help` lists them.
 std::vector<Command> AllCommands();
 
 // Individual commands (tools/*_command.cc).
 Command InfoCommand();
 Command SynthCommand();
+Command VoCommand();
 Command EvalOdomCommand();
 
 }  // namespace d3vo

@@ -1,10 +1,13 @@
 // The command table, and the commands that are not built yet.
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
 #include <memory>
 
 #include "common/error.h"
+#include "common/trajectory.h"
 #include "tools/command.h"
+#include "tools/odometry_metrics.h"
 
 namespace d3vo {
 namespace {
@@ -34,29 +37,53 @@ Command DemoCommand() {
   command.name = "demo";
   command.summary = "Run the whole pipeline on a built-in synthetic scene";
   command.add_flags = [frames](CLI::App* app) {
-    app->add_option("--frames", *frames, "Frames of the synthetic road sequence")->default_val(100);
+    app->add_option("--frames", *frames, "Frames of the synthetic road sequence (at least 3)")
+        ->check(CLI::Range(3, 1000000))
+        ->default_val(100);
   };
   command.run = [frames](const CommonFlags& flags) -> int {
     ResolveCommandOptions<NoOptions>(flags);
-    // The demo replaces what an earlier demo (or synth run) left in its folder; any other non-empty
-    // folder still needs --force.
+    // The demo replaces what an earlier demo left in its folder (data/, vo/); other existing files
+    // there still need --force.
     CommonFlags demo = flags;
     if (demo.out.empty()) demo.out = "runs/demo";
     std::error_code ec;
-    demo.force = flags.force || std::filesystem::is_regular_file(std::filesystem::path(demo.out) / "manifest.json", ec);
+    demo.force =
+        flags.force || std::filesystem::is_regular_file(std::filesystem::path(demo.out) / "data" / "manifest.json", ec);
     demo.sets.clear();
+    const std::string data = demo.out + "/data";
+    const std::string drive = data + "/2020_06_16/2020_06_16_drive_0001_sync";
+    std::cout << "d3vo demo, step 1 of 3: render the synthetic default (road scene, KITTI raw layout, mild "
+                 "phenomena)\n";
+    CommonFlags synth_flags = demo;
+    synth_flags.out = data;
     SynthFlags synth;
     synth.frames = *frames;
-    std::cout << "d3vo demo, step 1: render the synthetic default (road scene, KITTI raw layout, mild phenomena)\n";
-    const int code = RunSynth(demo, synth);
+    int code = RunSynth(synth_flags, synth);
     if (code != 0) return code;
-    std::cout << "\nd3vo demo: rendered " << *frames << " stereo frames with exact depth, poses and exposures into "
-              << demo.out << " (see " << demo.out << "/manifest.json and " << demo.out
-              << "/preview/).\nThe next steps (train -> vo -> eval-odom -> report) join the demo as those commands "
-                 "are built;\nthe Status section of README.md lists what works. Try:\n"
-              << "  d3vo info " << demo.out << "/2020_06_16/2020_06_16_drive_0001_sync\n"
-              << "  d3vo synth --scene room --variant difficult --frames 200 --out runs/room\n"
-              << "  d3vo eval-odom --est EST.txt --gt GT.txt --out runs/eval\n";
+    std::cout << "\nd3vo demo, step 2 of 3: monocular VO on the left images (point depth from the renderer's "
+                 "ground truth, standing in for the network)\n";
+    CommonFlags vo_flags = demo;
+    vo_flags.out = demo.out + "/vo";
+    code = RunVo(vo_flags, drive, {"vo.window.depth_prior_sigma=0.01"});
+    if (code != 0) return code;
+    std::cout << "\nd3vo demo, step 3 of 3: evaluate against the ground truth\n";
+    const PosePairs pairs = PairByIndex(ReadKittiTrajectory(vo_flags.out + "/poses.txt"),
+                                        ReadKittiTrajectory(drive + "/ground_truth/poses_left.txt"), "vo", "truth");
+    const double length = DistanceTravelled(pairs.ground_truth).back();
+    const AteResult ate = EvaluateAte(pairs, Alignment::kSE3);
+    const AteResult sim3 = EvaluateAte(pairs, Alignment::kSim3);
+    const KittiResult kitti = EvaluateKitti(pairs);
+    std::cout << std::fixed << std::setprecision(3) << "  path " << length << " m, ATE (SE3 alignment, no scale) "
+              << ate.translation.rmse << " m = " << 100.0 * ate.translation.rmse / std::max(length, 1e-9)
+              << "% of the path, scale error " << 100.0 * std::abs(1.0 - sim3.scale) << "%";
+    if (kitti.valid()) std::cout << ", KITTI t_rel " << kitti.t_rel_percent << "%";
+    std::cout << "\n\nd3vo demo: done. Outputs in " << demo.out << ": data/ (the rendered dataset, manifest.json, "
+              << "preview/), vo/ (poses.txt, poses_tum.txt, frames.jsonl, points.ply).\n"
+              << "Training and the report join the demo as they are built (README.md, Status). Try:\n"
+              << "  d3vo eval-odom --est " << vo_flags.out << "/poses.txt --gt " << drive
+              << "/ground_truth/poses_left.txt --out " << demo.out << "/eval\n"
+              << "  d3vo synth --scene room --variant difficult --frames 200 --out runs/room\n";
     return 0;
   };
   return command;
@@ -71,7 +98,7 @@ std::vector<Command> AllCommands() {
       NotBuilt("export", "Export a checkpoint as a model file"),
       NotBuilt("infer", "Predict depth and uncertainty maps for images"),
       NotBuilt("eval-depth", "Evaluate predicted depth against ground truth"),
-      NotBuilt("vo", "Run monocular visual odometry with a model"),
+      VoCommand(),
       EvalOdomCommand(),
       NotBuilt("report", "Write an HTML report with plots"),
       DemoCommand(),

@@ -113,7 +113,8 @@ void WritePreviews(const LayoutWriter& writer, const std::vector<SyntheticFrame>
 int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
   std::vector<std::string> overrides;
   if (!synth.phenomena.empty()) {
-    for (const auto& [key, value] : OptionsToJson(Phenomena::Preset(synth.phenomena)).items()) {
+    const Json preset = OptionsToJson(Phenomena::Preset(synth.phenomena));  // Outlives the loop.
+    for (const auto& [key, value] : preset.items()) {
       overrides.push_back(Override("phenomena." + key, value));
     }
   }

@@ -59,4 +59,20 @@ void AbsoluteJacobians(const PixelResidual& residual, const Mat6& adjoint_th, do
   (*j_host)(7) = scale;
 }
 
+void RelativeParameterMaps(const Mat6& adjoint_th, double a_relative, double host_b,
+                           Eigen::Matrix<double, 8, 8>* m_host, Eigen::Matrix<double, 8, 8>* m_target) {
+  const double scale = std::exp(a_relative);
+  m_host->setZero();
+  m_target->setZero();
+  m_host->topLeftCorner<6, 6>() = -adjoint_th;
+  m_target->topLeftCorner<6, 6>().setIdentity();
+  // a = a_t - a_h, b = b_t - e^a b_h.
+  (*m_host)(6, 6) = -1.0;
+  (*m_host)(7, 6) = scale * host_b;
+  (*m_host)(7, 7) = -scale;
+  (*m_target)(6, 6) = 1.0;
+  (*m_target)(7, 6) = -scale * host_b;
+  (*m_target)(7, 7) = 1.0;
+}
+
 }  // namespace d3vo

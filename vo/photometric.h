@@ -68,4 +68,10 @@ bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& tar
 void AbsoluteJacobians(const PixelResidual& residual, const Mat6& adjoint_th, double a_relative, double host_intensity,
                        double host_b, Eigen::Matrix<double, 1, 8>* j_host, Eigen::Matrix<double, 1, 8>* j_target);
 
+// The maps from absolute host / target parameters to the relative ones of a pair:
+// d(xi_th, a, b) = M_host d(xi_h, a_h, b_h) + M_target d(xi_t, a_t, b_t), so that
+// J_host = J_rel M_host and J_target = J_rel M_target (J_rel = [dr/dxi_th, dr/da, dr/db]).
+void RelativeParameterMaps(const Mat6& adjoint_th, double a_relative, double host_b,
+                           Eigen::Matrix<double, 8, 8>* m_host, Eigen::Matrix<double, 8, 8>* m_target);
+
 }  // namespace d3vo

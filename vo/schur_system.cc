@@ -38,6 +38,29 @@ void SchurSystem::AddResidual(int host, const RowVec8& j_host, int target, const
   gd_[point] += w * j_point * r;
 }
 
+void SchurSystem::AddRelativePairBlock(int host, int target, const Mat8& m_host, const Mat8& m_target,
+                                       const Mat8& h_rel, const Vec8& g_rel) {
+  const int h = kFrameParams * host, t = kFrameParams * target;
+  const Mat8 hm_h = h_rel * m_host, hm_t = h_rel * m_target;
+  hff_.block<8, 8>(h, h).noalias() += m_host.transpose() * hm_h;
+  hff_.block<8, 8>(t, t).noalias() += m_target.transpose() * hm_t;
+  const Mat8 ht = m_host.transpose() * hm_t;
+  hff_.block<8, 8>(h, t) += ht;
+  hff_.block<8, 8>(t, h) += ht.transpose();
+  gf_.segment<8>(h).noalias() += m_host.transpose() * g_rel;
+  gf_.segment<8>(t).noalias() += m_target.transpose() * g_rel;
+}
+
+void SchurSystem::AddPointTerms(int point, int host, int target, const Mat8& m_host, const Mat8& m_target,
+                                const Vec8& c_rel, double h_point, double g_point) {
+  auto [it_h, inserted_h] = hfd_[point].try_emplace(host, Vec8::Zero());
+  it_h->second.noalias() += m_host.transpose() * c_rel;
+  auto [it_t, inserted_t] = hfd_[point].try_emplace(target, Vec8::Zero());
+  it_t->second.noalias() += m_target.transpose() * c_rel;
+  hdd_[point] += h_point;
+  gd_[point] += g_point;
+}
+
 void SchurSystem::AddPointPrior(int point, double residual, double w) {
   hdd_[point] += w;
   gd_[point] += w * residual;

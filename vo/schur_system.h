@@ -31,6 +31,15 @@ class SchurSystem {
   // -1 for residuals that involve one frame only), with its Jacobian blocks.
   void AddResidual(int host, const RowVec8& j_host, int target, const RowVec8& j_target, int point, double j_point,
                    double r, double w);
+  // Normal equations accumulated in the relative parameters of a host-target pair (pose of
+  // target_from_host and relative a, b): with d(relative) = M_host d(host) + M_target d(target),
+  // adds the blocks M^T h_rel M and M^T g_rel of both frames (no point part).
+  void AddRelativePairBlock(int host, int target, const Mat8& m_host, const Mat8& m_target, const Mat8& h_rel,
+                            const Vec8& g_rel);
+  // A point's coupling with the frames, given in the same relative parameters (c_rel = sum of
+  // w J_rel^T j_point), plus its own terms (sum of w j_point^2, sum of w j_point r).
+  void AddPointTerms(int point, int host, int target, const Mat8& m_host, const Mat8& m_target, const Vec8& c_rel,
+                     double h_point, double g_point);
   // A prior on one point's inverse depth: w (d - d0)^2 / 2 with residual (d - d0).
   void AddPointPrior(int point, double residual, double w);
   // A dense prior 1/2 dx^T H dx + g^T dx on all frame parameters (8 * num_frames).

@@ -74,12 +74,45 @@ double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBright
          o.exposure_weight * std::abs(affine.a);
 }
 
+// Where the predictor has no depth (e.g. a stereo stand-in without a right image), pixels take the
+// inverse depth of the window's active points projected into the new keyframe (3x3 splats).
+void VisualOdometry::InheritWindowDepth(const PinholeCamera& cam, const SE3& cam_from_world, int new_id,
+                                        GreyImage* depth) const {
+  size_t valid = 0;
+  for (int i = 0; i < depth->width() * depth->height(); ++i) valid += depth->data()[i] > 0;
+  if (valid > static_cast<size_t>(depth->width()) * depth->height() / 20) return;
+  GreyImage splat(depth->width(), depth->height());
+  for (const WindowPoint& p : window_.points()) {
+    if (p.state != PointState::kActive || p.host_id == new_id || !(p.idepth > 0)) continue;
+    const int k = window_.KeyframeIndex(p.host_id);
+    if (k < 0) continue;
+    const WindowKeyframe& host = window_.keyframes()[k];
+    const Vec3 x =
+        cam_from_world * (host.cam_from_world.inverse() * host.frame->camera(0).Unproject(p.uv, 1.0 / p.idepth));
+    Vec2 uv;
+    if (!cam.Project(x, &uv, nullptr, 0.05) || !cam.InImage(uv, 1)) continue;
+    const int cx = static_cast<int>(std::lround(uv.x())), cy = static_cast<int>(std::lround(uv.y()));
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int xx = cx + dx, yy = cy + dy;
+        if (xx < 0 || yy < 0 || xx >= splat.width() || yy >= splat.height()) continue;
+        float& z = splat.at(xx, yy);
+        if (z == 0 || x.z() < z) z = static_cast<float>(x.z());  // The nearest surface wins.
+      }
+    }
+  }
+  for (int i = 0; i < depth->width() * depth->height(); ++i) {
+    if (!(depth->data()[i] > 0)) depth->data()[i] = splat.data()[i];
+  }
+}
+
 void VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world,
                                   double a, double b) {
   const int id = static_cast<int>(index);
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
-  const GreyImage depth = predictor_->PredictDepth(index, frame->image());
+  GreyImage depth = predictor_->PredictDepth(index, frame->image());
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
+  InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
   reference_points_.clear();
   std::vector<const SelectedPixel*> with_depth;

@@ -107,6 +107,7 @@ class VisualOdometry {
   };
   void MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a, double b);
   SE3 KeyframeCamFromWorld(int id) const;
+  void InheritWindowDepth(const PinholeCamera& camera, const SE3& cam_from_world, int new_id, GreyImage* depth) const;
   double KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const;
 
   std::vector<PinholeCamera> cameras_;

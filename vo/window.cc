@@ -130,6 +130,11 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
   if (decide) pixel_masks->assign(static_cast<size_t>(active) * nk, 0);
   PixelResidual res[kPatternSize];
   bool ok[kPatternSize];
+  const size_t pairs = static_cast<size_t>(nk) * nk;
+  std::vector<Mat8> pair_h(system ? pairs : 0, Mat8::Zero()), pair_m_host(system ? pairs : 0),
+      pair_m_target(system ? pairs : 0);
+  std::vector<Vec8> pair_g(system ? pairs : 0, Vec8::Zero());
+  std::vector<char> pair_used(pairs, 0);
   const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
   for (size_t i = 0; i < points_.size(); ++i) {
     const int pi = index_of[i];
@@ -163,20 +168,48 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
         for (int j = 0; j < kPatternSize; ++j) mask |= ok[j] ? (1 << j) : 0;
       }
       if (used_blocks) ++*used_blocks;
-      Mat6 adjoint;
-      if (system) adjoint = t_th.Adjoint();
-      for (int j = 0; j < kPatternSize; ++j) {
-        if (!(mask >> j & 1)) continue;
-        if (!ok[j]) {
-          energy += p.weight[j] * outlier_cost;
+      // Accumulate in the pair's relative parameters; converted to absolute ones once per pair.
+      Mat8 h_rel = Mat8::Zero();
+      Vec8 g_rel = Vec8::Zero(), c_rel = Vec8::Zero();
+      double h_point = 0.0, g_point = 0.0;
+      Eigen::Matrix<double, 8, 1> j;
+      for (int jj = 0; jj < kPatternSize; ++jj) {
+        if (!(mask >> jj & 1)) continue;
+        if (!ok[jj]) {
+          energy += p.weight[jj] * outlier_cost;
           continue;
         }
-        energy += p.weight[j] * HuberCost(res[j].r, options_.huber);
+        energy += p.weight[jj] * HuberCost(res[jj].r, options_.huber);
         if (!system) continue;
-        const double w = p.weight[j] * HuberWeight(res[j].r, options_.huber);
-        RowVec8 j_target, j_host;
-        AbsoluteJacobians(res[j], adjoint, rel.a, p.host_intensity[j], host.b, &j_host, &j_target);
-        system->AddResidual(h, j_host, t, j_target, pi, res[j].d_idepth * p.idepth_ratio[j], res[j].r, w);
+        const double w = p.weight[jj] * HuberWeight(res[jj].r, options_.huber);
+        j.head<6>() = res[jj].d_xi.transpose();
+        j(6) = res[jj].d_a;
+        j(7) = res[jj].d_b;
+        const double jd = res[jj].d_idepth * p.idepth_ratio[jj];
+        h_rel.selfadjointView<Eigen::Upper>().rankUpdate(j, w);
+        g_rel += w * res[jj].r * j;
+        c_rel += w * jd * j;
+        h_point += w * jd * jd;
+        g_point += w * jd * res[jj].r;
+      }
+      if (!system) continue;
+      const size_t pair = static_cast<size_t>(h) * nk + t;
+      if (!pair_used[pair]) {
+        pair_used[pair] = 1;
+        RelativeParameterMaps(t_th.Adjoint(), rel.a, host.b, &pair_m_host[pair], &pair_m_target[pair]);
+      }
+      pair_h[pair] += h_rel;
+      pair_g[pair] += g_rel;
+      system->AddPointTerms(pi, h, t, pair_m_host[pair], pair_m_target[pair], c_rel, h_point, g_point);
+    }
+  }
+  if (system) {
+    for (int h = 0; h < nk; ++h) {
+      for (int t = 0; t < nk; ++t) {
+        const size_t pair = static_cast<size_t>(h) * nk + t;
+        if (!pair_used[pair]) continue;
+        const Mat8 full = pair_h[pair].selfadjointView<Eigen::Upper>();
+        system->AddRelativePairBlock(h, t, pair_m_host[pair], pair_m_target[pair], full, pair_g[pair]);
       }
     }
   }

@@ -72,22 +72,30 @@ TEST(Cli, UnknownFlagListsTheFlags) {
 }
 
 TEST(Cli, CommandsNotBuiltSaySoAndFail) {
-  for (const char* command : {"train", "export", "infer", "eval-depth", "vo", "report", "bench"}) {
+  for (const char* command : {"train", "export", "infer", "eval-depth", "report", "bench"}) {
     const RunResult result = RunD3vo(command);
     EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
     EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
   }
 }
 
+size_t CountLinesIn(const std::string& path) {
+  size_t n = 0;
+  for (const TextLine& line : ReadTextLines(path)) n += !Trim(line.text).empty();
+  return n;
+}
+
 TEST(Cli, DemoRendersTheSyntheticDefaultAndCanRunAgain) {
   testing::TempDir dir;
   for (int run = 0; run < 2; ++run) {
-    const RunResult result = RunD3vo("demo --frames 3 --out " + dir.File("demo"));
+    const RunResult result = RunD3vo("demo --frames 6 --out " + dir.File("demo"));
     EXPECT_EQ(result.exit_code, 0) << result.output;
-    EXPECT_NE(result.output.find("rendered 3 stereo frames"), std::string::npos) << result.output;
+    EXPECT_NE(result.output.find("step 3 of 3"), std::string::npos) << result.output;
+    EXPECT_NE(result.output.find("ATE (SE3 alignment"), std::string::npos) << result.output;
   }
-  EXPECT_TRUE(fs::exists(dir.File("demo/2020_06_16/2020_06_16_drive_0001_sync/image_02/data/0000000002.png")));
-  EXPECT_TRUE(fs::exists(dir.File("demo/manifest.json")));
+  EXPECT_TRUE(fs::exists(dir.File("demo/data/2020_06_16/2020_06_16_drive_0001_sync/image_02/data/0000000005.png")));
+  EXPECT_TRUE(fs::exists(dir.File("demo/data/manifest.json")));
+  EXPECT_EQ(CountLinesIn(dir.File("demo/vo/poses.txt")), 6u);
 }
 
 TEST(Cli, InfoDescribesTheRealSampleAndRecordsItsConfig) {
@@ -349,6 +357,82 @@ TEST(CliSynth, ExistingOutputNeedsForceAndForceReplacesTheOldSequence) {
   EXPECT_FALSE(fs::exists(out + "/sequences/00/image_2/000003.png"));  // No stale frames of the old run.
   EXPECT_EQ(ReadTextFile(keep), "mine");
   EXPECT_EQ(RunD3vo("info " + out + "/sequences/00").exit_code, 0);
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+size_t CountLines(const std::string& path) {
+  size_t n = 0;
+  for (const TextLine& line : ReadTextLines(path)) n += !Trim(line.text).empty();
+  return n;
+}
+
+TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
+  testing::TempDir dir;
+  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 12 --set width=160 --set height=96 "
+                    "--set velodyne=false --out " +
+                    dir.File("data"))
+                .exit_code,
+            0);
+  const RunResult r = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("vo ["), std::string::npos) << r.output;
+  EXPECT_EQ(CountLines(dir.File("vo/poses.txt")), 12u);
+  EXPECT_EQ(CountLines(dir.File("vo/poses_tum.txt")), 12u);
+  EXPECT_EQ(CountLines(dir.File("vo/frames.jsonl")), 12u);
+  const Json first = Json::parse(ReadTextLines(dir.File("vo/frames.jsonl")).front().text);
+  EXPECT_EQ(first["status"], "first");
+  EXPECT_TRUE(first.contains("ms_tracking") && first.contains("active_points"));
+  EXPECT_EQ(ReadTextFile(dir.File("vo/points.ply")).rfind("ply\nformat ascii 1.0\nelement vertex ", 0), 0u);
+  // The estimate follows the truth on this short clean drive (metric: no scale correction).
+  const RunResult eval =
+      RunD3vo("eval-odom --est " + dir.File("vo/poses.txt") + " --gt " +
+              dir.File("data/sequences/00/ground_truth/poses_left.txt") + " --out " + dir.File("eval"));
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  const Json metrics = LoadJsonFile(dir.File("eval/metrics.json"));
+  const Json& seq = metrics["sequences"][0];
+  EXPECT_EQ(seq["pairs"], 12);
+  EXPECT_LT(seq["ate_m"]["se3"]["rmse"].get<double>(), 0.05 * seq["path_length_m"].get<double>()) << seq.dump();
+  // Deterministic: the same poses again.
+  ASSERT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo2")).exit_code, 0);
+  EXPECT_EQ(ReadTextFile(dir.File("vo/poses.txt")), ReadTextFile(dir.File("vo2/poses.txt")));
+}
+
+TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
+  testing::TempDir dir;
+  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 8 --set width=160 --set height=96 "
+                    "--set velodyne=false --out " +
+                    dir.File("data"))
+                .exit_code,
+            0);
+  // Frame 5 becomes unreadable.
+  WriteFileAtomically(dir.File("data/sequences/00/image_2/000005.png"), "not a png");
+  const RunResult stop = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("stop"));
+  EXPECT_EQ(stop.exit_code, 3) << stop.output;
+  EXPECT_NE(stop.output.find("000005.png"), std::string::npos) << stop.output;
+  EXPECT_EQ(CountLines(dir.File("stop/poses.txt")), 5u);  // Frames 0..4.
+  const RunResult skip =
+      RunD3vo("vo " + dir.File("data/sequences/00") + " --set on_bad_frame=skip --out " + dir.File("skip"));
+  EXPECT_EQ(skip.exit_code, 0) << skip.output;
+  EXPECT_NE(skip.output.find("skipping frame 5"), std::string::npos) << skip.output;
+  EXPECT_EQ(CountLines(dir.File("skip/poses.txt")), 7u);
+  // A missing dataset and an unknown depth source are clear errors.
+  EXPECT_EQ(RunD3vo("vo " + dir.File("nothing") + " --out " + dir.File("x")).exit_code, 3);
+  EXPECT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --set depth=lidar --out " + dir.File("y")).exit_code, 2);
+}
+
+TEST(CliVo, RunsOnTheRealKittiSampleWithStereoDepth) {
+  D3VO_REQUIRE_SAMPLE_DATA();
+  testing::TempDir dir;
+  const RunResult r = RunD3vo("vo " + KittiSample() + " --out " + dir.File("vo"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(CountLines(dir.File("vo/poses.txt")), 6u);
+  EXPECT_EQ(CountLines(dir.File("vo/frames.jsonl")), 6u);
+  EXPECT_NE(r.output.find("depth from stereo"), std::string::npos) << r.output;
 }
 
 }  // namespace

@@ -1,0 +1,238 @@
+// `d3vo vo DATASET`: monocular direct sparse odometry on the left images of a dataset, with point
+// depth from a stand-in predictor until a trained model is given: the synthetic ground truth
+// (`--depth ground-truth`) or stereo matching of the right image (`--depth stereo`, OpenCV SGBM).
+// Writes poses (KITTI and TUM), per-frame statistics (JSONL), keyframe points (PLY).
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include "common/dataset.h"
+#include "common/error.h"
+#include "common/files.h"
+#include "common/logging.h"
+#include "common/trajectory.h"
+#include "tools/command.h"
+#include "vo/system.h"
+
+namespace d3vo {
+namespace fs = std::filesystem;
+namespace {
+
+struct VoCommandOptions {
+  std::string layout = "auto";        // auto | kitti-raw | kitti-odometry | euroc.
+  std::string depth = "auto";         // auto (ground-truth when present, else stereo) | ground-truth | stereo.
+  std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
+  int first_frame = 0;                // First frame to process.
+  int max_frames = 0;                 // 0: all.
+  VoOptions vo;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("layout", layout);
+    v("depth", depth);
+    v("on_bad_frame", on_bad_frame);
+    v("first_frame", first_frame);
+    v("max_frames", max_frames);
+    v("vo", vo);
+  }
+  void Check(const std::string& prefix) const {
+    CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
+    CheckOneOf(prefix, "depth", depth, {"auto", "ground-truth", "stereo"});
+    CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
+    CheckRange(prefix, "first_frame", first_frame, 0, 1 << 30);
+    CheckRange(prefix, "max_frames", max_frames, 0, 1 << 30);
+    vo.Check(prefix.empty() ? "vo" : prefix + ".vo");
+  }
+};
+
+class GroundTruthDepth : public DepthPredictor {
+ public:
+  explicit GroundTruthDepth(SyntheticGroundTruth gt) : gt_(std::move(gt)) {}
+  GreyImage PredictDepth(size_t index, const GreyImage&) override { return gt_.ReadDepth(index, Side::kLeft); }
+
+ private:
+  SyntheticGroundTruth gt_;
+};
+
+// Depth from semi-global matching of the rectified pair (a stand-in for the network's depth).
+class StereoDepth : public DepthPredictor {
+ public:
+  explicit StereoDepth(const StereoDataset& data) : data_(data), rig_(data.Rig()) {}
+  GreyImage PredictDepth(size_t index, const GreyImage& left) override {
+    if (!data_.HasImage(index, Side::kRight)) {
+      D3VO_LOG(Debug) << "frame " << index << " has no right image: its keyframe inherits the window's depth";
+      return GreyImage(left.width(), left.height());
+    }
+    const GreyImage right = data_.ReadGrey(index, Side::kRight);
+    cv::Mat l(left.height(), left.width(), CV_8U), r(right.height(), right.width(), CV_8U);
+    for (int y = 0; y < left.height(); ++y) {
+      for (int x = 0; x < left.width(); ++x) {
+        l.at<uint8_t>(y, x) = static_cast<uint8_t>(std::clamp(left.at(x, y), 0.0f, 255.0f));
+        r.at<uint8_t>(y, x) = static_cast<uint8_t>(std::clamp(right.at(x, y), 0.0f, 255.0f));
+      }
+    }
+    const int disparities = std::max(16, ((left.width() / 8) + 15) / 16 * 16);
+    cv::Ptr<cv::StereoSGBM> sgbm =
+        cv::StereoSGBM::create(0, disparities, 5, 8 * 25, 32 * 25, 1, 0, 10, 100, 2, cv::StereoSGBM::MODE_SGBM);
+    cv::Mat disparity;
+    sgbm->compute(l, r, disparity);
+    GreyImage depth(left.width(), left.height());
+    for (int y = 0; y < left.height(); ++y) {
+      for (int x = 0; x < left.width(); ++x) {
+        const double d = disparity.at<int16_t>(y, x) / 16.0;
+        if (d > 0.5) depth.at(x, y) = static_cast<float>(rig_.DepthFromDisparity(d));
+      }
+    }
+    return depth;
+  }
+
+ private:
+  const StereoDataset& data_;
+  StereoRig rig_;
+};
+
+// Collects the keyframe point clouds for the PLY file.
+class PointCollector : public VoObserver {
+ public:
+  void OnFrame(const FrameStats&, const SE3&) override {}
+  void OnKeyframeMarginalized(const WindowKeyframe& kf, const std::vector<WindowPoint>& points) override {
+    const SE3 world_from_cam = kf.cam_from_world.inverse();
+    const PinholeCamera& cam = kf.frame->camera(0);
+    for (const WindowPoint& p : points) {
+      if (!(p.idepth > 0)) continue;
+      const Vec3 x = world_from_cam * cam.Unproject(p.uv, 1.0 / p.idepth);
+      points_.push_back({x.cast<float>(), static_cast<uint8_t>(std::clamp(p.host_intensity[4], 0.0f, 255.0f))});
+    }
+  }
+  void Write(const std::string& path) const {
+    std::ostringstream out;
+    out << "ply\nformat ascii 1.0\nelement vertex " << points_.size()
+        << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\n"
+           "property uchar blue\nend_header\n";
+    for (const auto& [x, grey] : points_) {
+      out << x.x() << ' ' << x.y() << ' ' << x.z() << ' ' << int(grey) << ' ' << int(grey) << ' ' << int(grey) << '\n';
+    }
+    WriteFileAtomically(path, out.str());
+  }
+  size_t size() const { return points_.size(); }
+
+ private:
+  std::vector<std::pair<Eigen::Vector3f, uint8_t>> points_;
+};
+
+Json StatsJson(const FrameStats& s) {
+  return Json{{"frame", s.index},
+              {"timestamp", s.timestamp},
+              {"keyframe", s.keyframe},
+              {"status", s.status},
+              {"rmse", s.rmse},
+              {"residuals", s.residuals},
+              {"inlier_ratio", s.inlier_ratio},
+              {"tracker_iterations", s.tracker_iterations},
+              {"keyframe_score", s.keyframe_score},
+              {"active_points", s.active_points},
+              {"affine_a", s.affine_a},
+              {"affine_b", s.affine_b},
+              {"ms_tracking", s.ms_tracking},
+              {"ms_backend", s.ms_backend},
+              {"ms_total", s.ms_total}};
+}
+
+}  // namespace
+
+int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets) {
+  const VoCommandOptions options = ResolveCommandOptions<VoCommandOptions>(flags, extra_sets);
+  const std::unique_ptr<StereoDataset> data = OpenDataset(dataset_path, options.layout);
+  std::unique_ptr<DepthPredictor> predictor;
+  std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
+  std::string depth = options.depth;
+  if (depth == "auto") depth = gt ? "ground-truth" : "stereo";
+  if (depth == "ground-truth") {
+    D3VO_CHECK_AS(DataError, gt.has_value(),
+                  data->root() << " has no synthetic ground_truth/ folder; use --set depth=stereo");
+    predictor = std::make_unique<GroundTruthDepth>(*gt);
+  } else {
+    predictor = std::make_unique<StereoDepth>(*data);
+  }
+  PrepareOutputFolder(flags);
+  WriteResolvedConfig(flags, "vo", OptionsToJson(options));
+  const fs::path out(flags.out);
+
+  VisualOdometry vo(data->Rig().left(), options.vo, predictor.get());
+  PointCollector cloud;
+  vo.AddObserver(&cloud);
+  const size_t first = static_cast<size_t>(options.first_frame);
+  D3VO_CHECK_AS(ConfigError, first < data->NumFrames(),
+                "first_frame " << first << " but the dataset has " << data->NumFrames() << " frames");
+  size_t last = data->NumFrames();
+  if (options.max_frames > 0) last = std::min(last, first + options.max_frames);
+  D3VO_LOG(Info) << "vo: " << data->layout() << " " << data->root() << ", frames " << first << ".." << last - 1
+                 << ", depth from " << depth;
+
+  std::ofstream stats((out / "frames.jsonl").string());
+  D3VO_CHECK_AS(IoError, stats.good(), "cannot write " << (out / "frames.jsonl").string());
+  // Whatever happens, the poses computed so far are written.
+  const auto write_outputs = [&] {
+    const Trajectory poses = vo.Poses();
+    WriteKittiTrajectory((out / "poses.txt").string(), poses);
+    WriteTumTrajectory((out / "poses_tum.txt").string(), poses);
+    cloud.Write((out / "points.ply").string());
+  };
+  ProgressBar progress("vo", static_cast<long>(last - first));
+  int skipped = 0, lost = 0, keyframes = 0;
+  double ms_tracking = 0, ms_backend = 0;
+  try {
+    for (size_t i = first; i < last; ++i) {
+      GreyImage image;
+      try {
+        image = data->ReadGrey(i, Side::kLeft);
+      } catch (const IoError& e) {
+        if (options.on_bad_frame == "stop") throw;
+        D3VO_LOG(Warning) << "skipping frame " << i << ": " << WithoutLocation(e);
+        ++skipped;
+        progress.Advance();
+        continue;
+      }
+      const FrameStats s = vo.AddFrame(image, data->Timestamp(i));
+      stats << StatsJson(s).dump() << '\n';
+      lost += s.status == "lost" || s.status == "diverged";
+      keyframes += s.keyframe;
+      ms_tracking += s.ms_tracking, ms_backend += s.ms_backend;
+      std::ostringstream status;
+      status << std::fixed << std::setprecision(1) << "rmse " << s.rmse << ", " << keyframes << " kf";
+      progress.SetStatus(status.str());
+      progress.Advance();
+    }
+  } catch (...) {
+    write_outputs();
+    D3VO_LOG(Error) << "stopped; the poses of the frames processed so far are in " << (out / "poses.txt").string();
+    throw;
+  }
+  vo.Finish();
+  progress.Finish();
+  write_outputs();
+  const size_t n = last - first - skipped;
+  D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
+                 << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
+                 << " ms/frame tracking, " << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; "
+                 << cloud.size() << " points; wrote " << (out / "poses.txt").string();
+  return 0;
+}
+
+Command VoCommand() {
+  auto dataset = std::make_shared<std::string>();
+  Command command;
+  command.name = "vo";
+  command.summary = "Run monocular visual odometry on a dataset";
+  command.add_flags = [dataset](CLI::App* app) {
+    app->add_option("dataset", *dataset, "Dataset folder (KITTI raw drive, KITTI odometry sequence, EuRoC)")
+        ->required();
+  };
+  command.run = [dataset](const CommonFlags& flags) { return RunVo(flags, *dataset, {}); };
+  return command;
+}
+
+}  // namespace d3vo
