@@ -11,6 +11,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 
 #include "common/camera.h"
 #include "vo/frame.h"
@@ -26,8 +27,10 @@ constexpr int kPatternRadius = 2;
 // Relative affine brightness: I_target ~ e^a I_host + b.
 struct AffineBrightness {
   double a = 0.0, b = 0.0;
+  double scale = 0.0;  // e^a when cached by the caller (0: computed from a).
   // The relative parameters between frames with absolute parameters (a_h, b_h) and (a_t, b_t).
   static AffineBrightness Relative(double a_host, double b_host, double a_target, double b_target);
+  AffineBrightness WithScale() const { return {a, b, std::exp(a)}; }
 };
 
 // Huber IRLS weight: 1 inside [-k, k], k / |r| outside.
@@ -56,9 +59,43 @@ struct PixelResidual {
 // Evaluates one pattern pixel. `ray` = K^-1 [u + delta; 1] in the host (z = 1); `host_intensity`
 // = I_h(u + delta). Returns false (residual unusable) when the point is behind the target camera
 // or lands outside [border, size - 1 - border]. Jacobians only when `jacobians`.
-bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th, const Vec3& t_th,
-                           const Vec3& ray, double idepth, double host_intensity, const AffineBrightness& affine,
-                           bool jacobians, PixelResidual* out, double border = 1.0);
+inline bool EvaluatePixelResidual(const PinholeCamera& camera, const GradientImage& target, const Mat3& r_th,
+                                  const Vec3& t_th, const Vec3& ray, double idepth, double host_intensity,
+                                  const AffineBrightness& affine, bool jacobians, PixelResidual* out,
+                                  double border = 1.0) {
+  // Y = R ray + d t is the target point scaled by d (projection is scale invariant); X = Y / d.
+  const Vec3 y = r_th * ray + idepth * t_th;
+  if (!(y.z() > 1e-9)) return false;  // Behind the target camera.
+  const double inv_z = 1.0 / y.z();
+  const double u = camera.fx() * y.x() * inv_z + camera.cx();
+  const double v = camera.fy() * y.y() * inv_z + camera.cy();
+  if (!(u >= border && v >= border && u <= target.width() - 1.0 - border && v <= target.height() - 1.0 - border)) {
+    return false;
+  }
+  Vec3f sample;
+  if (!SampleIntensityAndGradient(target, u, v, &sample)) return false;
+  const double scale = affine.scale > 0 ? affine.scale : std::exp(affine.a);
+  out->r = sample[0] - (scale * host_intensity + affine.b);
+  out->target_uv = Vec2(u, v);
+  out->target_gx = sample[1];
+  out->target_gy = sample[2];
+  if (!jacobians) return true;
+  // dr/dp = grad I_t; dp/dY = [fx/z 0 -fx x/z^2; 0 fy/z -fy y/z^2] (same form for X = Y / d, with
+  // the inverse depth folded in where X is needed).
+  const double gx = sample[1], gy = sample[2];
+  const double du_dy0 = camera.fx() * inv_z, du_dy2 = -camera.fx() * y.x() * inv_z * inv_z;
+  const double dv_dy1 = camera.fy() * inv_z, dv_dy2 = -camera.fy() * y.y() * inv_z * inv_z;
+  // dr/dY.
+  const Vec3 dr_dy(gx * du_dy0, gy * dv_dy1, gx * du_dy2 + gy * dv_dy2);
+  out->d_idepth = dr_dy.dot(t_th);
+  // X = Y / d; dX/dxi = [I, -[X]x]; dr/dX = d * dr/dY, so the rotational part -dr/dX [X]x =
+  // (X x dr/dX)^T = (Y x dr/dY)^T needs no division (points at infinity, d = 0, are fine).
+  out->d_xi.head<3>() = (idepth * dr_dy).transpose();
+  out->d_xi.tail<3>() = y.cross(dr_dy).transpose();
+  out->d_a = -scale * host_intensity;
+  out->d_b = -1.0;
+  return true;
+}
 
 // Chain rule from the relative residual to the absolute parameters of host h and target t
 // (left increments of cam_from_world, then a, b): with T_th = T_t T_h^-1,

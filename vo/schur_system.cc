@@ -23,16 +23,14 @@ void SchurSystem::AddResidual(int host, const RowVec8& j_host, int target, const
   const int t = kFrameParams * target;
   hff_.block<8, 8>(t, t).noalias() += w * j_target.transpose() * j_target;
   gf_.segment<8>(t) += w * r * j_target.transpose();
-  auto [coupling_t, inserted_t] = hfd_[point].try_emplace(target, Vec8::Zero());
-  coupling_t->second += w * j_point * j_target.transpose();
+  Coupling(point, target) += w * j_point * j_target.transpose();
   if (host >= 0) {
     const int h = kFrameParams * host;
     hff_.block<8, 8>(h, h).noalias() += w * j_host.transpose() * j_host;
     hff_.block<8, 8>(h, t).noalias() += w * j_host.transpose() * j_target;
     hff_.block<8, 8>(t, h).noalias() += w * j_target.transpose() * j_host;
     gf_.segment<8>(h) += w * r * j_host.transpose();
-    auto [it, inserted] = hfd_[point].try_emplace(host, Vec8::Zero());
-    it->second += w * j_point * j_host.transpose();
+    Coupling(point, host) += w * j_point * j_host.transpose();
   }
   hdd_[point] += w * j_point * j_point;
   gd_[point] += w * j_point * r;
@@ -53,12 +51,18 @@ void SchurSystem::AddRelativePairBlock(int host, int target, const Mat8& m_host,
 
 void SchurSystem::AddPointTerms(int point, int host, int target, const Mat8& m_host, const Mat8& m_target,
                                 const Vec8& c_rel, double h_point, double g_point) {
-  auto [it_h, inserted_h] = hfd_[point].try_emplace(host, Vec8::Zero());
-  it_h->second.noalias() += m_host.transpose() * c_rel;
-  auto [it_t, inserted_t] = hfd_[point].try_emplace(target, Vec8::Zero());
-  it_t->second.noalias() += m_target.transpose() * c_rel;
+  Coupling(point, host).noalias() += m_host.transpose() * c_rel;
+  Coupling(point, target).noalias() += m_target.transpose() * c_rel;
   hdd_[point] += h_point;
   gd_[point] += g_point;
+}
+
+Vec8& SchurSystem::Coupling(int point, int frame) {
+  for (auto& [f, c] : hfd_[point]) {
+    if (f == frame) return c;
+  }
+  hfd_[point].emplace_back(frame, Vec8::Zero());
+  return hfd_[point].back().second;
 }
 
 void SchurSystem::AddPointPrior(int point, double residual, double w) {

@@ -8,7 +8,7 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <unordered_map>
+#include <utility>
 #include <vector>
 
 namespace d3vo {
@@ -61,10 +61,12 @@ class SchurSystem {
 
  private:
   int num_frames_;
-  MatX hff_;                                        // 8F x 8F.
-  VecX gf_;                                         // 8F.
-  std::vector<double> hdd_, gd_;                    // Per point.
-  std::vector<std::unordered_map<int, Vec8>> hfd_;  // Per point: frame -> coupling column.
+  MatX hff_;                      // 8F x 8F.
+  VecX gf_;                       // 8F.
+  std::vector<double> hdd_, gd_;  // Per point.
+  // Per point: (frame, coupling column) for the few frames it is seen in.
+  std::vector<std::vector<std::pair<int, Vec8>>> hfd_;
+  Vec8& Coupling(int point, int frame);
 };
 
 }  // namespace d3vo

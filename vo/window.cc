@@ -23,6 +23,7 @@ void WindowOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "max_keyframes", max_keyframes, 2, 50);
   CheckRange(prefix, "iterations", iterations, 0, 1000);
   CheckRange(prefix, "lambda", lambda, 0.0, 1e6);
+  CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
   CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_threshold", outlier_threshold, 1.0, 1000.0);
   CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
@@ -135,6 +136,13 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       pair_m_target(system ? pairs : 0);
   std::vector<Vec8> pair_g(system ? pairs : 0, Vec8::Zero());
   std::vector<char> pair_used(pairs, 0);
+  struct PairGeometry {
+    bool ready = false;
+    SE3 t_th;
+    Mat3 r;
+    AffineBrightness rel;
+  };
+  std::vector<PairGeometry> pair_geometry(pairs);
   const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
   for (size_t i = 0; i < points_.size(); ++i) {
     const int pi = index_of[i];
@@ -148,9 +156,17 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       uint8_t& mask = (*pixel_masks)[static_cast<size_t>(pi) * nk + t];
       if (!decide && mask == 0) continue;
       const WindowKeyframe& target = keyframes[t];
-      const SE3 t_th = target.cam_from_world * host.cam_from_world.inverse();
-      const Mat3 r = t_th.rotation().matrix();
-      const AffineBrightness rel = AffineBrightness::Relative(host.a, host.b, target.a, target.b);
+      const size_t pair = static_cast<size_t>(h) * nk + t;
+      PairGeometry& geometry = pair_geometry[pair];
+      if (!geometry.ready) {
+        geometry.t_th = target.cam_from_world * host.cam_from_world.inverse();
+        geometry.r = geometry.t_th.rotation().matrix();
+        geometry.rel = AffineBrightness::Relative(host.a, host.b, target.a, target.b).WithScale();
+        geometry.ready = true;
+      }
+      const SE3& t_th = geometry.t_th;
+      const Mat3& r = geometry.r;
+      const AffineBrightness& rel = geometry.rel;
       int valid = 0;
       double squared = 0.0;
       for (int j = 0; j < kPatternSize; ++j) {
@@ -193,7 +209,6 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
         g_point += w * jd * res[jj].r;
       }
       if (!system) continue;
-      const size_t pair = static_cast<size_t>(h) * nk + t;
       if (!pair_used[pair]) {
         pair_used[pair] = 1;
         RelativeParameterMaps(t_th.Adjoint(), rel.a, host.b, &pair_m_host[pair], &pair_m_target[pair]);
@@ -355,7 +370,7 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
         ++summary.accepted;
         lambda = std::max(lambda * 0.5, 1e-8);
         accepted = true;
-        if (energy - next < 1e-6 * energy) it = options_.iterations;  // Converged.
+        if (energy - next < options_.min_relative_decrease * energy) it = options_.iterations;  // Converged.
       } else {
         lambda *= 4;
       }

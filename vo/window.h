@@ -24,23 +24,25 @@
 namespace d3vo {
 
 struct WindowOptions {
-  int max_keyframes = 7;             // Window size; older keyframes are marginalized.
-  int iterations = 6;                // Levenberg-Marquardt iterations per optimization.
-  double lambda = 1e-3;              // Initial damping.
-  double huber = 9.0;                // Huber threshold, grey levels.
-  double outlier_threshold = 40.0;   // A point-frame residual block with RMS above this is dropped.
-  double gradient_weight = 50.0;     // c of the gradient weight; 0: off.
-  double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
-  double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
-  double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
-  double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
-  int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
+  int max_keyframes = 7;                // Window size; older keyframes are marginalized.
+  int iterations = 6;                   // Levenberg-Marquardt iterations per optimization.
+  double lambda = 1e-3;                 // Initial damping.
+  double min_relative_decrease = 1e-3;  // Stop when an accepted step lowers the energy less.
+  double huber = 9.0;                   // Huber threshold, grey levels.
+  double outlier_threshold = 40.0;      // A point-frame residual block with RMS above this is dropped.
+  double gradient_weight = 50.0;        // c of the gradient weight; 0: off.
+  double depth_prior_weight = 1.0;      // Weight of the predictor's inverse depth per point (0: none).
+  double depth_prior_sigma = 0.1;       // Relative standard deviation of the predicted depth.
+  double gauge_weight = 1e8;            // Prior fixing the first keyframe (pose and affine).
+  double affine_prior_weight = 0.0;     // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
+  int min_good_residuals = 1;           // A point needs this many good frame blocks to stay active.
 
   template <class V>
   void VisitFields(V& v) {
     v("max_keyframes", max_keyframes);
     v("iterations", iterations);
     v("lambda", lambda);
+    v("min_relative_decrease", min_relative_decrease);
     v("huber", huber);
     v("outlier_threshold", outlier_threshold);
     v("gradient_weight", gradient_weight);
