@@ -11,6 +11,7 @@
 #include "tools/synth/sequence.h"
 #include "vo/coarse_tracker.h"
 #include "vo/pixel_selector.h"
+#include "vo/window.h"
 
 namespace d3vo {
 namespace {
@@ -69,6 +70,64 @@ void BM_Track512x256(benchmark::State& s) { Track(s, 512, 256); }
 void BM_Track640x480(benchmark::State& s) { Track(s, 640, 480); }
 BENCHMARK(BM_Track512x256)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Track640x480)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+
+// The backend: one optimization of a 7-keyframe window with about 2000 points (around 290 per
+// keyframe, DSO's density), keyframes two frames apart, started 1 cm / 0.1 degree off.
+struct WindowSetup {
+  std::unique_ptr<SyntheticSequence> seq;
+  std::vector<std::shared_ptr<Frame>> frames;
+  std::vector<SyntheticFrame> rendered;
+};
+
+const WindowSetup& GetWindow(int width, int height) {
+  static std::map<int, std::unique_ptr<WindowSetup>> cache;
+  auto& s = cache[width * 10000 + height];
+  if (s) return *s;
+  s = std::make_unique<WindowSetup>();
+  SynthOptions o;
+  o.frames = 16;
+  o.width = width, o.height = height;
+  o.phenomena = Phenomena::Preset("none");
+  s->seq = std::make_unique<SyntheticSequence>(o, 3);
+  const std::vector<PinholeCamera> cams = CameraPyramid(s->seq->rig().left(), 1);
+  for (int i = 0; i < 7; ++i) {
+    s->rendered.push_back(s->seq->Render(2 * i, false));
+    s->frames.push_back(std::make_shared<Frame>(2 * i, s->rendered.back().time, s->rendered.back().left_grey, cams));
+  }
+  return *s;
+}
+
+void Backend(benchmark::State& state, int width, int height) {
+  const WindowSetup& s = GetWindow(width, height);
+  WindowOptions options;
+  options.depth_prior_sigma = 0.01;
+  PixelSelectorOptions po;
+  po.target_points = 290;
+  int points = 0, iterations = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    WindowedBundleAdjustment ba(options);
+    const SE3 first_inv = s.rendered[0].world_from_left;
+    for (size_t i = 0; i < s.frames.size(); ++i) {
+      const SE3 truth = s.rendered[i].world_from_left.inverse() * first_inv;
+      const SE3 start = i == 0 ? truth : SE3::Exp((Vec6() << 0.01, 0, 0.005, 0.002, 0, 0).finished()) * truth;
+      ba.AddKeyframe(s.frames[i], s.frames[i]->id(), start, 0.0, 0.0);
+      for (const SelectedPixel& p : SelectPixels(*s.frames[i], po)) {
+        const float z = s.rendered[i].left_depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
+        if (z > 0) ba.AddPoint(s.frames[i]->id(), p.uv, 1.0 / z, 1.0 / z, &s.rendered[i].left_depth);
+      }
+    }
+    points = ba.num_active_points();
+    state.ResumeTiming();
+    iterations += ba.Optimize().iterations;
+  }
+  state.counters["points"] = points;
+  state.counters["iterations"] = static_cast<double>(iterations) / state.iterations();
+}
+void BM_Backend512x256(benchmark::State& s) { Backend(s, 512, 256); }
+void BM_Backend640x480(benchmark::State& s) { Backend(s, 640, 480); }
+BENCHMARK(BM_Backend512x256)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_Backend640x480)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 void BM_SetReference640x480(benchmark::State& state) {
   const Setup& s = Get(640, 480);
