@@ -1,13 +1,12 @@
 // The `d3vo` binary: one subcommand per job. Library code throws; this file alone picks exit codes:
 //   0 success, 1 internal error, 2 usage or config error, 3 bad input data (missing/corrupt file,
 //   malformed calibration, inconsistent data), 4 command not built yet.
-#include <malloc.h>
 
-#include <climits>
 #include <iostream>
 
 #include "common/error.h"
 #include "common/logging.h"
+#include "common/malloc_tuning.h"
 #include "tools/command.h"
 #include "train/torch_runtime.h"
 
@@ -28,10 +27,7 @@ std::string CommandList(const std::vector<d3vo::Command>& commands) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Large tensors page-fault on every step with glibc's default mmap threshold (3-4x slower
-  // training); keep freed memory in the heap instead.
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, INT_MAX);
+  d3vo::KeepLargeAllocationsMapped();
 
   const std::vector<d3vo::Command> commands = d3vo::AllCommands();
   CLI::App app(

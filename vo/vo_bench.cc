@@ -3,11 +3,10 @@
 //
 //   build/vo/vo_bench
 #include <benchmark/benchmark.h>
-#include <malloc.h>
 
-#include <climits>
 #include <memory>
 
+#include "common/malloc_tuning.h"
 #include "tools/synth/sequence.h"
 #include "vo/coarse_tracker.h"
 #include "vo/pixel_selector.h"
@@ -156,8 +155,7 @@ BENCHMARK(BM_Frame640x480)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 }  // namespace d3vo
 
 int main(int argc, char** argv) {
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, INT_MAX);
+  d3vo::KeepLargeAllocationsMapped();  // As in the d3vo binary.
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;

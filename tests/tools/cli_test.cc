@@ -365,12 +365,6 @@ TEST(CliSynth, ExistingOutputNeedsForceAndForceReplacesTheOldSequence) {
 namespace d3vo {
 namespace {
 
-size_t CountLines(const std::string& path) {
-  size_t n = 0;
-  for (const TextLine& line : ReadTextLines(path)) n += !Trim(line.text).empty();
-  return n;
-}
-
 TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   testing::TempDir dir;
   ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 12 --set width=160 --set height=96 "
@@ -381,9 +375,9 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   const RunResult r = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("vo ["), std::string::npos) << r.output;
-  EXPECT_EQ(CountLines(dir.File("vo/poses.txt")), 12u);
-  EXPECT_EQ(CountLines(dir.File("vo/poses_tum.txt")), 12u);
-  EXPECT_EQ(CountLines(dir.File("vo/frames.jsonl")), 12u);
+  EXPECT_EQ(CountLinesIn(dir.File("vo/poses.txt")), 12u);
+  EXPECT_EQ(CountLinesIn(dir.File("vo/poses_tum.txt")), 12u);
+  EXPECT_EQ(CountLinesIn(dir.File("vo/frames.jsonl")), 12u);
   const Json first = Json::parse(ReadTextLines(dir.File("vo/frames.jsonl")).front().text);
   EXPECT_EQ(first["status"], "first");
   EXPECT_TRUE(first.contains("ms_tracking") && first.contains("active_points"));
@@ -414,12 +408,12 @@ TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
   const RunResult stop = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("stop"));
   EXPECT_EQ(stop.exit_code, 3) << stop.output;
   EXPECT_NE(stop.output.find("000005.png"), std::string::npos) << stop.output;
-  EXPECT_EQ(CountLines(dir.File("stop/poses.txt")), 5u);  // Frames 0..4.
+  EXPECT_EQ(CountLinesIn(dir.File("stop/poses.txt")), 5u);  // Frames 0..4.
   const RunResult skip =
       RunD3vo("vo " + dir.File("data/sequences/00") + " --set on_bad_frame=skip --out " + dir.File("skip"));
   EXPECT_EQ(skip.exit_code, 0) << skip.output;
   EXPECT_NE(skip.output.find("skipping frame 5"), std::string::npos) << skip.output;
-  EXPECT_EQ(CountLines(dir.File("skip/poses.txt")), 7u);
+  EXPECT_EQ(CountLinesIn(dir.File("skip/poses.txt")), 7u);
   // A missing dataset and an unknown depth source are clear errors.
   EXPECT_EQ(RunD3vo("vo " + dir.File("nothing") + " --out " + dir.File("x")).exit_code, 3);
   EXPECT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --set depth=lidar --out " + dir.File("y")).exit_code, 2);
@@ -430,8 +424,8 @@ TEST(CliVo, RunsOnTheRealKittiSampleWithStereoDepth) {
   testing::TempDir dir;
   const RunResult r = RunD3vo("vo " + KittiSample() + " --out " + dir.File("vo"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_EQ(CountLines(dir.File("vo/poses.txt")), 6u);
-  EXPECT_EQ(CountLines(dir.File("vo/frames.jsonl")), 6u);
+  EXPECT_EQ(CountLinesIn(dir.File("vo/poses.txt")), 6u);
+  EXPECT_EQ(CountLinesIn(dir.File("vo/frames.jsonl")), 6u);
   EXPECT_NE(r.output.find("depth from stereo"), std::string::npos) << r.output;
 }
 

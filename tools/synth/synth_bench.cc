@@ -3,12 +3,11 @@
 //
 //   build/tools/synth/synth_bench [--benchmark_filter=Road]
 #include <benchmark/benchmark.h>
-#include <malloc.h>
 
-#include <climits>
 #include <filesystem>
 #include <memory>
 
+#include "common/malloc_tuning.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
 
@@ -88,9 +87,7 @@ BENCHMARK(BM_WriteFrameKittiRaw512x256)->Unit(benchmark::kMillisecond)->MinTime(
 }  // namespace d3vo
 
 int main(int argc, char** argv) {
-  // As in the d3vo binary: keep large buffers mapped (glibc would return and page-fault them).
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, INT_MAX);
+  d3vo::KeepLargeAllocationsMapped();  // As in the d3vo binary.
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;
