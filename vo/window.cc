@@ -26,6 +26,8 @@ void WindowOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
   CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_threshold", outlier_threshold, 1.0, 1000.0);
+  CheckRange(prefix, "outlier_factor", outlier_factor, 0.0, 100.0);
+  CheckRange(prefix, "outlier_min", outlier_min, 0.0, 1000.0);
   CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
   CheckRange(prefix, "depth_prior_weight", depth_prior_weight, 0.0, 1e12);
   CheckRange(prefix, "depth_prior_sigma", depth_prior_sigma, 1e-6, 10.0);
@@ -111,8 +113,8 @@ bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idep
 
 double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& keyframes,
                                           const std::vector<double>& idepths, SchurSystem* system,
-                                          std::vector<uint8_t>* pixel_masks, int* used_blocks,
-                                          int* dropped_blocks) const {
+                                          std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks,
+                                          std::vector<double>* block_rms) const {
   // pixel_masks: per active point and keyframe, which pattern pixels take part (0: block unused).
   // Filled when empty; with a fixed set, a pixel that has left the target costs what an outlier
   // does, and one that was outside at linearization is ignored, so energies stay comparable.
@@ -177,7 +179,10 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       }
       if (decide) {
         if (valid < kPatternSize / 2) continue;  // Mostly outside the target: not observed there.
-        if (std::sqrt(squared / valid) > options_.outlier_threshold) {
+        const double rms = std::sqrt(squared / valid);
+        if (block_rms) block_rms->push_back(rms);
+        const double threshold = block_threshold_ > 0 ? block_threshold_ : options_.outlier_threshold;
+        if (rms > threshold) {
           if (dropped_blocks) ++*dropped_blocks;
           continue;
         }
@@ -331,6 +336,18 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
   if (nk < 2 || idepths.empty()) return summary;
   double lambda = options_.lambda;
   std::vector<uint8_t> blocks;
+  // The adaptive block threshold of this optimization, from the blocks at the current state.
+  {
+    block_threshold_ = 0.0;
+    std::vector<double> rms;
+    Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr, &rms);
+    blocks.clear();
+    if (!rms.empty() && options_.outlier_factor > 0) {
+      std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+      block_threshold_ =
+          std::clamp(options_.outlier_factor * rms[rms.size() / 2], options_.outlier_min, options_.outlier_threshold);
+    }
+  }
   for (int it = 0; it < options_.iterations; ++it) {
     SchurSystem system(nk, static_cast<int>(idepths.size()));
     blocks.clear();

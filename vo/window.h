@@ -29,13 +29,17 @@ struct WindowOptions {
   double lambda = 1e-3;                 // Initial damping.
   double min_relative_decrease = 1e-3;  // Stop when an accepted step lowers the energy less.
   double huber = 9.0;                   // Huber threshold, grey levels.
-  double outlier_threshold = 40.0;      // A point-frame residual block with RMS above this is dropped.
-  double gradient_weight = 50.0;        // c of the gradient weight; 0: off.
-  double depth_prior_weight = 1.0;      // Weight of the predictor's inverse depth per point (0: none).
-  double depth_prior_sigma = 0.1;       // Relative standard deviation of the predicted depth.
-  double gauge_weight = 1e8;            // Prior fixing the first keyframe (pose and affine).
-  double affine_prior_weight = 0.0;     // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
-  int min_good_residuals = 1;           // A point needs this many good frame blocks to stay active.
+  double outlier_threshold = 40.0;      // A point-frame block with RMS above this is always dropped.
+  // Blocks are also dropped above outlier_factor x the median block RMS of the window (adapts to
+  // noise and appearance change, like DSO's per-frame energy thresholds), never below outlier_min.
+  double outlier_factor = 1.5;
+  double outlier_min = 5.0;
+  double gradient_weight = 50.0;     // c of the gradient weight; 0: off.
+  double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
+  double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
+  double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
+  double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
+  int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
 
   template <class V>
   void VisitFields(V& v) {
@@ -45,6 +49,8 @@ struct WindowOptions {
     v("min_relative_decrease", min_relative_decrease);
     v("huber", huber);
     v("outlier_threshold", outlier_threshold);
+    v("outlier_factor", outlier_factor);
+    v("outlier_min", outlier_min);
     v("gradient_weight", gradient_weight);
     v("depth_prior_weight", depth_prior_weight);
     v("depth_prior_sigma", depth_prior_sigma);
@@ -123,7 +129,8 @@ class WindowedBundleAdjustment {
   };
   // Photometric energy and (when `system`) the normal equations at a state.
   double Evaluate(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths, SchurSystem* system,
-                  std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks) const;
+                  std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks,
+                  std::vector<double>* block_rms = nullptr) const;
   // Priors: depth priors of the active points, per-frame priors (gauge, affine) of every keyframe
   // or only of keyframe `only_frame`, and the marginalization prior.
   double PriorEnergy(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
@@ -138,7 +145,8 @@ class WindowedBundleAdjustment {
   MatX prior_h_;
   VecX prior_g_;
   std::vector<WindowKeyframe> prior_at_;
-  int gauge_id_ = -1;  // The first keyframe, held by the gauge prior until it is marginalized.
+  double block_threshold_ = 0.0;  // Block RMS threshold of the current optimization (0: the cap).
+  int gauge_id_ = -1;             // The first keyframe, held by the gauge prior until it is marginalized.
   SE3 gauge_pose_;
   double gauge_a_ = 0.0, gauge_b_ = 0.0;
 };

@@ -27,17 +27,17 @@ class TrueDepth : public DepthPredictor {
 };
 
 struct RunResult {
-  double ate_rmse = 0, length = 0;
+  double ate_rmse = 0, length = 0, t_rel_percent = -1;
   int keyframes = 0, lost = 0;
   double ms_per_frame = 0;
 };
 
-RunResult RunOn(const std::string& scene, int frames, int width, int height) {
+RunResult RunOn(const std::string& scene, int frames, int width, int height, const std::string& phenomena = "none") {
   SynthOptions o;
   o.scene = scene;
   o.frames = frames;
   o.width = width, o.height = height;
-  o.phenomena = Phenomena::Preset("none");
+  o.phenomena = Phenomena::Preset(phenomena);
   const SyntheticSequence seq(o, 2);
   TrueDepth predictor;
   VoOptions vo;
@@ -61,16 +61,43 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height) {
   const PosePairs pairs = PairByIndex(estimate, truth, "vo", "truth");
   result.length = DistanceTravelled(pairs.ground_truth).back();
   result.ate_rmse = EvaluateAte(pairs, Alignment::kSE3).translation.rmse;
+  const KittiResult kitti = EvaluateKitti(pairs);
+  if (kitti.valid()) result.t_rel_percent = kitti.t_rel_percent;
   return result;
 }
 
-TEST(VisualOdometry, TracksARoadSequenceWithTrueDepth) {
-  const RunResult r = RunOn("road", 80, 320, 160);
-  std::cout << "road: ATE " << r.ate_rmse << " m over " << r.length << " m, " << r.keyframes << " keyframes, " << r.lost
-            << " lost, " << r.ms_per_frame << " ms/frame (incl. rendering)\n";
+void Report(const std::string& name, const RunResult& r) {
+  std::cout << name << ": ATE(SE3) " << r.ate_rmse << " m over " << r.length << " m (" << 100 * r.ate_rmse / r.length
+            << "%), t_rel " << r.t_rel_percent << "%, " << r.keyframes << " keyframes, " << r.lost << " lost, "
+            << r.ms_per_frame << " ms/frame (with rendering)\n";
+}
+
+// The engine's targets with the true depth as predictor, phenomena off, 500 frames: ATE after
+// SE(3) alignment (no scale correction) below 0.5% of the path, KITTI t_rel below 1%.
+TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
+  const RunResult r = RunOn("road", 500, 320, 160);
+  Report("road", r);
   EXPECT_EQ(r.lost, 0);
-  // An interim bound while the backend is tuned (the target is 0.5% over 500+ frames).
-  EXPECT_LT(r.ate_rmse, 0.01 * r.length);
+  EXPECT_LT(r.ate_rmse, 0.005 * r.length);
+  ASSERT_GE(r.t_rel_percent, 0.0) << "the drive should be longer than 100 m";
+  EXPECT_LT(r.t_rel_percent, 1.0);
+}
+
+TEST(VisualOdometry, RoomOf500FramesMeetsTheAccuracyTarget) {
+  const RunResult r = RunOn("room", 500, 240, 160);
+  Report("room", r);
+  EXPECT_EQ(r.lost, 0);
+  EXPECT_LT(r.ate_rmse, 0.005 * r.length);
+}
+
+// With exposure changes, speculars, mirrors, moving objects, noise: the whole sequence is tracked.
+TEST(VisualOdometry, TracksThroughThePhenomena) {
+  for (const std::string scene : {"road", "room"}) {
+    const RunResult r = RunOn(scene, 150, 240, 160, "strong");
+    Report(scene + " (strong phenomena)", r);
+    EXPECT_EQ(r.lost, 0) << scene;
+    EXPECT_LT(r.ate_rmse, 0.02 * r.length) << scene;
+  }
 }
 
 }  // namespace
