@@ -27,6 +27,7 @@ void VoOptions::Check(const std::string& prefix) const {
   const auto sub = [&](const char* key) { return prefix.empty() ? std::string(key) : prefix + "." + key; };
   CheckRange(prefix, "pyramid_levels", pyramid_levels, 0, 10);
   CheckRange(prefix, "points_per_keyframe", points_per_keyframe, 1, 100000);
+  CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
   window.Check(sub("window"));
@@ -132,7 +133,8 @@ void VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t in
   if (window_.keyframes().size() >= 2) window_.Optimize();
   while (static_cast<int>(window_.keyframes().size()) > options_.window.max_keyframes) {
     std::vector<WindowPoint> points;
-    const WindowKeyframe removed = window_.MarginalizeOldest(&points);
+    const int index = options_.marginalize == "oldest" ? 0 : window_.ChooseKeyframeToMarginalize();
+    const WindowKeyframe removed = window_.MarginalizeKeyframe(index, &points);
     final_keyframes_.push_back({removed.id, removed.cam_from_world});
     for (VoObserver* o : observers_) o->OnKeyframeMarginalized(removed, points);
   }

@@ -45,6 +45,9 @@ struct KeyframePolicyOptions {
 struct VoOptions {
   int pyramid_levels = 0;         // 0: as many as keep the coarsest level >= 24 pixels high.
   int points_per_keyframe = 400;  // Points each keyframe adds to the bundle adjustment.
+  // Which keyframe leaves a full window: oldest, or distance (DSO's score; without DSO's visibility
+  // rule it keeps stale keyframes on forward drives: 1.5% t_rel instead of 0.17% on the synthetic road).
+  std::string marginalize = "oldest";
   PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
   WindowOptions window;
@@ -54,6 +57,7 @@ struct VoOptions {
   void VisitFields(V& v) {
     v("pyramid_levels", pyramid_levels);
     v("points_per_keyframe", points_per_keyframe);
+    v("marginalize", marginalize);
     v("selector", selector);
     v("tracker", tracker);
     v("window", window);

@@ -413,10 +413,15 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
 }
 
 WindowKeyframe WindowedBundleAdjustment::MarginalizeOldest(std::vector<WindowPoint>* marginalized_points) {
-  D3VO_CHECK(!keyframes_.empty(), "empty window");
+  return MarginalizeKeyframe(0, marginalized_points);
+}
+
+WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vector<WindowPoint>* marginalized_points) {
+  D3VO_CHECK(index >= 0 && index < static_cast<int>(keyframes_.size()),
+             "keyframe index " << index << " of " << keyframes_.size());
   const int nk = static_cast<int>(keyframes_.size());
-  const int old_id = keyframes_.front().id;
-  // The system of what leaves: the points hosted in the oldest keyframe (with their residuals into
+  const int old_id = keyframes_[index].id;
+  // The system of what leaves: the points hosted in the keyframe (with their residuals into
   // every other keyframe and their depth priors) and all priors.
   std::vector<WindowPoint> kept_points, leaving;
   for (const WindowPoint& p : points_) {
@@ -433,12 +438,12 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeOldest(std::vector<WindowPoi
   SchurSystem system(nk, static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
   Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
-  // Only the priors that involve what leaves (frame priors of the oldest keyframe, the leaving
+  // Only the priors that involve what leaves (frame priors of the keyframe, the leaving
   // points' depth priors, the previous marginalization prior); the others keep applying as they are.
-  PriorEnergy(keyframes_, idepths, &system, 0);
+  PriorEnergy(keyframes_, idepths, &system, index);
   MatX h;
   VecX g;
-  system.MarginalizeFrame(0, &h, &g);
+  system.MarginalizeFrame(index, &h, &g);
   points_ = kept_points;
   if (marginalized_points) {
     for (WindowPoint p : leaving) {
@@ -447,13 +452,41 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeOldest(std::vector<WindowPoi
     }
   }
   (void)all;
-  const WindowKeyframe removed = keyframes_.front();
-  keyframes_.erase(keyframes_.begin());
+  const WindowKeyframe removed = keyframes_[index];
+  keyframes_.erase(keyframes_.begin() + index);
   prior_h_ = h;
   prior_g_ = g;
   prior_at_ = keyframes_;                   // The new prior is linearized at the current estimates.
   if (old_id == gauge_id_) gauge_id_ = -1;  // Its information now lives in the prior.
   return removed;
+}
+
+}  // namespace d3vo
+
+namespace d3vo {
+
+int WindowedBundleAdjustment::ChooseKeyframeToMarginalize() const {
+  const int nk = static_cast<int>(keyframes_.size());
+  if (nk <= 2) return 0;
+  // DSO's distance score: keep keyframes spread out and close to the newest one.
+  //   s(i) = sqrt(d(i, newest)) * sum over j (not i, not newest) of 1 / (d(i, j) + eps).
+  std::vector<Vec3> centre(nk);
+  for (int k = 0; k < nk; ++k) centre[k] = keyframes_[k].cam_from_world.inverse().translation();
+  const int newest = nk - 1;
+  double mean_step = 0;
+  for (int k = 1; k < nk; ++k) mean_step += (centre[k] - centre[k - 1]).norm() / (nk - 1);
+  const double eps = 1e-4 + 1e-2 * mean_step;
+  int best = 0;
+  double best_score = -1;
+  for (int i = 0; i < newest - 1; ++i) {  // Never the newest two.
+    double sum = 0;
+    for (int j = 0; j < newest; ++j) {
+      if (j != i) sum += 1.0 / ((centre[i] - centre[j]).norm() + eps);
+    }
+    const double score = std::sqrt((centre[i] - centre[newest]).norm() + eps) * sum;
+    if (score > best_score) best_score = score, best = i;
+  }
+  return best;
 }
 
 }  // namespace d3vo

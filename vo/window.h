@@ -108,6 +108,11 @@ class WindowedBundleAdjustment {
   // Marginalizes the oldest keyframe and the points it hosts into the prior; residuals of other
   // points in it are dropped. Returns the removed keyframe.
   WindowKeyframe MarginalizeOldest(std::vector<WindowPoint>* marginalized_points = nullptr);
+  // The same for the keyframe at `index` (0 = oldest).
+  WindowKeyframe MarginalizeKeyframe(int index, std::vector<WindowPoint>* marginalized_points = nullptr);
+  // DSO's choice: the keyframe whose distance score is highest (far from the newest and close to
+  // the others), never one of the newest two.
+  int ChooseKeyframeToMarginalize() const;
 
   const std::vector<WindowKeyframe>& keyframes() const { return keyframes_; }
   const std::vector<WindowPoint>& points() const { return points_; }

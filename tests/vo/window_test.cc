@@ -96,6 +96,8 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
     const double expected = std::log(k.rendered[i].exposure.left_gain / k.rendered[0].exposure.left_gain);
     EXPECT_NEAR(ba.keyframes()[i].a - ba.keyframes()[0].a, expected, 0.05) << i;
   }
+  // DSO's distance score never picks one of the newest two keyframes.
+  EXPECT_LT(ba.ChooseKeyframeToMarginalize(), 3);
   // Marginalize the oldest keyframe (the gauge), add the next, optimize: the rest stays right.
   std::vector<WindowPoint> gone;
   const WindowKeyframe removed = ba.MarginalizeOldest(&gone);
@@ -111,6 +113,12 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
   AddPoints(&ba, k, 5, 300);
   ba.Optimize();
   EXPECT_EQ(ba.keyframes().size(), 5u);
+  EXPECT_LT(MaxTranslationError(ba, k, all), 0.006);
+  // A keyframe from the middle of the window can leave too.
+  const WindowKeyframe middle = ba.MarginalizeKeyframe(2);
+  EXPECT_EQ(ba.keyframes().size(), 4u);
+  EXPECT_LT(ba.KeyframeIndex(middle.id), 0);
+  ba.Optimize();
   EXPECT_LT(MaxTranslationError(ba, k, all), 0.006);
 }
 
