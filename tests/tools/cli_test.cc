@@ -419,6 +419,24 @@ TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
   EXPECT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --set depth=lidar --out " + dir.File("y")).exit_code, 2);
 }
 
+TEST(CliVo, WrongImageSizeAndMissingCalibrationAreClearErrors) {
+  testing::TempDir dir;
+  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 6 --set width=160 --set height=96 "
+                    "--set velodyne=false --out " +
+                    dir.File("data"))
+                .exit_code,
+            0);
+  WriteGrey(dir.File("data/sequences/00/image_2/000004.png"), GreyImage(64, 32, 100.0f));
+  const RunResult size = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("size"));
+  EXPECT_EQ(size.exit_code, 3) << size.output;
+  EXPECT_NE(size.output.find("64x32"), std::string::npos) << size.output;
+  EXPECT_EQ(CountLinesIn(dir.File("size/poses.txt")), 4u);  // Frames 0..3 are kept.
+  fs::remove(dir.File("data/sequences/00/calib.txt"));
+  const RunResult calib = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("calib"));
+  EXPECT_EQ(calib.exit_code, 3) << calib.output;
+  EXPECT_NE(calib.output.find("calib.txt"), std::string::npos) << calib.output;
+}
+
 TEST(CliVo, RunsOnTheRealKittiSampleWithStereoDepth) {
   D3VO_REQUIRE_SAMPLE_DATA();
   testing::TempDir dir;
