@@ -431,7 +431,6 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
       kept_points.push_back(p);
     }
   }
-  std::vector<WindowPoint> all = points_;
   points_ = leaving;
   std::vector<double> idepths;
   for (const WindowPoint& p : points_) idepths.push_back(p.idepth);
@@ -451,7 +450,6 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
       marginalized_points->push_back(p);
     }
   }
-  (void)all;
   const WindowKeyframe removed = keyframes_[index];
   keyframes_.erase(keyframes_.begin() + index);
   prior_h_ = h;
