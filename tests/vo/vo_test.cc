@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "tests/test_util.h"
+#include "tests/vo/analytic_image.h"
 #include "tools/synth/sequence.h"
 #include "vo/coarse_tracker.h"
 #include "vo/frame.h"
@@ -13,17 +14,8 @@
 namespace d3vo {
 namespace {
 
-// A smooth image with a closed-form value everywhere.
-double Analytic(double x, double y) {
-  return 128.0 + 60.0 * std::sin(0.07 * x + 0.3) * std::cos(0.05 * y) + 30.0 * std::sin(0.02 * x + 0.04 * y + 1.0);
-}
-
-GreyImage AnalyticImage(int w, int h) {
-  GreyImage image(w, h);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) image.at(x, y) = static_cast<float>(Analytic(x, y));
-  return image;
-}
+using testing::AnalyticImage;
+double Analytic(double x, double y) { return testing::AnalyticIntensity(x, y); }
 
 // The residual with the analytic image in place of the interpolated one.
 double AnalyticResidual(const PinholeCamera& cam, const SE3& t_th, const Vec3& ray, double idepth, double host,

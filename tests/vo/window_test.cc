@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "tests/test_util.h"
+#include "tests/vo/analytic_image.h"
 #include "tools/synth/sequence.h"
 #include "vo/pixel_selector.h"
 
@@ -128,19 +129,6 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
 namespace d3vo {
 namespace {
 
-// A smooth image with a closed-form value: image gradients from central differences then match
-// the derivative of the interpolated image, so analytic and numeric gradients can be compared.
-GreyImage SmoothImage(int w, int h, double phase) {
-  GreyImage image(w, h);
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      image.at(x, y) = static_cast<float>(128.0 + 60.0 * std::sin(0.07 * x + phase) * std::cos(0.05 * y) +
-                                          30.0 * std::sin(0.02 * x + 0.04 * y + 1.0));
-    }
-  }
-  return image;
-}
-
 TEST(WindowedBundleAdjustment, GradientMatchesFiniteDifferencesOnASmoothImage) {
   const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
   WindowOptions options;
@@ -149,7 +137,7 @@ TEST(WindowedBundleAdjustment, GradientMatchesFiniteDifferencesOnASmoothImage) {
   options.outlier_threshold = 500;
   WindowedBundleAdjustment ba(options);
   for (int i = 0; i < 3; ++i) {
-    auto frame = std::make_shared<Frame>(i, 0.1 * i, SmoothImage(200, 150, 0.3 * i), CameraPyramid(cam, 1));
+    auto frame = std::make_shared<Frame>(i, 0.1 * i, testing::AnalyticImage(200, 150, 0.3 * i), CameraPyramid(cam, 1));
     const SE3 pose = SE3::Exp((Vec6() << 0.02 * i, -0.01 * i, 0.03 * i, 0.002 * i, -0.001 * i, 0.001 * i).finished());
     ba.AddKeyframe(frame, i, pose, 0.02 * i, 1.5 * i);
     for (int y = 50; y < 100; y += 12)
