@@ -134,9 +134,14 @@ Json StatsJson(const FrameStats& s) {
               {"tracker_iterations", s.tracker_iterations},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
+              {"immature_points", s.immature_points},
+              {"traced_good", s.traced_good},
+              {"traced_outliers", s.traced_outliers},
+              {"activated_points", s.activated_points},
               {"affine_a", s.affine_a},
               {"affine_b", s.affine_b},
               {"ms_tracking", s.ms_tracking},
+              {"ms_trace", s.ms_trace},
               {"ms_backend", s.ms_backend},
               {"ms_total", s.ms_total}};
 }
@@ -183,7 +188,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   };
   ProgressBar progress("vo", static_cast<long>(last - first));
   int skipped = 0, lost = 0, keyframes = 0;
-  double ms_tracking = 0, ms_backend = 0;
+  double ms_tracking = 0, ms_trace = 0, ms_backend = 0;
   try {
     for (size_t i = first; i < last; ++i) {
       GreyImage image;
@@ -200,7 +205,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
       stats << StatsJson(s).dump() << '\n';
       lost += s.status == "lost" || s.status == "diverged";
       keyframes += s.keyframe;
-      ms_tracking += s.ms_tracking, ms_backend += s.ms_backend;
+      ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_backend += s.ms_backend;
       std::ostringstream status;
       status << std::fixed << std::setprecision(1) << "rmse " << s.rmse << ", " << keyframes << " kf";
       progress.SetStatus(status.str());
@@ -217,7 +222,8 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   const size_t n = last - first - skipped;
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
-                 << " ms/frame tracking, " << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; "
+                 << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
+                 << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; "
                  << cloud.size() << " points; wrote " << (out / "poses.txt").string();
   return 0;
 }

@@ -7,6 +7,7 @@ add_library(d3vo_vo STATIC
   frame.cc
   photometric.cc
   pixel_selector.cc
+  immature_point.cc
 )
 target_include_directories(d3vo_vo PUBLIC ${D3VO_ROOT})
 target_link_libraries(d3vo_vo PUBLIC d3vo_common Ceres::ceres)

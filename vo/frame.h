@@ -10,6 +10,7 @@
 
 namespace d3vo {
 
+using Vec2f = Eigen::Vector2f;
 using Vec3f = Eigen::Vector3f;
 
 // Per pixel: (I, dI/dx, dI/dy).

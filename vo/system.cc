@@ -1,5 +1,6 @@
 #include "vo/system.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "common/config.h"
@@ -27,9 +28,11 @@ void VoOptions::Check(const std::string& prefix) const {
   const auto sub = [&](const char* key) { return prefix.empty() ? std::string(key) : prefix + "." + key; };
   CheckRange(prefix, "pyramid_levels", pyramid_levels, 0, 10);
   CheckRange(prefix, "points_per_keyframe", points_per_keyframe, 1, 100000);
+  CheckRange(prefix, "candidates_factor", candidates_factor, 1.0, 100.0);
   CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
+  immature.Check(sub("immature"));
   window.Check(sub("window"));
   keyframes.Check(sub("keyframes"));
 }
@@ -107,10 +110,40 @@ void VisualOdometry::InheritWindowDepth(const PinholeCamera& cam, const SE3& cam
   }
 }
 
-void VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world,
-                                  double a, double b) {
+int VisualOdometry::ActivateCandidates() {
+  if (reference_id_ < 0 || window_.KeyframeIndex(reference_id_) < 0) return 0;
+  std::vector<const ImmaturePoint*> usable;
+  for (const ImmaturePoint& p : candidates_) {
+    if (!p.dropped && p.status != TraceStatus::kOutlier) usable.push_back(&p);
+  }
+  // An even share of the usable candidates, starting from the predictor's inverse depth fused with
+  // the traced one; the predictor's stays the prior.
+  const double stride = std::max(1.0, static_cast<double>(usable.size()) / options_.points_per_keyframe);
+  int added = 0;
+  for (double s = 0; s < usable.size(); s += stride) {
+    const ImmaturePoint& p = *usable[static_cast<size_t>(s)];
+    added += window_.AddPoint(reference_id_, p.uv, p.FusedIdepth(options_.window.depth_prior_sigma), p.idepth_prior, &reference_depth_);
+  }
+  candidates_.clear();
+  return added;
+}
+
+void VisualOdometry::TraceCandidates(const Frame& frame, const SE3& cur_from_ref, const AffineBrightness& affine,
+                                     FrameStats* stats) {
+  for (ImmaturePoint& p : candidates_) {
+    if (p.dropped) continue;
+    const TraceStatus s = TraceImmaturePoint(frame.camera(0), frame.level(0), cur_from_ref, affine.WithScale(),
+                                             options_.immature, &p);
+    stats->traced_good += s == TraceStatus::kGood;
+    stats->traced_outliers += s == TraceStatus::kOutlier;
+  }
+}
+
+int VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world,
+                                 double a, double b) {
   const int id = static_cast<int>(index);
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
+  const int activated = ActivateCandidates();
   GreyImage depth = predictor_->PredictDepth(index, frame->image());
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
@@ -123,13 +156,17 @@ void VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t in
     reference_points_.push_back({p.uv, 1.0 / z});
     with_depth.push_back(&p);
   }
-  // An even share of the keyframe's pixels enters the bundle adjustment.
-  const double stride = std::max(1.0, static_cast<double>(with_depth.size()) / options_.points_per_keyframe);
+  // The tracker uses every pixel with depth; an even share of them become candidates for the
+  // bundle adjustment.
+  const double stride = std::max(
+      1.0, static_cast<double>(with_depth.size()) / (options_.candidates_factor * options_.points_per_keyframe));
   for (double s = 0; s < with_depth.size(); s += stride) {
     const SelectedPixel& p = *with_depth[static_cast<size_t>(s)];
+    ImmaturePoint candidate;
     const double idepth = 1.0 / depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
-    window_.AddPoint(id, p.uv, idepth, idepth, &depth);
+    if (MakeImmaturePoint(*frame, p.uv, idepth, options_.immature, &candidate)) candidates_.push_back(candidate);
   }
+  reference_depth_ = std::move(depth);
   if (window_.keyframes().size() >= 2) window_.Optimize();
   while (static_cast<int>(window_.keyframes().size()) > options_.window.max_keyframes) {
     std::vector<WindowPoint> points;
@@ -142,6 +179,7 @@ void VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t in
   reference_id_ = id;
   reference_rmse_ = -1;
   frames_since_keyframe_ = 0;
+  return activated;
 }
 
 FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
@@ -153,7 +191,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
   auto frame = std::make_shared<Frame>(static_cast<int>(stats.index), timestamp, image, cameras_);
   if (stats.index == 0) {
     records_.push_back({timestamp, 0, SE3()});
-    MakeKeyframe(frame, 0, SE3(), 0.0, 0.0);
+    stats.activated_points = MakeKeyframe(frame, 0, SE3(), 0.0, 0.0);
     stats.keyframe = true;
     stats.status = "first";
   } else {
@@ -177,6 +215,10 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
     const bool ok = r.status == TrackResult::Status::kOk;
     const SE3 cur_from_ref = ok ? r.cur_from_ref : hypotheses[0];
+    if (ok && options_.immature.trace) {
+      TraceCandidates(*frame, cur_from_ref, r.affine, &stats);
+      stats.ms_trace = Milliseconds(tracked, std::chrono::steady_clock::now());
+    }
     records_.push_back({timestamp, reference_id_, cur_from_ref});
     ++frames_since_keyframe_;
     stats.keyframe_score = KeyframeScore(cur_from_ref, r.affine);
@@ -188,12 +230,15 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
       const AffineBrightness affine = ok ? r.affine : AffineBrightness();
       const double a = ref.a + affine.a, b = affine.b + std::exp(affine.a) * ref.b;
       records_.back() = {timestamp, static_cast<int>(stats.index), SE3()};
-      MakeKeyframe(frame, stats.index, cur_from_ref * ref_cw, a, b);
+      const auto backend_start = std::chrono::steady_clock::now();
+      stats.activated_points = MakeKeyframe(frame, stats.index, cur_from_ref * ref_cw, a, b);
       stats.keyframe = true;
-      stats.ms_backend = Milliseconds(tracked, std::chrono::steady_clock::now());
+      stats.ms_backend = Milliseconds(backend_start, std::chrono::steady_clock::now());
     }
   }
   stats.active_points = window_.num_active_points();
+  stats.immature_points = static_cast<int>(
+      std::count_if(candidates_.begin(), candidates_.end(), [](const ImmaturePoint& p) { return !p.dropped; }));
   stats.ms_total = Milliseconds(start, std::chrono::steady_clock::now());
   if (!observers_.empty()) {
     const FrameRecord& rec = records_.back();

@@ -11,6 +11,7 @@
 #include "common/camera.h"
 #include "common/trajectory.h"
 #include "vo/coarse_tracker.h"
+#include "vo/immature_point.h"
 #include "vo/pixel_selector.h"
 #include "vo/window.h"
 
@@ -45,11 +46,15 @@ struct KeyframePolicyOptions {
 struct VoOptions {
   int pyramid_levels = 0;         // 0: as many as keep the coarsest level >= 24 pixels high.
   int points_per_keyframe = 400;  // Points each keyframe adds to the bundle adjustment.
+  // Immature candidates per keyframe, x points_per_keyframe: traced on the frames tracked against
+  // the keyframe; the next keyframe activates points_per_keyframe of those not found outliers.
+  double candidates_factor = 2.0;
   // Which keyframe leaves a full window: oldest, or distance (DSO's score; without DSO's visibility
   // rule it keeps stale keyframes on forward drives: 1.5% t_rel instead of 0.17% on the synthetic road).
   std::string marginalize = "oldest";
   PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
+  ImmatureOptions immature;
   WindowOptions window;
   KeyframePolicyOptions keyframes;
 
@@ -57,9 +62,11 @@ struct VoOptions {
   void VisitFields(V& v) {
     v("pyramid_levels", pyramid_levels);
     v("points_per_keyframe", points_per_keyframe);
+    v("candidates_factor", candidates_factor);
     v("marginalize", marginalize);
     v("selector", selector);
     v("tracker", tracker);
+    v("immature", immature);
     v("window", window);
     v("keyframes", keyframes);
   }
@@ -77,8 +84,11 @@ struct FrameStats {
   int tracker_iterations = 0;
   double keyframe_score = 0.0;
   int active_points = 0;                  // In the window after this frame.
+  int immature_points = 0;                // Candidates of the reference keyframe not dropped.
+  int traced_good = 0, traced_outliers = 0;  // Epipolar traces of this frame.
+  int activated_points = 0;                  // Keyframes: candidates activated into the window.
   double affine_a = 0.0, affine_b = 0.0;  // Relative to the reference keyframe.
-  double ms_tracking = 0.0, ms_backend = 0.0, ms_total = 0.0;
+  double ms_tracking = 0.0, ms_trace = 0.0, ms_backend = 0.0, ms_total = 0.0;
 };
 
 // Receives read-only snapshots after every frame.
@@ -109,10 +119,14 @@ class VisualOdometry {
     int reference_id;  // Keyframe the pose is relative to.
     SE3 cur_from_ref;
   };
-  void MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a, double b);
+  // Returns how many candidates of the previous keyframe it activated.
+  int MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a, double b);
   SE3 KeyframeCamFromWorld(int id) const;
   void InheritWindowDepth(const PinholeCamera& camera, const SE3& cam_from_world, int new_id, GreyImage* depth) const;
   double KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const;
+  // Moves candidates of the reference keyframe into the window; returns how many.
+  int ActivateCandidates();
+  void TraceCandidates(const Frame& frame, const SE3& cur_from_ref, const AffineBrightness& affine, FrameStats* stats);
 
   std::vector<PinholeCamera> cameras_;
   VoOptions options_;
@@ -122,6 +136,8 @@ class VisualOdometry {
   std::vector<FrameRecord> records_;
   std::vector<std::pair<int, SE3>> final_keyframes_;  // Marginalized keyframes: id, cam_from_world.
   std::vector<TrackPoint> reference_points_;
+  std::vector<ImmaturePoint> candidates_;  // Immature points of the reference keyframe.
+  GreyImage reference_depth_;              // The predictor's depth of the reference keyframe.
   int reference_id_ = -1;
   double reference_rmse_ = -1;  // First tracking RMSE against the current reference.
   int frames_since_keyframe_ = 0;
