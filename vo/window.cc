@@ -146,6 +146,13 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
   };
   std::vector<PairGeometry> pair_geometry(pairs);
   const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
+  // Linearization points of the keyframes in the prior (the state's own elsewhere).
+  std::vector<const WindowKeyframe*> system_at(nk, nullptr);
+  if (system && options_.first_estimate_jacobians && nk == static_cast<int>(prior_at_.size())) {
+    for (int k = 0; k < nk; ++k) {
+      if (InPrior(k)) system_at[k] = &prior_at_[k];
+    }
+  }
   for (size_t i = 0; i < points_.size(); ++i) {
     const int pi = index_of[i];
     if (pi < 0) continue;
@@ -216,7 +223,10 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       if (!system) continue;
       if (!pair_used[pair]) {
         pair_used[pair] = 1;
-        RelativeParameterMaps(t_th.Adjoint(), rel.a, host.b, &pair_m_host[pair], &pair_m_target[pair]);
+        const WindowKeyframe& lh = system_at[h] ? *system_at[h] : host;
+        const WindowKeyframe& lt = system_at[t] ? *system_at[t] : target;
+        RelativeParameterMaps((lt.cam_from_world * lh.cam_from_world.inverse()).Adjoint(), lt.a - lh.a, lh.b,
+                              &pair_m_host[pair], &pair_m_target[pair]);
       }
       pair_h[pair] += h_rel;
       pair_g[pair] += g_rel;
@@ -294,6 +304,34 @@ double WindowedBundleAdjustment::Energy() const {
   }
   std::vector<uint8_t> blocks;
   return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
+}
+
+bool WindowedBundleAdjustment::InPrior(int k) const {
+  if (prior_h_.rows() < kFrameParams * (k + 1)) return false;
+  return prior_h_.block<kFrameParams, kFrameParams>(kFrameParams * k, kFrameParams * k).cwiseAbs().maxCoeff() > 0;
+}
+
+const WindowKeyframe& WindowedBundleAdjustment::LinearizationPoint(int k) const {
+  return options_.first_estimate_jacobians && InPrior(k) ? prior_at_[k] : keyframes_[k];
+}
+
+void WindowedBundleAdjustment::MoveKeyframe(int k, const Vec8& delta) {
+  D3VO_CHECK(k >= 0 && k < static_cast<int>(keyframes_.size()), "keyframe index " << k << " of " << keyframes_.size());
+  keyframes_[k].cam_from_world = SE3::Exp(Vec6(delta.head<6>())) * keyframes_[k].cam_from_world;
+  keyframes_[k].a += delta(6);
+  keyframes_[k].b += delta(7);
+}
+
+void WindowedBundleAdjustment::NormalEquations(MatX* h, VecX* g) const {
+  std::vector<double> idepths;
+  for (const WindowPoint& p : points_) {
+    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
+  }
+  SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
+  std::vector<uint8_t> blocks;
+  Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
+  PriorEnergy(keyframes_, idepths, &system);
+  system.Dense(h, g);
 }
 
 VecX WindowedBundleAdjustment::Gradient() const {
@@ -450,11 +488,20 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
       marginalized_points->push_back(p);
     }
   }
+  // The new prior is linearized where the old one was for the keyframes it involved (first
+  // estimates), at the current estimates for the others; g moves to that point exactly.
+  std::vector<WindowKeyframe> at;
+  VecX centre(h.rows());
+  for (int k = 0; k < nk; ++k) {
+    if (k == index) continue;
+    at.push_back(options_.first_estimate_jacobians && InPrior(k) ? prior_at_[k] : keyframes_[k]);
+    centre.segment<8>(kFrameParams * (static_cast<int>(at.size()) - 1)) = KeyframeDelta(keyframes_[k], at.back());
+  }
   const WindowKeyframe removed = keyframes_[index];
   keyframes_.erase(keyframes_.begin() + index);
   prior_h_ = h;
-  prior_g_ = g;
-  prior_at_ = keyframes_;                   // The new prior is linearized at the current estimates.
+  prior_g_ = g - h * centre;
+  prior_at_ = at;
   if (old_id == gauge_id_) gauge_id_ = -1;  // Its information now lives in the prior.
   return removed;
 }

@@ -40,6 +40,10 @@ struct WindowOptions {
   double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
   double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
   int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
+  // First-estimate Jacobians: the maps from pair-relative to absolute parameters of a keyframe the
+  // prior involves are evaluated at the prior's linearization point (DSO's FEJ), so directions the
+  // images cannot see (global pose, a common a offset) stay unobservable after marginalization.
+  bool first_estimate_jacobians = true;
 
   template <class V>
   void VisitFields(V& v) {
@@ -57,6 +61,7 @@ struct WindowOptions {
     v("gauge_weight", gauge_weight);
     v("affine_prior_weight", affine_prior_weight);
     v("min_good_residuals", min_good_residuals);
+    v("first_estimate_jacobians", first_estimate_jacobians);
   }
   void Check(const std::string& prefix) const;
 };
@@ -126,6 +131,17 @@ class WindowedBundleAdjustment {
   // Energy after moving keyframe k by `delta` (left increment; a, b added) with the residual
   // blocks of the current state (tests).
   double EnergyAfter(int k, const Vec8& delta) const;
+  // The normal equations over [keyframe params (8 each); active point inverse depths] at the
+  // current state, as the optimizer builds them (first-estimate Jacobians included).
+  void NormalEquations(MatX* h, VecX* g) const;
+  // Moves keyframe k by `delta` (left increment of cam_from_world; a, b added), e.g. after a
+  // correction from outside the window.
+  void MoveKeyframe(int k, const Vec8& delta);
+  // Whether the marginalization prior involves keyframe k (its linearization point is then fixed).
+  bool InPrior(int k) const;
+  // Where the Jacobians of keyframe k are evaluated: the prior's linearization point for keyframes
+  // in the prior (with first_estimate_jacobians), the current estimate otherwise.
+  const WindowKeyframe& LinearizationPoint(int k) const;
 
  private:
   struct State {
@@ -146,7 +162,8 @@ class WindowedBundleAdjustment {
   WindowOptions options_;
   std::vector<WindowKeyframe> keyframes_;
   std::vector<WindowPoint> points_;
-  // Marginalization prior over keyframes_ (8 per keyframe), its linearization point.
+  // Marginalization prior over keyframes_ (8 per keyframe), its linearization point (kept for a
+  // keyframe from the first prior that involves it until it leaves).
   MatX prior_h_;
   VecX prior_g_;
   std::vector<WindowKeyframe> prior_at_;

@@ -3,6 +3,7 @@
 #include "vo/window.h"
 
 #include <cmath>
+#include <iostream>
 #include <memory>
 
 #include "tests/test_util.h"
@@ -154,6 +155,70 @@ TEST(WindowedBundleAdjustment, GradientMatchesFiniteDifferencesOnASmoothImage) {
           << "keyframe " << kf << " parameter " << p;
     }
   }
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+// v^T H v / v^T v for the directions the images cannot see (the same world motion of every
+// keyframe, a common a offset), relative to the same for random directions.
+double UnobservableCurvature(bool first_estimate_jacobians) {
+  const Keyframes k = RenderKeyframes({0, 2, 4, 6, 8});
+  WindowOptions options;
+  options.gauge_weight = 0;  // Nothing fixes the world: the prior must not either.
+  options.depth_prior_sigma = 0.01;
+  options.first_estimate_jacobians = first_estimate_jacobians;
+  WindowedBundleAdjustment ba(options);
+  for (size_t i = 0; i < 5; ++i) {
+    ba.AddKeyframe(k.frames[i], k.frames[i]->id(), TrueCamFromWorld(k, i), 0.0, 0.0);
+    AddPoints(&ba, k, i, 200);
+  }
+  ba.Optimize();
+  ba.MarginalizeOldest();
+  // The window moves on after the marginalization (as later optimizations would move it).
+  std::mt19937_64 rng = testing::SeededRng();
+  std::normal_distribution<double> n(0, 1);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_TRUE(ba.InPrior(i));
+    Vec8 d;
+    d << 0.01 * n(rng), 0.01 * n(rng), 0.01 * n(rng), 0.002 * n(rng), 0.002 * n(rng), 0.002 * n(rng), 0.02 * n(rng),
+        0.5 * n(rng);
+    ba.MoveKeyframe(i, d);
+  }
+  MatX h;
+  VecX g;
+  ba.NormalEquations(&h, &g);
+  const auto curvature = [&](const VecX& v) { return v.dot(h * v) / v.squaredNorm(); };
+  double random = 0;
+  for (int r = 0; r < 10; ++r) {
+    VecX u = VecX::Zero(h.rows());
+    for (int i = 0; i < 32; ++i) u(i) = n(rng);
+    random += curvature(u) / 10;
+  }
+  double worst = 0;
+  for (int axis = 0; axis < 7; ++axis) {
+    VecX v = VecX::Zero(h.rows());
+    for (int i = 0; i < 4; ++i) {
+      if (axis < 6) {
+        // T_i Exp(xi) = Exp(Ad(T_i) xi) T_i at the point where the Jacobians are evaluated.
+        v.segment<6>(8 * i) = ba.LinearizationPoint(i).cam_from_world.Adjoint().col(axis);
+      } else {
+        v(8 * i + 6) = 1.0;
+      }
+    }
+    worst = std::max(worst, std::abs(curvature(v)) / random);
+  }
+  return worst;
+}
+
+TEST(WindowedBundleAdjustment, FirstEstimateJacobiansKeepTheGaugeUnobservable) {
+  const double fej = UnobservableCurvature(true), current = UnobservableCurvature(false);
+  std::cout << "unobservable curvature: " << fej << " with first estimates, " << current << " without\n";
+  EXPECT_LT(fej, 1e-9);
+  EXPECT_GT(current, 1e3 * fej);
 }
 
 }  // namespace
