@@ -132,6 +132,7 @@ Json StatsJson(const FrameStats& s) {
               {"residuals", s.residuals},
               {"inlier_ratio", s.inlier_ratio},
               {"tracker_iterations", s.tracker_iterations},
+              {"hypotheses_tried", s.hypotheses_tried},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
               {"immature_points", s.immature_points},
@@ -223,8 +224,8 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
                  << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
-                 << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; "
-                 << cloud.size() << " points; wrote " << (out / "poses.txt").string();
+                 << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; " << cloud.size() << " points; wrote "
+                 << (out / "poses.txt").string();
   return 0;
 }
 

@@ -108,7 +108,7 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
     j.head<6>() = res.d_xi;
     j(6) = options_.estimate_affine ? res.d_a : 0.0;
     j(7) = options_.estimate_affine ? res.d_b : 0.0;
-    s.h.selfadjointView<Eigen::Upper>().rankUpdate(j.transpose(), w);
+    AddOuterProductUpper<8>(&s.h, j.transpose(), w);
     s.g += w * res.r * j.transpose();
   }
   if (with_system) s.h = s.h.selfadjointView<Eigen::Upper>();
@@ -191,8 +191,8 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
   return result;
 }
 
-TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hypotheses,
-                                 const AffineBrightness& affine) const {
+TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hypotheses, const AffineBrightness& affine,
+                                 double good_enough_rmse) const {
   D3VO_CHECK(reference_ != nullptr, "Track() before SetReference()");
   D3VO_CHECK_AS(DataError,
                 frame.camera(0).width() == reference_->camera(0).width() &&
@@ -203,15 +203,19 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
   const int levels = std::min<int>(static_cast<int>(levels_.size()), frame.num_levels());
   TrackResult best;
   best.rmse = 1e300;
+  int tried = 0;
   for (size_t i = 0; i < hypotheses.size(); ++i) {
     TrackResult r = Align(frame, hypotheses[i], affine, levels);
+    ++tried;
     r.hypothesis = static_cast<int>(i);
     const bool better =
         (r.status == TrackResult::Status::kOk && best.status != TrackResult::Status::kOk) ||
         ((r.status == TrackResult::Status::kOk) == (best.status == TrackResult::Status::kOk) && r.rmse < best.rmse);
     if (best.hypothesis < 0 || better) best = r;
+    if (best.status == TrackResult::Status::kOk && best.rmse < good_enough_rmse) break;
   }
   if (hypotheses.empty()) best.reason = "no motion hypothesis";
+  best.hypotheses_tried = tried;
   return best;
 }
 

@@ -63,7 +63,8 @@ struct TrackResult {
   double inlier_ratio = 0.0;
   int iterations = 0;   // Over all levels.
   int hypothesis = -1;  // Which initial guess won.
-  std::string reason;   // Why it is not kOk.
+  int hypotheses_tried = 0;
+  std::string reason;  // Why it is not kOk.
 };
 const char* StatusName(TrackResult::Status status);
 
@@ -75,9 +76,10 @@ class CoarseTracker {
   void SetReference(std::shared_ptr<const Frame> reference, const std::vector<TrackPoint>& points);
   const Frame* reference() const { return reference_.get(); }
 
-  // Aligns `frame` from each hypothesis (cur_from_ref) and keeps the best (lowest RMSE).
+  // Aligns `frame` from each hypothesis (cur_from_ref) in turn and keeps the best (lowest RMSE);
+  // stops at the first that tracks with an RMSE below `good_enough_rmse` (0: tries them all).
   TrackResult Track(const Frame& frame, const std::vector<SE3>& hypotheses,
-                    const AffineBrightness& affine = AffineBrightness()) const;
+                    const AffineBrightness& affine = AffineBrightness(), double good_enough_rmse = 0.0) const;
 
   // Energy and (when given) the 8x8 normal equations at a state, level `level` (tests, benchmarks).
   struct LevelSystem {

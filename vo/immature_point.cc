@@ -23,13 +23,20 @@ void ImmatureOptions::Check(const std::string& prefix) const {
 
 const char* TraceStatusName(TraceStatus status) {
   switch (status) {
-    case TraceStatus::kUntraced: return "untraced";
-    case TraceStatus::kGood: return "good";
-    case TraceStatus::kSkipped: return "skipped";
-    case TraceStatus::kBadCondition: return "bad_condition";
-    case TraceStatus::kAmbiguous: return "ambiguous";
-    case TraceStatus::kOutOfBounds: return "out_of_bounds";
-    case TraceStatus::kOutlier: return "outlier";
+    case TraceStatus::kUntraced:
+      return "untraced";
+    case TraceStatus::kGood:
+      return "good";
+    case TraceStatus::kSkipped:
+      return "skipped";
+    case TraceStatus::kBadCondition:
+      return "bad_condition";
+    case TraceStatus::kAmbiguous:
+      return "ambiguous";
+    case TraceStatus::kOutOfBounds:
+      return "out_of_bounds";
+    case TraceStatus::kOutlier:
+      return "outlier";
   }
   return "?";
 }

@@ -25,7 +25,7 @@ struct ImmatureOptions {
   double min_quality = 2.0;        // Second-best / best energy below this: ambiguous, interval kept.
   double max_pixel_error = 10.0;   // Gradient almost normal to the line (error bound above this): skipped.
   int gauss_newton_iterations = 3;
-  int max_outlier_traces = 2;      // Consecutive outlier traces that drop the point.
+  int max_outlier_traces = 2;  // Consecutive outlier traces that drop the point.
 
   template <class V>
   void VisitFields(V& v) {
@@ -44,19 +44,19 @@ struct ImmatureOptions {
 };
 
 enum class TraceStatus {
-  kUntraced,       // Not traced yet.
-  kGood,           // Matched; the interval was narrowed.
-  kSkipped,        // The segment is shorter than min_search: the interval is already tight.
-  kBadCondition,   // The image gradient is (nearly) normal to the epipolar line.
-  kAmbiguous,      // Another position on the segment matches almost as well.
-  kOutOfBounds,    // The segment (or the pattern) leaves the target image, or lies behind it.
-  kOutlier,        // No position matches.
+  kUntraced,      // Not traced yet.
+  kGood,          // Matched; the interval was narrowed.
+  kSkipped,       // The segment is shorter than min_search: the interval is already tight.
+  kBadCondition,  // The image gradient is (nearly) normal to the epipolar line.
+  kAmbiguous,     // Another position on the segment matches almost as well.
+  kOutOfBounds,   // The segment (or the pattern) leaves the target image, or lies behind it.
+  kOutlier,       // No position matches.
 };
 const char* TraceStatusName(TraceStatus status);
 
 struct ImmaturePoint {
-  Vec2 uv = Vec2::Zero();  // Level-0 pixel in the host (integer coordinates).
-  double idepth_prior = 0.0;               // The predictor's inverse depth.
+  Vec2 uv = Vec2::Zero();                     // Level-0 pixel in the host (integer coordinates).
+  double idepth_prior = 0.0;                  // The predictor's inverse depth.
   double idepth_min = 0.0, idepth_max = 0.0;  // Current interval.
   std::array<float, kPatternSize> host_intensity;
   std::array<Vec2f, kPatternSize> host_gradient;

@@ -47,6 +47,18 @@ inline double HuberCost(double r, double k) {
 // where small geometric errors cause large photometric ones.
 inline double GradientWeight(double gx, double gy, double c) { return c * c / (c * c + gx * gx + gy * gy); }
 
+// h += w j j^T on the upper triangle of h (column-major: each column's upper part is contiguous,
+// so the inner loop vectorizes); the hot loop of tracking and bundle adjustment, where Eigen's
+// rankUpdate costs a call per residual.
+template <int N>
+inline void AddOuterProductUpper(Eigen::Matrix<double, N, N>* h, const Eigen::Matrix<double, N, 1>& j, double w) {
+  double* data = h->data();
+  for (int c = 0; c < N; ++c) {
+    const double wc = w * j(c);
+    for (int r = 0; r <= c; ++r) data[c * N + r] += wc * j(r);
+  }
+}
+
 struct PixelResidual {
   double r = 0.0;                      // Residual in grey levels.
   Eigen::Matrix<double, 1, 6> d_xi;    // dr / d xi, left perturbation of target_from_host, [v; w].

@@ -18,8 +18,8 @@ uint64_t Mix(uint64_t x) {
 }
 
 // Per-pixel threshold on |grad I|: the region median plus an offset, smoothed over 3x3 regions.
-std::vector<float> Thresholds(const GradientImage& image, const PixelSelectorOptions& o, int* regions_x,
-                              int* regions_y) {
+std::vector<float> Thresholds(const GradientImage& image, const std::vector<float>& magnitude,
+                              const PixelSelectorOptions& o) {
   const int w = image.width(), h = image.height(), rs = o.region_size;
   const int nx = (w + rs - 1) / rs, ny = (h + rs - 1) / rs;
   std::vector<float> median(static_cast<size_t>(nx) * ny);
@@ -29,7 +29,7 @@ std::vector<float> Thresholds(const GradientImage& image, const PixelSelectorOpt
       values.clear();
       for (int y = ry * rs; y < std::min(h, (ry + 1) * rs); ++y) {
         for (int x = rx * rs; x < std::min(w, (rx + 1) * rs); ++x) {
-          values.push_back(std::hypot(image.at(x, y, 1), image.at(x, y, 2)));
+          values.push_back(magnitude[static_cast<size_t>(y) * w + x]);
         }
       }
       std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
@@ -51,13 +51,19 @@ std::vector<float> Thresholds(const GradientImage& image, const PixelSelectorOpt
       smoothed[static_cast<size_t>(ry) * nx + rx] = sum / count + static_cast<float>(o.threshold_offset);
     }
   }
-  *regions_x = nx, *regions_y = ny;
-  return smoothed;
+  std::vector<float> per_pixel(static_cast<size_t>(w) * h);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      per_pixel[static_cast<size_t>(y) * w + x] = smoothed[static_cast<size_t>(y / rs) * nx + x / rs];
+    }
+  }
+  return per_pixel;
 }
 
 // One pass at block size `block`: returns the selected pixels.
-std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std::vector<float>& thresholds, int nx,
-                                           const PixelSelectorOptions& o, int block) {
+std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std::vector<float>& magnitudes,
+                                           const std::vector<float>& thresholds, const PixelSelectorOptions& o,
+                                           int block) {
   const int w = image.width(), h = image.height();
   std::vector<SelectedPixel> out;
   std::vector<char> taken(static_cast<size_t>(w) * h, 0);
@@ -77,12 +83,11 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
         const float dx = static_cast<float>(std::cos(angle)), dy = static_cast<float>(std::sin(angle));
         for (int y = std::max(by * size, o.border); y < std::min((by + 1) * size, h - o.border); ++y) {
           for (int x = std::max(bx * size, o.border); x < std::min((bx + 1) * size, w - o.border); ++x) {
-            if (taken[static_cast<size_t>(y) * w + x]) has = true;
+            const size_t i = static_cast<size_t>(y) * w + x;
+            if (taken[i]) has = true;
+            const float magnitude = magnitudes[i];
+            if (magnitude < thresholds[i] * factor) continue;
             const float gx = image.at(x, y, 1), gy = image.at(x, y, 2);
-            const float magnitude = std::sqrt(gx * gx + gy * gy);
-            const float threshold =
-                thresholds[static_cast<size_t>(y / o.region_size) * nx + x / o.region_size] * factor;
-            if (magnitude < threshold) continue;
             // Strongest along the block's direction, so that picks have varied gradient directions.
             const float along = std::abs(gx * dx + gy * dy) + 0.1f * magnitude;
             if (along > best) best = along, best_x = x, best_y = y;
@@ -93,7 +98,7 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
         SelectedPixel p;
         p.uv = Vec2(best_x, best_y);
         p.block_level = level;
-        p.gradient = std::hypot(image.at(best_x, best_y, 1), image.at(best_x, best_y, 2));
+        p.gradient = magnitudes[static_cast<size_t>(best_y) * w + best_x];
         out.push_back(p);
       }
     }
@@ -113,14 +118,21 @@ void PixelSelectorOptions::Check(const std::string& prefix) const {
 
 std::vector<SelectedPixel> SelectPixels(const Frame& frame, const PixelSelectorOptions& options) {
   const GradientImage& image = frame.level(0);
-  int nx = 0, ny = 0;
-  const std::vector<float> thresholds = Thresholds(image, options, &nx, &ny);
+  std::vector<float> magnitudes(static_cast<size_t>(image.width()) * image.height());
+  for (int y = 0; y < image.height(); ++y) {
+    const float* row = image.row(y);
+    for (int x = 0; x < image.width(); ++x) {
+      const float gx = row[3 * x + 1], gy = row[3 * x + 2];
+      magnitudes[static_cast<size_t>(y) * image.width() + x] = std::sqrt(gx * gx + gy * gy);
+    }
+  }
+  const std::vector<float> thresholds = Thresholds(image, magnitudes, options);
   const double area = static_cast<double>(image.width() - 2 * options.border) * (image.height() - 2 * options.border);
   // Blocks of size s give at most area / s^2 points; start there and adapt to the texture.
   int block = std::max(1, static_cast<int>(std::lround(std::sqrt(area / options.target_points))));
   std::vector<SelectedPixel> best;
   for (int attempt = 0; attempt < 4; ++attempt) {
-    std::vector<SelectedPixel> picked = SelectWithBlock(image, thresholds, nx, options, block);
+    std::vector<SelectedPixel> picked = SelectWithBlock(image, magnitudes, thresholds, options, block);
     const double ratio = static_cast<double>(picked.size()) / options.target_points;
     if (best.empty() ||
         std::abs(std::log(std::max(ratio, 1e-3))) <

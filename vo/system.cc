@@ -29,6 +29,7 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "pyramid_levels", pyramid_levels, 0, 10);
   CheckRange(prefix, "points_per_keyframe", points_per_keyframe, 1, 100000);
   CheckRange(prefix, "candidates_factor", candidates_factor, 1.0, 100.0);
+  CheckRange(prefix, "hypothesis_rmse_ratio", hypothesis_rmse_ratio, 0.0, 100.0);
   CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
@@ -122,7 +123,8 @@ int VisualOdometry::ActivateCandidates() {
   int added = 0;
   for (double s = 0; s < usable.size(); s += stride) {
     const ImmaturePoint& p = *usable[static_cast<size_t>(s)];
-    added += window_.AddPoint(reference_id_, p.uv, p.FusedIdepth(options_.window.depth_prior_sigma), p.idepth_prior, &reference_depth_);
+    added += window_.AddPoint(reference_id_, p.uv, p.FusedIdepth(options_.window.depth_prior_sigma), p.idepth_prior,
+                              &reference_depth_);
   }
   candidates_.clear();
   return added;
@@ -132,15 +134,15 @@ void VisualOdometry::TraceCandidates(const Frame& frame, const SE3& cur_from_ref
                                      FrameStats* stats) {
   for (ImmaturePoint& p : candidates_) {
     if (p.dropped) continue;
-    const TraceStatus s = TraceImmaturePoint(frame.camera(0), frame.level(0), cur_from_ref, affine.WithScale(),
-                                             options_.immature, &p);
+    const TraceStatus s =
+        TraceImmaturePoint(frame.camera(0), frame.level(0), cur_from_ref, affine.WithScale(), options_.immature, &p);
     stats->traced_good += s == TraceStatus::kGood;
     stats->traced_outliers += s == TraceStatus::kOutlier;
   }
 }
 
-int VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world,
-                                 double a, double b) {
+int VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a,
+                                 double b) {
   const int id = static_cast<int>(index);
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
   const int activated = ActivateCandidates();
@@ -204,7 +206,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
       velocity = last_cw * (prev.cur_from_ref * KeyframeCamFromWorld(prev.reference_id)).inverse();
     }
     const std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
-    const TrackResult r = tracker_.Track(*frame, hypotheses);
+    const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
+    const TrackResult r = tracker_.Track(*frame, hypotheses, AffineBrightness(), good_enough);
     const auto tracked = std::chrono::steady_clock::now();
     stats.ms_tracking = Milliseconds(start, tracked);
     stats.status = StatusName(r.status);
@@ -212,8 +215,10 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     stats.residuals = r.residuals;
     stats.inlier_ratio = r.inlier_ratio;
     stats.tracker_iterations = r.iterations;
+    stats.hypotheses_tried = r.hypotheses_tried;
     stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
     const bool ok = r.status == TrackResult::Status::kOk;
+    last_rmse_ = ok ? r.rmse : -1;
     const SE3 cur_from_ref = ok ? r.cur_from_ref : hypotheses[0];
     if (ok && options_.immature.trace) {
       TraceCandidates(*frame, cur_from_ref, r.affine, &stats);

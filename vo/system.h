@@ -49,8 +49,14 @@ struct VoOptions {
   // Immature candidates per keyframe, x points_per_keyframe: traced on the frames tracked against
   // the keyframe; the next keyframe activates points_per_keyframe of those not found outliers.
   double candidates_factor = 2.0;
-  // Which keyframe leaves a full window: oldest, or distance (DSO's score; without DSO's visibility
-  // rule it keeps stale keyframes on forward drives: 1.5% t_rel instead of 0.17% on the synthetic road).
+  // Motion hypotheses are tried in turn until one tracks with an RMSE within this x the previous
+  // frame's (as DSO); 0: all are tried and the best kept.
+  double hypothesis_rmse_ratio = 1.5;
+  // Which keyframe leaves a full window: oldest, or distance (DSO's rules: a keyframe with under 5%
+  // of its points visible in the newest or a large exposure change, else the highest distance
+  // score). Measured with true depth: distance halves the drift of rotation and t_rel on the
+  // synthetic road and the room's ATE, but frame-to-frame errors on the road grow (90th percentile
+  // 3.3 cm instead of 1.2 cm per frame): oldest stays the default.
   std::string marginalize = "oldest";
   PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
@@ -63,6 +69,7 @@ struct VoOptions {
     v("pyramid_levels", pyramid_levels);
     v("points_per_keyframe", points_per_keyframe);
     v("candidates_factor", candidates_factor);
+    v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
     v("marginalize", marginalize);
     v("selector", selector);
     v("tracker", tracker);
@@ -82,12 +89,13 @@ struct FrameStats {
   int residuals = 0;
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;
+  int hypotheses_tried = 0;
   double keyframe_score = 0.0;
-  int active_points = 0;                  // In the window after this frame.
-  int immature_points = 0;                // Candidates of the reference keyframe not dropped.
+  int active_points = 0;                     // In the window after this frame.
+  int immature_points = 0;                   // Candidates of the reference keyframe not dropped.
   int traced_good = 0, traced_outliers = 0;  // Epipolar traces of this frame.
   int activated_points = 0;                  // Keyframes: candidates activated into the window.
-  double affine_a = 0.0, affine_b = 0.0;  // Relative to the reference keyframe.
+  double affine_a = 0.0, affine_b = 0.0;     // Relative to the reference keyframe.
   double ms_tracking = 0.0, ms_trace = 0.0, ms_backend = 0.0, ms_total = 0.0;
 };
 
@@ -140,6 +148,7 @@ class VisualOdometry {
   GreyImage reference_depth_;              // The predictor's depth of the reference keyframe.
   int reference_id_ = -1;
   double reference_rmse_ = -1;  // First tracking RMSE against the current reference.
+  double last_rmse_ = -1;       // Tracking RMSE of the previous frame (-1: it did not track).
   int frames_since_keyframe_ = 0;
   std::vector<VoObserver*> observers_;
 };

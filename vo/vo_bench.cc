@@ -70,8 +70,8 @@ void BM_Track640x480(benchmark::State& s) { Track(s, 640, 480); }
 BENCHMARK(BM_Track512x256)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Track640x480)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
-// The backend: one optimization of a 7-keyframe window with about 2000 points (around 290 per
-// keyframe, DSO's density), keyframes two frames apart, started 1 cm / 0.1 degree off.
+// The backend: one optimization of a 7-keyframe window with 2000 points (DSO's density),
+// keyframes two frames apart.
 struct WindowSetup {
   std::unique_ptr<SyntheticSequence> seq;
   std::vector<std::shared_ptr<Frame>> frames;
@@ -96,33 +96,64 @@ const WindowSetup& GetWindow(int width, int height) {
   return *s;
 }
 
-void Backend(benchmark::State& state, int width, int height) {
-  const WindowSetup& s = GetWindow(width, height);
+// A window of 7 keyframes with 2000 points (an even share of each keyframe's selected pixels),
+// every keyframe but the first 1 cm / 0.1 degree off.
+std::unique_ptr<WindowedBundleAdjustment> MakeWindow(const WindowSetup& s) {
   WindowOptions options;
   options.depth_prior_sigma = 0.01;
+  auto ba = std::make_unique<WindowedBundleAdjustment>(options);
   PixelSelectorOptions po;
-  po.target_points = 290;
+  po.target_points = 600;
+  const int per_keyframe = 2000 / static_cast<int>(s.frames.size()) + 1;
+  const SE3 first_inv = s.rendered[0].world_from_left;
+  for (size_t i = 0; i < s.frames.size(); ++i) {
+    const SE3 truth = s.rendered[i].world_from_left.inverse() * first_inv;
+    const SE3 start = i == 0 ? truth : SE3::Exp((Vec6() << 0.01, 0, 0.005, 0.002, 0, 0).finished()) * truth;
+    ba->AddKeyframe(s.frames[i], s.frames[i]->id(), start, 0.0, 0.0);
+    std::vector<SelectedPixel> with_depth;
+    for (const SelectedPixel& p : SelectPixels(*s.frames[i], po)) {
+      if (s.rendered[i].left_depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y())) > 0) {
+        with_depth.push_back(p);
+      }
+    }
+    const double stride = std::max(1.0, static_cast<double>(with_depth.size()) / per_keyframe);
+    for (double k = 0; k < with_depth.size() && ba->num_active_points() < per_keyframe * static_cast<int>(i + 1); k += stride) {
+      const SelectedPixel& p = with_depth[static_cast<size_t>(k)];
+      const float z = s.rendered[i].left_depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
+      ba->AddPoint(s.frames[i]->id(), p.uv, 1.0 / z, 1.0 / z, &s.rendered[i].left_depth);
+    }
+  }
+  return ba;
+}
+
+void Backend(benchmark::State& state, int width, int height) {
+  const WindowSetup& s = GetWindow(width, height);
   int points = 0, iterations = 0;
   for (auto _ : state) {
     state.PauseTiming();
-    WindowedBundleAdjustment ba(options);
-    const SE3 first_inv = s.rendered[0].world_from_left;
-    for (size_t i = 0; i < s.frames.size(); ++i) {
-      const SE3 truth = s.rendered[i].world_from_left.inverse() * first_inv;
-      const SE3 start = i == 0 ? truth : SE3::Exp((Vec6() << 0.01, 0, 0.005, 0.002, 0, 0).finished()) * truth;
-      ba.AddKeyframe(s.frames[i], s.frames[i]->id(), start, 0.0, 0.0);
-      for (const SelectedPixel& p : SelectPixels(*s.frames[i], po)) {
-        const float z = s.rendered[i].left_depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
-        if (z > 0) ba.AddPoint(s.frames[i]->id(), p.uv, 1.0 / z, 1.0 / z, &s.rendered[i].left_depth);
-      }
-    }
-    points = ba.num_active_points();
+    std::unique_ptr<WindowedBundleAdjustment> ba = MakeWindow(s);
+    points = ba->num_active_points();
     state.ResumeTiming();
-    iterations += ba.Optimize().iterations;
+    iterations += ba->Optimize().iterations;
   }
   state.counters["points"] = points;
   state.counters["iterations"] = static_cast<double>(iterations) / state.iterations();
 }
+// The parts of one iteration: the energy alone, and the normal equations.
+void BackendEnergy(benchmark::State& state, int width, int height) {
+  const std::unique_ptr<WindowedBundleAdjustment> ba = MakeWindow(GetWindow(width, height));
+  for (auto _ : state) benchmark::DoNotOptimize(ba->Energy());
+}
+void BackendLinearize(benchmark::State& state, int width, int height) {
+  const std::unique_ptr<WindowedBundleAdjustment> ba = MakeWindow(GetWindow(width, height));
+  MatX h;
+  VecX g;
+  for (auto _ : state) ba->NormalEquations(&h, &g);
+}
+void BM_BackendEnergy640x480(benchmark::State& s) { BackendEnergy(s, 640, 480); }
+void BM_BackendLinearize640x480(benchmark::State& s) { BackendLinearize(s, 640, 480); }
+BENCHMARK(BM_BackendEnergy640x480)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+BENCHMARK(BM_BackendLinearize640x480)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 void BM_Backend512x256(benchmark::State& s) { Backend(s, 512, 256); }
 void BM_Backend640x480(benchmark::State& s) { Backend(s, 640, 480); }
 BENCHMARK(BM_Backend512x256)->Unit(benchmark::kMillisecond)->MinTime(2.0);

@@ -153,15 +153,17 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       if (InPrior(k)) system_at[k] = &prior_at_[k];
     }
   }
-  for (size_t i = 0; i < points_.size(); ++i) {
-    const int pi = index_of[i];
-    if (pi < 0) continue;
-    const WindowPoint& p = points_[i];
-    const int h = host_index[i];
-    const WindowKeyframe& host = keyframes[h];
-    const double idepth = idepths[pi];
-    for (int t = 0; t < nk; ++t) {
+  // Target-major order: the lookups of consecutive points fall close together in one target image
+  // (the images of a window do not fit in the cache together).
+  for (int t = 0; t < nk; ++t) {
+    for (size_t i = 0; i < points_.size(); ++i) {
+      const int pi = index_of[i];
+      if (pi < 0) continue;
+      const WindowPoint& p = points_[i];
+      const int h = host_index[i];
       if (t == h) continue;
+      const WindowKeyframe& host = keyframes[h];
+      const double idepth = idepths[pi];
       uint8_t& mask = (*pixel_masks)[static_cast<size_t>(pi) * nk + t];
       if (!decide && mask == 0) continue;
       const WindowKeyframe& target = keyframes[t];
@@ -214,7 +216,7 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
         j(6) = res[jj].d_a;
         j(7) = res[jj].d_b;
         const double jd = res[jj].d_idepth * p.idepth_ratio[jj];
-        h_rel.selfadjointView<Eigen::Upper>().rankUpdate(j, w);
+        AddOuterProductUpper<8>(&h_rel, j, w);
         g_rel += w * res[jj].r * j;
         c_rel += w * jd * j;
         h_point += w * jd * jd;
@@ -510,9 +512,27 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
 
 namespace d3vo {
 
-int WindowedBundleAdjustment::ChooseKeyframeToMarginalize() const {
+int WindowedBundleAdjustment::ChooseKeyframeToMarginalize(double min_visible_share, double max_exposure_change) const {
   const int nk = static_cast<int>(keyframes_.size());
   if (nk <= 2) return 0;
+  // DSO's first rules: a keyframe whose points are hardly visible in the newest one any more, or
+  // whose exposure is far from the newest one's, goes first (the oldest such).
+  const WindowKeyframe& newest_kf = keyframes_.back();
+  const PinholeCamera& cam = newest_kf.frame->camera(0);
+  for (int i = 0; i < nk - 2; ++i) {
+    if (std::abs(keyframes_[i].a - newest_kf.a) > max_exposure_change) return i;
+    const SE3 newest_from_host = newest_kf.cam_from_world * keyframes_[i].cam_from_world.inverse();
+    int hosted = 0, visible = 0;
+    for (const WindowPoint& p : points_) {
+      if (p.host_id != keyframes_[i].id) continue;
+      ++hosted;
+      if (p.state != PointState::kActive) continue;
+      const Vec3 x = newest_from_host * (p.rays[kPatternSize / 2] / std::max(p.idepth, 1e-9));
+      Vec2 uv;
+      visible += cam.Project(x, &uv) && cam.InImage(uv, kPatternRadius + 1);
+    }
+    if (hosted > 0 && visible < min_visible_share * hosted) return i;
+  }
   // DSO's distance score: keep keyframes spread out and close to the newest one.
   //   s(i) = sqrt(d(i, newest)) * sum over j (not i, not newest) of 1 / (d(i, j) + eps).
   std::vector<Vec3> centre(nk);

@@ -115,9 +115,11 @@ class WindowedBundleAdjustment {
   WindowKeyframe MarginalizeOldest(std::vector<WindowPoint>* marginalized_points = nullptr);
   // The same for the keyframe at `index` (0 = oldest).
   WindowKeyframe MarginalizeKeyframe(int index, std::vector<WindowPoint>* marginalized_points = nullptr);
-  // DSO's choice: the keyframe whose distance score is highest (far from the newest and close to
-  // the others), never one of the newest two.
-  int ChooseKeyframeToMarginalize() const;
+  // DSO's choice, never one of the newest two: the oldest keyframe with fewer than
+  // `min_visible_share` of its points (active and outliers) visible in the newest keyframe, or with
+  // an exposure (a) more than `max_exposure_change` from the newest one's; else the one whose
+  // distance score is highest (far from the newest and close to the others).
+  int ChooseKeyframeToMarginalize(double min_visible_share = 0.05, double max_exposure_change = 0.7) const;
 
   const std::vector<WindowKeyframe>& keyframes() const { return keyframes_; }
   const std::vector<WindowPoint>& points() const { return points_; }

@@ -122,7 +122,9 @@ TEST(ImmaturePoint, NoMatchOnAnUnrelatedImageDropsThePoint) {
     checked += status != TraceStatus::kOutOfBounds && status != TraceStatus::kBadCondition;
     outliers += status == TraceStatus::kOutlier;
     dropped += p.dropped;
-    if (p.dropped) EXPECT_EQ(p.outlier_traces, o.max_outlier_traces);
+    if (p.dropped) {
+      EXPECT_EQ(p.outlier_traces, o.max_outlier_traces);
+    }
   }
   ASSERT_GT(points, 300);
   EXPECT_GT(checked, points * 7 / 10);
