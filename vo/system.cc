@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 #include "common/config.h"
 #include "common/error.h"
@@ -31,6 +32,8 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "candidates_factor", candidates_factor, 1.0, 100.0);
   CheckRange(prefix, "hypothesis_rmse_ratio", hypothesis_rmse_ratio, 0.0, 100.0);
   CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
+  CheckOneOf(prefix, "threading", threading, {"single", "split"});
+  CheckRange(prefix, "max_queued_frames", max_queued_frames, 1, 1000);
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
   immature.Check(sub("immature"));
@@ -39,7 +42,7 @@ void VoOptions::Check(const std::string& prefix) const {
 }
 
 VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& options, DepthPredictor* predictor)
-    : options_(options), predictor_(predictor), tracker_(options.tracker), window_(options.window) {
+    : options_(options), predictor_(predictor), window_(options.window), tracker_(options.tracker) {
   options_.Check("vo");
   D3VO_CHECK_AS(ConfigError, predictor != nullptr, "the VO needs a depth predictor");
   int levels = options_.pyramid_levels;
@@ -48,35 +51,28 @@ VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& opt
     while (levels < 6 && (camera.height() >> levels) >= 24 && (camera.width() >> levels) >= 24) ++levels;
   }
   cameras_ = CameraPyramid(camera, levels);
+  if (options_.threading == "split") mapper_ = std::thread(&VisualOdometry::MappingLoop, this);
 }
 
-SE3 VisualOdometry::KeyframeCamFromWorld(int id) const {
+VisualOdometry::~VisualOdometry() {
+  if (!mapper_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  changed_.notify_all();
+  mapper_.join();
+}
+
+// ------------------------------------------------------------------------------- mapper side
+
+SE3 VisualOdometry::MapperCamFromWorld(int id) const {
   const int k = window_.KeyframeIndex(id);
   if (k >= 0) return window_.keyframes()[k].cam_from_world;
-  for (const auto& [kf_id, pose] : final_keyframes_) {
-    if (kf_id == id) return pose;
+  for (auto it = final_keyframes_.rbegin(); it != final_keyframes_.rend(); ++it) {
+    if (it->first == id) return it->second;
   }
   D3VO_THROW(InternalError, "keyframe " << id << " is unknown");
-}
-
-double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const {
-  const PinholeCamera& cam = cameras_[0];
-  double sum_t = 0, sum_full = 0;
-  int n = 0;
-  for (size_t i = 0; i < reference_points_.size(); i += 8) {
-    const TrackPoint& p = reference_points_[i];
-    const Vec3 x = cam.Unproject(p.uv, 1.0 / p.idepth);
-    Vec2 full, translated;
-    if (!cam.Project(cur_from_ref * x, &full) || !cam.Project(x + cur_from_ref.translation(), &translated)) continue;
-    sum_full += (full - p.uv).squaredNorm();
-    sum_t += (translated - p.uv).squaredNorm();
-    ++n;
-  }
-  if (n == 0) return 1e9;
-  const double scale = (640.0 + 480.0) / (cam.width() + cam.height());
-  const KeyframePolicyOptions& o = options_.keyframes;
-  return o.flow_translation_weight * scale * std::sqrt(sum_t / n) + o.flow_weight * scale * std::sqrt(sum_full / n) +
-         o.exposure_weight * std::abs(affine.a);
 }
 
 // Where the predictor has no depth (e.g. a stereo stand-in without a right image), pixels take the
@@ -112,7 +108,7 @@ void VisualOdometry::InheritWindowDepth(const PinholeCamera& cam, const SE3& cam
 }
 
 int VisualOdometry::ActivateCandidates() {
-  if (reference_id_ < 0 || window_.KeyframeIndex(reference_id_) < 0) return 0;
+  if (candidates_host_ < 0 || window_.KeyframeIndex(candidates_host_) < 0) return 0;
   std::vector<const ImmaturePoint*> usable;
   for (const ImmaturePoint& p : candidates_) {
     if (!p.dropped && p.status != TraceStatus::kOutlier) usable.push_back(&p);
@@ -123,39 +119,61 @@ int VisualOdometry::ActivateCandidates() {
   int added = 0;
   for (double s = 0; s < usable.size(); s += stride) {
     const ImmaturePoint& p = *usable[static_cast<size_t>(s)];
-    added += window_.AddPoint(reference_id_, p.uv, p.FusedIdepth(options_.window.depth_prior_sigma), p.idepth_prior,
-                              &reference_depth_);
+    added += window_.AddPoint(candidates_host_, p.uv, p.FusedIdepth(options_.window.depth_prior_sigma), p.idepth_prior,
+                              &candidates_depth_);
   }
   candidates_.clear();
   return added;
 }
 
-void VisualOdometry::TraceCandidates(const Frame& frame, const SE3& cur_from_ref, const AffineBrightness& affine,
-                                     FrameStats* stats) {
+std::pair<int, int> VisualOdometry::TraceCandidates(const MappingJob& job) {
+  std::pair<int, int> counts(0, 0);
+  if (!job.tracked || !options_.immature.trace || candidates_.empty()) return counts;
+  const int host_index = window_.KeyframeIndex(candidates_host_);
+  const int ref_index = window_.KeyframeIndex(job.reference_id);
+  if (host_index < 0 || ref_index < 0) return counts;
+  // The frame relative to the candidates' host (the tracker's reference may be an older keyframe).
+  const WindowKeyframe& host = window_.keyframes()[host_index];
+  const WindowKeyframe& ref = window_.keyframes()[ref_index];
+  const SE3 frame_from_host = job.cur_from_ref * ref.cam_from_world * host.cam_from_world.inverse();
+  const double a = ref.a + job.affine.a, b = job.affine.b + std::exp(job.affine.a) * ref.b;
+  const AffineBrightness affine = AffineBrightness::Relative(host.a, host.b, a, b).WithScale();
   for (ImmaturePoint& p : candidates_) {
     if (p.dropped) continue;
     const TraceStatus s =
-        TraceImmaturePoint(frame.camera(0), frame.level(0), cur_from_ref, affine.WithScale(), options_.immature, &p);
-    stats->traced_good += s == TraceStatus::kGood;
-    stats->traced_outliers += s == TraceStatus::kOutlier;
+        TraceImmaturePoint(job.frame->camera(0), job.frame->level(0), frame_from_host, affine, options_.immature, &p);
+    counts.first += s == TraceStatus::kGood;
+    counts.second += s == TraceStatus::kOutlier;
   }
+  return counts;
 }
 
-int VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a,
-                                 double b) {
-  const int id = static_cast<int>(index);
+int VisualOdometry::MakeKeyframe(const MappingJob& job) {
+  const std::shared_ptr<Frame>& frame = job.frame;
+  const int id = static_cast<int>(job.index);
+  // The pose and brightness from tracking, on the reference's latest estimate.
+  SE3 cam_from_world;
+  double a = 0.0, b = 0.0;
+  if (job.reference_id >= 0) {
+    const int k = window_.KeyframeIndex(job.reference_id);
+    cam_from_world = job.cur_from_ref * MapperCamFromWorld(job.reference_id);
+    if (k >= 0) {
+      const WindowKeyframe& ref = window_.keyframes()[k];
+      a = ref.a + job.affine.a, b = job.affine.b + std::exp(job.affine.a) * ref.b;
+    }
+  }
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
   const int activated = ActivateCandidates();
-  GreyImage depth = predictor_->PredictDepth(index, frame->image());
+  GreyImage depth = predictor_->PredictDepth(job.index, frame->image());
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
-  reference_points_.clear();
+  std::vector<TrackPoint> points;
   std::vector<const SelectedPixel*> with_depth;
   for (const SelectedPixel& p : pixels) {
     const float z = depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
     if (!(z > 0) || !std::isfinite(z)) continue;
-    reference_points_.push_back({p.uv, 1.0 / z});
+    points.push_back({p.uv, 1.0 / z});
     with_depth.push_back(&p);
   }
   // The tracker uses every pixel with depth; an even share of them become candidates for the
@@ -168,34 +186,201 @@ int VisualOdometry::MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t ind
     const double idepth = 1.0 / depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
     if (MakeImmaturePoint(*frame, p.uv, idepth, options_.immature, &candidate)) candidates_.push_back(candidate);
   }
-  reference_depth_ = std::move(depth);
+  candidates_host_ = id;
+  candidates_depth_ = std::move(depth);
+  // The tracker can go on with the new reference while the window is optimized.
+  Publish(frame, std::move(points), {});
   if (window_.keyframes().size() >= 2) window_.Optimize();
+  std::vector<std::pair<int, SE3>> marginalized;
   while (static_cast<int>(window_.keyframes().size()) > options_.window.max_keyframes) {
-    std::vector<WindowPoint> points;
+    std::vector<WindowPoint> gone;
     const int index = options_.marginalize == "oldest" ? 0 : window_.ChooseKeyframeToMarginalize();
-    const WindowKeyframe removed = window_.MarginalizeKeyframe(index, &points);
+    const WindowKeyframe removed = window_.MarginalizeKeyframe(index, &gone);
     final_keyframes_.push_back({removed.id, removed.cam_from_world});
-    for (VoObserver* o : observers_) o->OnKeyframeMarginalized(removed, points);
+    marginalized.push_back(final_keyframes_.back());
+    for (VoObserver* o : observers_) o->OnKeyframeMarginalized(removed, gone);
   }
-  tracker_.SetReference(frame, reference_points_);
-  reference_id_ = id;
-  reference_rmse_ = -1;
-  frames_since_keyframe_ = 0;
+  Publish(nullptr, {}, std::move(marginalized));
   return activated;
+}
+
+void VisualOdometry::Publish(const std::shared_ptr<const Frame>& reference, std::vector<TrackPoint> points,
+                             std::vector<std::pair<int, SE3>> marginalized) {
+  std::vector<std::pair<int, SE3>> poses = std::move(marginalized);
+  for (const WindowKeyframe& kf : window_.keyframes()) poses.push_back({kf.id, kf.cam_from_world});
+  {
+    // Merged into what the tracker has not adopted yet; later poses win.
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!publication_) publication_ = std::make_unique<Publication>();
+    if (reference) {
+      publication_->frame = reference;
+      publication_->reference_id = reference->id();
+      publication_->points = std::move(points);
+    }
+    publication_->poses.insert(publication_->poses.end(), poses.begin(), poses.end());
+  }
+  changed_.notify_all();
+}
+
+void VisualOdometry::RunJob(const MappingJob& job) {
+  const auto start = std::chrono::steady_clock::now();
+  MappingStats stats;
+  std::tie(stats.traced_good, stats.traced_outliers) = TraceCandidates(job);
+  const auto traced = std::chrono::steady_clock::now();
+  stats.ms_trace = Milliseconds(start, traced);
+  if (job.keyframe) {
+    stats.activated_points = MakeKeyframe(job);
+    stats.ms_backend = Milliseconds(traced, std::chrono::steady_clock::now());
+  }
+  stats.active_points = window_.num_active_points();
+  stats.immature_points = static_cast<int>(
+      std::count_if(candidates_.begin(), candidates_.end(), [](const ImmaturePoint& c) { return !c.dropped; }));
+  // Summed until a frame reports them (split: the tracker may not look after every job).
+  std::lock_guard<std::mutex> lock(mutex_);
+  mapping_stats_.traced_good += stats.traced_good;
+  mapping_stats_.traced_outliers += stats.traced_outliers;
+  mapping_stats_.activated_points += stats.activated_points;
+  mapping_stats_.ms_trace += stats.ms_trace;
+  mapping_stats_.ms_backend += stats.ms_backend;
+  mapping_stats_.active_points = stats.active_points;
+  mapping_stats_.immature_points = stats.immature_points;
+}
+
+void VisualOdometry::MappingLoop() {
+  for (;;) {
+    MappingJob job;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // Stopped with nothing left.
+      job = std::move(queue_.front());
+      queue_.pop_front();
+      busy_ = true;
+    }
+    try {
+      RunJob(job);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!mapping_error_) mapping_error_ = std::current_exception();
+      queue_.clear();
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      busy_ = false;
+    }
+    changed_.notify_all();
+  }
+}
+
+// ------------------------------------------------------------------------------ tracker side
+
+void VisualOdometry::RethrowMappingError() {
+  std::exception_ptr error;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    error = mapping_error_;
+  }
+  if (error) std::rethrow_exception(error);
+}
+
+void VisualOdometry::Submit(MappingJob job) {
+  if (!mapper_.joinable()) {
+    RunJob(job);
+    return;
+  }
+  std::unique_lock<std::mutex> lock(mutex_);
+  // Tracking may run ahead of the mapping by a few frames, not more.
+  changed_.wait(lock, [&] { return mapping_error_ || static_cast<int>(queue_.size()) < options_.max_queued_frames; });
+  if (mapping_error_) return;
+  queue_.push_back(std::move(job));
+  lock.unlock();
+  changed_.notify_all();
+}
+
+void VisualOdometry::WaitForMapping(bool rethrow) {
+  if (mapper_.joinable()) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return queue_.empty() && !busy_; });
+  }
+  if (rethrow) RethrowMappingError();
+  AdoptPublication();
+}
+
+void VisualOdometry::WaitForReference(int id) {
+  if (mapper_.joinable()) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] {
+      return mapping_error_ || reference_id_ == id || (publication_ && publication_->reference_id == id);
+    });
+  }
+  RethrowMappingError();
+  AdoptPublication();
+}
+
+void VisualOdometry::AdoptPublication() {
+  std::unique_ptr<Publication> p;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    p = std::move(publication_);
+  }
+  if (!p) return;
+  for (const auto& [id, pose] : p->poses) keyframe_poses_[id] = pose;
+  if (p->frame && p->reference_id != reference_id_) {
+    tracker_.SetReference(p->frame, p->points);
+    reference_points_ = std::move(p->points);
+    reference_id_ = p->reference_id;
+    reference_rmse_ = -1;
+  }
+  if (p->reference_id == pending_keyframe_) pending_keyframe_ = -1;
+}
+
+SE3 VisualOdometry::KeyframeCamFromWorld(int id) const {
+  const auto it = keyframe_poses_.find(id);
+  D3VO_CHECK_AS(InternalError, it != keyframe_poses_.end(), "keyframe " << id << " is unknown");
+  return it->second;
+}
+
+double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const {
+  const PinholeCamera& cam = cameras_[0];
+  double sum_t = 0, sum_full = 0;
+  int n = 0;
+  for (size_t i = 0; i < reference_points_.size(); i += 8) {
+    const TrackPoint& p = reference_points_[i];
+    const Vec3 x = cam.Unproject(p.uv, 1.0 / p.idepth);
+    Vec2 full, translated;
+    if (!cam.Project(cur_from_ref * x, &full) || !cam.Project(x + cur_from_ref.translation(), &translated)) continue;
+    sum_full += (full - p.uv).squaredNorm();
+    sum_t += (translated - p.uv).squaredNorm();
+    ++n;
+  }
+  if (n == 0) return 1e9;
+  const double scale = (640.0 + 480.0) / (cam.width() + cam.height());
+  const KeyframePolicyOptions& o = options_.keyframes;
+  return o.flow_translation_weight * scale * std::sqrt(sum_t / n) + o.flow_weight * scale * std::sqrt(sum_full / n) +
+         o.exposure_weight * std::abs(affine.a);
 }
 
 FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
   const auto start = std::chrono::steady_clock::now();
+  RethrowMappingError();
+  AdoptPublication();
   FrameStats stats;
   stats.index = records_.size();
   stats.timestamp = timestamp;
   CheckImageSize(image, cameras_[0].width(), cameras_[0].height(), "VO frame " + std::to_string(stats.index));
   auto frame = std::make_shared<Frame>(static_cast<int>(stats.index), timestamp, image, cameras_);
+  MappingJob job;
+  job.frame = frame;
+  job.index = stats.index;
   if (stats.index == 0) {
     records_.push_back({timestamp, 0, SE3()});
-    stats.activated_points = MakeKeyframe(frame, 0, SE3(), 0.0, 0.0);
+    keyframe_poses_[0] = SE3();
+    job.keyframe = true;
     stats.keyframe = true;
     stats.status = "first";
+    pending_keyframe_ = 0;
+    Submit(std::move(job));
+    WaitForReference(0);  // The first keyframe is the reference of the second frame.
   } else {
     const SE3 ref_cw = KeyframeCamFromWorld(reference_id_);
     const FrameRecord& last = records_.back();
@@ -208,8 +393,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     const std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
     const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
     const TrackResult r = tracker_.Track(*frame, hypotheses, AffineBrightness(), good_enough);
-    const auto tracked = std::chrono::steady_clock::now();
-    stats.ms_tracking = Milliseconds(start, tracked);
+    stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now());
     stats.status = StatusName(r.status);
     stats.rmse = r.rmse;
     stats.residuals = r.residuals;
@@ -220,30 +404,52 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     const bool ok = r.status == TrackResult::Status::kOk;
     last_rmse_ = ok ? r.rmse : -1;
     const SE3 cur_from_ref = ok ? r.cur_from_ref : hypotheses[0];
-    if (ok && options_.immature.trace) {
-      TraceCandidates(*frame, cur_from_ref, r.affine, &stats);
-      stats.ms_trace = Milliseconds(tracked, std::chrono::steady_clock::now());
-    }
     records_.push_back({timestamp, reference_id_, cur_from_ref});
     ++frames_since_keyframe_;
     stats.keyframe_score = KeyframeScore(cur_from_ref, r.affine);
     if (ok && reference_rmse_ < 0) reference_rmse_ = r.rmse;
     const bool need = !ok || stats.keyframe_score > 1.0 || frames_since_keyframe_ >= options_.keyframes.max_interval ||
                       (reference_rmse_ > 0 && r.rmse > options_.keyframes.residual_growth * reference_rmse_);
-    if (need) {
-      const WindowKeyframe& ref = window_.keyframes()[window_.KeyframeIndex(reference_id_)];
-      const AffineBrightness affine = ok ? r.affine : AffineBrightness();
-      const double a = ref.a + affine.a, b = affine.b + std::exp(affine.a) * ref.b;
-      records_.back() = {timestamp, static_cast<int>(stats.index), SE3()};
-      const auto backend_start = std::chrono::steady_clock::now();
-      stats.activated_points = MakeKeyframe(frame, stats.index, cur_from_ref * ref_cw, a, b);
+    job.tracked = ok;
+    job.reference_id = reference_id_;
+    job.cur_from_ref = cur_from_ref;
+    job.affine = ok ? r.affine : AffineBrightness();
+    // One keyframe in the making at a time (split): until it is published, frames are traced only.
+    job.keyframe = need && pending_keyframe_ < 0;
+    if (job.keyframe) {
       stats.keyframe = true;
-      stats.ms_backend = Milliseconds(backend_start, std::chrono::steady_clock::now());
+      frames_since_keyframe_ = 0;
+      reference_rmse_ = -1;
+      records_.back() = {timestamp, static_cast<int>(stats.index), SE3()};
+      keyframe_poses_[static_cast<int>(stats.index)] = cur_from_ref * ref_cw;  // Until the mapper's estimate.
+      pending_keyframe_ = static_cast<int>(stats.index);
+    }
+    const bool keyframe = job.keyframe;
+    Submit(std::move(job));
+    // The next frame is tracked against this keyframe: wait until the mapper has published it (its
+    // depth and points; the optimization runs on in the background).
+    if (keyframe) {
+      WaitForReference(static_cast<int>(stats.index));
+    } else {
+      RethrowMappingError();
+      AdoptPublication();
     }
   }
-  stats.active_points = window_.num_active_points();
-  stats.immature_points = static_cast<int>(
-      std::count_if(candidates_.begin(), candidates_.end(), [](const ImmaturePoint& p) { return !p.dropped; }));
+  MappingStats mapping;
+  {
+    // Each job's work is reported once (split: with the frame that finds it done).
+    std::lock_guard<std::mutex> lock(mutex_);
+    mapping = mapping_stats_;
+    mapping_stats_.traced_good = mapping_stats_.traced_outliers = mapping_stats_.activated_points = 0;
+    mapping_stats_.ms_trace = mapping_stats_.ms_backend = 0.0;
+  }
+  stats.ms_trace = mapping.ms_trace;
+  stats.ms_backend = mapping.ms_backend;
+  stats.active_points = mapping.active_points;
+  stats.immature_points = mapping.immature_points;
+  stats.traced_good = mapping.traced_good;
+  stats.traced_outliers = mapping.traced_outliers;
+  stats.activated_points = mapping.activated_points;
   stats.ms_total = Milliseconds(start, std::chrono::steady_clock::now());
   if (!observers_.empty()) {
     const FrameRecord& rec = records_.back();
@@ -253,7 +459,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
   return stats;
 }
 
-Trajectory VisualOdometry::Poses() const {
+Trajectory VisualOdometry::Poses() {
+  WaitForMapping(false);  // After a mapping error too: the poses so far.
   Trajectory poses;
   for (const FrameRecord& r : records_) {
     poses.push_back({r.timestamp, (r.cur_from_ref * KeyframeCamFromWorld(r.reference_id)).inverse()});
@@ -262,6 +469,7 @@ Trajectory VisualOdometry::Poses() const {
 }
 
 void VisualOdometry::Finish() {
+  WaitForMapping(true);
   for (const WindowKeyframe& kf : window_.keyframes()) {
     std::vector<WindowPoint> points;
     for (const WindowPoint& p : window_.points()) {

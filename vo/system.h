@@ -1,11 +1,22 @@
 // The monocular VO system: coarse tracking of every frame against the newest keyframe, DSO's
-// keyframe criteria, keyframes with points whose inverse depth comes from a depth predictor, and
-// the windowed bundle adjustment with marginalization. Single thread, deterministic.
+// keyframe criteria, immature points (candidates with the predictor's depth, refined along the
+// epipolar line) activated into the windowed bundle adjustment with marginalization.
+//
+// Threading: "single" (the default) runs everything in the caller's thread, deterministically.
+// "split" moves the mapping (epipolar traces, keyframes: depth prediction, pixel selection,
+// activation, bundle adjustment, marginalization) to a thread of its own, as DSO does: the caller
+// tracks against the newest keyframe the mapper has published, which may lag a keyframe behind.
 #pragma once
 
 #include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <exception>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "common/camera.h"
@@ -58,7 +69,9 @@ struct VoOptions {
   // synthetic road and the room's ATE, but frame-to-frame errors on the road grow (90th percentile
   // 3.3 cm instead of 1.2 cm per frame): oldest stays the default.
   std::string marginalize = "oldest";
-  PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
+  std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
+  int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
+  PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
   ImmatureOptions immature;
   WindowOptions window;
@@ -71,6 +84,8 @@ struct VoOptions {
     v("candidates_factor", candidates_factor);
     v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
     v("marginalize", marginalize);
+    v("threading", threading);
+    v("max_queued_frames", max_queued_frames);
     v("selector", selector);
     v("tracker", tracker);
     v("immature", immature);
@@ -95,11 +110,14 @@ struct FrameStats {
   int immature_points = 0;                   // Candidates of the reference keyframe not dropped.
   int traced_good = 0, traced_outliers = 0;  // Epipolar traces of this frame.
   int activated_points = 0;                  // Keyframes: candidates activated into the window.
-  double affine_a = 0.0, affine_b = 0.0;     // Relative to the reference keyframe.
+  // With threading "split", the mapping fields (traces, activation, active points, backend time)
+  // describe the latest keyframe the mapper has finished, not necessarily this frame.
+  double affine_a = 0.0, affine_b = 0.0;  // Relative to the reference keyframe.
   double ms_tracking = 0.0, ms_trace = 0.0, ms_backend = 0.0, ms_total = 0.0;
 };
 
-// Receives read-only snapshots after every frame.
+// Receives read-only snapshots after every frame. With threading "split",
+// OnKeyframeMarginalized is called from the mapping thread.
 class VoObserver {
  public:
   virtual ~VoObserver() = default;
@@ -110,14 +128,20 @@ class VoObserver {
 class VisualOdometry {
  public:
   VisualOdometry(const PinholeCamera& camera, const VoOptions& options, DepthPredictor* predictor);
+  ~VisualOdometry();
+  VisualOdometry(const VisualOdometry&) = delete;
+  VisualOdometry& operator=(const VisualOdometry&) = delete;
 
-  // Processes the next frame (grey, [0, 255], the camera's size). Throws DataError on a wrong size.
+  // Processes the next frame (grey, [0, 255], the camera's size). Throws DataError on a wrong size;
+  // an error of the mapping thread is rethrown here (or by Poses / Finish).
   FrameStats AddFrame(const GreyImage& image, double timestamp);
   // world_from_cam of every frame so far (world = the first camera), keyframes at their latest
-  // estimates and other frames relative to their reference keyframe.
-  Trajectory Poses() const;
+  // estimates and other frames relative to their reference keyframe. Waits for the mapping; after
+  // an error of the mapping thread, the poses up to it.
+  Trajectory Poses();
   void AddObserver(VoObserver* observer) { observers_.push_back(observer); }
-  // Marginalizes what is left in the window (observers receive its keyframes).
+  // Waits for the mapping and marginalizes what is left in the window (observers receive its
+  // keyframes).
   void Finish();
   const std::vector<PinholeCamera>& cameras() const { return cameras_; }
 
@@ -127,30 +151,82 @@ class VisualOdometry {
     int reference_id;  // Keyframe the pose is relative to.
     SE3 cur_from_ref;
   };
-  // Returns how many candidates of the previous keyframe it activated.
-  int MakeKeyframe(const std::shared_ptr<Frame>& frame, size_t index, const SE3& cam_from_world, double a, double b);
-  SE3 KeyframeCamFromWorld(int id) const;
-  void InheritWindowDepth(const PinholeCamera& camera, const SE3& cam_from_world, int new_id, GreyImage* depth) const;
-  double KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const;
-  // Moves candidates of the reference keyframe into the window; returns how many.
+  // Work for the mapper: a tracked frame to trace candidates in, or to make a keyframe of.
+  struct MappingJob {
+    std::shared_ptr<Frame> frame;
+    size_t index = 0;
+    bool keyframe = false;
+    bool tracked = false;
+    int reference_id = -1;  // What the tracker tracked against.
+    SE3 cur_from_ref;
+    AffineBrightness affine;
+  };
+  // What the mapper tells the tracker after a keyframe: the new reference and keyframe poses.
+  struct Publication {
+    std::shared_ptr<const Frame> frame;
+    int reference_id = -1;
+    std::vector<TrackPoint> points;
+    std::vector<std::pair<int, SE3>> poses;  // Keyframes in the window and newly marginalized ones.
+  };
+  // What the last mapping job did.
+  struct MappingStats {
+    int active_points = 0, immature_points = 0, activated_points = 0, traced_good = 0, traced_outliers = 0;
+    double ms_trace = 0.0, ms_backend = 0.0;
+  };
+
+  // Mapper side (the mapping thread with "split").
+  void RunJob(const MappingJob& job);
+  int MakeKeyframe(const MappingJob& job);  // Returns how many candidates it activated.
+  // Returns the good and outlier traces.
+  std::pair<int, int> TraceCandidates(const MappingJob& job);
   int ActivateCandidates();
-  void TraceCandidates(const Frame& frame, const SE3& cur_from_ref, const AffineBrightness& affine, FrameStats* stats);
+  void InheritWindowDepth(const PinholeCamera& camera, const SE3& cam_from_world, int new_id, GreyImage* depth) const;
+  SE3 MapperCamFromWorld(int id) const;
+  // A new tracking reference (when `reference`) and the window's keyframe poses.
+  void Publish(const std::shared_ptr<const Frame>& reference, std::vector<TrackPoint> points,
+               std::vector<std::pair<int, SE3>> marginalized);
+  void MappingLoop();
+  // Tracker side.
+  void Submit(MappingJob job);
+  void AdoptPublication();
+  void WaitForMapping(bool rethrow);
+  void WaitForReference(int id);
+  void RethrowMappingError();
+  SE3 KeyframeCamFromWorld(int id) const;
+  double KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const;
 
   std::vector<PinholeCamera> cameras_;
   VoOptions options_;
   DepthPredictor* predictor_;
-  CoarseTracker tracker_;
+  std::vector<VoObserver*> observers_;
+
+  // Mapper state.
   WindowedBundleAdjustment window_;
-  std::vector<FrameRecord> records_;
   std::vector<std::pair<int, SE3>> final_keyframes_;  // Marginalized keyframes: id, cam_from_world.
+  std::vector<ImmaturePoint> candidates_;             // Immature points of the newest keyframe.
+  int candidates_host_ = -1;
+  GreyImage candidates_depth_;  // The predictor's depth of the newest keyframe.
+
+  // Tracker state.
+  CoarseTracker tracker_;
+  std::vector<FrameRecord> records_;
+  std::map<int, SE3> keyframe_poses_;  // As last published.
   std::vector<TrackPoint> reference_points_;
-  std::vector<ImmaturePoint> candidates_;  // Immature points of the reference keyframe.
-  GreyImage reference_depth_;              // The predictor's depth of the reference keyframe.
   int reference_id_ = -1;
   double reference_rmse_ = -1;  // First tracking RMSE against the current reference.
   double last_rmse_ = -1;       // Tracking RMSE of the previous frame (-1: it did not track).
   int frames_since_keyframe_ = 0;
-  std::vector<VoObserver*> observers_;
+  int pending_keyframe_ = -1;  // Submitted, not yet published.
+
+  // Between the two.
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<MappingJob> queue_;
+  bool busy_ = false, stop_ = false;
+  std::unique_ptr<Publication> publication_;
+  MappingStats mapping_stats_;
+  std::exception_ptr mapping_error_;
+  std::thread mapper_;
 };
 
 }  // namespace d3vo

@@ -394,6 +394,12 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   // Deterministic: the same poses again.
   ASSERT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo2")).exit_code, 0);
   EXPECT_EQ(ReadTextFile(dir.File("vo/poses.txt")), ReadTextFile(dir.File("vo2/poses.txt")));
+  // Tracking and mapping in two threads: every pose too.
+  const RunResult split =
+      RunD3vo("vo " + dir.File("data/sequences/00") + " --set vo.threading=split --out " + dir.File("vo3"));
+  ASSERT_EQ(split.exit_code, 0) << split.output;
+  EXPECT_EQ(CountLinesIn(dir.File("vo3/poses.txt")), 12u);
+  EXPECT_NE(ReadTextFile(dir.File("vo3/frames.jsonl")).find("traced_good"), std::string::npos);
 }
 
 TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {

@@ -1,6 +1,7 @@
 // The whole VO on rendered sequences with the renderer's exact depth as the predictor.
 #include "vo/system.h"
 
+#include <atomic>
 #include <chrono>
 #include <iostream>
 #include <memory>
@@ -32,7 +33,19 @@ struct RunResult {
   double ms_per_frame = 0;
 };
 
-RunResult RunOn(const std::string& scene, int frames, int width, int height, const std::string& phenomena = "none") {
+// Counts the keyframes that reach the observer.
+class CountingObserver : public VoObserver {
+ public:
+  void OnFrame(const FrameStats&, const SE3&) override { ++frames; }
+  void OnKeyframeMarginalized(const WindowKeyframe&, const std::vector<WindowPoint>& points) override {
+    ++keyframes;
+    points_seen += static_cast<int>(points.size());
+  }
+  std::atomic<int> frames{0}, keyframes{0}, points_seen{0};
+};
+
+RunResult RunOn(const std::string& scene, int frames, int width, int height, const std::string& phenomena = "none",
+                const std::string& threading = "single") {
   SynthOptions o;
   o.scene = scene;
   o.frames = frames;
@@ -42,7 +55,10 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
   TrueDepth predictor;
   VoOptions vo;
   vo.window.depth_prior_sigma = 0.01;  // The predictor is exact.
+  vo.threading = threading;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
+  CountingObserver observer;
+  system.AddObserver(&observer);
   RunResult result;
   Trajectory truth;
   const SE3 first_inv = seq.WorldFromLeft(0).inverse();
@@ -57,6 +73,10 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
   }
   result.ms_per_frame =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / frames;
+  system.Finish();
+  EXPECT_EQ(observer.frames, frames);
+  EXPECT_EQ(observer.keyframes, result.keyframes) << "every keyframe is marginalized or finished";
+  EXPECT_GT(observer.points_seen, 100 * result.keyframes / 2);
   const Trajectory estimate = system.Poses();
   const PosePairs pairs = PairByIndex(estimate, truth, "vo", "truth");
   result.length = DistanceTravelled(pairs.ground_truth).back();
@@ -97,6 +117,56 @@ TEST(VisualOdometry, TracksThroughThePhenomena) {
     Report(scene + " (strong phenomena)", r);
     EXPECT_EQ(r.lost, 0) << scene;
     EXPECT_LT(r.ate_rmse, 0.02 * r.length) << scene;
+  }
+}
+
+// The mapping in a thread of its own: the same accuracy (the tracker waits for each new
+// reference, the optimization overlaps with tracking), every keyframe reaches the observer.
+TEST(VisualOdometry, SplitThreadsTrackAsWell) {
+  const RunResult single = RunOn("room", 150, 240, 160, "none", "single");
+  const RunResult split = RunOn("room", 150, 240, 160, "none", "split");
+  Report("room (single thread)", single);
+  Report("room (tracking and mapping threads)", split);
+  EXPECT_EQ(split.lost, 0);
+  EXPECT_LT(split.ate_rmse, 0.005 * split.length);
+  EXPECT_LT(split.ate_rmse, 2 * single.ate_rmse + 0.001);
+}
+
+// A predictor failing in the mapping thread: the error reaches the caller, the poses so far stay.
+class FailingDepth : public DepthPredictor {
+ public:
+  GreyImage PredictDepth(size_t index, const GreyImage& image) override {
+    if (index >= 12) return GreyImage(8, 8, 1.0f);  // The wrong size.
+    return GreyImage(image.width(), image.height(), 5.0f);
+  }
+};
+
+TEST(VisualOdometry, MappingErrorsReachTheCallerInBothModes) {
+  for (const std::string threading : {"single", "split"}) {
+    SCOPED_TRACE(threading);
+    SynthOptions o;
+    o.scene = "room";
+    o.frames = 40;
+    o.width = 240, o.height = 160;
+    o.phenomena = Phenomena::Preset("none");
+    const SyntheticSequence seq(o, 2);
+    FailingDepth predictor;
+    VoOptions vo;
+    vo.threading = threading;
+    vo.keyframes.max_interval = 4;
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    int added = 0;
+    EXPECT_THROW_WITH(
+        {
+          for (int i = 0; i < o.frames; ++i) {
+            system.AddFrame(seq.Render(i, false).left_grey, 0.05 * i);
+            ++added;
+          }
+          system.Finish();
+        },
+        DataError, "predicted depth");
+    EXPECT_GE(added, 12) << threading;
+    EXPECT_LE(added, 16) << threading;
   }
 }
 
