@@ -14,7 +14,10 @@ SchurSystem::SchurSystem(int num_frames, int num_points)
       gf_(VecX::Zero(kFrameParams * num_frames)),
       hdd_(num_points, 0.0),
       gd_(num_points, 0.0),
-      hfd_(num_points) {}
+      hfd_(static_cast<size_t>(num_points) * num_frames),
+      count_(num_points, 0) {
+  D3VO_CHECK(num_frames < 256, "too many frames: " << num_frames);
+}
 
 void SchurSystem::AddResidual(int host, const RowVec8& j_host, int target, const RowVec8& j_target, int point,
                               double j_point, double r, double w) {
@@ -58,11 +61,14 @@ void SchurSystem::AddPointTerms(int point, int host, int target, const Mat8& m_h
 }
 
 Vec8& SchurSystem::Coupling(int point, int frame) {
-  for (auto& [f, c] : hfd_[point]) {
-    if (f == frame) return c;
+  Coupled* first = hfd_.data() + static_cast<size_t>(point) * num_frames_;
+  for (Coupled* c = first; c != first + count_[point]; ++c) {
+    if (c->frame == frame) return c->column;
   }
-  hfd_[point].emplace_back(frame, Vec8::Zero());
-  return hfd_[point].back().second;
+  Coupled& added = first[count_[point]++];
+  added.frame = frame;
+  added.column.setZero();
+  return added.column;
 }
 
 void SchurSystem::AddPointPrior(int point, double residual, double w) {
@@ -91,13 +97,23 @@ void SchurSystem::Reduced(double lambda, MatX* h, VecX* g) const {
     const double hdd = hdd_[p] * (1.0 + lambda);
     if (!(hdd > 0)) continue;
     const double inv = 1.0 / hdd;
-    for (const auto& [fa, ca] : hfd_[p]) {
+    for (const Coupled* a = begin(p); a != end(p); ++a) {
+      const int fa = a->frame;
+      const Vec8& ca = a->column;
       g->segment<8>(kFrameParams * fa) -= inv * gd_[p] * ca;
-      for (const auto& [fb, cb] : hfd_[p]) {
-        h->block<8, 8>(kFrameParams * fa, kFrameParams * fb).noalias() -= inv * ca * cb.transpose();
+      // Upper blocks only (the lower ones are mirrored below): half the work.
+      for (const Coupled* b = a; b != end(p); ++b) {
+        const int fb = b->frame;
+        const Vec8& cb = b->column;
+        if (fa <= fb) {
+          h->block<8, 8>(kFrameParams * fa, kFrameParams * fb).noalias() -= (inv * ca) * cb.transpose();
+        } else {
+          h->block<8, 8>(kFrameParams * fb, kFrameParams * fa).noalias() -= (inv * cb) * ca.transpose();
+        }
       }
     }
   }
+  *h = h->selfadjointView<Eigen::Upper>();
 }
 
 bool SchurSystem::Solve(double lambda, VecX* frame_step, VecX* point_step) const {
@@ -113,7 +129,9 @@ bool SchurSystem::Solve(double lambda, VecX* frame_step, VecX* point_step) const
     const double hdd = hdd_[p] * (1.0 + lambda);
     if (!(hdd > 0)) continue;
     double rhs = gd_[p];
-    for (const auto& [f, c] : hfd_[p]) rhs += c.dot(frame_step->segment<8>(kFrameParams * f));
+    for (const Coupled* c = begin(p); c != end(p); ++c) {
+      rhs += c->column.dot(frame_step->segment<8>(kFrameParams * c->frame));
+    }
     (*point_step)(p) = -rhs / hdd;
   }
   return true;
@@ -159,9 +177,9 @@ void SchurSystem::Dense(MatX* h, VecX* g) const {
   for (int p = 0; p < np; ++p) {
     (*h)(nf + p, nf + p) = hdd_[p];
     (*g)(nf + p) = gd_[p];
-    for (const auto& [f, c] : hfd_[p]) {
-      h->block(kFrameParams * f, nf + p, 8, 1) = c;
-      h->block(nf + p, kFrameParams * f, 1, 8) = c.transpose();
+    for (const Coupled* c = begin(p); c != end(p); ++c) {
+      h->block(kFrameParams * c->frame, nf + p, 8, 1) = c->column;
+      h->block(nf + p, kFrameParams * c->frame, 1, 8) = c->column.transpose();
     }
   }
 }

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <utility>
 #include <vector>
 
@@ -64,9 +65,17 @@ class SchurSystem {
   MatX hff_;                      // 8F x 8F.
   VecX gf_;                       // 8F.
   std::vector<double> hdd_, gd_;  // Per point.
-  // Per point: (frame, coupling column) for the few frames it is seen in.
-  std::vector<std::vector<std::pair<int, Vec8>>> hfd_;
+  // Per point: (frame, coupling column) for the few frames it is seen in, in one flat array of
+  // num_frames slots per point (no allocation per point), the first count_[point] in use.
+  struct Coupled {
+    int frame;
+    Vec8 column;
+  };
+  std::vector<Coupled> hfd_;
+  std::vector<uint8_t> count_;
   Vec8& Coupling(int point, int frame);
+  const Coupled* begin(int point) const { return hfd_.data() + static_cast<size_t>(point) * num_frames_; }
+  const Coupled* end(int point) const { return begin(point) + count_[point]; }
 };
 
 }  // namespace d3vo

@@ -117,7 +117,8 @@ std::unique_ptr<WindowedBundleAdjustment> MakeWindow(const WindowSetup& s) {
       }
     }
     const double stride = std::max(1.0, static_cast<double>(with_depth.size()) / per_keyframe);
-    for (double k = 0; k < with_depth.size() && ba->num_active_points() < per_keyframe * static_cast<int>(i + 1); k += stride) {
+    for (double k = 0; k < with_depth.size() && ba->num_active_points() < per_keyframe * static_cast<int>(i + 1);
+         k += stride) {
       const SelectedPixel& p = with_depth[static_cast<size_t>(k)];
       const float z = s.rendered[i].left_depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
       ba->AddPoint(s.frames[i]->id(), p.uv, 1.0 / z, 1.0 / z, &s.rendered[i].left_depth);
@@ -128,16 +129,19 @@ std::unique_ptr<WindowedBundleAdjustment> MakeWindow(const WindowSetup& s) {
 
 void Backend(benchmark::State& state, int width, int height) {
   const WindowSetup& s = GetWindow(width, height);
-  int points = 0, iterations = 0;
+  int points = 0, iterations = 0, accepted = 0;
   for (auto _ : state) {
     state.PauseTiming();
     std::unique_ptr<WindowedBundleAdjustment> ba = MakeWindow(s);
     points = ba->num_active_points();
     state.ResumeTiming();
-    iterations += ba->Optimize().iterations;
+    const WindowSummary summary = ba->Optimize();
+    iterations += summary.iterations;
+    accepted += summary.accepted;
   }
   state.counters["points"] = points;
   state.counters["iterations"] = static_cast<double>(iterations) / state.iterations();
+  state.counters["accepted"] = static_cast<double>(accepted) / state.iterations();
 }
 // The parts of one iteration: the energy alone, and the normal equations.
 void BackendEnergy(benchmark::State& state, int width, int height) {

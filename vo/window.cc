@@ -114,13 +114,18 @@ bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idep
 double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& keyframes,
                                           const std::vector<double>& idepths, SchurSystem* system,
                                           std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks,
-                                          std::vector<double>* block_rms) const {
+                                          std::vector<double>* block_rms, std::vector<uint8_t>* decided_masks,
+                                          double* decided_energy) const {
   // pixel_masks: per active point and keyframe, which pattern pixels take part (0: block unused).
   // Filled when empty; with a fixed set, a pixel that has left the target costs what an outlier
   // does, and one that was outside at linearization is ignored, so energies stay comparable.
+  // With a fixed set, `decided_masks` (optional) receives the blocks chosen at this state, and the
+  // normal equations are built over those (the next iteration's linearization in the same pass).
   const int nk = static_cast<int>(keyframes.size());
   const bool decide = pixel_masks->empty();
-  double energy = 0.0;
+  std::vector<uint8_t>* decided = decide ? pixel_masks : decided_masks;
+  const std::vector<uint8_t>* fixed = decide ? nullptr : pixel_masks;
+  double fixed_energy = 0.0, new_energy = 0.0;
   int active = 0;
   std::vector<int> index_of(points_.size(), -1), host_index(points_.size(), -1);
   for (size_t i = 0; i < points_.size(); ++i) {
@@ -130,7 +135,7 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       if (keyframes[k].id == points_[i].host_id) host_index[i] = k;
     }
   }
-  if (decide) pixel_masks->assign(static_cast<size_t>(active) * nk, 0);
+  if (decided) decided->assign(static_cast<size_t>(active) * nk, 0);
   PixelResidual res[kPatternSize];
   bool ok[kPatternSize];
   const size_t pairs = static_cast<size_t>(nk) * nk;
@@ -164,8 +169,9 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       if (t == h) continue;
       const WindowKeyframe& host = keyframes[h];
       const double idepth = idepths[pi];
-      uint8_t& mask = (*pixel_masks)[static_cast<size_t>(pi) * nk + t];
-      if (!decide && mask == 0) continue;
+      const size_t block = static_cast<size_t>(pi) * nk + t;
+      const uint8_t fixed_mask = fixed ? (*fixed)[block] : 0;
+      if (!decided && fixed_mask == 0) continue;
       const WindowKeyframe& target = keyframes[t];
       const size_t pair = static_cast<size_t>(h) * nk + t;
       PairGeometry& geometry = pair_geometry[pair];
@@ -186,31 +192,41 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
                                       2.0);
         if (ok[j]) ++valid, squared += res[j].r * res[j].r;
       }
-      if (decide) {
-        if (valid < kPatternSize / 2) continue;  // Mostly outside the target: not observed there.
-        const double rms = std::sqrt(squared / valid);
-        if (block_rms) block_rms->push_back(rms);
+      uint8_t new_mask = 0;
+      if (decided) {
+        const double rms = valid > 0 ? std::sqrt(squared / valid) : 0.0;
         const double threshold = block_threshold_ > 0 ? block_threshold_ : options_.outlier_threshold;
-        if (rms > threshold) {
-          if (dropped_blocks) ++*dropped_blocks;
-          continue;
+        if (valid < kPatternSize / 2) {
+          // Mostly outside the target: not observed there.
+        } else if (block_rms) {
+          block_rms->push_back(rms);
         }
-        for (int j = 0; j < kPatternSize; ++j) mask |= ok[j] ? (1 << j) : 0;
+        if (valid >= kPatternSize / 2 && rms > threshold && dropped_blocks) ++*dropped_blocks;
+        if (valid >= kPatternSize / 2 && rms <= threshold) {
+          for (int j = 0; j < kPatternSize; ++j) new_mask |= ok[j] ? (1 << j) : 0;
+        }
+        (*decided)[block] = new_mask;
       }
+      const auto block_energy = [&](uint8_t mask) {
+        double e = 0.0;
+        for (int j = 0; j < kPatternSize; ++j) {
+          if (mask >> j & 1) e += p.weight[j] * (ok[j] ? HuberCost(res[j].r, options_.huber) : outlier_cost);
+        }
+        return e;
+      };
+      if (fixed) fixed_energy += block_energy(fixed_mask);
+      if (decided) new_energy += block_energy(new_mask);
+      const uint8_t mask = decided ? new_mask : fixed_mask;
+      if (mask == 0) continue;
       if (used_blocks) ++*used_blocks;
+      if (!system) continue;
       // Accumulate in the pair's relative parameters; converted to absolute ones once per pair.
       Mat8 h_rel = Mat8::Zero();
       Vec8 g_rel = Vec8::Zero(), c_rel = Vec8::Zero();
       double h_point = 0.0, g_point = 0.0;
       Eigen::Matrix<double, 8, 1> j;
       for (int jj = 0; jj < kPatternSize; ++jj) {
-        if (!(mask >> jj & 1)) continue;
-        if (!ok[jj]) {
-          energy += p.weight[jj] * outlier_cost;
-          continue;
-        }
-        energy += p.weight[jj] * HuberCost(res[jj].r, options_.huber);
-        if (!system) continue;
+        if (!(mask >> jj & 1) || !ok[jj]) continue;
         const double w = p.weight[jj] * HuberWeight(res[jj].r, options_.huber);
         j.head<6>() = res[jj].d_xi.transpose();
         j(6) = res[jj].d_a;
@@ -222,7 +238,6 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
         h_point += w * jd * jd;
         g_point += w * jd * res[jj].r;
       }
-      if (!system) continue;
       if (!pair_used[pair]) {
         pair_used[pair] = 1;
         const WindowKeyframe& lh = system_at[h] ? *system_at[h] : host;
@@ -245,7 +260,8 @@ double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& key
       }
     }
   }
-  return energy;
+  if (decided_energy) *decided_energy = new_energy;
+  return decide ? new_energy : fixed_energy;
 }
 
 Vec8 WindowedBundleAdjustment::PriorDelta(const std::vector<WindowKeyframe>& keyframes, int k) const {
@@ -388,22 +404,28 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
           std::clamp(options_.outlier_factor * rms[rms.size() / 2], options_.outlier_min, options_.outlier_threshold);
     }
   }
+  // Each candidate is evaluated and, in the same pass, linearized over the blocks chosen at it:
+  // accepted, that is the next iteration's system.
+  auto system = std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size()));
+  blocks.clear();
+  int used = 0, dropped = 0;
+  double energy = Evaluate(keyframes_, idepths, system.get(), &blocks, &used, &dropped) +
+                  PriorEnergy(keyframes_, idepths, system.get());
+  summary.initial_cost = summary.final_cost = energy;
+  summary.residual_blocks = used, summary.dropped_blocks = dropped;
+  bool have_system = true;
   for (int it = 0; it < options_.iterations; ++it) {
-    SchurSystem system(nk, static_cast<int>(idepths.size()));
-    blocks.clear();
-    int used = 0, dropped = 0;
-    const double energy =
-        Evaluate(keyframes_, idepths, &system, &blocks, &used, &dropped) + PriorEnergy(keyframes_, idepths, &system);
-    if (it == 0) {
-      summary.initial_cost = energy;
-      summary.residual_blocks = used, summary.dropped_blocks = dropped;
-    }
-    summary.final_cost = energy;
     ++summary.iterations;
-    bool accepted = false;
+    if (!have_system) {
+      system = std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size()));
+      blocks.clear();
+      energy = Evaluate(keyframes_, idepths, system.get(), &blocks, nullptr, nullptr) +
+               PriorEnergy(keyframes_, idepths, system.get());
+    }
+    bool accepted = false, converged = false;
     for (int attempt = 0; attempt < 4 && !accepted; ++attempt) {
       VecX frame_step, point_step;
-      if (!system.Solve(lambda, &frame_step, &point_step)) {
+      if (!system->Solve(lambda, &frame_step, &point_step)) {
         lambda *= 10;
         continue;
       }
@@ -418,8 +440,16 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
       for (size_t i = 0; i < idepths.size(); ++i) {
         candidate_idepths[i] = std::max(1e-5, idepths[i] + point_step(static_cast<Eigen::Index>(i)));
       }
-      const double next = Evaluate(candidate, candidate_idepths, nullptr, &blocks, nullptr, nullptr) +
-                          PriorEnergy(candidate, candidate_idepths, nullptr);
+      // The first attempt usually succeeds: linearize it in the same pass (not after the last
+      // iteration); retries, mostly rejected, are evaluated only.
+      const bool linearize = attempt == 0 && it + 1 < options_.iterations;
+      auto next_system = linearize ? std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size())) : nullptr;
+      std::vector<uint8_t> next_blocks;
+      double next_decided = 0.0;
+      const double photometric = Evaluate(candidate, candidate_idepths, next_system.get(), &blocks, nullptr, nullptr,
+                                          nullptr, &next_blocks, &next_decided);
+      const double prior = PriorEnergy(candidate, candidate_idepths, next_system.get());
+      const double next = photometric + prior;
       if (next < energy) {
         keyframes_ = candidate;
         idepths = candidate_idepths;
@@ -427,16 +457,19 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
         ++summary.accepted;
         lambda = std::max(lambda * 0.5, 1e-8);
         accepted = true;
-        if (energy - next < options_.min_relative_decrease * energy) it = options_.iterations;  // Converged.
+        converged = energy - next < options_.min_relative_decrease * energy;
+        have_system = linearize;
+        system = std::move(next_system);
+        blocks = std::move(next_blocks);
+        energy = next_decided + prior;
       } else {
         lambda *= 4;
       }
     }
-    if (!accepted) break;
+    if (!accepted || converged) break;
   }
-  // Write back; points seen nowhere any more become outliers.
-  std::vector<uint8_t> final_blocks;
-  Evaluate(keyframes_, idepths, nullptr, &final_blocks, nullptr, nullptr);
+  // Write back; points seen nowhere any more (blocks chosen at the final state) become outliers.
+  const std::vector<uint8_t>& final_blocks = blocks;
   int pi = 0;
   for (WindowPoint& p : points_) {
     if (p.state != PointState::kActive) continue;

@@ -153,7 +153,8 @@ class WindowedBundleAdjustment {
   // Photometric energy and (when `system`) the normal equations at a state.
   double Evaluate(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths, SchurSystem* system,
                   std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks,
-                  std::vector<double>* block_rms = nullptr) const;
+                  std::vector<double>* block_rms = nullptr, std::vector<uint8_t>* decided_masks = nullptr,
+                  double* decided_energy = nullptr) const;
   // Priors: depth priors of the active points, per-frame priors (gauge, affine) of every keyframe
   // or only of keyframe `only_frame`, and the marginalization prior.
   double PriorEnergy(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
