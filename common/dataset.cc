@@ -1,5 +1,6 @@
 #include "common/dataset.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <sstream>
 
@@ -8,6 +9,7 @@
 #include "common/files.h"
 #include "common/image_io.h"
 #include "common/kitti.h"
+#include "common/logging.h"
 
 namespace d3vo {
 namespace fs = std::filesystem;
@@ -128,11 +130,50 @@ void SyntheticGroundTruth::WritePosesAndExposures(const std::string& folder, con
 
 // ---------------------------------------------------------------- OpenDataset
 
+namespace {
+
+// A folder above one sequence: a KITTI odometry root (sequences/NN) or a KITTI raw date folder
+// (DATE_drive_NNNN_sync), as downloaded or written by `d3vo synth`. Returns the sequence folder
+// when there is exactly one; throws naming them when there are several; "" otherwise.
+std::string SingleSequenceBelow(const fs::path& folder) {
+  std::vector<std::string> found;
+  std::error_code ec;
+  if (fs::is_directory(folder / "sequences", ec)) {
+    for (const auto& e : fs::directory_iterator(folder / "sequences", ec)) {
+      if (e.is_directory() && fs::exists(e.path() / "calib.txt")) found.push_back(e.path().string());
+    }
+  }
+  for (const auto& e : fs::directory_iterator(folder, ec)) {
+    const std::string name = e.path().filename().string();
+    if (e.is_directory() && name.find("_drive_") != std::string::npos &&
+        (fs::exists(e.path() / "image_02") || fs::exists(e.path() / "image_00"))) {
+      found.push_back(e.path().string());
+    }
+  }
+  std::sort(found.begin(), found.end());
+  if (found.size() > 1) {
+    std::ostringstream list;
+    for (const std::string& f : found) list << "\n  " << f;
+    D3VO_THROW(IoError, "dataset folder " << folder.string() << " holds " << found.size()
+                                          << " sequences; name one of them:" << list.str());
+  }
+  return found.empty() ? "" : found.front();
+}
+
+}  // namespace
+
 std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::string& layout) {
   RequireDirectory(path, "dataset folder");
   const fs::path folder(path);
   std::error_code ec;
   const auto has = [&](const char* name) { return fs::exists(folder / name, ec); };
+  if (!has("mav0") && folder.filename() != "mav0" && !has("calib.txt") && !has("image_02") && !has("image_00")) {
+    const std::string below = SingleSequenceBelow(folder);
+    if (!below.empty()) {
+      D3VO_LOG(Info) << "using the sequence " << below;
+      return OpenDataset(below, layout);
+    }
+  }
   std::string chosen = layout;
   if (layout == "auto") {
     if (folder.filename() == "mav0" || has("mav0")) {

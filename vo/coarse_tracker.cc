@@ -88,10 +88,11 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
   const GradientImage& image = frame.level(level);
   const Mat3 r = cur_from_ref.rotation().matrix();
   const Vec3& t = cur_from_ref.translation();
+  const AffineBrightness ab = affine.WithScale();  // e^a once, not per residual.
   Eigen::Matrix<double, 1, 8> j;
   for (const LevelPoint& p : levels_[level]) {
     PixelResidual res;
-    if (!EvaluatePixelResidual(cam, image, r, t, p.ray, p.idepth, p.host_intensity, affine, with_system, &res, 2.0)) {
+    if (!EvaluatePixelResidual(cam, image, r, t, p.ray, p.idepth, p.host_intensity, ab, with_system, &res, 2.0)) {
       continue;
     }
     ++s.residuals;

@@ -394,6 +394,15 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   // Deterministic: the same poses again.
   ASSERT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo2")).exit_code, 0);
   EXPECT_EQ(ReadTextFile(dir.File("vo/poses.txt")), ReadTextFile(dir.File("vo2/poses.txt")));
+  // The folder above the sequence works too; with two sequences there it names them.
+  const RunResult root = RunD3vo("info " + dir.File("data"));
+  EXPECT_EQ(root.exit_code, 0) << root.output;
+  EXPECT_NE(root.output.find("sequences/00"), std::string::npos) << root.output;
+  CreateDirectories(dir.File("data/sequences/01"));
+  WriteFileAtomically(dir.File("data/sequences/01/calib.txt"), "");
+  const RunResult two = RunD3vo("info " + dir.File("data"));
+  EXPECT_EQ(two.exit_code, 3) << two.output;
+  EXPECT_NE(two.output.find("holds 2 sequences"), std::string::npos) << two.output;
   // Tracking and mapping in two threads: every pose too.
   const RunResult split =
       RunD3vo("vo " + dir.File("data/sequences/00") + " --set vo.threading=split --out " + dir.File("vo3"));
