@@ -13,6 +13,7 @@ void TrackerOptions::Check(const std::string& prefix) const {
   CheckOption(!max_iterations.empty(), prefix, "max_iterations", "[]", "one count per level (finest first)");
   for (int n : max_iterations) CheckOption(n >= 0, prefix, "max_iterations", Json(n).dump(), "non-negative counts");
   CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
+  CheckRange(prefix, "min_step", min_step, 0.0, 1.0);
   CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_threshold", outlier_threshold, huber, 1000.0);
   CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
@@ -157,7 +158,10 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
         affine = candidate_affine;
         current = next;
         lambda = std::max(lambda * 0.5, 1e-6);
-        const bool tiny_step = step.head<6>().norm() < 1e-6 && std::abs(step(6)) < 1e-6 && std::abs(step(7)) < 1e-4;
+        const double level_scale = static_cast<double>(1 << level);
+        const double min_step = options_.min_step * level_scale;
+        const bool tiny_step = step.head<6>().norm() < min_step && std::abs(step(6)) < 10 * min_step &&
+                               std::abs(step(7)) < 1000 * min_step;
         if (tiny_step || cost_now - cost_next < options_.min_relative_decrease * cost_now) break;
       } else {
         lambda *= 4.0;

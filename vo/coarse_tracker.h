@@ -18,7 +18,10 @@ struct TrackerOptions {
   int levels = 0;                                          // Pyramid levels used (0: all the frames have).
   std::vector<int> max_iterations = {10, 20, 50, 50, 50};  // Per level, finest first (as DSO).
   double min_relative_decrease = 1e-3;                     // Stop a level when an accepted step lowers the cost less.
-  double huber = 9.0;                                      // Huber threshold, grey levels.
+  // ... or when it moves the pose less than this (metres / radians; x 2^level at coarser levels,
+  // x 10 for a, x 1000 for b).
+  double min_step = 5e-4;
+  double huber = 9.0;               // Huber threshold, grey levels.
   double outlier_threshold = 60.0;  // Residuals above this are outliers (no weight, capped cost).
   double gradient_weight = 50.0;    // c of the gradient weight c^2 / (c^2 + |grad I|^2); 0: off.
   double lambda = 0.01;             // Initial Levenberg-Marquardt damping.
@@ -33,6 +36,7 @@ struct TrackerOptions {
     v("levels", levels);
     v("max_iterations", max_iterations);
     v("min_relative_decrease", min_relative_decrease);
+    v("min_step", min_step);
     v("huber", huber);
     v("outlier_threshold", outlier_threshold);
     v("gradient_weight", gradient_weight);
