@@ -316,12 +316,17 @@ double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& 
 }
 
 double WindowedBundleAdjustment::Energy() const {
+  const std::vector<double> idepths = ActiveIdepths();
+  std::vector<uint8_t> blocks;
+  return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
+}
+
+std::vector<double> WindowedBundleAdjustment::ActiveIdepths() const {
   std::vector<double> idepths;
   for (const WindowPoint& p : points_) {
     if (p.state == PointState::kActive) idepths.push_back(p.idepth);
   }
-  std::vector<uint8_t> blocks;
-  return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
+  return idepths;
 }
 
 bool WindowedBundleAdjustment::InPrior(int k) const {
@@ -341,10 +346,7 @@ void WindowedBundleAdjustment::MoveKeyframe(int k, const Vec8& delta) {
 }
 
 void WindowedBundleAdjustment::NormalEquations(MatX* h, VecX* g) const {
-  std::vector<double> idepths;
-  for (const WindowPoint& p : points_) {
-    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
-  }
+  const std::vector<double> idepths = ActiveIdepths();
   SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
   Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
@@ -353,10 +355,7 @@ void WindowedBundleAdjustment::NormalEquations(MatX* h, VecX* g) const {
 }
 
 VecX WindowedBundleAdjustment::Gradient() const {
-  std::vector<double> idepths;
-  for (const WindowPoint& p : points_) {
-    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
-  }
+  const std::vector<double> idepths = ActiveIdepths();
   SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
   Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
@@ -368,10 +367,7 @@ VecX WindowedBundleAdjustment::Gradient() const {
 }
 
 double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
-  std::vector<double> idepths;
-  for (const WindowPoint& p : points_) {
-    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
-  }
+  const std::vector<double> idepths = ActiveIdepths();
   std::vector<uint8_t> blocks;
   Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr);
   std::vector<WindowKeyframe> moved = keyframes_;
@@ -383,10 +379,7 @@ double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
 
 WindowSummary WindowedBundleAdjustment::Optimize() {
   WindowSummary summary;
-  std::vector<double> idepths;
-  for (const WindowPoint& p : points_) {
-    if (p.state == PointState::kActive) idepths.push_back(p.idepth);
-  }
+  std::vector<double> idepths = ActiveIdepths();
   const int nk = static_cast<int>(keyframes_.size());
   summary.active_points = static_cast<int>(idepths.size());
   if (nk < 2 || idepths.empty()) return summary;

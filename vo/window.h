@@ -159,6 +159,8 @@ class WindowedBundleAdjustment {
   // or only of keyframe `only_frame`, and the marginalization prior.
   double PriorEnergy(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
                      SchurSystem* system, int only_frame = -1) const;
+  // Inverse depths of the active points, in order (the optimizer's point parameters).
+  std::vector<double> ActiveIdepths() const;
   // Tangent of keyframe k relative to the prior's linearization point.
   Vec8 PriorDelta(const std::vector<WindowKeyframe>& keyframes, int k) const;
 
