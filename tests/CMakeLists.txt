@@ -3,7 +3,7 @@ include(GoogleTest)
 add_library(d3vo_test_util STATIC test_util.cc)
 target_include_directories(d3vo_test_util PUBLIC ${D3VO_ROOT})
 target_compile_definitions(d3vo_test_util PRIVATE
-  D3VO_SAMPLE_DATA_DIR="${D3VO_ROOT}/../shared/data")
+  D3VO_SAMPLE_DATA_DIR="${D3VO_ROOT}/../shared/data" D3VO_CONFIG_DIR="${D3VO_ROOT}/configs")
 target_link_libraries(d3vo_test_util PUBLIC GTest::gtest Eigen3::Eigen)
 
 # The common layer: no libtorch, so it builds and starts fast.

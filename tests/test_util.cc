@@ -35,6 +35,7 @@ std::string TempDir::Write(const std::string& name, const std::string& contents)
 }
 
 std::string SampleDataDir() { return D3VO_SAMPLE_DATA_DIR; }
+std::string ConfigDir() { return D3VO_CONFIG_DIR; }
 
 std::mt19937_64 SeededRng() {
   const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();

@@ -28,6 +28,8 @@ class TempDir {
 
 // The real sample data folder (../shared/data relative to the project root).
 std::string SampleDataDir();
+// The project's configs/ folder.
+std::string ConfigDir();
 // Skips the calling test (with a message) when the sample data is not present.
 #define D3VO_REQUIRE_SAMPLE_DATA()                                                     \
   do {                                                                                 \

@@ -411,6 +411,26 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   EXPECT_NE(ReadTextFile(dir.File("vo3/frames.jsonl")).find("traced_good"), std::string::npos);
 }
 
+TEST(CliVo, EveryPresetLoadsAndRuns) {
+  testing::TempDir dir;
+  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 6 --set width=160 --set height=96 "
+                    "--set velodyne=false --out " +
+                    dir.File("data"))
+                .exit_code,
+            0);
+  int presets = 0;
+  for (const auto& e : fs::directory_iterator(testing::ConfigDir())) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("vo_", 0) != 0 || e.path().extension() != ".json") continue;
+    ++presets;
+    const RunResult r =
+        RunD3vo("vo " + dir.File("data") + " --config " + e.path().string() + " --out " + dir.File("vo_" + name));
+    EXPECT_EQ(r.exit_code, 0) << name << "\n" << r.output;
+    EXPECT_EQ(CountLinesIn(dir.File("vo_" + name + "/poses.txt")), 6u) << name;
+  }
+  EXPECT_GE(presets, 3);
+}
+
 TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
   testing::TempDir dir;
   ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 8 --set width=160 --set height=96 "
