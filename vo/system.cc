@@ -392,7 +392,9 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     }
     const std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
     const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
-    const TrackResult r = tracker_.Track(*frame, hypotheses, AffineBrightness(), good_enough);
+    // Brightness starts where the previous frame ended when it was tracked against the same keyframe.
+    const AffineBrightness start_affine = last_affine_reference_ == reference_id_ ? last_affine_ : AffineBrightness();
+    const TrackResult r = tracker_.Track(*frame, hypotheses, start_affine, good_enough);
     stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now());
     stats.status = StatusName(r.status);
     stats.rmse = r.rmse;
@@ -403,6 +405,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
     const bool ok = r.status == TrackResult::Status::kOk;
     last_rmse_ = ok ? r.rmse : -1;
+    last_affine_ = r.affine;
+    last_affine_reference_ = ok ? reference_id_ : -1;
     const SE3 cur_from_ref = ok ? r.cur_from_ref : hypotheses[0];
     records_.push_back({timestamp, reference_id_, cur_from_ref});
     ++frames_since_keyframe_;

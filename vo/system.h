@@ -213,8 +213,10 @@ class VisualOdometry {
   std::map<int, SE3> keyframe_poses_;  // As last published.
   std::vector<TrackPoint> reference_points_;
   int reference_id_ = -1;
-  double reference_rmse_ = -1;  // First tracking RMSE against the current reference.
-  double last_rmse_ = -1;       // Tracking RMSE of the previous frame (-1: it did not track).
+  double reference_rmse_ = -1;      // First tracking RMSE against the current reference.
+  double last_rmse_ = -1;           // Tracking RMSE of the previous frame (-1: it did not track).
+  AffineBrightness last_affine_;    // The previous frame's brightness relative to ...
+  int last_affine_reference_ = -1;  // ... this keyframe (-1: none).
   int frames_since_keyframe_ = 0;
   int pending_keyframe_ = -1;  // Submitted, not yet published.
 
