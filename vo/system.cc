@@ -331,7 +331,6 @@ void VisualOdometry::AdoptPublication() {
     reference_id_ = p->reference_id;
     reference_rmse_ = -1;
   }
-  if (p->reference_id == pending_keyframe_) pending_keyframe_ = -1;
 }
 
 SE3 VisualOdometry::KeyframeCamFromWorld(int id) const {
@@ -378,7 +377,6 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     job.keyframe = true;
     stats.keyframe = true;
     stats.status = "first";
-    pending_keyframe_ = 0;
     Submit(std::move(job));
     WaitForReference(0);  // The first keyframe is the reference of the second frame.
   } else {
@@ -418,15 +416,13 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
     job.reference_id = reference_id_;
     job.cur_from_ref = cur_from_ref;
     job.affine = ok ? r.affine : AffineBrightness();
-    // One keyframe in the making at a time (split): until it is published, frames are traced only.
-    job.keyframe = need && pending_keyframe_ < 0;
+    job.keyframe = need;
     if (job.keyframe) {
       stats.keyframe = true;
       frames_since_keyframe_ = 0;
       reference_rmse_ = -1;
       records_.back() = {timestamp, static_cast<int>(stats.index), SE3()};
       keyframe_poses_[static_cast<int>(stats.index)] = cur_from_ref * ref_cw;  // Until the mapper's estimate.
-      pending_keyframe_ = static_cast<int>(stats.index);
     }
     const bool keyframe = job.keyframe;
     Submit(std::move(job));

@@ -218,7 +218,6 @@ class VisualOdometry {
   AffineBrightness last_affine_;    // The previous frame's brightness relative to ...
   int last_affine_reference_ = -1;  // ... this keyframe (-1: none).
   int frames_since_keyframe_ = 0;
-  int pending_keyframe_ = -1;  // Submitted, not yet published.
 
   // Between the two.
   std::mutex mutex_;

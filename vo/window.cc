@@ -522,7 +522,7 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
   VecX centre(h.rows());
   for (int k = 0; k < nk; ++k) {
     if (k == index) continue;
-    at.push_back(options_.first_estimate_jacobians && InPrior(k) ? prior_at_[k] : keyframes_[k]);
+    at.push_back(LinearizationPoint(k));
     centre.segment<8>(kFrameParams * (static_cast<int>(at.size()) - 1)) = KeyframeDelta(keyframes_[k], at.back());
   }
   const WindowKeyframe removed = keyframes_[index];

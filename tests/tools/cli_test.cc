@@ -365,13 +365,16 @@ TEST(CliSynth, ExistingOutputNeedsForceAndForceReplacesTheOldSequence) {
 namespace d3vo {
 namespace {
 
+// A short clean 160x96 drive in the KITTI odometry layout at dir/data (sequence 00).
+void RenderTinyDrive(const testing::TempDir& dir, int frames) {
+  const RunResult r = RunD3vo("synth --layout kitti-odometry --phenomena none --frames " + std::to_string(frames) +
+                              " --set width=160 --set height=96 --set velodyne=false --out " + dir.File("data"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+}
+
 TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   testing::TempDir dir;
-  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 12 --set width=160 --set height=96 "
-                    "--set velodyne=false --out " +
-                    dir.File("data"))
-                .exit_code,
-            0);
+  ASSERT_NO_FATAL_FAILURE(RenderTinyDrive(dir, 12));
   const RunResult r = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo"));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("vo ["), std::string::npos) << r.output;
@@ -413,11 +416,7 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
 
 TEST(CliVo, EveryPresetLoadsAndRuns) {
   testing::TempDir dir;
-  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 6 --set width=160 --set height=96 "
-                    "--set velodyne=false --out " +
-                    dir.File("data"))
-                .exit_code,
-            0);
+  ASSERT_NO_FATAL_FAILURE(RenderTinyDrive(dir, 6));
   int presets = 0;
   for (const auto& e : fs::directory_iterator(testing::ConfigDir())) {
     const std::string name = e.path().filename().string();
@@ -433,11 +432,7 @@ TEST(CliVo, EveryPresetLoadsAndRuns) {
 
 TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
   testing::TempDir dir;
-  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 8 --set width=160 --set height=96 "
-                    "--set velodyne=false --out " +
-                    dir.File("data"))
-                .exit_code,
-            0);
+  ASSERT_NO_FATAL_FAILURE(RenderTinyDrive(dir, 8));
   // Frame 5 becomes unreadable.
   WriteFileAtomically(dir.File("data/sequences/00/image_2/000005.png"), "not a png");
   const RunResult stop = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("stop"));
@@ -456,11 +451,7 @@ TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
 
 TEST(CliVo, WrongImageSizeAndMissingCalibrationAreClearErrors) {
   testing::TempDir dir;
-  ASSERT_EQ(RunD3vo("synth --layout kitti-odometry --phenomena none --frames 6 --set width=160 --set height=96 "
-                    "--set velodyne=false --out " +
-                    dir.File("data"))
-                .exit_code,
-            0);
+  ASSERT_NO_FATAL_FAILURE(RenderTinyDrive(dir, 6));
   WriteGrey(dir.File("data/sequences/00/image_2/000004.png"), GreyImage(64, 32, 100.0f));
   const RunResult size = RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("size"));
   EXPECT_EQ(size.exit_code, 3) << size.output;
