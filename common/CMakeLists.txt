@@ -9,6 +9,7 @@ add_library(d3vo_common
   files.cc
   image.cc
   image_io.cc
+  interrupt.cc
   lie.cc
   logging.cc
   trajectory.cc

@@ -132,9 +132,9 @@ void SyntheticGroundTruth::WritePosesAndExposures(const std::string& folder, con
 
 namespace {
 
-// A folder above one sequence: a KITTI odometry root (sequences/NN) or a KITTI raw date folder
-// (DATE_drive_NNNN_sync), as downloaded or written by `d3vo synth`. Returns the sequence folder
-// when there is exactly one; throws naming them when there are several; "" otherwise.
+// A folder above one sequence: a KITTI odometry root (sequences/NN), a KITTI raw date folder
+// (DATE_drive_NNNN_sync) or the folder above that, as downloaded or written by `d3vo synth`. Returns the sequence
+// folder when there is exactly one; throws naming them when there are several; "" otherwise.
 std::string SingleSequenceBelow(const fs::path& folder) {
   std::vector<std::string> found;
   std::error_code ec;
@@ -143,11 +143,23 @@ std::string SingleSequenceBelow(const fs::path& folder) {
       if (e.is_directory() && fs::exists(e.path() / "calib.txt")) found.push_back(e.path().string());
     }
   }
-  for (const auto& e : fs::directory_iterator(folder, ec)) {
-    const std::string name = e.path().filename().string();
-    if (e.is_directory() && name.find("_drive_") != std::string::npos &&
-        (fs::exists(e.path() / "image_02") || fs::exists(e.path() / "image_00"))) {
-      found.push_back(e.path().string());
+  const auto add_drives_in = [&](const fs::path& dir) {
+    std::error_code ec2;
+    for (const auto& e : fs::directory_iterator(dir, ec2)) {
+      const std::string name = e.path().filename().string();
+      if (e.is_directory() && name.find("_drive_") != std::string::npos &&
+          (fs::exists(e.path() / "image_02") || fs::exists(e.path() / "image_00"))) {
+        found.push_back(e.path().string());
+      }
+    }
+  };
+  add_drives_in(folder);
+  if (found.empty()) {  // A KITTI raw root: DATE/DATE_drive_NNNN_sync (what `d3vo synth` writes).
+    for (const auto& e : fs::directory_iterator(folder, ec)) {
+      const std::string name = e.path().filename().string();
+      if (e.is_directory() && !e.is_symlink() && name.size() == 10 && name[4] == '_' && name[7] == '_') {
+        add_drives_in(e.path());
+      }
     }
   }
   std::sort(found.begin(), found.end());
@@ -167,6 +179,11 @@ std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::s
   const fs::path folder(path);
   std::error_code ec;
   const auto has = [&](const char* name) { return fs::exists(folder / name, ec); };
+  for (const fs::path& marker : {folder / kRenderInProgressMarker, folder / "mav0" / kRenderInProgressMarker}) {
+    D3VO_CHECK_AS(IoError, !fs::exists(marker, ec),
+                  "dataset folder " << path << " is an incomplete render: `d3vo synth` did not finish writing it ("
+                                    << marker.string() << " is still there); render it again with --force");
+  }
   if (!has("mav0") && folder.filename() != "mav0" && !has("calib.txt") && !has("image_02") && !has("image_00")) {
     const std::string below = SingleSequenceBelow(folder);
     if (!below.empty()) {

@@ -77,10 +77,14 @@ class SyntheticGroundTruth {
   std::vector<FrameExposure> exposures_;
 };
 
+// `d3vo synth` keeps this file in --out and in the dataset folder while it writes; a folder that
+// still holds it is an interrupted render, which OpenDataset refuses (IoError "incomplete render").
+constexpr const char* kRenderInProgressMarker = "RENDER_IN_PROGRESS.json";
+
 // Opens a dataset folder. `layout` is "auto" (decided from the folder's content), "kitti-raw"
 // (a DATE/DATE_drive_XXXX_sync folder), "kitti-odometry" (sequences/NN) or "euroc" (a folder that
 // is or holds mav0). Throws IoError when the folder is missing or matches no layout, naming what
-// was looked for.
+// was looked for, and when it is an incomplete render.
 std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::string& layout = "auto");
 
 // The synthetic ground truth of an opened dataset, if its folder holds one.

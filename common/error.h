@@ -53,6 +53,16 @@ class NotImplementedError : public Error {
   using Error::Error;
 };
 
+// The run was stopped by SIGINT or SIGTERM after writing what it had (exit code 128 + signal).
+class InterruptedError : public Error {
+ public:
+  InterruptedError(const std::string& message, int signal) : Error(message), signal_(signal) {}
+  int signal() const { return signal_; }
+
+ private:
+  int signal_;
+};
+
 // The message of a d3vo error without its leading "[file:line] " (for wrapping it in another
 // message that carries its own location).
 std::string WithoutLocation(const std::exception& error);

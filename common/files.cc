@@ -1,5 +1,6 @@
 #include "common/files.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -141,6 +142,54 @@ void WriteFileAtomically(const std::string& path, const std::string& contents) {
     fs::remove(tmp, ignored);
     D3VO_THROW(IoError, "cannot write " << path << ": " << ec.message());
   }
+}
+
+LineFile::LineFile(const std::string& path) : path_(path) {
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  D3VO_CHECK_AS(IoError, fd_ >= 0, "cannot write " << path << ": " << std::strerror(errno));
+}
+
+LineFile::~LineFile() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+LineFile::LineFile(LineFile&& other) noexcept { *this = std::move(other); }
+
+LineFile& LineFile::operator=(LineFile&& other) noexcept {
+  if (this != &other) {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = other.fd_, size_ = other.size_, path_ = std::move(other.path_);
+    other.fd_ = -1;
+  }
+  return *this;
+}
+
+void LineFile::AppendLine(const std::string& text) {
+  D3VO_CHECK_AS(InternalError, fd_ >= 0, "LineFile is not open");
+  size_t written = 0;
+  while (written < text.size()) {
+    const ssize_t n = ::write(fd_, text.data() + written, text.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const int error = n < 0 ? errno : ENOSPC;
+      if (::ftruncate(fd_, size_) == 0) ::lseek(fd_, size_, SEEK_SET);  // Keep whole lines only.
+      D3VO_THROW(IoError, "cannot write " << path_ << ": " << std::strerror(error)
+                                          << " (the file holds the lines written before)");
+    }
+    written += static_cast<size_t>(n);
+  }
+  size_ += static_cast<long long>(text.size());
+}
+
+bool IsStrictlyInside(const std::string& path, const std::string& root) {
+  std::error_code ec1, ec2;
+  const fs::path p = fs::weakly_canonical(fs::absolute(path), ec1);
+  const fs::path r = fs::weakly_canonical(fs::absolute(root), ec2);
+  if (ec1 || ec2 || p.empty() || r.empty()) return false;
+  const fs::path rel = p.lexically_relative(r);
+  if (rel.empty() || rel == ".") return false;
+  const std::string first = rel.begin()->string();
+  return first != ".." && first != ".";
 }
 
 }  // namespace d3vo

@@ -41,4 +41,33 @@ long long ParseInteger(const std::string& field, const std::string& path, int li
 // file and an existing file is replaced only when the write succeeded. Throws IoError.
 void WriteFileAtomically(const std::string& path, const std::string& contents);
 
+// A file written line by line as work finishes: each line reaches the kernel in one write() before
+// AppendLine returns, so a killed process leaves whole lines only. A failed or short write (disk
+// full, I/O error) cuts the file back to its last whole line and throws IoError naming the file.
+class LineFile {
+ public:
+  LineFile() = default;
+  // Creates or truncates `path`. Throws IoError.
+  explicit LineFile(const std::string& path);
+  ~LineFile();
+  LineFile(LineFile&& other) noexcept;
+  LineFile& operator=(LineFile&& other) noexcept;
+  LineFile(const LineFile&) = delete;
+  LineFile& operator=(const LineFile&) = delete;
+
+  // Appends `text` (one or more whole lines, ending in '\n').
+  void AppendLine(const std::string& text);
+  const std::string& path() const { return path_; }
+  bool is_open() const { return fd_ >= 0; }
+
+ private:
+  int fd_ = -1;
+  long long size_ = 0;
+  std::string path_;
+};
+
+// True when `path` (resolved through symbolic links, which need not all exist) lies strictly
+// inside `root` (also resolved): never `root` itself, never outside it.
+bool IsStrictlyInside(const std::string& path, const std::string& root);
+
 }  // namespace d3vo

@@ -83,15 +83,19 @@ Trajectory ReadKittiTrajectory(const std::string& path, double frame_period) {
   return trajectory;
 }
 
-void WriteKittiTrajectory(const std::string& path, const Trajectory& trajectory) {
+std::string KittiTrajectoryLine(const SE3& world_from_cam) {
   std::ostringstream out;
   out << std::setprecision(9) << std::scientific;
-  for (const StampedPose& pose : trajectory) {
-    const Mat34 m = pose.world_from_cam.matrix3x4();
-    for (int i = 0; i < 12; ++i) out << (i ? " " : "") << m(i / 4, i % 4);
-    out << '\n';
-  }
-  WriteFileAtomically(path, out.str());
+  const Mat34 m = world_from_cam.matrix3x4();
+  for (int i = 0; i < 12; ++i) out << (i ? " " : "") << m(i / 4, i % 4);
+  out << '\n';
+  return out.str();
+}
+
+void WriteKittiTrajectory(const std::string& path, const Trajectory& trajectory) {
+  std::string out;
+  for (const StampedPose& pose : trajectory) out += KittiTrajectoryLine(pose.world_from_cam);
+  WriteFileAtomically(path, out);
 }
 
 Trajectory ReadTumTrajectory(const std::string& path) {
@@ -115,16 +119,20 @@ Trajectory ReadTumTrajectory(const std::string& path) {
   return trajectory;
 }
 
-void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory) {
+std::string TumTrajectoryLine(const StampedPose& pose) {
   std::ostringstream out;
   out << std::fixed;
-  for (const StampedPose& pose : trajectory) {
-    const Vec3& t = pose.world_from_cam.translation();
-    const Quat& q = pose.world_from_cam.rotation().quaternion();
-    out << std::setprecision(9) << pose.timestamp << ' ' << t.x() << ' ' << t.y() << ' ' << t.z() << ' ' << q.x() << ' '
-        << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
-  }
-  WriteFileAtomically(path, out.str());
+  const Vec3& t = pose.world_from_cam.translation();
+  const Quat& q = pose.world_from_cam.rotation().quaternion();
+  out << std::setprecision(9) << pose.timestamp << ' ' << t.x() << ' ' << t.y() << ' ' << t.z() << ' ' << q.x() << ' '
+      << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+  return out.str();
+}
+
+void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory) {
+  std::string out;
+  for (const StampedPose& pose : trajectory) out += TumTrajectoryLine(pose);
+  WriteFileAtomically(path, out);
 }
 
 Trajectory ReadEurocGroundTruth(const std::string& path) {

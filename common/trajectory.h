@@ -27,10 +27,13 @@ TrajectoryFormat ParseTrajectoryFormat(const std::string& name);
 // index times `frame_period` seconds (KITTI odometry: 0.1 s); callers with a times.txt replace them.
 Trajectory ReadKittiTrajectory(const std::string& path, double frame_period = 0.1);
 void WriteKittiTrajectory(const std::string& path, const Trajectory& trajectory);
+// One line of that format, '\n' included (for files written as frames finish).
+std::string KittiTrajectoryLine(const SE3& world_from_cam);
 
 // TUM: "t tx ty tz qx qy qz qw" per line, '#' comments allowed, strictly increasing t.
 Trajectory ReadTumTrajectory(const std::string& path);
 void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory);
+std::string TumTrajectoryLine(const StampedPose& pose);
 
 // EuRoC state_groundtruth_estimate0/data.csv: "timestamp[ns], px, py, pz, qw, qx, qy, qz, ..." per
 // line (at least 8 columns), '#' header. Poses are world_from_body; timestamps in seconds.

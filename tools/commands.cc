@@ -43,13 +43,12 @@ Command DemoCommand() {
   };
   command.run = [frames](const CommonFlags& flags) -> int {
     ResolveCommandOptions<NoOptions>(flags);
-    // The demo replaces what an earlier demo left in its folder (data/, vo/); other existing files
-    // there still need --force.
+    // Like every command, the demo refuses a non-empty --out unless --force is given; its steps then
+    // write into data/ and vo/ (with --force, replacing an earlier demo's).
     CommonFlags demo = flags;
     if (demo.out.empty()) demo.out = "runs/demo";
-    std::error_code ec;
-    demo.force =
-        flags.force || std::filesystem::is_regular_file(std::filesystem::path(demo.out) / "data" / "manifest.json", ec);
+    PrepareOutputFolder(demo);
+    demo.force = true;  // The steps' subfolders: the check above covered the demo's folder.
     demo.sets.clear();
     const std::string data = demo.out + "/data";
     const std::string drive = data + "/2020_06_16/2020_06_16_drive_0001_sync";

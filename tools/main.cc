@@ -1,6 +1,7 @@
 // The `d3vo` binary: one subcommand per job. Library code throws; this file alone picks exit codes:
 //   0 success, 1 internal error, 2 usage or config error, 3 bad input data (missing/corrupt file,
-//   malformed calibration, inconsistent data), 4 command not built yet.
+//   malformed calibration, inconsistent data), 4 command not built yet, 128 + N stopped by signal N
+//   (SIGINT 130, SIGTERM 143) after writing what it had.
 
 #include <iostream>
 
@@ -35,7 +36,9 @@ int main(int argc, char** argv) {
       "Run 'd3vo COMMAND --help' for the flags of a command.",
       "d3vo");
   app.require_subcommand(1, 1);
-  app.footer("Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet.");
+  app.footer(
+      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet, 130/143 stopped by "
+      "SIGINT/SIGTERM.");
   d3vo::CommonFlags flags;
   std::vector<CLI::App*> subcommands;
   for (const d3vo::Command& command : commands) {
@@ -82,6 +85,9 @@ int main(int argc, char** argv) {
     d3vo::ConfigureTorchThreads(flags.threads);
     d3vo::RequireDevice(flags.device);
     return command.run(flags);
+  } catch (const d3vo::InterruptedError& e) {
+    std::cerr << "d3vo " << command.name << ": " << d3vo::WithoutLocation(e) << "\n";
+    return 128 + e.signal();
   } catch (const d3vo::ConfigError& e) {
     std::cerr << "d3vo " << command.name << ": config error: " << e.what() << "\n";
     return kExitUsage;

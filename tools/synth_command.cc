@@ -10,9 +10,11 @@
 #include <sstream>
 #include <thread>
 
+#include "common/dataset.h"
 #include "common/error.h"
 #include "common/files.h"
 #include "common/image_io.h"
+#include "common/interrupt.h"
 #include "common/logging.h"
 #include "tools/command.h"
 #include "tools/plot.h"
@@ -54,25 +56,53 @@ RgbImage ColourizeDepth(const GreyImage& depth) {
   return out;
 }
 
-// With --force, the dataset folders a previous `d3vo synth` run wrote into --out are removed first,
-// so that no frames of the old sequence stay behind. Nothing else in the folder is touched.
+// While `d3vo synth` writes, a marker in --out (and in the dataset folder, where the readers look)
+// names the folders it writes; it is removed once the manifest is written. The readers refuse a
+// dataset folder holding it ("incomplete render").
+constexpr const char* kInProgressMarker = kRenderInProgressMarker;
+
+// The paths (relative to --out) a record written by `d3vo synth` names: the manifest's "paths" or
+// the marker's "paths".
+std::vector<std::string> RecordedPaths(const Json& record) {
+  std::vector<std::string> paths;
+  if (!record.is_object() || !record.contains("paths") || !record["paths"].is_object()) return paths;
+  for (const auto& [key, value] : record["paths"].items()) {
+    if (value.is_string()) paths.push_back(value.get<std::string>());
+  }
+  return paths;
+}
+
+// With --force, what a previous `d3vo synth` run wrote into --out (named by its manifest, or by the
+// marker of a run that never finished) is removed first, so that no frames of the old sequence stay
+// behind. Only paths that resolve strictly inside --out are ever removed; nothing else is touched.
 void RemovePreviousSynthOutput(const std::string& out) {
-  const fs::path manifest = fs::path(out) / "manifest.json";
+  std::vector<std::string> paths;
+  for (const char* name : {"manifest.json", kInProgressMarker}) {
+    const fs::path file = fs::path(out) / name;
+    std::error_code ec;
+    if (!fs::is_regular_file(file, ec)) continue;
+    Json record;
+    try {
+      record = LoadJsonFile(file.string());
+    } catch (const Error& e) {
+      D3VO_LOG(Warning) << "ignoring unreadable " << file.string() << ": " << WithoutLocation(e);
+      continue;
+    }
+    if (!record.contains("generator") || record["generator"] != "d3vo synth") continue;
+    for (const std::string& p : RecordedPaths(record)) paths.push_back(p);
+  }
+  for (const std::string& rel : paths) {
+    const fs::path target = fs::path(out) / rel;
+    if (fs::path(rel).is_absolute() || !IsStrictlyInside(target.string(), out)) {
+      D3VO_LOG(Warning) << "not removing '" << rel << "' named by the previous run: it is not strictly inside " << out;
+      continue;
+    }
+    std::error_code ec;
+    fs::remove_all(target, ec);  // A symlink is removed itself, never followed.
+    D3VO_CHECK_AS(IoError, !ec, "cannot remove " << target.string() << " of the previous run: " << ec.message());
+  }
   std::error_code ec;
-  if (!fs::is_regular_file(manifest, ec)) return;
-  Json old;
-  try {
-    old = LoadJsonFile(manifest.string());
-  } catch (const Error&) {
-    return;
-  }
-  if (!old.contains("generator") || old["generator"] != "d3vo synth" || !old.contains("paths")) return;
-  for (const char* key : {"dataset", "ground_truth", "splits", "poses", "preview"}) {
-    if (!old["paths"].contains(key) || !old["paths"][key].is_string()) continue;
-    const fs::path rel = fs::path(old["paths"][key].get<std::string>()).lexically_normal();
-    if (rel.empty() || rel.is_absolute() || *rel.begin() == "..") continue;
-    fs::remove_all(fs::path(out) / rel, ec);
-  }
+  fs::remove(fs::path(out) / "manifest.json", ec);  // Never left beside a new, partial render.
 }
 
 std::string Relative(const std::string& path, const std::string& root) {
@@ -127,12 +157,27 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
 
   PrepareOutputFolder(flags);
   if (flags.force) RemovePreviousSynthOutput(flags.out);
-  WriteResolvedConfig(flags, "synth", OptionsToJson(options));
 
   const auto start = std::chrono::steady_clock::now();
   const SyntheticSequence sequence(options, flags.seed);
   D3VO_LOG(Info) << sequence.world().summary;
   const LayoutWriter writer(sequence, flags.out);
+  Json paths{{"dataset", Relative(writer.DatasetFolder(), flags.out)},
+             {"ground_truth", Relative(writer.GroundTruthFolder(), flags.out)},
+             {"preview", "preview"}};
+  if (!writer.SplitsFolder().empty()) paths["splits"] = Relative(writer.SplitsFolder(), flags.out);
+  if (writer.layout() == "kitti-odometry") paths["poses"] = "poses";
+  // Marked before anything is written, so that an interrupted run is recognised and cleaned.
+  const Json marker{{"generator", "d3vo synth"},
+                    {"state", "rendering; an interrupted render: rerun `d3vo synth` with --force"},
+                    {"paths", paths}};
+  const std::string root_marker = (fs::path(flags.out) / kInProgressMarker).string();
+  const std::string dataset_marker = (fs::path(writer.DatasetFolder()) / kInProgressMarker).string();
+  WriteFileAtomically(root_marker, marker.dump(2) + "\n");
+  CreateDirectories(writer.DatasetFolder());
+  WriteFileAtomically(dataset_marker, marker.dump(2) + "\n");
+  WriteResolvedConfig(flags, "synth", OptionsToJson(options));
+  InstallInterruptHandler();
   writer.WriteSequenceFiles();
   const auto built = std::chrono::steady_clock::now();
 
@@ -150,6 +195,8 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
   const auto work = [&] {
     for (size_t i = next++; i < n; i = next++) {
       try {
+        ThrowIfInterrupted("synth: interrupted; " + flags.out + " holds an incomplete render (" + kInProgressMarker +
+                           "); rerun with --force");
         SyntheticFrame frame = sequence.Render(i, options.right_depth);
         writer.WriteFrame(frame);
         std::lock_guard<std::mutex> lock(mutex);
@@ -205,11 +252,6 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
     gain_max = std::max({gain_max, e.left_gain, e.right_gain});
   }
   const PinholeCamera& cam = sequence.rig().left();
-  Json paths{{"dataset", Relative(writer.DatasetFolder(), flags.out)},
-             {"ground_truth", Relative(writer.GroundTruthFolder(), flags.out)},
-             {"preview", "preview"}};
-  if (!writer.SplitsFolder().empty()) paths["splits"] = Relative(writer.SplitsFolder(), flags.out);
-  if (writer.layout() == "kitti-odometry") paths["poses"] = "poses";
   const Json manifest{
       {"generator", "d3vo synth"},
       {"version", D3VO_VERSION},
@@ -229,6 +271,8 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
       {"options", OptionsToJson(options)},
   };
   WriteFileAtomically((fs::path(flags.out) / "manifest.json").string(), manifest.dump(2) + "\n");
+  fs::remove(dataset_marker);
+  fs::remove(root_marker);
 
   const double build_s = std::chrono::duration<double>(built - start).count();
   const double render_s = std::chrono::duration<double>(rendered - built).count();

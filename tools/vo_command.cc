@@ -6,12 +6,15 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
 #include "common/dataset.h"
 #include "common/error.h"
 #include "common/files.h"
+#include "common/interrupt.h"
+#include "common/lie.h"
 #include "common/logging.h"
 #include "common/trajectory.h"
 #include "tools/command.h"
@@ -123,6 +126,43 @@ class PointCollector : public VoObserver {
   std::vector<std::pair<Eigen::Vector3f, uint8_t>> points_;
 };
 
+// The pose of the newest frame, as the tracker reports it.
+class LastPose : public VoObserver {
+ public:
+  void OnFrame(const FrameStats&, const SE3& world_from_cam) override { this->world_from_cam = world_from_cam; }
+  void OnKeyframeMarginalized(const WindowKeyframe&, const std::vector<WindowPoint>&) override {}
+  SE3 world_from_cam;
+};
+
+// The VO's poses (one per processed frame, `processed` their dataset indices) with a pose for every
+// skipped frame, interpolated between its processed neighbours (the nearest one at either end), so
+// that a KITTI-format file still pairs with the ground truth by index.
+Trajectory WithSkippedFrames(const Trajectory& poses, const std::vector<size_t>& processed,
+                             const std::vector<std::pair<size_t, double>>& skips) {
+  D3VO_CHECK(poses.size() == processed.size(), poses.size() << " poses for " << processed.size() << " frames");
+  if (skips.empty()) return poses;
+  Trajectory all;
+  size_t p = 0;
+  for (size_t s = 0; s <= skips.size(); ++s) {
+    const size_t until = s < skips.size() ? skips[s].first : std::numeric_limits<size_t>::max();
+    while (p < processed.size() && processed[p] < until) all.push_back(poses[p++]);
+    if (s == skips.size()) break;
+    const double t = skips[s].second;
+    SE3 pose;
+    if (p > 0 && p < poses.size()) {
+      const double t0 = poses[p - 1].timestamp, t1 = poses[p].timestamp;
+      const double alpha = t1 > t0 ? std::clamp((t - t0) / (t1 - t0), 0.0, 1.0) : 0.0;
+      pose = Interpolate(poses[p - 1].world_from_cam, poses[p].world_from_cam, alpha);
+    } else if (p > 0) {
+      pose = poses[p - 1].world_from_cam;
+    } else if (p < poses.size()) {
+      pose = poses[p].world_from_cam;
+    }
+    all.push_back({t, pose});
+  }
+  return all;
+}
+
 Json StatsJson(const FrameStats& s) {
   return Json{{"frame", s.index},
               {"timestamp", s.timestamp},
@@ -178,32 +218,59 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   D3VO_LOG(Info) << "vo: " << data->layout() << " " << data->root() << ", frames " << first << ".." << last - 1
                  << ", depth from " << depth;
 
-  std::ofstream stats((out / "frames.jsonl").string());
-  D3VO_CHECK_AS(IoError, stats.good(), "cannot write " << (out / "frames.jsonl").string());
-  // Whatever happens, the poses computed so far are written.
+  // Poses and statistics are appended as frames finish (whole lines), so an interrupted or killed run
+  // leaves a valid prefix; at the end (also after an error or a signal) the poses are rewritten with
+  // the window's final estimates.
+  LineFile stats((out / "frames.jsonl").string());
+  LineFile kitti_stream((out / "poses.txt").string());
+  LineFile tum_stream((out / "poses_tum.txt").string());
+  LastPose last_pose;
+  vo.AddObserver(&last_pose);
+  std::vector<size_t> processed;                 // Dataset indices given to the VO, in order.
+  std::vector<std::pair<size_t, double>> skips;  // Skipped frames: index, timestamp.
+  const auto stream_pose = [&](double timestamp, const SE3& world_from_cam) {
+    kitti_stream.AppendLine(KittiTrajectoryLine(world_from_cam));
+    tum_stream.AppendLine(TumTrajectoryLine({timestamp, world_from_cam}));
+  };
   const auto write_outputs = [&] {
-    const Trajectory poses = vo.Poses();
+    const Trajectory poses = WithSkippedFrames(vo.Poses(), processed, skips);
     WriteKittiTrajectory((out / "poses.txt").string(), poses);
     WriteTumTrajectory((out / "poses_tum.txt").string(), poses);
     cloud.Write((out / "points.ply").string());
   };
+  InstallInterruptHandler();
   ProgressBar progress("vo", static_cast<long>(last - first));
-  int skipped = 0, lost = 0, keyframes = 0;
+  int lost = 0, keyframes = 0;
   double ms_tracking = 0, ms_trace = 0, ms_backend = 0;
+  size_t stopped_at = last;
   try {
     for (size_t i = first; i < last; ++i) {
+      if (PendingInterrupt() != 0) {
+        stopped_at = i;
+        break;
+      }
       GreyImage image;
       try {
         image = data->ReadGrey(i, Side::kLeft);
-      } catch (const IoError& e) {
-        if (options.on_bad_frame == "stop") throw;
+      } catch (const Error& e) {
+        const bool bad_frame = dynamic_cast<const IoError*>(&e) || dynamic_cast<const DataError*>(&e);
+        if (!bad_frame || options.on_bad_frame == "stop") throw;
         D3VO_LOG(Warning) << "skipping frame " << i << ": " << WithoutLocation(e);
-        ++skipped;
+        skips.push_back({i, data->Timestamp(i)});
+        stream_pose(data->Timestamp(i), last_pose.world_from_cam);  // Replaced at the end.
+        stats.AppendLine(
+            Json{{"frame", i}, {"timestamp", data->Timestamp(i)}, {"status", "skipped"}, {"error", WithoutLocation(e)}}
+                .dump(-1, ' ', false, Json::error_handler_t::replace) +
+            "\n");
         progress.Advance();
         continue;
       }
       const FrameStats s = vo.AddFrame(image, data->Timestamp(i));
-      stats << StatsJson(s).dump() << '\n';
+      processed.push_back(i);
+      Json line = StatsJson(s);
+      line["frame"] = i;  // The dataset's index (the VO counts the frames it was given).
+      stats.AppendLine(line.dump() + "\n");
+      stream_pose(s.timestamp, last_pose.world_from_cam);
       lost += s.status == "lost" || s.status == "diverged";
       keyframes += s.keyframe;
       ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_backend += s.ms_backend;
@@ -212,20 +279,27 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
       progress.SetStatus(status.str());
       progress.Advance();
     }
+    vo.Finish();
   } catch (...) {
     write_outputs();
     D3VO_LOG(Error) << "stopped; the poses of the frames processed so far are in " << (out / "poses.txt").string();
     throw;
   }
-  vo.Finish();
   progress.Finish();
   write_outputs();
-  const size_t n = last - first - skipped;
+  const size_t skipped = skips.size();
+  const size_t n = processed.size();
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
                  << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
                  << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
+  if (stopped_at < last) {
+    std::ostringstream what;
+    what << "vo: interrupted before frame " << stopped_at << "; the poses of the " << n + skipped
+         << " frames before it are in " << (out / "poses.txt").string();
+    ThrowIfInterrupted(what.str());
+  }
   return 0;
 }
 

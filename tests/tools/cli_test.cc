@@ -1,7 +1,6 @@
 // The d3vo binary end to end: commands, flags, configs and bad input give the documented exit
 // codes and messages, and nothing already written is damaged.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include <array>
 #include <cmath>
@@ -13,28 +12,15 @@
 #include "common/files.h"
 #include "common/image_io.h"
 #include "tests/test_util.h"
+#include "tests/tools/cli_util.h"
 
 namespace d3vo {
+using testing::CountLinesIn;
+using testing::FilesUnder;
+using testing::RunD3vo;
+using testing::RunResult;
 namespace {
 namespace fs = std::filesystem;
-
-struct RunResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr together.
-};
-
-RunResult RunD3vo(const std::string& args) {
-  const std::string command = std::string(D3VO_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  RunResult result;
-  if (!pipe) return result;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
 
 std::string KittiSample() { return testing::SampleDataDir() + "/kitti_odometry_00_sample/sequences/00"; }
 
@@ -79,16 +65,15 @@ TEST(Cli, CommandsNotBuiltSaySoAndFail) {
   }
 }
 
-size_t CountLinesIn(const std::string& path) {
-  size_t n = 0;
-  for (const TextLine& line : ReadTextLines(path)) n += !Trim(line.text).empty();
-  return n;
-}
-
 TEST(Cli, DemoRendersTheSyntheticDefaultAndCanRunAgain) {
   testing::TempDir dir;
   for (int run = 0; run < 2; ++run) {
-    const RunResult result = RunD3vo("demo --frames 6 --out " + dir.File("demo"));
+    if (run == 1) {  // A non-empty --out needs --force, as for every command.
+      const RunResult refused = RunD3vo("demo --frames 6 --out " + dir.File("demo"));
+      EXPECT_EQ(refused.exit_code, 3) << refused.output;
+      EXPECT_NE(refused.output.find("--force"), std::string::npos) << refused.output;
+    }
+    const RunResult result = RunD3vo("demo --frames 6 --out " + dir.File("demo") + (run ? " --force" : ""));
     EXPECT_EQ(result.exit_code, 0) << result.output;
     EXPECT_NE(result.output.find("step 3 of 3"), std::string::npos) << result.output;
     EXPECT_NE(result.output.find("ATE (SE3 alignment"), std::string::npos) << result.output;
@@ -281,17 +266,6 @@ TEST(Cli, EvalOdomBadInputNamesFileAndLine) {
 namespace d3vo {
 namespace {
 
-// Every regular file under `root` with its bytes, keyed by relative path.
-std::map<std::string, std::string> FilesUnder(const std::string& root) {
-  std::map<std::string, std::string> files;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file()) {
-      files[fs::relative(entry.path(), root).generic_string()] = ReadTextFile(entry.path().string());
-    }
-  }
-  return files;
-}
-
 const char* kTinySynth = " --frames 3 --set width=96 --set height=48";
 
 TEST(CliSynth, WritesEveryLayoutDeterministically) {
@@ -443,7 +417,23 @@ TEST(CliVo, BadFramesStopOrAreSkippedAndThePosesSoFarAreKept) {
       RunD3vo("vo " + dir.File("data/sequences/00") + " --set on_bad_frame=skip --out " + dir.File("skip"));
   EXPECT_EQ(skip.exit_code, 0) << skip.output;
   EXPECT_NE(skip.output.find("skipping frame 5"), std::string::npos) << skip.output;
-  EXPECT_EQ(CountLinesIn(dir.File("skip/poses.txt")), 7u);
+  // The skipped frame still gets a pose line (KITTI files pair with the ground truth by index) and a
+  // flagged line in frames.jsonl.
+  EXPECT_EQ(CountLinesIn(dir.File("skip/poses.txt")), 8u);
+  EXPECT_EQ(CountLinesIn(dir.File("skip/poses_tum.txt")), 8u);
+  const std::vector<TextLine> lines = ReadTextLines(dir.File("skip/frames.jsonl"));
+  ASSERT_EQ(lines.size(), 8u);
+  const Json skipped = Json::parse(lines[5].text);
+  EXPECT_EQ(skipped["frame"], 5);
+  EXPECT_EQ(skipped["status"], "skipped");
+  EXPECT_EQ(Json::parse(lines[6].text)["frame"], 6);
+  // A frame of the wrong size is skipped the same way.
+  WriteGrey(dir.File("data/sequences/00/image_2/000005.png"), GreyImage(64, 32, 100.0f));
+  const RunResult size =
+      RunD3vo("vo " + dir.File("data/sequences/00") + " --set on_bad_frame=skip --out " + dir.File("skip_size"));
+  EXPECT_EQ(size.exit_code, 0) << size.output;
+  EXPECT_NE(size.output.find("64x32"), std::string::npos) << size.output;
+  EXPECT_EQ(CountLinesIn(dir.File("skip_size/poses.txt")), 8u);
   // A missing dataset and an unknown depth source are clear errors.
   EXPECT_EQ(RunD3vo("vo " + dir.File("nothing") + " --out " + dir.File("x")).exit_code, 3);
   EXPECT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --set depth=lidar --out " + dir.File("y")).exit_code, 2);

@@ -1,0 +1,163 @@
+// The d3vo binary when things go wrong around it: signals, a killed process, a full disk, and
+// `--force` over folders it must not touch. Nothing computed is lost; nothing outside --out is removed.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <filesystem>
+
+#include "common/config.h"
+#include "common/files.h"
+#include "common/trajectory.h"
+#include "tests/test_util.h"
+#include "tests/tools/cli_util.h"
+
+namespace d3vo {
+namespace {
+namespace fs = std::filesystem;
+using testing::BackgroundD3vo;
+using testing::CountLinesIn;
+using testing::RunD3vo;
+using testing::RunResult;
+
+// A clean 160x96 drive (KITTI odometry layout) long enough to be signalled in the middle.
+void RenderDrive(const testing::TempDir& dir, int frames) {
+  const RunResult r = RunD3vo("synth --layout kitti-odometry --phenomena none --frames " + std::to_string(frames) +
+                              " --set width=160 --set height=96 --set velodyne=false --out " + dir.File("data"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+}
+
+// Every line of the file is whole: `fields` numbers (KITTI 12, TUM 8) or a JSON object.
+void ExpectWholeLines(const std::string& path, int fields) {
+  for (const TextLine& line : ReadTextLines(path)) {
+    if (fields == 0) {
+      EXPECT_NO_THROW(Json::parse(line.text)) << path << " line " << line.number << ": " << line.text;
+    } else {
+      EXPECT_EQ(SplitFields(line.text).size(), static_cast<size_t>(fields)) << path << " line " << line.number;
+    }
+  }
+  const std::string text = ReadTextFile(path);
+  EXPECT_TRUE(text.empty() || text.back() == '\n') << path << " ends in half a line";
+}
+
+TEST(CliSignals, VoStopsOnSigintOrSigtermAndWritesEverythingSoFar) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 150));
+  for (const int signal : {SIGINT, SIGTERM}) {
+    const std::string out = dir.File("vo_" + std::to_string(signal));
+    BackgroundD3vo vo("vo " + dir.File("data") + " --out " + out, out + ".log");
+    ASSERT_TRUE(vo.WaitUntil([&] { return CountLinesIn(out + "/frames.jsonl") >= 5; }));
+    vo.Signal(signal);
+    const RunResult r = vo.Wait();
+    EXPECT_EQ(r.exit_code, 128 + signal) << r.output;
+    EXPECT_NE(r.output.find(signal == SIGINT ? "SIGINT" : "SIGTERM"), std::string::npos) << r.output;
+    const size_t frames = CountLinesIn(out + "/frames.jsonl");
+    EXPECT_GE(frames, 5u);
+    EXPECT_LT(frames, 150u) << "the run was not stopped";
+    EXPECT_EQ(CountLinesIn(out + "/poses.txt"), frames);
+    EXPECT_EQ(CountLinesIn(out + "/poses_tum.txt"), frames);
+    EXPECT_TRUE(fs::is_regular_file(out + "/points.ply"));
+    ExpectWholeLines(out + "/poses.txt", 12);
+    ExpectWholeLines(out + "/frames.jsonl", 0);
+    EXPECT_EQ(ReadTumTrajectory(out + "/poses_tum.txt").size(), frames);
+  }
+}
+
+TEST(CliSignals, VoKilledLeavesAValidPrefixOfWholeLines) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 150));
+  const std::string out = dir.File("vo");
+  BackgroundD3vo vo("vo " + dir.File("data") + " --out " + out, out + ".log");
+  ASSERT_TRUE(vo.WaitUntil([&] { return CountLinesIn(out + "/poses.txt") >= 8; }));
+  vo.Signal(SIGKILL);
+  EXPECT_EQ(vo.Wait().exit_code, 128 + SIGKILL);
+  const size_t poses = CountLinesIn(out + "/poses.txt");
+  EXPECT_GE(poses, 8u);
+  EXPECT_LT(poses, 150u);
+  EXPECT_GE(CountLinesIn(out + "/frames.jsonl"), poses - 1);
+  ExpectWholeLines(out + "/poses.txt", 12);
+  ExpectWholeLines(out + "/poses_tum.txt", 8);
+  ExpectWholeLines(out + "/frames.jsonl", 0);
+  // The prefix is a trajectory the evaluation reads.
+  const Trajectory prefix = ReadKittiTrajectory(out + "/poses.txt");
+  EXPECT_GE(prefix.size(), 8u);
+}
+
+TEST(CliSignals, VoOnAFullDiskSaysSoAndKeepsWholeLines) {
+  if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full on this system";
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 6));
+  const std::string out = dir.File("vo");
+  CreateDirectories(out);
+  fs::create_symlink("/dev/full", out + "/frames.jsonl");  // Every write there fails with ENOSPC.
+  const RunResult r = RunD3vo("vo " + dir.File("data") + " --out " + out + " --force");
+  EXPECT_EQ(r.exit_code, 3) << r.output;
+  EXPECT_NE(r.output.find("frames.jsonl"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("No space left on device"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(out + "/poses.txt"));  // What was computed is still written.
+  // The line writer itself: a failed write is an error naming the file.
+  LineFile full("/dev/full");
+  EXPECT_THROW_WITH(full.AppendLine("1 2 3\n"), IoError, "/dev/full");
+}
+
+TEST(CliSynthForce, NeverRemovesTheOutputFolderItselfOrAnythingOutsideIt) {
+  testing::TempDir dir;
+  const std::string out = dir.File("run");
+  const std::string outside = dir.Write("outside/keep.txt", "precious");
+  ASSERT_EQ(RunD3vo("synth --frames 2 --set width=96 --set height=48 --out " + out).exit_code, 0);
+  const std::string mine = dir.Write("run/notes.txt", "mine");
+  fs::create_directory_symlink(dir.File("outside"), out + "/escape");
+  const Json good = LoadJsonFile(out + "/manifest.json");
+  const std::vector<std::string> bad_paths = {".",      "./",        "x/..",       "sub/../.",
+                                              "escape", "escape/..", "../outside", dir.File("outside")};
+  for (const std::string& bad : bad_paths) {
+    Json manifest = good;
+    manifest["paths"]["dataset"] = bad;
+    manifest["paths"]["preview"] = bad;
+    WriteFileAtomically(out + "/manifest.json", manifest.dump(2));
+    const RunResult r = RunD3vo("synth --frames 2 --set width=96 --set height=48 --out " + out + " --force");
+    EXPECT_EQ(r.exit_code, 0) << bad << ": " << r.output;
+    ASSERT_TRUE(fs::exists(mine)) << "'" << bad << "' removed the output folder";
+    ASSERT_TRUE(fs::exists(outside)) << "'" << bad << "' removed a folder outside --out";
+    EXPECT_EQ(ReadTextFile(outside), "precious");
+  }
+  EXPECT_EQ(RunD3vo("info " + out).exit_code, 0);
+}
+
+TEST(CliSynthForce, AnInterruptedRenderIsMarkedRefusedAndCleanedByTheNextForce) {
+  testing::TempDir dir;
+  const std::string out = dir.File("run");
+  const std::string args = "synth --layout kitti-odometry --set width=160 --set height=96 --out " + out;
+  ASSERT_EQ(RunD3vo(args + " --frames 3").exit_code, 0);
+  ASSERT_TRUE(fs::exists(out + "/manifest.json"));
+  // A longer render over it, interrupted: the old manifest is gone, the marker says what happened.
+  for (const int signal : {SIGINT, SIGKILL}) {
+    BackgroundD3vo synth(args + " --frames 400 --force", dir.File("synth.log"));
+    ASSERT_TRUE(synth.WaitUntil([&] { return fs::exists(out + "/sequences/00/image_2/000005.png"); }));
+    synth.Signal(signal);
+    const RunResult r = synth.Wait();
+    EXPECT_EQ(r.exit_code, 128 + signal) << r.output;
+    if (signal == SIGINT) {
+      EXPECT_NE(r.output.find("incomplete render"), std::string::npos) << r.output;
+    }
+    EXPECT_TRUE(fs::exists(out + "/RENDER_IN_PROGRESS.json"));
+    EXPECT_FALSE(fs::exists(out + "/manifest.json")) << "an old manifest beside a partial render";
+    for (const std::string command : {"info ", "vo "}) {
+      const RunResult refused = RunD3vo(command + out + "/sequences/00 --out " + dir.File("x") + " --force");
+      EXPECT_EQ(refused.exit_code, 3) << refused.output;
+      EXPECT_NE(refused.output.find("incomplete render"), std::string::npos) << refused.output;
+    }
+    EXPECT_EQ(RunD3vo("info " + out).exit_code, 3);  // From the folder above too.
+  }
+  // The next --force run cleans what the marker names: no stale frames, a complete dataset.
+  const RunResult again = RunD3vo(args + " --frames 3 --force");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_FALSE(fs::exists(out + "/sequences/00/image_2/000005.png"));
+  EXPECT_FALSE(fs::exists(out + "/RENDER_IN_PROGRESS.json"));
+  EXPECT_FALSE(fs::exists(out + "/sequences/00/RENDER_IN_PROGRESS.json"));
+  const RunResult info = RunD3vo("info " + out);
+  EXPECT_EQ(info.exit_code, 0) << info.output;
+  EXPECT_NE(info.output.find("3 poses"), std::string::npos) << info.output;
+}
+
+}  // namespace
+}  // namespace d3vo
