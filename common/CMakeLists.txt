@@ -3,6 +3,7 @@ add_library(d3vo_common
   camera.cc
   config.cc
   dataset.cc
+  depth_metrics.cc
   euroc.cc
   kitti.cc
   error.cc

@@ -15,12 +15,13 @@ add_library(d3vo_tools STATIC
   eval_odom_command.cc
   info_command.cc
   synth_command.cc
+  train_command.cc
   vo_command.cc
 )
 target_include_directories(d3vo_tools PUBLIC ${D3VO_ROOT})
 target_compile_definitions(d3vo_tools PRIVATE D3VO_VERSION="${PROJECT_VERSION}")
 target_include_directories(d3vo_tools SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(d3vo_tools PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_infer d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
+target_link_libraries(d3vo_tools PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_infer d3vo_train d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
 
 add_executable(d3vo main.cc)
 target_link_libraries(d3vo PRIVATE d3vo_tools d3vo_train)

@@ -79,6 +79,8 @@ std::vector<Command> AllCommands();
 Command InfoCommand();
 Command SynthCommand();
 Command VoCommand();
+Command TrainCommand();
+Command ExportCommand();
 Command EvalOdomCommand();
 
 }  // namespace d3vo

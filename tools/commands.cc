@@ -93,8 +93,8 @@ Command DemoCommand() {
 std::vector<Command> AllCommands() {
   return {
       SynthCommand(),
-      NotBuilt("train", "Train DepthNet and PoseNet on stereo video"),
-      NotBuilt("export", "Export a checkpoint as a model file"),
+      TrainCommand(),
+      ExportCommand(),
       NotBuilt("infer", "Predict depth and uncertainty maps for images"),
       NotBuilt("eval-depth", "Evaluate predicted depth against ground truth"),
       VoCommand(),

@@ -1,0 +1,187 @@
+// `d3vo train DATA --out RUN` (self-supervised DepthNet + PoseNet from stereo video) and
+// `d3vo export RUN --out MODEL.d3vo` (one model file).
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+
+#include "common/error.h"
+#include "common/files.h"
+#include "common/logging.h"
+#include "tools/command.h"
+#include "tools/plot.h"
+#include "train/trainer.h"
+
+namespace d3vo {
+namespace fs = std::filesystem;
+namespace {
+
+struct TrainCommandOptions {
+  TrainOptions train;
+  template <class V>
+  void VisitFields(V& v) {
+    v("train", train);
+  }
+  void Check(const std::string& prefix) const { train.Check(prefix.empty() ? "train" : prefix + ".train"); }
+};
+
+struct TrainFlags {
+  std::string data;
+  std::string loss;    // Preset name, "" = as configured.
+  std::string resume;  // Run folder to continue.
+};
+
+std::vector<Json> ReadJsonLines(const std::string& path) {
+  std::vector<Json> lines;
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return lines;
+  for (const TextLine& line : ReadTextLines(path)) {
+    try {
+      lines.push_back(Json::parse(line.text));
+    } catch (const std::exception&) {
+      break;
+    }
+  }
+  return lines;
+}
+
+// loss_curve.png: the training loss (a running mean over 1% of the steps), the validation loss and,
+// where the data has ground truth, the validation abs_rel (loss_curve_abs_rel.png).
+void WriteLossCurves(const std::string& out) {
+  const std::vector<Json> train = ReadJsonLines((fs::path(out) / "train.jsonl").string());
+  const std::vector<Json> val = ReadJsonLines((fs::path(out) / "val.jsonl").string());
+  if (train.empty()) return;
+  PlotSpec loss;
+  loss.title = "Training loss (running mean) and validation loss";
+  loss.x_label = "step";
+  loss.y_label = "loss";
+  PlotSeries running{"train (photometric reprojection)", {}, {}, {31, 119, 180}};
+  const size_t window = std::max<size_t>(1, train.size() / 100);
+  double sum = 0;
+  for (size_t i = 0; i < train.size(); ++i) {
+    sum += train[i]["loss"]["reprojection"].get<double>();
+    if (i >= window) sum -= train[i - window]["loss"]["reprojection"].get<double>();
+    running.x.push_back(train[i]["step"].get<double>());
+    running.y.push_back(sum / static_cast<double>(std::min(i + 1, window)));
+  }
+  loss.series.push_back(running);
+  PlotSeries validation{"validation (photometric reprojection)", {}, {}, {214, 39, 40}};
+  PlotSeries abs_rel{"validation abs_rel (metric)", {}, {}, {44, 160, 44}};
+  for (const Json& v : val) {
+    validation.x.push_back(v["step"].get<double>());
+    validation.y.push_back(v["reprojection"].get<double>());
+    if (v.contains("depth")) {
+      abs_rel.x.push_back(v["step"].get<double>());
+      abs_rel.y.push_back(v["depth"]["abs_rel"].get<double>());
+    }
+  }
+  if (!validation.x.empty()) loss.series.push_back(validation);
+  WritePlot(loss, (fs::path(out) / "loss_curve").string());
+  if (!abs_rel.x.empty()) {
+    PlotSpec depth;
+    depth.title = "Validation depth error against ground truth (metric, no median scaling)";
+    depth.x_label = "step";
+    depth.y_label = "abs_rel";
+    depth.series.push_back(abs_rel);
+    WritePlot(depth, (fs::path(out) / "loss_curve_abs_rel").string());
+  }
+}
+
+int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
+  CommonFlags f = flags;
+  std::vector<std::string> overrides;
+  TrainRun run;
+  if (!train_flags.resume.empty()) {
+    // The recorded options, then the user's --config and --set (e.g. more steps).
+    const CheckpointInfo info = ReadCheckpointInfo((fs::path(train_flags.resume) / "checkpoint.pt").string());
+    for (const auto& [key, value] : OptionsToJson(info.options).items()) {
+      overrides.push_back(Override("train." + key, value));
+    }
+    D3VO_CHECK_AS(ConfigError, f.out.empty() || fs::path(f.out) == fs::path(train_flags.resume),
+                  "--resume continues in its own folder; leave out --out");
+    f.out = train_flags.resume;
+    run.data = train_flags.data.empty() ? info.data : train_flags.data;
+    run.seed = info.seed;
+    run.resume = true;
+  } else {
+    D3VO_CHECK_AS(ConfigError, !train_flags.data.empty(), "d3vo train needs a DATA folder (or --resume RUN)");
+    run.data = train_flags.data;
+    run.seed = flags.seed;
+  }
+  if (!train_flags.loss.empty()) {
+    for (const auto& [key, value] : OptionsToJson(LossOptions::Preset(train_flags.loss)).items()) {
+      overrides.push_back(Override("train.loss." + key, value));
+    }
+  }
+  overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
+  const TrainCommandOptions options = ResolveOptions<TrainCommandOptions>(flags.config, overrides);
+  if (!run.resume) PrepareOutputFolder(f);
+  WriteResolvedConfig(f, "train", OptionsToJson(options));
+  run.out = f.out;
+  run.device = flags.device;
+  run.on_validation = [](const std::string& out) { WriteLossCurves(out); };
+  const TrainSummary summary = RunTraining(options.train, run);
+  WriteLossCurves(run.out);
+  std::cout << std::fixed << std::setprecision(4) << "train: " << summary.steps << " steps in "
+            << FormatDuration(summary.seconds) << " (" << std::setprecision(2) << summary.samples_per_second
+            << " samples/s), last loss " << std::setprecision(4) << summary.last_loss;
+  if (summary.last_validation.contains("depth")) {
+    std::cout << ", validation abs_rel " << summary.last_validation["depth"]["abs_rel"].get<double>() << " (metric)";
+  }
+  std::cout << "\n  checkpoint " << summary.checkpoint << "; export it: d3vo export " << run.out << " --out "
+            << (fs::path(run.out) / "model.d3vo").string() << "\n";
+  return 0;
+}
+
+struct NoOptions {
+  template <class V>
+  void VisitFields(V&) {}
+  void Check(const std::string&) const {}
+};
+
+int RunExport(const CommonFlags& flags, const std::string& checkpoint) {
+  ResolveCommandOptions<NoOptions>(flags);
+  D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo export needs --out MODEL.d3vo");
+  std::error_code ec;
+  D3VO_CHECK_AS(IoError, !fs::is_directory(flags.out, ec), "--out " << flags.out << " is a folder; name the model file");
+  D3VO_CHECK_AS(IoError, flags.force || !fs::exists(flags.out, ec),
+                "--out " << flags.out << " exists; pass --force to replace it");
+  const fs::path parent = fs::path(flags.out).parent_path();
+  if (!parent.empty()) CreateDirectories(parent.string());
+  const Json metadata = ExportModel(checkpoint, flags.out);
+  std::cout << "export: wrote " << flags.out << " (" << metadata["input_size"][0] << "x" << metadata["input_size"][1]
+            << ", depth " << metadata["depth_range"][0] << ".." << metadata["depth_range"][1] << " m, baseline "
+            << metadata["baseline"] << " m, " << metadata["trained_steps"] << " steps)\n";
+  return 0;
+}
+
+}  // namespace
+
+Command TrainCommand() {
+  auto train = std::make_shared<TrainFlags>();
+  Command command;
+  command.name = "train";
+  command.summary = "Train DepthNet and PoseNet on stereo video";
+  command.add_flags = [train](CLI::App* app) {
+    app->add_option("data", train->data, "Dataset folder (KITTI raw / odometry, EuRoC, d3vo synth output)");
+    app->add_option("--loss", train->loss, "Loss preset: baseline | ab | uncer | full (default: full)")
+        ->check(CLI::IsMember(LossOptions::PresetNames()));
+    app->add_option("--resume", train->resume, "Continue the run in this folder from its checkpoint");
+  };
+  command.run = [train](const CommonFlags& flags) { return RunTrain(flags, *train); };
+  return command;
+}
+
+Command ExportCommand() {
+  auto checkpoint = std::make_shared<std::string>();
+  Command command;
+  command.name = "export";
+  command.summary = "Export a checkpoint as a model file";
+  command.add_flags = [checkpoint](CLI::App* app) {
+    app->add_option("checkpoint", *checkpoint, "A training run folder or its checkpoint.pt")->required();
+  };
+  command.run = [checkpoint](const CommonFlags& flags) { return RunExport(flags, *checkpoint); };
+  return command;
+}
+
+}  // namespace d3vo

@@ -1,0 +1,246 @@
+#include "train/loss.h"
+
+#include <cmath>
+
+#include "common/error.h"
+
+namespace d3vo {
+
+LossOptions LossOptions::Preset(const std::string& name) {
+  LossOptions o;
+  o.affine = o.uncertainty = o.right_depth = false;
+  if (name == "baseline") return o;
+  if (name == "ab") {
+    o.affine = true;
+    return o;
+  }
+  if (name == "uncer") {
+    o.uncertainty = true;
+    return o;
+  }
+  if (name == "full") {
+    o.affine = o.uncertainty = o.right_depth = true;
+    return o;
+  }
+  D3VO_THROW(ConfigError, "unknown loss preset '" << name << "', expected baseline|ab|uncer|full");
+}
+
+Json LossOptions::Terms() const {
+  return Json{{"min_reprojection", true}, {"automask", automask},     {"affine", affine},
+              {"uncertainty", uncertainty}, {"right_depth", right_depth}, {"smoothness", smoothness > 0},
+              {"ab_regularizer", affine && ab_weight > 0}};
+}
+
+// ---------------------------------------------------------------- parts
+
+at::Tensor SsimDissimilarity(const at::Tensor& x, const at::Tensor& y) {
+  constexpr double c1 = 0.01 * 0.01, c2 = 0.03 * 0.03;
+  const at::Tensor xp = at::reflection_pad2d(x, {1, 1, 1, 1}), yp = at::reflection_pad2d(y, {1, 1, 1, 1});
+  // One pooling call for the five local moments.
+  const int64_t c = x.size(1);
+  const at::Tensor moments = at::avg_pool2d(at::cat({xp, yp, xp * xp, yp * yp, xp * yp}, 1), {3, 3}, {1, 1});
+  const at::Tensor mu_x = moments.narrow(1, 0, c), mu_y = moments.narrow(1, c, c);
+  const at::Tensor sigma_x = moments.narrow(1, 2 * c, c) - mu_x * mu_x;
+  const at::Tensor sigma_y = moments.narrow(1, 3 * c, c) - mu_y * mu_y;
+  const at::Tensor sigma_xy = moments.narrow(1, 4 * c, c) - mu_x * mu_y;
+  const at::Tensor n = (2 * mu_x * mu_y + c1) * (2 * sigma_xy + c2);
+  const at::Tensor d = (mu_x * mu_x + mu_y * mu_y + c1) * (sigma_x + sigma_y + c2);
+  return at::clamp((1 - n / d) / 2, 0, 1);
+}
+
+at::Tensor PhotometricError(const at::Tensor& x, const at::Tensor& y, double alpha) {
+  const at::Tensor l1 = (x - y).abs().mean(1, true);
+  if (alpha <= 0) return l1;
+  return alpha * SsimDissimilarity(x, y).mean(1, true) + (1 - alpha) * l1;
+}
+
+at::Tensor InvertRigid(const at::Tensor& transform) {
+  const at::Tensor r_t = transform.narrow(1, 0, 3).narrow(2, 0, 3).transpose(1, 2);
+  const at::Tensor t = transform.narrow(1, 0, 3).narrow(2, 3, 1);
+  at::Tensor out = at::zeros_like(transform);
+  out.narrow(1, 0, 3).narrow(2, 0, 3).copy_(r_t);
+  out.narrow(1, 0, 3).narrow(2, 3, 1).copy_(-r_t.bmm(t));
+  out.select(1, 3).select(1, 3).fill_(1.0);
+  return out;
+}
+
+at::Tensor StereoTransform(const at::Tensor& baseline, double sign) {
+  const int64_t b = baseline.size(0);
+  at::Tensor m = at::eye(4, baseline.options()).unsqueeze(0).repeat({b, 1, 1});
+  // A point x in the left camera is x - (baseline, 0, 0) in the right one.
+  m.select(1, 0).select(1, 3).copy_(-sign * baseline);
+  return m;
+}
+
+at::Tensor WarpSource(const at::Tensor& source, const at::Tensor& depth, const at::Tensor& intrinsics,
+                      const at::Tensor& source_from_target) {
+  const int64_t b = depth.size(0), h = depth.size(2), w = depth.size(3);
+  const auto options = depth.options();
+  const at::Tensor ys = at::arange(h, options).view({h, 1}).expand({h, w});
+  const at::Tensor xs = at::arange(w, options).view({1, w}).expand({h, w});
+  const at::Tensor pixels = at::stack({xs, ys, at::ones({h, w}, options)}, 0).view({1, 3, h * w});  // [1, 3, HW]
+  // p_source ~ K R K^-1 (depth * pixel) + K t.
+  const at::Tensor rotation = source_from_target.narrow(1, 0, 3).narrow(2, 0, 3);
+  const at::Tensor translation = source_from_target.narrow(1, 0, 3).narrow(2, 3, 1);
+  const at::Tensor krk = intrinsics.bmm(rotation).bmm(at::inverse(intrinsics));
+  const at::Tensor p = krk.bmm(pixels.expand({b, 3, h * w}) * depth.view({b, 1, h * w})) + intrinsics.bmm(translation);
+  const at::Tensor z = p.narrow(1, 2, 1).clamp_min(1e-3);
+  const at::Tensor u = p.narrow(1, 0, 1) / z, v = p.narrow(1, 1, 1) / z;
+  // align_corners = true pairs pixel centre u with u / (W - 1) * 2 - 1.
+  const at::Tensor grid =
+      at::cat({u / static_cast<double>(w - 1) * 2 - 1, v / static_cast<double>(h - 1) * 2 - 1}, 1)
+          .view({b, 2, h, w})
+          .permute({0, 2, 3, 1});
+  return at::grid_sampler(source, grid, /*bilinear*/ 0, /*border*/ 1, /*align_corners=*/true);
+}
+
+at::Tensor UncertaintyLoss(const at::Tensor& error, const at::Tensor& sigma, const at::Tensor& mask) {
+  const at::Tensor per_pixel = error / sigma + at::log(sigma);
+  if (!mask.defined()) return per_pixel.mean();
+  return (per_pixel * mask).sum() / mask.sum().clamp_min(1.0);
+}
+
+at::Tensor EdgeAwareSmoothness(const at::Tensor& disparity, const at::Tensor& image) {
+  const at::Tensor d = disparity / (disparity.mean({2, 3}, true) + 1e-7);
+  const int64_t h = d.size(2), w = d.size(3);
+  const at::Tensor dx = (d.narrow(3, 0, w - 1) - d.narrow(3, 1, w - 1)).abs();
+  const at::Tensor dy = (d.narrow(2, 0, h - 1) - d.narrow(2, 1, h - 1)).abs();
+  const at::Tensor ix = (image.narrow(3, 0, w - 1) - image.narrow(3, 1, w - 1)).abs().mean(1, true);
+  const at::Tensor iy = (image.narrow(2, 0, h - 1) - image.narrow(2, 1, h - 1)).abs().mean(1, true);
+  return (dx * at::exp(-ix)).mean() + (dy * at::exp(-iy)).mean();
+}
+
+SourceMotion MotionFromPoseNet(const PoseOutput& prev_target, const PoseOutput& target_next,
+                               const PoseOutput& target_stereo) {
+  SourceMotion m;
+  // PoseNet(I_a, I_b) gives b_from_a and I_b ~ a I_a + b.
+  m.prev_from_target = InvertRigid(PoseMatrix(prev_target.axis_angle, prev_target.translation));
+  m.next_from_target = PoseMatrix(target_next.axis_angle, target_next.translation);
+  // prev: I_t ~ a I_{t-1} + b directly; next and stereo: I_t ~ (I_s - b) / a.
+  m.a = {prev_target.a, 1.0 / target_next.a, 1.0 / target_stereo.a};
+  m.b = {prev_target.b, -target_next.b / target_next.a, -target_stereo.b / target_stereo.a};
+  m.raw_a = {prev_target.a, target_next.a, target_stereo.a};
+  m.raw_b = {prev_target.b, target_next.b, target_stereo.b};
+  return m;
+}
+
+// ---------------------------------------------------------------- the loss
+
+namespace {
+
+at::Tensor Brightness(const at::Tensor& image, const at::Tensor& a, const at::Tensor& b) {
+  return image * a.view({-1, 1, 1, 1}) + b.view({-1, 1, 1, 1});
+}
+
+at::Tensor Upsample(const at::Tensor& map, int64_t h, int64_t w) {
+  if (map.size(2) == h && map.size(3) == w) return map;
+  return at::upsample_bilinear2d(map, {h, w}, /*align_corners=*/false);
+}
+
+at::Tensor Downsample(const at::Tensor& image, int64_t h, int64_t w) {
+  if (image.size(2) == h && image.size(3) == w) return image;
+  return at::upsample_bilinear2d(image, {h, w}, /*align_corners=*/false);
+}
+
+}  // namespace
+
+LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const DepthOutput& depth,
+                      const SourceMotion& motion) {
+  const int64_t bsize = batch.target.size(0), h = batch.target.size(2), w = batch.target.size(3);
+  const std::vector<at::Tensor> sources = {batch.prev, batch.next, batch.stereo};
+  const at::Tensor right_from_left = StereoTransform(batch.baseline, +1.0);
+  const std::vector<at::Tensor> source_from_target = {motion.prev_from_target, motion.next_from_target,
+                                                      right_from_left};
+  const double alpha = options.ssim_weight;
+  const at::Tensor valid = options.overexposed < 1.0
+                               ? (std::get<0>(batch.target.max(1, true)) < options.overexposed).to(batch.target.dtype())
+                               : at::ones({bsize, 1, h, w}, batch.target.options());
+
+  // The unwarped sources' errors (auto-mask), once for all scales; a tiny offset lets a warped
+  // source win ties.
+  at::Tensor identity;
+  if (options.automask) {
+    at::NoGradGuard no_grad;
+    std::vector<at::Tensor> errors;
+    for (const at::Tensor& s : sources) errors.push_back(PhotometricError(s, batch.target, alpha) + 1e-5);
+    identity = std::get<0>(at::cat(errors, 1).min(1, true));
+  }
+
+  LossTerms terms;
+  at::Tensor total = at::zeros({}, batch.target.options());
+  const int scales = options.scales;
+  for (int s = 0; s < scales; ++s) {
+    const at::Tensor disparity = Upsample(depth.disparity[s], h, w);
+    const at::Tensor left_depth = DisparityToDepth(disparity, options.min_depth, options.max_depth);
+    // All sources warped in one batch.
+    std::vector<at::Tensor> warped;
+    for (size_t k = 0; k < sources.size(); ++k) {
+      at::Tensor image = WarpSource(sources[k], left_depth, batch.intrinsics, source_from_target[k]);
+      if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
+      warped.push_back(image);
+    }
+    const at::Tensor errors = PhotometricError(at::cat(warped, 0), batch.target.repeat({3, 1, 1, 1}), alpha)
+                                  .view({3, bsize, 1, h, w})
+                                  .permute({1, 0, 2, 3, 4})
+                                  .reshape({bsize, 3, h, w});
+    at::Tensor min_error = std::get<0>(errors.min(1, true));
+    at::Tensor mask = valid;
+    if (options.automask) {
+      const at::Tensor moving = (min_error < identity).to(min_error.dtype());
+      mask = mask * moving;
+      if (s == 0) terms.automasked = 1.0 - moving.mean().item<double>();
+    }
+    const at::Tensor mask_sum = mask.sum().clamp_min(1.0);
+    const at::Tensor reprojection = (min_error * mask).sum() / mask_sum;
+    terms.reprojection += reprojection.item<double>() / scales;
+    at::Tensor photometric = reprojection;
+    if (options.uncertainty) {
+      photometric = UncertaintyLoss(min_error, Upsample(depth.uncertainty[s], h, w), mask);
+    }
+    terms.photometric += photometric.item<double>() / scales;
+    at::Tensor scale_loss = photometric;
+
+    if (options.right_depth) {
+      // I_t^s synthesized from I_t with the right depth D_t^s.
+      const at::Tensor right_depth =
+          DisparityToDepth(Upsample(depth.right_disparity[s], h, w), options.min_depth, options.max_depth);
+      at::Tensor synthesized =
+          WarpSource(batch.target, right_depth, batch.intrinsics, StereoTransform(batch.baseline, -1.0));
+      // The stereo brightness map is I_t ~ a I^s + b, so I^s ~ (I_t - b) / a.
+      if (options.affine) synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
+      const at::Tensor right_valid =
+          options.overexposed < 1.0
+              ? (std::get<0>(batch.stereo.max(1, true)) < options.overexposed).to(batch.stereo.dtype())
+              : at::ones_like(right_depth);
+      const at::Tensor right = (PhotometricError(synthesized, batch.stereo, alpha) * right_valid).sum() /
+                               right_valid.sum().clamp_min(1.0);
+      terms.right += right.item<double>() / scales;
+      scale_loss = scale_loss + right;
+    }
+
+    if (options.smoothness > 0) {
+      const double weight = options.smoothness / std::pow(2.0, s);
+      const int64_t sh = depth.disparity[s].size(2), sw = depth.disparity[s].size(3);
+      at::Tensor smooth = EdgeAwareSmoothness(depth.disparity[s], Downsample(batch.target, sh, sw));
+      if (options.right_depth) {
+        smooth = smooth + EdgeAwareSmoothness(depth.right_disparity[s], Downsample(batch.stereo, sh, sw));
+      }
+      smooth = weight * smooth;
+      terms.smoothness += smooth.item<double>() / scales;
+      scale_loss = scale_loss + smooth;
+    }
+    total = total + scale_loss / scales;
+  }
+
+  if (options.affine && options.ab_weight > 0) {
+    at::Tensor ab = at::zeros({}, batch.target.options());
+    for (size_t k = 0; k < 3; ++k) ab = ab + ((motion.raw_a[k] - 1).pow(2) + motion.raw_b[k].pow(2)).mean();
+    ab = options.ab_weight * ab;
+    terms.ab = ab.item<double>();
+    total = total + ab;
+  }
+  terms.total = total;
+  return terms;
+}
+
+}  // namespace d3vo

@@ -1,0 +1,499 @@
+#include "train/trainer.h"
+
+#include <ATen/ATen.h>
+#include <torch/optim/adam.h>
+#include <torch/serialize/archive.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+#include "common/depth_metrics.h"
+#include "common/error.h"
+#include "common/files.h"
+#include "common/interrupt.h"
+#include "common/logging.h"
+#include "train/loss.h"
+#include "train/networks.h"
+#include "train/train_data.h"
+
+#ifndef D3VO_VERSION
+#define D3VO_VERSION "unknown"
+#endif
+
+namespace d3vo {
+namespace fs = std::filesystem;
+
+void LossOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "ssim_weight", ssim_weight, 0.0, 1.0);
+  CheckRange(prefix, "smoothness", smoothness, 0.0, 1.0);
+  CheckRange(prefix, "ab_weight", ab_weight, 0.0, 100.0);
+  CheckRange(prefix, "overexposed", overexposed, 0.0, 2.0);
+  CheckRange(prefix, "min_depth", min_depth, 1e-4, 1e4);
+  CheckRange(prefix, "max_depth", max_depth, 1e-3, 1e5);
+  CheckOption(max_depth > min_depth, prefix, "max_depth", Json(max_depth).dump(), "greater than min_depth");
+  CheckRange(prefix, "scales", scales, 1, 4);
+}
+
+void TrainOptions::Check(const std::string& prefix) const {
+  const auto sub = [&](const char* key) { return prefix.empty() ? std::string(key) : prefix + "." + key; };
+  data.Check(sub("data"));
+  loss.Check(sub("loss"));
+  CheckRange(prefix, "batch_size", batch_size, 1, 1024);
+  CheckRange(prefix, "epochs", epochs, 1, 100000);
+  CheckRange(prefix, "steps", steps, 0L, 1L << 40);
+  CheckRange(prefix, "learning_rate", learning_rate, 1e-9, 1.0);
+  CheckRange(prefix, "lr_drop_at", lr_drop_at, 0.0, 1.0);
+  CheckRange(prefix, "checkpoint_every", checkpoint_every, 1L, 1L << 40);
+  CheckRange(prefix, "validate_every", validate_every, 0L, 1L << 40);
+  CheckRange(prefix, "val_frames", val_frames, 0, 1 << 20);
+  CheckRange(prefix, "max_minutes", max_minutes, 0.0, 1e7);
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+at::Tensor ImagesToTensor(const std::vector<const RgbImage*>& images, const at::Device& device) {
+  std::vector<at::Tensor> list;
+  for (const RgbImage* image : images) {
+    list.push_back(at::from_blob(const_cast<float*>(image->data()), {image->height(), image->width(), 3},
+                                 at::TensorOptions().dtype(at::kFloat))
+                       .permute({2, 0, 1}));
+  }
+  return at::stack(list, 0).contiguous().to(device);
+}
+
+LossBatch ToBatch(const std::vector<TrainingSample>& samples, const at::Device& device) {
+  std::vector<const RgbImage*> target, prev, next, stereo;
+  std::vector<float> k, baseline;
+  for (const TrainingSample& s : samples) {
+    target.push_back(&s.target), prev.push_back(&s.prev), next.push_back(&s.next), stereo.push_back(&s.stereo);
+    const auto& i = s.intrinsics;
+    const float m[9] = {float(i[0]), 0, float(i[2]), 0, float(i[1]), float(i[3]), 0, 0, 1};
+    k.insert(k.end(), m, m + 9);
+    baseline.push_back(static_cast<float>(s.baseline));
+  }
+  const int64_t b = static_cast<int64_t>(samples.size());
+  LossBatch batch;
+  batch.target = ImagesToTensor(target, device);
+  batch.prev = ImagesToTensor(prev, device);
+  batch.next = ImagesToTensor(next, device);
+  batch.stereo = ImagesToTensor(stereo, device);
+  batch.intrinsics = at::from_blob(k.data(), {b, 3, 3}, at::kFloat).clone().to(device);
+  batch.baseline = at::from_blob(baseline.data(), {b}, at::kFloat).clone().to(device);
+  return batch;
+}
+
+// DepthNet + PoseNet forward and the loss for one batch.
+struct StepResult {
+  LossTerms terms;
+  double ms_networks = 0, ms_loss = 0;
+};
+
+StepResult Forward(DepthNet& depth_net, PoseNet& pose_net, const LossOptions& options, const LossBatch& batch) {
+  const auto t0 = Clock::now();
+  const DepthOutput depth = depth_net->forward(batch.target);
+  // The three pairs (prev, target), (target, next), (target, stereo) in one PoseNet batch.
+  const PoseOutput pose = pose_net->forward(at::cat({batch.prev, batch.target, batch.target}, 0),
+                                            at::cat({batch.target, batch.next, batch.stereo}, 0));
+  const int64_t b = batch.target.size(0);
+  const auto part = [&](int k) {
+    PoseOutput p;
+    p.axis_angle = pose.axis_angle.narrow(0, k * b, b);
+    p.translation = pose.translation.narrow(0, k * b, b);
+    p.a = pose.a.narrow(0, k * b, b);
+    p.b = pose.b.narrow(0, k * b, b);
+    return p;
+  };
+  const SourceMotion motion = MotionFromPoseNet(part(0), part(1), part(2));
+  const auto t1 = Clock::now();
+  StepResult r;
+  r.terms = ComputeLoss(options, batch, depth, motion);
+  r.ms_networks = Ms(t0, t1);
+  r.ms_loss = Ms(t1, Clock::now());
+  return r;
+}
+
+Json TermsJson(const LossTerms& t) {
+  return Json{{"total", t.total.item<double>()}, {"photometric", t.photometric}, {"reprojection", t.reprojection},
+              {"right", t.right},                {"smoothness", t.smoothness},   {"ab", t.ab},
+              {"automasked", t.automasked}};
+}
+
+GreyImage ResizeDepth(const at::Tensor& depth, int width, int height) {
+  const at::Tensor resized =
+      at::upsample_bilinear2d(depth.view({1, 1, depth.size(-2), depth.size(-1)}), {height, width}, false)
+          .contiguous()
+          .cpu();
+  GreyImage out(width, height);
+  std::copy(resized.data_ptr<float>(), resized.data_ptr<float>() + static_cast<size_t>(width) * height, out.data());
+  return out;
+}
+
+class Training {
+ public:
+  Training(const TrainOptions& options, const TrainRun& run)
+      : options_(options), run_(run), device_(run.device == "cuda" ? at::kCUDA : at::kCPU) {
+    torch::manual_seed(run.seed);
+    depth_net_ = DepthNet();
+    pose_net_ = PoseNet();
+    if (!options.encoder_weights.empty()) {
+      const int n = ImportTorchvisionResNet18(options.encoder_weights, depth_net_->encoder());
+      D3VO_LOG(Info) << "encoder: " << n << " tensors from " << options.encoder_weights;
+    }
+    depth_net_->to(device_);
+    pose_net_->to(device_);
+    std::vector<at::Tensor> params = depth_net_->parameters();
+    for (const at::Tensor& p : pose_net_->parameters()) params.push_back(p);
+    optimizer_ = std::make_unique<torch::optim::Adam>(params, torch::optim::AdamOptions(options.learning_rate));
+  }
+
+  void Save(const std::string& path, long step, const Json& dataset) {
+    torch::serialize::OutputArchive archive;
+    torch::serialize::OutputArchive depth, pose, optimizer;
+    depth_net_->save(depth);
+    pose_net_->save(pose);
+    optimizer_->save(optimizer);
+    archive.write("depth_net", depth);
+    archive.write("pose_net", pose);
+    archive.write("optimizer", optimizer);
+    archive.write("format", c10::IValue(std::string(kCheckpointFormat)));
+    archive.write("step", c10::IValue(static_cast<int64_t>(step)));
+    const Json info{{"options", OptionsToJson(options_)},
+                    {"data", run_.data},
+                    {"seed", run_.seed},
+                    {"step", step},
+                    {"dataset", dataset},
+                    {"version", D3VO_VERSION}};
+    archive.write("info", c10::IValue(info.dump()));
+    std::ostringstream bytes;
+    archive.save_to(bytes);
+    WriteFileAtomically(path, bytes.str());
+  }
+
+  long Load(const std::string& path) {
+    torch::serialize::InputArchive archive;
+    try {
+      archive.load_from(path, device_);
+    } catch (const c10::Error& e) {
+      D3VO_THROW(IoError, "cannot read checkpoint " << path << " (truncated or not a d3vo checkpoint): "
+                                                    << std::string(e.what_without_backtrace()).substr(0, 200));
+    }
+    torch::serialize::InputArchive depth, pose, optimizer;
+    archive.read("depth_net", depth);
+    archive.read("pose_net", pose);
+    archive.read("optimizer", optimizer);
+    depth_net_->load(depth);
+    pose_net_->load(pose);
+    optimizer_->load(optimizer);
+    c10::IValue step;
+    archive.read("step", step);
+    return step.toInt();
+  }
+
+  void SetLearningRate(double lr) {
+    for (auto& group : optimizer_->param_groups()) {
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+    }
+  }
+
+  StepResult Step(const LossBatch& batch, double* ms_backward, double* ms_optimizer) {
+    depth_net_->train();
+    pose_net_->train();
+    StepResult r = Forward(depth_net_, pose_net_, options_.loss, batch);
+    const auto t0 = Clock::now();
+    optimizer_->zero_grad();
+    r.terms.total.backward();
+    const auto t1 = Clock::now();
+    optimizer_->step();
+    *ms_backward = Ms(t0, t1);
+    *ms_optimizer = Ms(t1, Clock::now());
+    return r;
+  }
+
+  Json Validate(const TrainingSet& set) {
+    depth_net_->eval();
+    pose_net_->eval();
+    at::NoGradGuard no_grad;
+    const std::vector<TrainingItem>& items = set.val_items();
+    const size_t n = std::min(items.size(), static_cast<size_t>(options_.val_frames));
+    if (n == 0) return Json::object();
+    double loss = 0, reprojection = 0;
+    std::vector<DepthMetrics> metrics;
+    for (size_t k = 0; k < n; ++k) {
+      // Evenly spread over the validation frames.
+      const TrainingItem& item = items[k * items.size() / n];
+      const TrainingSample sample = set.Load(item, std::nullopt);
+      const LossBatch batch = ToBatch({sample}, device_);
+      const StepResult r = Forward(depth_net_, pose_net_, options_.loss, batch);
+      loss += r.terms.total.item<double>() / n;
+      reprojection += r.terms.reprojection / n;
+      const std::optional<GreyImage> truth = set.GroundTruthDepth(item);
+      if (!truth) continue;
+      const DepthOutput out = depth_net_->forward(batch.target);
+      const at::Tensor depth = DisparityToDepth(out.disparity[0], options_.loss.min_depth, options_.loss.max_depth);
+      metrics.push_back(ComputeDepthMetrics(ResizeDepth(depth, truth->width(), truth->height()), *truth, 1e-3,
+                                            std::min(80.0, options_.loss.max_depth)));
+    }
+    Json record{{"loss", loss}, {"reprojection", reprojection}, {"frames", n}};
+    if (!metrics.empty()) {
+      record["depth"] = MeanDepthMetrics(metrics).ToJson();
+      record["depth"]["frames"] = metrics.size();
+      record["depth"]["source"] = "synthetic ground truth, metric (no median scaling), cap 80 m";
+    }
+    return record;
+  }
+
+ private:
+  TrainOptions options_;
+  TrainRun run_;
+  at::Device device_;
+  DepthNet depth_net_{nullptr};
+  PoseNet pose_net_{nullptr};
+  std::unique_ptr<torch::optim::Adam> optimizer_;
+};
+
+Json DatasetRecord(const TrainingSet& set) {
+  const StereoDataset& d = set.dataset(0);
+  const StereoRig rig = d.Rig();
+  return Json{{"layout", d.layout()},
+              {"root", d.root()},
+              {"baseline", rig.baseline()},
+              {"image_size", {rig.left().width(), rig.left().height()}},
+              {"camera", {{"fx", rig.left().fx()}, {"fy", rig.left().fy()}, {"cx", rig.left().cx()}, {"cy", rig.left().cy()}}},
+              {"train_frames", set.train_items().size()},
+              {"val_frames", set.val_items().size()}};
+}
+
+}  // namespace
+
+TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
+  const TrainingSet set(run.data, options.data);
+  D3VO_LOG(Info) << "train: " << set.Describe();
+  Training training(options, run);
+  const std::string checkpoint = (fs::path(run.out) / "checkpoint.pt").string();
+  long first_step = 0;
+  if (run.resume) {
+    RequireFile(checkpoint, "checkpoint");
+    first_step = training.Load(checkpoint);
+    D3VO_LOG(Info) << "resuming " << checkpoint << " at step " << first_step;
+  }
+  BatchLoader loader(set, options.batch_size, run.seed, first_step);
+  const long total = options.steps > 0 ? options.steps : options.epochs * loader.steps_per_epoch();
+  const long drop_at = static_cast<long>(std::llround(options.lr_drop_at * static_cast<double>(total)));
+  const Json dataset = DatasetRecord(set);
+  // Logs continue after a resume (lines of later steps than the checkpoint are dropped).
+  const auto open_log = [&](const std::string& name) {
+    const std::string path = (fs::path(run.out) / name).string();
+    std::string kept;
+    std::error_code ec;
+    if (run.resume && fs::exists(path, ec)) {
+      for (const TextLine& line : ReadTextLines(path)) {
+        try {
+          if (Json::parse(line.text).value("step", 0L) <= first_step) kept += line.text + "\n";
+        } catch (const std::exception&) {
+          break;  // A line cut by a killed process: the rest is dropped.
+        }
+      }
+    }
+    LineFile file(path);
+    if (!kept.empty()) file.AppendLine(kept);
+    return file;
+  };
+  LineFile train_log = open_log("train.jsonl");
+  LineFile val_log = open_log("val.jsonl");
+
+  InstallInterruptHandler();
+  TrainSummary summary;
+  summary.checkpoint = checkpoint;
+  ProgressBar progress("train", total - first_step);
+  const auto start = Clock::now();
+  long step = first_step;
+  const auto validate = [&] {
+    const Json record = training.Validate(set);
+    if (record.empty()) return;
+    Json line{{"step", step}, {"epoch", static_cast<double>(step) / loader.steps_per_epoch()}};
+    line.update(record);
+    val_log.AppendLine(line.dump() + "\n");
+    summary.last_validation = line;
+    D3VO_LOG(Info) << "validation at step " << step << ": loss " << record["loss"].get<double>()
+                   << (record.contains("depth")
+                           ? ", abs_rel " + std::to_string(record["depth"]["abs_rel"].get<double>())
+                           : std::string());
+    if (run.on_validation) run.on_validation(run.out);
+  };
+  while (step < total) {
+    if (PendingInterrupt() != 0) {
+      training.Save(checkpoint, step, dataset);
+      ThrowIfInterrupted("train: interrupted at step " + std::to_string(step) + "; checkpoint " + checkpoint +
+                         " (continue with --resume " + run.out + ")");
+    }
+    const auto t0 = Clock::now();
+    const std::vector<TrainingSample> samples = loader.Next();
+    const auto t1 = Clock::now();
+    const double lr = step < drop_at ? options.learning_rate : options.learning_rate * 0.1;
+    training.SetLearningRate(lr);
+    const LossBatch batch = ToBatch(samples, at::Device(run.device == "cuda" ? at::kCUDA : at::kCPU));
+    double ms_backward = 0, ms_optimizer = 0;
+    const StepResult r = training.Step(batch, &ms_backward, &ms_optimizer);
+    const double loss = r.terms.total.item<double>();
+    const auto t2 = Clock::now();
+    D3VO_CHECK_AS(DataError, std::isfinite(loss),
+                  "the loss became " << loss << " at step " << step << "; the last good checkpoint is " << checkpoint
+                                     << " (lower train.learning_rate, or check the data)");
+    ++step;
+    const double step_s = std::chrono::duration<double>(t2 - t0).count();
+    Json line{{"step", step},
+              {"epoch", static_cast<double>(step) / loader.steps_per_epoch()},
+              {"lr", lr},
+              {"loss", TermsJson(r.terms)},
+              {"samples_per_s", options.batch_size / std::max(step_s, 1e-9)},
+              {"ms", {{"data_wait", Ms(t0, t1)},
+                      {"networks", r.ms_networks},
+                      {"loss", r.ms_loss},
+                      {"backward", ms_backward},
+                      {"optimizer", ms_optimizer},
+                      {"step", step_s * 1000}}},
+              {"elapsed_s", std::chrono::duration<double>(t2 - start).count()}};
+    train_log.AppendLine(line.dump() + "\n");
+    summary.last_loss = loss;
+    std::ostringstream status;
+    status << std::fixed << std::setprecision(4) << "loss " << loss << " photo " << r.terms.reprojection
+           << std::setprecision(1) << ", " << options.batch_size / std::max(step_s, 1e-9) << " samples/s";
+    progress.SetStatus(status.str());
+    progress.Advance();
+    const bool epoch_end = step % loader.steps_per_epoch() == 0;
+    const bool out_of_time =
+        options.max_minutes > 0 && std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
+    if (step % options.checkpoint_every == 0 || epoch_end || step == total || out_of_time) {
+      training.Save(checkpoint, step, dataset);
+    }
+    const bool validation_due = options.validate_every > 0 ? step % options.validate_every == 0 : epoch_end;
+    if (options.val_frames > 0 && (validation_due || step == total || out_of_time)) validate();
+    if (out_of_time) {
+      D3VO_LOG(Info) << "train: stopping after " << options.max_minutes << " minutes (train.max_minutes) at step "
+                     << step;
+      break;
+    }
+  }
+  progress.Finish();
+  summary.steps = step;
+  summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  summary.samples_per_second = (step - first_step) * options.batch_size / std::max(summary.seconds, 1e-9);
+  if (loader.static_skipped() > 0) D3VO_LOG(Info) << "train: " << loader.static_skipped() << " static samples skipped";
+  return summary;
+}
+
+// ---------------------------------------------------------------- checkpoint info, export
+
+namespace {
+
+torch::serialize::InputArchive OpenArchive(const std::string& path, const char* what) {
+  RequireFile(path, what);
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path, at::Device(at::kCPU));
+  } catch (const c10::Error& e) {
+    D3VO_THROW(IoError, path << " is not a readable " << what << " (truncated, or another kind of file): "
+                             << std::string(e.what_without_backtrace()).substr(0, 160));
+  }
+  return archive;
+}
+
+std::string ReadString(torch::serialize::InputArchive& archive, const char* key, const std::string& path,
+                       const char* what) {
+  c10::IValue value;
+  D3VO_CHECK_AS(IoError, archive.try_read(key, value) && value.isString(),
+                path << " is not a d3vo " << what << " (no '" << key << "' record)");
+  return value.toStringRef();
+}
+
+std::string CheckpointPath(const std::string& path) {
+  std::error_code ec;
+  return fs::is_directory(path, ec) ? (fs::path(path) / "checkpoint.pt").string() : path;
+}
+
+}  // namespace
+
+CheckpointInfo ReadCheckpointInfo(const std::string& path_or_run) {
+  const std::string path = CheckpointPath(path_or_run);
+  torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
+  D3VO_CHECK_AS(IoError, ReadString(archive, "format", path, "checkpoint") == kCheckpointFormat,
+                path << " is not a d3vo checkpoint");
+  const Json info = Json::parse(ReadString(archive, "info", path, "checkpoint"));
+  CheckpointInfo result;
+  OptionsFromJson(info["options"], &result.options);
+  result.data = info.value("data", "");
+  result.seed = info.value("seed", uint64_t{1});
+  result.step = info.value("step", 0L);
+  result.dataset = info.value("dataset", Json::object());
+  return result;
+}
+
+Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_path) {
+  const std::string path = CheckpointPath(checkpoint_or_run);
+  const CheckpointInfo info = ReadCheckpointInfo(path);
+  torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
+  torch::serialize::InputArchive depth_in, pose_in;
+  DepthNet depth_net;
+  PoseNet pose_net;
+  try {
+    archive.read("depth_net", depth_in);
+    archive.read("pose_net", pose_in);
+    depth_net->load(depth_in);
+    pose_net->load(pose_in);
+  } catch (const c10::Error& e) {
+    D3VO_THROW(DataError, path << ": the networks do not match this version of d3vo: "
+                               << std::string(e.what_without_backtrace()).substr(0, 200));
+  }
+  const TrainOptions& o = info.options;
+  const Json metadata{
+      {"format", kModelFormat},
+      {"format_version", kModelFormatVersion},
+      {"d3vo_version", D3VO_VERSION},
+      {"input_size", {o.data.width, o.data.height}},
+      {"depth_range", {o.loss.min_depth, o.loss.max_depth}},
+      {"baseline", info.dataset.value("baseline", 0.0)},
+      {"training_camera", info.dataset.value("camera", Json::object())},
+      {"training_image_size", info.dataset.value("image_size", Json::array())},
+      {"normalization", {{"mean", kImageMean}, {"std", kImageStd}, {"input", "RGB in [0, 1]"}}},
+      {"outputs", {"left disparity", "right disparity", "uncertainty"}},
+      {"loss_terms", o.loss.Terms()},
+      {"trained_steps", info.step},
+      {"training_data", info.dataset.value("root", info.data)},
+      {"seed", info.seed}};
+  torch::serialize::OutputArchive out, depth_out, pose_out;
+  depth_net->save(depth_out);
+  pose_net->save(pose_out);
+  out.write("depth_net", depth_out);
+  out.write("pose_net", pose_out);
+  out.write("metadata", c10::IValue(metadata.dump()));
+  std::ostringstream bytes;
+  out.save_to(bytes);
+  WriteFileAtomically(model_path, bytes.str());
+  return metadata;
+}
+
+Json ReadModelMetadata(const std::string& model_path) {
+  torch::serialize::InputArchive archive = OpenArchive(model_path, "model file");
+  Json metadata;
+  try {
+    metadata = Json::parse(ReadString(archive, "metadata", model_path, "model file"));
+  } catch (const Json::parse_error&) {
+    D3VO_THROW(IoError, model_path << ": the model's metadata record is not JSON");
+  }
+  D3VO_CHECK_AS(IoError, metadata.value("format", "") == kModelFormat,
+                model_path << " is not a d3vo model file (format '" << metadata.value("format", "") << "')");
+  const int version = metadata.value("format_version", 0);
+  D3VO_CHECK_AS(DataError, version == kModelFormatVersion,
+                model_path << " has model format version " << version << "; this d3vo reads version "
+                           << kModelFormatVersion);
+  return metadata;
+}
+
+}  // namespace d3vo

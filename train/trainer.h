@@ -1,0 +1,63 @@
+// `d3vo train` and `d3vo export` as a torch-free interface for the command line: the trainer
+// (Adam, schedule, checkpoints, resume, validation, per-step log) and the model export.
+#pragma once
+
+#include <functional>
+#include <string>
+
+#include "common/config.h"
+#include "train/train_options.h"
+
+namespace d3vo {
+
+struct TrainRun {
+  std::string data;        // Dataset folder (or the root of a split file's folders).
+  std::string out;         // Run folder: checkpoint.pt, train.jsonl, val.jsonl.
+  uint64_t seed = 1;       // Initialization, sample order and augmentation.
+  std::string device = "cpu";
+  bool resume = false;     // Continue from out/checkpoint.pt (exactly as an uninterrupted run would).
+  // Called after every validation with the run folder (the command draws the loss curves).
+  std::function<void(const std::string& out)> on_validation;
+};
+
+struct TrainSummary {
+  long steps = 0;            // Steps done in total (after resuming, including the earlier ones).
+  double seconds = 0;        // Training time of this process.
+  double samples_per_second = 0;
+  double last_loss = 0;
+  Json last_validation;      // The last validation record ({} when none ran).
+  std::string checkpoint;    // The last checkpoint written.
+};
+
+// Trains DepthNet and PoseNet. Writes out/checkpoint.pt (atomically) every checkpoint_every steps,
+// at each epoch's end and at the end; out/train.jsonl (a line per step: losses, learning rate,
+// samples/s, ms per part) and out/val.jsonl (a line per validation: loss and depth metrics against
+// the synthetic ground truth where the data has it). SIGINT/SIGTERM write a checkpoint and throw
+// InterruptedError. A NaN/Inf loss throws DataError naming the step; the last checkpoint stays.
+TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run);
+
+// The options and progress recorded in a checkpoint (without loading the weights).
+struct CheckpointInfo {
+  TrainOptions options;
+  std::string data;
+  uint64_t seed = 1;
+  long step = 0;
+  Json dataset;  // baseline, layout, ... of the training data.
+};
+CheckpointInfo ReadCheckpointInfo(const std::string& path);
+
+// Writes the model file: DepthNet and PoseNet weights and a JSON metadata record (format version,
+// input size, depth range, baseline, normalization, the loss terms trained, steps). `checkpoint` is
+// a checkpoint.pt or a run folder holding one. Throws IoError (unreadable, truncated, foreign file).
+Json ExportModel(const std::string& checkpoint, const std::string& model_path);
+
+// The metadata of a model file. Throws IoError for a truncated or foreign file and DataError for
+// an unsupported format version.
+Json ReadModelMetadata(const std::string& model_path);
+
+// Model file format.
+constexpr const char* kModelFormat = "d3vo-model";
+constexpr int kModelFormatVersion = 1;
+constexpr const char* kCheckpointFormat = "d3vo-checkpoint";
+
+}  // namespace d3vo
