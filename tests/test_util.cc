@@ -1,5 +1,7 @@
 #include "tests/test_util.h"
 
+#include <cstdlib>
+
 #include <unistd.h>
 
 #include <fstream>
@@ -36,6 +38,11 @@ std::string TempDir::Write(const std::string& name, const std::string& contents)
 
 std::string SampleDataDir() { return D3VO_SAMPLE_DATA_DIR; }
 std::string ConfigDir() { return D3VO_CONFIG_DIR; }
+
+bool InCi() {
+  const char* ci = std::getenv("CI");
+  return ci != nullptr && std::string(ci) == "true";
+}
 
 std::mt19937_64 SeededRng() {
   const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info();

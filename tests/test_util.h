@@ -30,11 +30,17 @@ class TempDir {
 std::string SampleDataDir();
 // The project's configs/ folder.
 std::string ConfigDir();
-// Skips the calling test (with a message) when the sample data is not present.
-#define D3VO_REQUIRE_SAMPLE_DATA()                                                     \
-  do {                                                                                 \
-    if (!std::filesystem::is_directory(::d3vo::testing::SampleDataDir()))              \
-      GTEST_SKIP() << "sample data not found at " << ::d3vo::testing::SampleDataDir(); \
+// True when the environment variable CI is "true": there every test dependency is installed, so
+// a missing one is a failure, not a skip (a broken path must not turn tests into silent skips).
+bool InCi();
+// Skips the calling test (with a message) when the sample data is not present; fails under CI.
+#define D3VO_REQUIRE_SAMPLE_DATA()                                                                       \
+  do {                                                                                                   \
+    if (!std::filesystem::is_directory(::d3vo::testing::SampleDataDir())) {                              \
+      if (::d3vo::testing::InCi()) FAIL() << "CI=true but the sample data is missing at "                \
+                                         << ::d3vo::testing::SampleDataDir();                            \
+      GTEST_SKIP() << "sample data not found at " << ::d3vo::testing::SampleDataDir();                   \
+    }                                                                                                    \
   } while (false)
 
 // A generator seeded from the test's full name, so each test is reproducible on its own.

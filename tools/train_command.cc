@@ -94,7 +94,8 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   if (!train_flags.resume.empty()) {
     // The recorded options, then the user's --config and --set (e.g. more steps).
     const CheckpointInfo info = ReadCheckpointInfo((fs::path(train_flags.resume) / "checkpoint.pt").string());
-    for (const auto& [key, value] : OptionsToJson(info.options).items()) {
+    const Json recorded = OptionsToJson(info.options);  // Outlives the loop.
+    for (const auto& [key, value] : recorded.items()) {
       overrides.push_back(Override("train." + key, value));
     }
     D3VO_CHECK_AS(ConfigError, f.out.empty() || fs::path(f.out) == fs::path(train_flags.resume),
@@ -109,7 +110,8 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
     run.seed = flags.seed;
   }
   if (!train_flags.loss.empty()) {
-    for (const auto& [key, value] : OptionsToJson(LossOptions::Preset(train_flags.loss)).items()) {
+    const Json preset = OptionsToJson(LossOptions::Preset(train_flags.loss));  // Outlives the loop.
+    for (const auto& [key, value] : preset.items()) {
       overrides.push_back(Override("train.loss." + key, value));
     }
   }

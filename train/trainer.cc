@@ -17,6 +17,7 @@
 #include "common/interrupt.h"
 #include "common/logging.h"
 #include "train/loss.h"
+#include "train/model_file.h"
 #include "train/networks.h"
 #include "train/train_data.h"
 
@@ -375,6 +376,11 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
     }
     const bool validation_due = options.validate_every > 0 ? step % options.validate_every == 0 : epoch_end;
     if (options.val_frames > 0 && (validation_due || step == total || out_of_time)) validate();
+    const bool stop_here = run.stop_at_step > 0 && step >= run.stop_at_step;
+    if (stop_here && step % options.checkpoint_every != 0 && !epoch_end && step != total) {
+      training.Save(checkpoint, step, dataset);
+    }
+    if (stop_here) break;
     if (out_of_time) {
       D3VO_LOG(Info) << "train: stopping after " << options.max_minutes << " minutes (train.max_minutes) at step "
                      << step;
@@ -494,6 +500,34 @@ Json ReadModelMetadata(const std::string& model_path) {
                 model_path << " has model format version " << version << "; this d3vo reads version "
                            << kModelFormatVersion);
   return metadata;
+}
+
+}  // namespace d3vo
+
+namespace d3vo {
+
+LoadedModel LoadModel(const std::string& path, const std::string& device) {
+  LoadedModel model;
+  model.metadata = ReadModelMetadata(path);
+  torch::serialize::InputArchive archive = OpenArchive(path, "model file");
+  model.depth_net = DepthNet();
+  model.pose_net = PoseNet();
+  try {
+    torch::serialize::InputArchive depth, pose;
+    archive.read("depth_net", depth);
+    archive.read("pose_net", pose);
+    model.depth_net->load(depth);
+    model.pose_net->load(pose);
+  } catch (const c10::Error& e) {
+    D3VO_THROW(DataError, path << ": the weights do not fit this version's networks: "
+                               << std::string(e.what_without_backtrace()).substr(0, 200));
+  }
+  const at::Device target(device == "cuda" ? at::kCUDA : at::kCPU);
+  model.depth_net->to(target);
+  model.pose_net->to(target);
+  model.depth_net->eval();
+  model.pose_net->eval();
+  return model;
 }
 
 }  // namespace d3vo

@@ -16,6 +16,7 @@ struct TrainRun {
   uint64_t seed = 1;       // Initialization, sample order and augmentation.
   std::string device = "cpu";
   bool resume = false;     // Continue from out/checkpoint.pt (exactly as an uninterrupted run would).
+  long stop_at_step = 0;   // Stop (with a checkpoint) once this step is done (0: run to the end).
   // Called after every validation with the run folder (the command draws the loss curves).
   std::function<void(const std::string& out)> on_validation;
 };

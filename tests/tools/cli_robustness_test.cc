@@ -99,6 +99,26 @@ TEST(CliSignals, VoOnAFullDiskSaysSoAndKeepsWholeLines) {
   EXPECT_THROW_WITH(full.AppendLine("1 2 3\n"), IoError, "/dev/full");
 }
 
+TEST(CliSignals, TrainingStopsOnSigintWithACheckpointAndResumes) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 10));
+  const std::string out = dir.File("run");
+  BackgroundD3vo train("train " + dir.File("data") +
+                           " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=2"
+                           " --set train.steps=200 --set train.val_frames=0 --out " + out,
+                       out + ".log");
+  ASSERT_TRUE(train.WaitUntil([&] { return CountLinesIn(out + "/train.jsonl") >= 2; }));
+  train.Signal(SIGINT);
+  const RunResult r = train.Wait();
+  EXPECT_EQ(r.exit_code, 130) << r.output;
+  EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
+  const size_t steps = CountLinesIn(out + "/train.jsonl");
+  EXPECT_LT(steps, 200u);
+  const RunResult resumed = RunD3vo("train --resume " + out + " --set train.steps=" + std::to_string(steps + 1));
+  EXPECT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_EQ(CountLinesIn(out + "/train.jsonl"), steps + 1);
+}
+
 TEST(CliSynthForce, NeverRemovesTheOutputFolderItselfOrAnythingOutsideIt) {
   testing::TempDir dir;
   const std::string out = dir.File("run");

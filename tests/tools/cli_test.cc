@@ -58,7 +58,7 @@ TEST(Cli, UnknownFlagListsTheFlags) {
 }
 
 TEST(Cli, CommandsNotBuiltSaySoAndFail) {
-  for (const char* command : {"train", "export", "infer", "eval-depth", "report", "bench"}) {
+  for (const char* command : {"infer", "eval-depth", "report", "bench"}) {
     const RunResult result = RunD3vo(command);
     EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
     EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
@@ -461,6 +461,58 @@ TEST(CliVo, RunsOnTheRealKittiSampleWithStereoDepth) {
   EXPECT_EQ(CountLinesIn(dir.File("vo/poses.txt")), 6u);
   EXPECT_EQ(CountLinesIn(dir.File("vo/frames.jsonl")), 6u);
   EXPECT_NE(r.output.find("depth from stereo"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
+  testing::TempDir dir;
+  const RunResult synth = RunD3vo("synth --frames 8 --set width=160 --set height=96 --set velodyne=false --out " +
+                                  dir.File("data"));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  const std::string tiny = " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=2"
+                           " --set train.steps=2 --set train.val_frames=1 --set train.data.val_every=3";
+  const RunResult train = RunD3vo("train " + dir.File("data") + tiny + " --loss full --out " + dir.File("run"));
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  EXPECT_NE(train.output.find("train ["), std::string::npos) << train.output;  // Progress bar.
+  EXPECT_NE(train.output.find("validation abs_rel"), std::string::npos) << train.output;
+  for (const char* file : {"checkpoint.pt", "train.jsonl", "val.jsonl", "loss_curve.png", "config.json", "run.json"}) {
+    EXPECT_TRUE(fs::exists(dir.File(std::string("run/") + file))) << file;
+  }
+  EXPECT_EQ(CountLinesIn(dir.File("run/train.jsonl")), 2u);
+  // The recorded config is a valid --config for the same command.
+  const RunResult again = RunD3vo("train " + dir.File("data") + " --config " + dir.File("run/config.json") +
+                                  " --set train.steps=1 --out " + dir.File("run2"));
+  EXPECT_EQ(again.exit_code, 0) << again.output;
+  // Resume with more steps: continues at step 2.
+  const RunResult resumed = RunD3vo("train --resume " + dir.File("run") + " --set train.steps=3");
+  EXPECT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("at step 2"), std::string::npos) << resumed.output;
+  EXPECT_EQ(CountLinesIn(dir.File("run/train.jsonl")), 3u);
+
+  const RunResult exported = RunD3vo("export " + dir.File("run") + " --out " + dir.File("m.d3vo"));
+  ASSERT_EQ(exported.exit_code, 0) << exported.output;
+  EXPECT_NE(exported.output.find("128x64"), std::string::npos) << exported.output;
+  EXPECT_EQ(RunD3vo("export " + dir.File("run") + " --out " + dir.File("m.d3vo")).exit_code, 3);  // Needs --force.
+  EXPECT_EQ(RunD3vo("export " + dir.File("run") + " --out " + dir.File("m.d3vo") + " --force").exit_code, 0);
+  const RunResult foreign = RunD3vo("export " + dir.Write("foreign.pt", "hello") + " --out " + dir.File("f.d3vo"));
+  EXPECT_EQ(foreign.exit_code, 3) << foreign.output;
+  EXPECT_NE(foreign.output.find("foreign.pt"), std::string::npos) << foreign.output;
+  EXPECT_FALSE(fs::exists(dir.File("f.d3vo")));
+
+  const RunResult bad_key = RunD3vo("train " + dir.File("data") + " --set train.data.widht=128 --out " + dir.File("x"));
+  EXPECT_EQ(bad_key.exit_code, 2) << bad_key.output;
+  EXPECT_NE(bad_key.output.find("widht"), std::string::npos) << bad_key.output;
+  const RunResult bad_size = RunD3vo("train " + dir.File("data") + " --set train.data.width=100 --out " + dir.File("x"));
+  EXPECT_EQ(bad_size.exit_code, 2) << bad_size.output;
+  EXPECT_NE(bad_size.output.find("multiple of 32"), std::string::npos) << bad_size.output;
+  EXPECT_EQ(RunD3vo("train " + dir.File("data") + " --loss mono --out " + dir.File("x")).exit_code, 2);
+  const RunResult no_data = RunD3vo("train " + dir.File("nothing") + " --out " + dir.File("y"));
+  EXPECT_EQ(no_data.exit_code, 3) << no_data.output;
 }
 
 }  // namespace

@@ -1,0 +1,513 @@
+// The learning half: networks (shapes, ranges, torchvision import), the loss terms against direct
+// computations and known answers, training (loss goes down, resume equals an uninterrupted run),
+// export and the model file's bad-file errors. Small images and few steps throughout.
+#include <ATen/ATen.h>
+#include <gtest/gtest.h>
+#include <torch/optim/adam.h>
+#include <torch/serialize.h>
+#include <torch/serialize/archive.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "common/dataset.h"
+#include "common/error.h"
+#include "common/files.h"
+#include "tests/test_util.h"
+#include "tools/synth/layout_writer.h"
+#include "tools/synth/sequence.h"
+#include "train/loss.h"
+#include "train/model_file.h"
+#include "train/networks.h"
+#include "train/train_data.h"
+#include "train/trainer.h"
+
+namespace d3vo {
+namespace {
+namespace fs = std::filesystem;
+
+at::Tensor Rand(std::vector<int64_t> shape, uint64_t seed) {
+  at::manual_seed(seed);
+  return at::rand(shape, at::kDouble);
+}
+
+// A smooth image with a closed form: f(x + dx, y) is exact, so warps can be checked without
+// interpolation hiding an error.
+double Texture(double x, double y, int c) {
+  return 0.5 + 0.2 * std::sin(0.21 * x + 0.5 * c) * std::cos(0.17 * y) + 0.15 * std::sin(0.05 * x + 0.11 * y + c);
+}
+at::Tensor TextureImage(int64_t h, int64_t w, double dx) {
+  at::Tensor t = at::zeros({1, 3, h, w}, at::kDouble);
+  auto a = t.accessor<double, 4>();
+  for (int c = 0; c < 3; ++c)
+    for (int64_t y = 0; y < h; ++y)
+      for (int64_t x = 0; x < w; ++x) a[0][c][y][x] = Texture(static_cast<double>(x) + dx, static_cast<double>(y), c);
+  return t;
+}
+
+at::Tensor Intrinsics(double f, double cx, double cy, int64_t batch = 1) {
+  at::Tensor k = at::zeros({batch, 3, 3}, at::kDouble);
+  for (int64_t b = 0; b < batch; ++b) {
+    k[b][0][0] = f, k[b][1][1] = f, k[b][0][2] = cx, k[b][1][2] = cy, k[b][2][2] = 1;
+  }
+  return k;
+}
+
+// ---------------------------------------------------------------- photometric error
+
+TEST(Loss, SsimAndPhotometricErrorMatchADirectPerPixelComputation) {
+  const at::Tensor x = Rand({1, 2, 6, 7}, 1), y = Rand({1, 2, 6, 7}, 2);
+  const at::Tensor ssim = SsimDissimilarity(x, y);
+  const at::Tensor photo = PhotometricError(x, y, 0.85);
+  const auto reflect = [](int i, int n) { return i < 0 ? -i : (i >= n ? 2 * n - 2 - i : i); };
+  auto xa = x.accessor<double, 4>(), ya = y.accessor<double, 4>();
+  for (int py = 0; py < 6; ++py) {
+    for (int px = 0; px < 7; ++px) {
+      double mean_photo = 0;
+      for (int c = 0; c < 2; ++c) {
+        double mx = 0, my = 0, sxx = 0, syy = 0, sxy = 0;
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            const double a = xa[0][c][reflect(py + dy, 6)][reflect(px + dx, 7)];
+            const double b = ya[0][c][reflect(py + dy, 6)][reflect(px + dx, 7)];
+            mx += a / 9, my += b / 9, sxx += a * a / 9, syy += b * b / 9, sxy += a * b / 9;
+          }
+        }
+        const double vx = sxx - mx * mx, vy = syy - my * my, cxy = sxy - mx * my;
+        const double c1 = 1e-4, c2 = 9e-4;
+        const double s = (2 * mx * my + c1) * (2 * cxy + c2) / ((mx * mx + my * my + c1) * (vx + vy + c2));
+        const double expected = std::clamp((1 - s) / 2, 0.0, 1.0);
+        EXPECT_NEAR(ssim[0][c][py][px].item<double>(), expected, 1e-12);
+        mean_photo += (0.85 * expected + 0.15 * std::abs(xa[0][c][py][px] - ya[0][c][py][px])) / 2;
+      }
+      EXPECT_NEAR(photo[0][0][py][px].item<double>(), mean_photo, 1e-12);
+    }
+  }
+  EXPECT_NEAR(PhotometricError(x, x, 0.85).abs().max().item<double>(), 0.0, 1e-12);
+}
+
+// ---------------------------------------------------------------- warping
+
+TEST(Loss, WarpingWithTheIdentityPoseReturnsTheSource) {
+  const at::Tensor source = Rand({2, 3, 16, 24}, 3);
+  const at::Tensor depth = Rand({2, 1, 16, 24}, 4) * 10 + 1;
+  const at::Tensor identity = at::eye(4, at::kDouble).unsqueeze(0).repeat({2, 1, 1});
+  const at::Tensor warped = WarpSource(source, depth, Intrinsics(20, 11.5, 7.5, 2), identity);
+  EXPECT_LT((warped - source).abs().max().item<double>(), 1e-9);
+}
+
+TEST(Loss, StereoWarpOfAFrontoParallelPlaneWithItsTrueDepthMatches) {
+  // A plane at z = 8 m, f = 100 px, baseline 0.5 m: disparity 6.25 px; the right camera sees the
+  // left image shifted: a point at left pixel u is at u - d in the right image, R(v) = L(v + d).
+  const double f = 100, baseline = 0.5, z = 8, d = f * baseline / z;
+  const int64_t h = 32, w = 64;
+  const at::Tensor left = TextureImage(h, w, 0), right = TextureImage(h, w, d);
+  const at::Tensor depth = at::full({1, 1, h, w}, z, at::kDouble);
+  const at::Tensor baseline_t = at::full({1}, baseline, at::kDouble);
+  const at::Tensor k = Intrinsics(f, 31.5, 15.5);
+  const at::Tensor warped = WarpSource(right, depth, k, StereoTransform(baseline_t, +1.0));
+  // Away from the left border (where the right camera does not see), the error is interpolation only.
+  const at::Tensor inner = (warped - left).narrow(3, 10, w - 12).abs();
+  EXPECT_LT(inner.mean().item<double>(), 2e-3);
+  // The wrong depth does not match.
+  const at::Tensor wrong = WarpSource(right, depth * 2, k, StereoTransform(baseline_t, +1.0));
+  EXPECT_GT((wrong - left).narrow(3, 10, w - 12).abs().mean().item<double>(), 0.02);
+  // And the right image synthesized from the left one (left_from_right) matches the right image.
+  const at::Tensor synthesized = WarpSource(left, depth, k, StereoTransform(baseline_t, -1.0));
+  EXPECT_LT((synthesized - right).narrow(3, 2, w - 12).abs().mean().item<double>(), 2e-3);
+}
+
+TEST(Loss, PoseMatrixIsRodriguesAndInvertRigidInverts) {
+  const at::Tensor aa = at::tensor({0.1, -0.2, 0.3}, at::kDouble).view({1, 3});
+  const at::Tensor t = at::tensor({1.0, 2.0, -0.5}, at::kDouble).view({1, 3});
+  const at::Tensor m = PoseMatrix(aa, t);
+  const at::Tensor r = m[0].narrow(0, 0, 3).narrow(1, 0, 3);
+  EXPECT_LT((r.matmul(r.t()) - at::eye(3, at::kDouble)).abs().max().item<double>(), 1e-12);
+  EXPECT_NEAR(at::det(r).item<double>(), 1.0, 1e-12);
+  // The rotation axis is fixed and the angle is |aa|.
+  EXPECT_LT((r.matmul(aa[0]) - aa[0]).abs().max().item<double>(), 1e-12);
+  EXPECT_NEAR(std::acos((at::trace(r).item<double>() - 1) / 2), std::sqrt(0.14), 1e-9);
+  EXPECT_LT((InvertRigid(m).bmm(m) - at::eye(4, at::kDouble)).abs().max().item<double>(), 1e-12);
+}
+
+// ---------------------------------------------------------------- brightness, uncertainty
+
+TEST(Loss, AffineBrightnessIsRecoveredWhenTheTargetIsAnAffineCopy) {
+  const at::Tensor source = TextureImage(24, 32, 0).to(at::kFloat);
+  const at::Tensor target = 0.8 * source + 0.1;
+  at::Tensor a = at::ones({1}, at::kFloat).requires_grad_(true);
+  at::Tensor b = at::zeros({1}, at::kFloat).requires_grad_(true);
+  torch::optim::Adam adam({a, b}, torch::optim::AdamOptions(0.01));
+  for (int i = 0; i < 600; ++i) {
+    adam.zero_grad();
+    const at::Tensor loss = PhotometricError(source * a + b, target, 0.85).mean();
+    loss.backward();
+    adam.step();
+  }
+  EXPECT_NEAR(a.item<double>(), 0.8, 0.01);
+  EXPECT_NEAR(b.item<double>(), 0.1, 0.01);
+}
+
+TEST(Loss, UncertaintyLossGradientMatchesFiniteDifferences) {
+  const at::Tensor error = Rand({1, 1, 3, 4}, 5) * 0.5;
+  at::Tensor sigma = (Rand({1, 1, 3, 4}, 6) * 0.8 + 0.1).requires_grad_(true);
+  const at::Tensor mask = (Rand({1, 1, 3, 4}, 7) > 0.3).to(at::kDouble);
+  UncertaintyLoss(error, sigma, mask).backward();
+  const at::Tensor grad = sigma.grad().clone();
+  const double h = 1e-6;
+  at::NoGradGuard no_grad;
+  for (int64_t i = 0; i < 12; ++i) {
+    at::Tensor plus = sigma.detach().clone(), minus = sigma.detach().clone();
+    plus.view({-1})[i] += h;
+    minus.view({-1})[i] -= h;
+    const double numeric =
+        (UncertaintyLoss(error, plus, mask).item<double>() - UncertaintyLoss(error, minus, mask).item<double>()) /
+        (2 * h);
+    EXPECT_NEAR(grad.view({-1})[i].item<double>(), numeric, 1e-6) << i;
+  }
+  // The minimum over sigma is at sigma = error: (1/sigma - error/sigma^2) = 0.
+  const at::Tensor at_error = error.clamp_min(1e-3);
+  EXPECT_LT(UncertaintyLoss(error, at_error).item<double>(), UncertaintyLoss(error, at_error * 1.1).item<double>());
+  EXPECT_LT(UncertaintyLoss(error, at_error).item<double>(), UncertaintyLoss(error, at_error * 0.9).item<double>());
+}
+
+// ---------------------------------------------------------------- networks
+
+TEST(Networks, OutputShapesAndRanges) {
+  at::manual_seed(1);
+  DepthNet depth;
+  PoseNet pose;
+  const at::Tensor image = at::rand({2, 3, 64, 96});
+  const DepthOutput out = depth->forward(image);
+  ASSERT_EQ(out.disparity.size(), 4u);
+  for (int s = 0; s < 4; ++s) {
+    for (const at::Tensor& t : {out.disparity[s], out.right_disparity[s], out.uncertainty[s]}) {
+      EXPECT_EQ(t.sizes(), (std::vector<int64_t>{2, 1, 64 >> s, 96 >> s})) << s;
+    }
+    EXPECT_GT(out.disparity[s].min().item<double>(), 0.0);
+    EXPECT_LT(out.disparity[s].max().item<double>(), 1.0);
+    EXPECT_GE(out.uncertainty[s].min().item<double>(), DepthNetImpl::kUncertaintyFloor);
+  }
+  const at::Tensor depth_m = DisparityToDepth(out.disparity[0], 0.1, 100);
+  EXPECT_GE(depth_m.min().item<double>(), 0.1);
+  EXPECT_LE(depth_m.max().item<double>(), 100.0);
+  const PoseOutput p = pose->forward(image, image.flip({3}));
+  EXPECT_EQ(p.axis_angle.sizes(), (std::vector<int64_t>{2, 3}));
+  EXPECT_EQ(p.translation.sizes(), (std::vector<int64_t>{2, 3}));
+  EXPECT_GT(p.a.min().item<double>(), 0.0);
+  EXPECT_LT(p.b.abs().max().item<double>(), 1.0);
+  // Small outputs at the start: near identity, a near 1.
+  EXPECT_LT(p.axis_angle.abs().max().item<double>(), 0.05);
+  EXPECT_NEAR(p.a.mean().item<double>(), 1.0, 0.3);
+  EXPECT_THROW(depth->forward(at::rand({1, 3, 50, 96})), DataError);
+  // torchvision's names for the encoder.
+  const auto params = depth->encoder()->named_parameters();
+  for (const char* name : {"conv1.weight", "bn1.bias", "layer1.0.conv1.weight", "layer2.0.downsample.0.weight",
+                           "layer2.0.downsample.1.weight", "layer4.1.bn2.weight"}) {
+    EXPECT_TRUE(params.contains(name)) << name;
+  }
+  EXPECT_TRUE(depth->encoder()->named_buffers().contains("layer3.1.bn1.running_var"));
+}
+
+std::string SystemPythonWithTorchvision() {
+  if (std::system("/usr/bin/python3 -c 'import torchvision' > /dev/null 2>&1") == 0) return "/usr/bin/python3";
+  return "";
+}
+
+TEST(Networks, ImportsATorchvisionResNet18AndGivesTheSameFeatures) {
+  const std::string python = SystemPythonWithTorchvision();
+  if (python.empty()) {
+    if (testing::InCi()) FAIL() << "CI=true but /usr/bin/python3 has no torchvision (apt-get install python3-torchvision)";
+    GTEST_SKIP() << "no python3-torchvision: apt-get install python3-torchvision";
+  }
+  testing::TempDir dir;
+  const std::string script = std::string(D3VO_SOURCE_DIR) + "/scripts/export_torchvision_resnet18.py";
+  const std::string command = python + " " + script + " --seed 3 --out " + dir.File("r18.pt") + " --features " +
+                              dir.File("features.pt");
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  DepthNet depth;
+  EXPECT_EQ(ImportTorchvisionResNet18(dir.File("r18.pt"), depth->encoder()), 120);  // 60 parameters + 60 buffers.
+  std::ifstream in(dir.File("features.pt"), std::ios::binary);
+  const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const c10::Dict<c10::IValue, c10::IValue> reference = torch::pickle_load(bytes).toGenericDict();
+  depth->encoder()->eval();
+  at::NoGradGuard no_grad;
+  const std::vector<at::Tensor> features = depth->encoder()->forward(reference.at("input").toTensor());
+  for (int i = 0; i < 5; ++i) {
+    const at::Tensor expected = reference.at("f" + std::to_string(i)).toTensor();
+    ASSERT_EQ(features[i].sizes(), expected.sizes()) << i;
+    const double scale = expected.abs().max().item<double>();
+    EXPECT_LT((features[i] - expected).abs().max().item<double>(), 1e-4 * scale) << "feature " << i;
+  }
+}
+
+TEST(Networks, ImportRejectsFilesThatAreNotAResNet18) {
+  testing::TempDir dir;
+  DepthNet depth;
+  const std::string text = dir.Write("weights.pt", "not a pickle");
+  EXPECT_THROW_WITH(ImportTorchvisionResNet18(text, depth->encoder()), IoError, "weights.pt");
+  c10::Dict<std::string, at::Tensor> partial;
+  partial.insert("conv1.weight", at::zeros({64, 3, 7, 7}));
+  const std::vector<char> bytes = torch::pickle_save(c10::IValue(partial));
+  WriteFileAtomically(dir.File("partial.pt"), std::string(bytes.begin(), bytes.end()));
+  EXPECT_THROW_WITH(ImportTorchvisionResNet18(dir.File("partial.pt"), depth->encoder()), DataError, "bn1");
+  partial.insert_or_assign("conv1.weight", at::zeros({64, 3, 5, 5}));
+  const std::vector<char> wrong = torch::pickle_save(c10::IValue(partial));
+  WriteFileAtomically(dir.File("wrong.pt"), std::string(wrong.begin(), wrong.end()));
+  EXPECT_THROW_WITH(ImportTorchvisionResNet18(dir.File("wrong.pt"), depth->encoder()), DataError, "shape");
+}
+
+// ---------------------------------------------------------------- training data and the loss on real samples
+
+// A tiny rendered road drive (KITTI raw layout) in dir/data.
+std::string RenderDrive(const testing::TempDir& dir, int frames, uint64_t seed = 4) {
+  SynthOptions options;
+  options.frames = frames;
+  options.width = 192;
+  options.height = 96;
+  options.velodyne = false;
+  options.phenomena = Phenomena::Preset("none");
+  options.phenomena.exposure = 1.0;
+  const SyntheticSequence sequence(options, seed);
+  const LayoutWriter writer(sequence, dir.File("data"));
+  writer.WriteSequenceFiles();
+  for (size_t i = 0; i < sequence.NumFrames(); ++i) writer.WriteFrame(sequence.Render(i, true));
+  return writer.DatasetFolder();
+}
+
+TrainDataOptions TinyData() {
+  TrainDataOptions o;
+  o.width = 128;
+  o.height = 64;
+  o.loader_threads = 2;
+  o.val_every = 5;
+  return o;
+}
+
+TEST(TrainData, SamplesHaveTheTrainingSizeAndFlipsSwapTheStereoRoles) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 8);
+  const TrainingSet set(drive, TinyData());
+  EXPECT_EQ(set.train_items().size() + set.val_items().size(), 6u);  // Frames 1..6 have both neighbours.
+  const TrainingSample plain = set.Load(set.train_items()[0], std::nullopt);
+  EXPECT_EQ(plain.target.width(), 128);
+  EXPECT_EQ(plain.target.height(), 64);
+  EXPECT_FALSE(plain.flipped);
+  EXPECT_NEAR(plain.baseline, set.dataset(0).Rig().baseline(), 1e-12);
+  const StereoRig rig = set.dataset(0).Rig();
+  const PinholeCamera& cam = rig.left();
+  EXPECT_NEAR(plain.intrinsics[0], cam.fx() * 128.0 / 192.0, 1e-9);
+  // Find a seed that flips: the target is then the mirrored right image, the stereo image the
+  // mirrored left one, and the partner stays at +baseline.
+  for (uint64_t seed = 1; seed < 64; ++seed) {
+    const TrainingSample s = set.Load(set.train_items()[0], seed);
+    if (!s.flipped) continue;
+    EXPECT_NEAR(s.baseline, plain.baseline, 1e-12);
+    EXPECT_NEAR(s.intrinsics[2], 127 - plain.intrinsics[2], 1e-9);
+    TrainDataOptions no_jitter = TinyData();
+    no_jitter.colour_jitter = 0;
+    const TrainingSet plain_set(drive, no_jitter);
+    const TrainingSample f = plain_set.Load(plain_set.train_items()[0], seed);
+    ASSERT_TRUE(f.flipped);
+    EXPECT_FLOAT_EQ(f.target.at(0, 10, 1), plain.stereo.at(127, 10, 1));
+    EXPECT_FLOAT_EQ(f.stereo.at(5, 20, 0), plain.target.at(122, 20, 0));
+    return;
+  }
+  ADD_FAILURE() << "no seed flipped";
+}
+
+TEST(TrainData, BatchesDependOnlyOnSeedAndStep) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 12);
+  const TrainingSet set(drive, TinyData());
+  BatchLoader from_start(set, 2, 7, 0), from_three(set, 2, 7, 3);
+  std::vector<std::vector<TrainingSample>> batches;
+  for (int i = 0; i < 5; ++i) batches.push_back(from_start.Next());
+  for (int i = 3; i < 5; ++i) {
+    const std::vector<TrainingSample> b = from_three.Next();
+    ASSERT_EQ(b.size(), 2u);
+    for (size_t j = 0; j < 2; ++j) {
+      EXPECT_EQ(b[j].item, batches[i][j].item);
+      EXPECT_TRUE(b[j].target == batches[i][j].target) << "step " << i;
+    }
+  }
+}
+
+// One batch of rendered samples on the CPU, float.
+LossBatch RenderedBatch(const TrainingSet& set, int size) {
+  std::vector<at::Tensor> target, prev, next, stereo, k, baseline;
+  const auto tensor = [](const RgbImage& image) {
+    return at::from_blob(const_cast<float*>(image.data()), {image.height(), image.width(), 3}, at::kFloat)
+        .permute({2, 0, 1})
+        .clone();
+  };
+  for (int i = 0; i < size; ++i) {
+    const TrainingSample s = set.Load(set.train_items()[static_cast<size_t>(i)], std::nullopt);
+    target.push_back(tensor(s.target)), prev.push_back(tensor(s.prev)), next.push_back(tensor(s.next));
+    stereo.push_back(tensor(s.stereo));
+    k.push_back(Intrinsics(s.intrinsics[0], s.intrinsics[2], s.intrinsics[3])[0].to(at::kFloat));
+    k.back()[1][1] = s.intrinsics[1];
+    baseline.push_back(at::full({1}, s.baseline, at::kFloat));
+  }
+  return LossBatch{at::stack(target), at::stack(prev), at::stack(next), at::stack(stereo), at::stack(k),
+                   at::cat(baseline)};
+}
+
+TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
+  const Json baseline = OptionsToJson(LossOptions::Preset("baseline"));
+  const std::map<std::string, std::set<std::string>> named = {
+      {"ab", {"affine"}}, {"uncer", {"uncertainty"}}, {"full", {"affine", "uncertainty", "right_depth"}}};
+  for (const auto& [preset, keys] : named) {
+    const Json p = OptionsToJson(LossOptions::Preset(preset));
+    for (const auto& [key, value] : baseline.items()) {
+      EXPECT_EQ(p[key] != value, keys.count(key) > 0) << preset << ": " << key;
+    }
+  }
+  EXPECT_THROW(LossOptions::Preset("mono"), ConfigError);
+  // On a real batch: the terms that are off contribute nothing.
+  testing::TempDir dir;
+  const TrainingSet set(RenderDrive(dir, 5), TinyData());
+  const LossBatch batch = RenderedBatch(set, 2);
+  at::manual_seed(2);
+  DepthNet depth;
+  PoseNet pose;
+  at::NoGradGuard no_grad;
+  const DepthOutput d = depth->forward(batch.target);
+  const SourceMotion m = MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
+                                           pose->forward(batch.target, batch.stereo));
+  const LossTerms base = ComputeLoss(LossOptions::Preset("baseline"), batch, d, m);
+  EXPECT_EQ(base.ab, 0.0);
+  EXPECT_EQ(base.right, 0.0);
+  EXPECT_NEAR(base.photometric, base.reprojection, 1e-7);  // No uncertainty weighting.
+  const LossTerms ab = ComputeLoss(LossOptions::Preset("ab"), batch, d, m);
+  EXPECT_GT(ab.ab, 0.0);
+  EXPECT_EQ(ab.right, 0.0);
+  EXPECT_NE(ab.reprojection, base.reprojection);  // The sources are brightness-mapped.
+  const LossTerms uncer = ComputeLoss(LossOptions::Preset("uncer"), batch, d, m);
+  EXPECT_NEAR(uncer.reprojection, base.reprojection, 1e-7);
+  EXPECT_NE(uncer.photometric, uncer.reprojection);
+  EXPECT_EQ(uncer.ab, 0.0);
+  const LossTerms full = ComputeLoss(LossOptions::Preset("full"), batch, d, m);
+  EXPECT_GT(full.right, 0.0);
+  EXPECT_GT(full.ab, 0.0);
+  EXPECT_GT(base.smoothness, 0.0);
+  LossOptions no_smooth = LossOptions::Preset("baseline");
+  no_smooth.smoothness = 0;
+  EXPECT_EQ(ComputeLoss(no_smooth, batch, d, m).smoothness, 0.0);
+}
+
+TEST(Training, TwentyStepsOnATinyBatchLowerTheLoss) {
+  testing::TempDir dir;
+  const TrainingSet set(RenderDrive(dir, 5), TinyData());
+  const LossBatch batch = RenderedBatch(set, 2);
+  at::manual_seed(3);
+  DepthNet depth;
+  PoseNet pose;
+  std::vector<at::Tensor> params = depth->parameters();
+  for (const at::Tensor& p : pose->parameters()) params.push_back(p);
+  torch::optim::Adam adam(params, torch::optim::AdamOptions(1e-3));
+  const LossOptions options = LossOptions::Preset("full");
+  std::vector<double> losses;
+  for (int step = 0; step < 20; ++step) {
+    const DepthOutput d = depth->forward(batch.target);
+    const SourceMotion m = MotionFromPoseNet(pose->forward(batch.prev, batch.target),
+                                             pose->forward(batch.target, batch.next),
+                                             pose->forward(batch.target, batch.stereo));
+    const LossTerms t = ComputeLoss(options, batch, d, m);
+    adam.zero_grad();
+    t.total.backward();
+    adam.step();
+    losses.push_back(t.total.item<double>());
+    ASSERT_TRUE(std::isfinite(losses.back()));
+  }
+  const double first = (losses[0] + losses[1]) / 2, last = (losses[18] + losses[19]) / 2;
+  EXPECT_LT(last, first - 0.05) << "loss " << first << " -> " << last;
+}
+
+// ---------------------------------------------------------------- trainer: resume, export
+
+TrainOptions TinyTraining() {
+  TrainOptions o;
+  o.data = TinyData();
+  o.batch_size = 2;
+  o.steps = 4;
+  o.checkpoint_every = 100;
+  o.val_frames = 1;
+  o.learning_rate = 1e-3;
+  return o;
+}
+
+std::map<std::string, at::Tensor> CheckpointTensors(const std::string& path) {
+  torch::serialize::InputArchive archive, depth;
+  archive.load_from(path);
+  archive.read("depth_net", depth);
+  DepthNet net;
+  net->load(depth);
+  std::map<std::string, at::Tensor> tensors;
+  for (const auto& p : net->named_parameters()) tensors[p.key()] = p.value().clone();
+  for (const auto& b : net->named_buffers()) tensors[b.key()] = b.value().clone();
+  return tensors;
+}
+
+TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 12);
+  TrainRun straight{drive, dir.File("straight"), 5};
+  CreateDirectories(straight.out);
+  const TrainSummary a = RunTraining(TinyTraining(), straight);
+  EXPECT_EQ(a.steps, 4);
+  EXPECT_EQ(ReadTextLines(straight.out + "/train.jsonl").size(), 4u);
+  EXPECT_TRUE(a.last_validation.contains("depth")) << a.last_validation.dump();  // Synthetic ground truth.
+
+  TrainRun split{drive, dir.File("split"), 5};
+  CreateDirectories(split.out);
+  split.stop_at_step = 2;
+  EXPECT_EQ(RunTraining(TinyTraining(), split).steps, 2);
+  EXPECT_EQ(ReadCheckpointInfo(split.out + "/checkpoint.pt").step, 2);
+  split.stop_at_step = 0;
+  split.resume = true;
+  EXPECT_EQ(RunTraining(TinyTraining(), split).steps, 4);
+  EXPECT_EQ(ReadTextLines(split.out + "/train.jsonl").size(), 4u);
+
+  const auto wa = CheckpointTensors(straight.out + "/checkpoint.pt");
+  const auto wb = CheckpointTensors(split.out + "/checkpoint.pt");
+  ASSERT_EQ(wa.size(), wb.size());
+  for (const auto& [name, tensor] : wa) {
+    EXPECT_TRUE(at::equal(tensor, wb.at(name))) << name << " differs after resuming";
+  }
+
+  // Export: one file, its metadata, the weights back; bad files are clear errors.
+  const std::string model = dir.File("model.d3vo");
+  const Json metadata = ExportModel(straight.out, model);
+  EXPECT_EQ(metadata["format"], kModelFormat);
+  EXPECT_EQ(metadata["input_size"], Json::array({128, 64}));
+  EXPECT_NEAR(metadata["baseline"].get<double>(), 0.54, 1e-9);
+  EXPECT_EQ(metadata["loss_terms"]["uncertainty"], true);
+  EXPECT_EQ(metadata["trained_steps"], 4);
+  EXPECT_EQ(ReadModelMetadata(model), metadata);
+  const LoadedModel loaded = LoadModel(model);
+  for (const auto& p : loaded.depth_net->named_parameters()) {
+    EXPECT_TRUE(at::equal(p.value(), wa.at(p.key()))) << p.key();
+  }
+  const std::string bytes = ReadTextFile(model);
+  WriteFileAtomically(dir.File("truncated.d3vo"), bytes.substr(0, bytes.size() / 2));
+  EXPECT_THROW_WITH(ReadModelMetadata(dir.File("truncated.d3vo")), IoError, "truncated.d3vo");
+  EXPECT_THROW_WITH(LoadModel(dir.File("truncated.d3vo")), IoError, "truncated.d3vo");
+  EXPECT_THROW_WITH(ReadModelMetadata(dir.Write("foreign.d3vo", "P6 not a model")), IoError, "foreign.d3vo");
+  EXPECT_THROW_WITH(ReadModelMetadata(straight.out + "/checkpoint.pt"), IoError, "not a d3vo model");
+  EXPECT_THROW_WITH(ReadModelMetadata(dir.File("missing.d3vo")), IoError, "missing.d3vo");
+  {  // A future format version.
+    torch::serialize::OutputArchive archive;
+    Json future = metadata;
+    future["format_version"] = 99;
+    archive.write("metadata", c10::IValue(future.dump()));
+    archive.save_to(dir.File("future.d3vo"));
+  }
+  EXPECT_THROW_WITH(ReadModelMetadata(dir.File("future.d3vo")), DataError, "version 99");
+  EXPECT_THROW_WITH(ExportModel(dir.File("foreign.d3vo"), dir.File("x.d3vo")), IoError, "foreign.d3vo");
+}
+
+}  // namespace
+}  // namespace d3vo
