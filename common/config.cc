@@ -57,6 +57,21 @@ Json LoadJsonFile(const std::string& path) {
     }
     D3VO_THROW(ConfigError, "config file " << path << " line " << line << " column " << column
                                            << " is not valid JSON: " << e.what());
+  } catch (const Json::out_of_range& e) {
+    // nlohmann's message names the number ("number overflow parsing '1e400'"); find its key.
+    std::string key;
+    const std::string what = e.what();
+    const size_t quote = what.find('\'');
+    if (quote != std::string::npos) {
+      const std::string number = what.substr(quote + 1, what.find('\'', quote + 1) - quote - 1);
+      const size_t at = text.find(number);
+      const size_t colon = at == std::string::npos ? std::string::npos : text.rfind(':', at);
+      const size_t close = colon == std::string::npos ? std::string::npos : text.rfind('"', colon);
+      const size_t open = close == std::string::npos || close == 0 ? std::string::npos : text.rfind('"', close - 1);
+      if (open != std::string::npos) key = text.substr(open + 1, close - open - 1);
+    }
+    D3VO_THROW(ConfigError, "config file " << path << ": " << (key.empty() ? "a number" : "key '" + key + "'")
+                                           << " is out of range (" << what << ")");
   }
 }
 
@@ -87,6 +102,9 @@ void ApplyOverride(const std::string& assignment, Json* json) {
     value = Json::parse(text);
   } catch (const Json::parse_error&) {
     value = text;  // A bare word such as cuda or /data/kitti.
+  } catch (const Json::out_of_range& e) {
+    D3VO_THROW(ConfigError, "override '" << key << "=" << text << "': the number is out of range ("
+                                         << "a double holds at most ~1.8e308)");
   }
   Json* node = json;
   std::string walked;

@@ -153,6 +153,11 @@ void OptionsFromJson(const Json& json, T* options, const std::string& prefix = "
   }
 }
 
+// `json` as text; bytes that are not valid UTF-8 (e.g. in a path) become U+FFFD instead of failing.
+inline std::string DumpJson(const Json& json, int indent = -1) {
+  return json.dump(indent, ' ', false, Json::error_handler_t::replace);
+}
+
 // Parses a JSON file; a syntax error is a ConfigError naming the file, line and column.
 Json LoadJsonFile(const std::string& path);
 

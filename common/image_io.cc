@@ -21,6 +21,20 @@ cv::Mat ReadMat(const std::string& path) {
   D3VO_CHECK_AS(IoError, in.good(), "cannot open image file " << path);
   std::vector<uchar> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   D3VO_CHECK_AS(IoError, !bytes.empty(), "image file " << path << " is empty");
+  // A PNG states its size in the header: check it before the decoder allocates for it.
+  static const uchar kPngSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (bytes.size() >= 24 && std::equal(kPngSignature, kPngSignature + 8, bytes.begin())) {
+    D3VO_CHECK_AS(IoError, std::string(bytes.begin() + 12, bytes.begin() + 16) == "IHDR",
+                  "image file " << path << " is corrupt (a PNG signature without an IHDR header)");
+    const auto be32 = [&](size_t at) {
+      return (uint64_t{bytes[at]} << 24) | (uint64_t{bytes[at + 1]} << 16) | (uint64_t{bytes[at + 2]} << 8) |
+             uint64_t{bytes[at + 3]};
+    };
+    const uint64_t width = be32(16), height = be32(20);
+    D3VO_CHECK_AS(DataError, width > 0 && height > 0 && width * height <= kMaxImagePixels,
+                  "image file " << path << ": its PNG header claims " << width << "x" << height
+                                << " pixels (at most " << kMaxImagePixels << " are read)");
+  }
   cv::Mat mat;
   try {
     mat = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
@@ -156,6 +170,16 @@ GreyImage ReadPfm(const std::string& path) {
                 "float map " << path << " has no valid PFM header (expected 'Pf', width, height, scale)");
   D3VO_CHECK_AS(DataError, scale < 0, "float map " << path << " is big-endian; only little-endian PFM is supported");
   in.get();  // The single whitespace after the scale.
+  // The header's size must match the file's before anything is allocated for it.
+  const std::streamoff header = in.tellg();
+  std::error_code ec;
+  const uintmax_t file_size = fs::file_size(path, ec);
+  const uint64_t expected = uint64_t{sizeof(float)} * static_cast<uint64_t>(width) * static_cast<uint64_t>(height);
+  D3VO_CHECK_AS(DataError,
+                !ec && header > 0 && static_cast<uint64_t>(width) * static_cast<uint64_t>(height) <= kMaxImagePixels &&
+                    file_size - static_cast<uintmax_t>(header) == expected,
+                "float map " << path << ": its header claims " << width << "x" << height << " floats (" << expected
+                             << " bytes) but the file holds " << (ec ? 0 : file_size - header) << " bytes after it");
   GreyImage image(width, height);
   // PFM stores rows bottom to top.
   for (int y = height - 1; y >= 0; --y) {

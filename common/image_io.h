@@ -4,12 +4,17 @@
 // DataError when its content is not what was asked for (e.g. expected size).
 #pragma once
 
+#include <cstdint>
+
 #include <string>
 
 #include "common/files.h"
 #include "common/image.h"
 
 namespace d3vo {
+
+// Images larger than this (pixels) are refused from their header, before decoding (1 gigabyte of floats).
+constexpr uint64_t kMaxImagePixels = uint64_t{1} << 28;
 
 // Grey intensities in [0, 255] from an 8-bit (exact) or 16-bit (x 255/65535) file; colour
 // files are converted to luminance.

@@ -1,5 +1,9 @@
 #include "tools/command.h"
 
+#include <cerrno>
+#include <cmath>
+#include <sstream>
+#include <cstdlib>
 #include <filesystem>
 
 #include "common/error.h"
@@ -16,6 +20,21 @@ Json CommonFlags::ToJson() const {
   return Json{{"threads", threads}, {"device", device}, {"seed", seed}, {"verbose", verbose}};
 }
 
+CLI::Validator FiniteNumber(double min, double max) {
+  return CLI::Validator(
+      [min, max](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        if (text.empty() || *end != '\0' || !std::isfinite(v) || v < min || v > max) {
+          std::ostringstream message;
+          message << "'" << text << "' is not a finite number in [" << min << ", " << max << "]";
+          return message.str();
+        }
+        return "";
+      },
+      "NUMBER");
+}
+
 void AddCommonFlags(CLI::App* app, CommonFlags* flags) {
   app->add_option("--config", flags->config, "JSON config file (nested like the options; see configs/)")
       ->check(CLI::ExistingFile);
@@ -29,8 +48,28 @@ void AddCommonFlags(CLI::App* app, CommonFlags* flags) {
   app->add_option("--device", flags->device, "Compute device for the networks")
       ->check(CLI::IsMember({"cpu", "cuda"}))
       ->default_val("cpu");
-  app->add_option("--seed", flags->seed, "Random seed")->default_val(1);
+  app->add_option("--seed", flags->seed, "Random seed (0 .. 18446744073709551615)")
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            errno = 0;
+            char* end = nullptr;
+            const bool digits = !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
+            std::strtoull(text.c_str(), &end, 10);
+            if (!digits || errno == ERANGE || *end != '\0') {
+              return "--seed '" + text + "' is not an integer in 0 .. 18446744073709551615";
+            }
+            return "";
+          },
+          "SEED"))
+      ->default_val(1);
   app->add_flag("--verbose,-v", flags->verbose, "Print debug messages");
+}
+
+void RefuseUnusedFlags(const CommonFlags& flags, const std::string& command, bool uses_seed, bool uses_threads) {
+  D3VO_CHECK_AS(ConfigError, uses_seed || !flags.seed_given,
+                "--seed has no effect on `d3vo " << command << "` (nothing random happens there)");
+  D3VO_CHECK_AS(ConfigError, uses_threads || !flags.threads_given,
+                "--threads has no effect on `d3vo " << command << "` (it runs in one thread)");
 }
 
 void PrepareOutputFolder(const CommonFlags& flags) {
@@ -47,9 +86,9 @@ void PrepareOutputFolder(const CommonFlags& flags) {
 
 void WriteResolvedConfig(const CommonFlags& flags, const std::string& command, const Json& options) {
   const fs::path out(flags.out);
-  WriteFileAtomically((out / "config.json").string(), options.dump(2) + "\n");
+  WriteFileAtomically((out / "config.json").string(), DumpJson(options, 2) + "\n");
   const Json run{{"command", command}, {"version", D3VO_VERSION}, {"flags", flags.ToJson()}};
-  WriteFileAtomically((out / "run.json").string(), run.dump(2) + "\n");
+  WriteFileAtomically((out / "run.json").string(), DumpJson(run, 2) + "\n");
 }
 
 }  // namespace d3vo

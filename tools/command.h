@@ -12,6 +12,9 @@
 
 namespace d3vo {
 
+// Exit code of a run that finished but failed (e.g. `vo` lost most frames): its outputs are written.
+constexpr int kExitRunFailed = 5;
+
 // Flags every subcommand takes.
 struct CommonFlags {
   std::string config;             // --config FILE.json
@@ -22,6 +25,8 @@ struct CommonFlags {
   uint64_t seed = 1;              // --seed
   bool verbose = false;           // --verbose
   bool force = false;             // --force: allow writing into a non-empty --out folder
+  bool seed_given = false;        // --seed / --threads were on the command line (set by main).
+  bool threads_given = false;
 
   // {"threads": ..., "device": ..., "seed": ..., "verbose": ...}: recorded with every run.
   Json ToJson() const;
@@ -37,6 +42,9 @@ struct Command {
   std::function<int(const CommonFlags&)> run;
 };
 
+// A CLI11 check: the flag's value is a finite number in [min, max] (CLI::Range lets NaN through).
+CLI::Validator FiniteNumber(double min, double max);
+
 // Adds the common flags to `app`.
 void AddCommonFlags(CLI::App* app, CommonFlags* flags);
 
@@ -51,6 +59,9 @@ Options ResolveCommandOptions(const CommonFlags& flags, const std::vector<std::s
   overrides.insert(overrides.end(), extra_overrides.begin(), extra_overrides.end());
   return ResolveOptions<Options>(flags.config, overrides);
 }
+
+// Throws ConfigError when --seed / --threads were given to a command they do nothing in.
+void RefuseUnusedFlags(const CommonFlags& flags, const std::string& command, bool uses_seed, bool uses_threads);
 
 // Creates the --out folder. An existing non-empty folder is an IoError unless --force is given
 // (so nothing earlier is silently overwritten).

@@ -63,6 +63,7 @@ Command DemoCommand() {
     std::cout << "\nd3vo demo, step 2 of 3: monocular VO on the left images (point depth from the renderer's "
                  "ground truth, standing in for the network)\n";
     CommonFlags vo_flags = demo;
+    vo_flags.threads_given = false;  // --threads is for the renderer.
     vo_flags.out = demo.out + "/vo";
     code = RunVo(vo_flags, drive, {"vo.window.depth_prior_sigma=0.01"});
     if (code != 0) return code;

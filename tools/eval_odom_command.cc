@@ -285,12 +285,16 @@ Command EvalOdomCommand() {
     app->add_option("--gt-dir", f->gt_dir, "Folder of ground truths with the same names");
     app->add_option("--format", f->format, "Format of the estimate: auto|kitti|tum|euroc (default auto)");
     app->add_option("--gt-format", f->gt_format, "Format of the ground truth: auto|kitti|tum|euroc (default auto)");
-    app->add_option("--max-dt", f->max_dt, "Timestamp association tolerance in seconds (default 0.02)");
-    app->add_option("--offset", f->offset, "Seconds added to estimate timestamps before association");
+    app->add_option("--max-dt", f->max_dt, "Timestamp association tolerance in seconds (default 0.02)")
+        ->check(FiniteNumber(0.0, 10.0));
+    app->add_option("--offset", f->offset, "Seconds added to estimate timestamps before association")
+        ->check(FiniteNumber(-1e12, 1e12));
     app->add_option("--align", f->align, "Alignment for plots: none|se3|sim3 (default se3; ATE reports all three)");
-    app->add_option("--align-first", f->align_first, "Align on the first N poses only (default all)");
+    app->add_option("--align-first", f->align_first, "Align on the first N poses only (default all)")
+        ->check(CLI::Range(0, 1 << 30));
   };
   command.run = [f](const CommonFlags& flags) -> int {
+    RefuseUnusedFlags(flags, "eval-odom", false, false);
     std::vector<std::string> overrides;
     if (!f->format.empty()) overrides.push_back(Override("est_format", f->format));
     if (!f->gt_format.empty()) overrides.push_back(Override("gt_format", f->gt_format));
@@ -330,7 +334,7 @@ Command EvalOdomCommand() {
       Json sequences = Json::array();
       for (const SequenceResult& s : results) sequences.push_back(s.json);
       const Json metrics = {{"sequences", sequences}, {"mean", mean}};
-      WriteFileAtomically((fs::path(flags.out) / "metrics.json").string(), metrics.dump(2) + "\n");
+      WriteFileAtomically((fs::path(flags.out) / "metrics.json").string(), DumpJson(metrics, 2) + "\n");
       if (options.plots) {
         for (const SequenceResult& s : results) WriteSequencePlots(s, ParseAlignment(options.align), flags.out);
       }

@@ -103,6 +103,7 @@ Command InfoCommand() {
     app->add_flag("--read-images", state->read_images, "Decode every image to find unreadable files");
   };
   command.run = [state](const CommonFlags& flags) -> int {
+    RefuseUnusedFlags(flags, "info", false, false);
     std::vector<std::string> overrides;
     if (!state->layout.empty()) overrides.push_back(Override("layout", state->layout));
     if (state->read_images) overrides.push_back(Override("read_images", true));
@@ -122,7 +123,7 @@ Command InfoCommand() {
     PrintSummary(info);
     if (!flags.out.empty()) {
       WriteResolvedConfig(flags, "info", OptionsToJson(options));
-      WriteFileAtomically((std::filesystem::path(flags.out) / "info.json").string(), info.dump(2) + "\n");
+      WriteFileAtomically((std::filesystem::path(flags.out) / "info.json").string(), DumpJson(info, 2) + "\n");
     }
     return 0;
   };

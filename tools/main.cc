@@ -1,6 +1,7 @@
 // The `d3vo` binary: one subcommand per job. Library code throws; this file alone picks exit codes:
 //   0 success, 1 internal error, 2 usage or config error, 3 bad input data (missing/corrupt file,
-//   malformed calibration, inconsistent data), 4 command not built yet, 128 + N stopped by signal N
+//   malformed calibration, inconsistent data), 4 command not built yet, 5 the run finished but failed
+//   (vo: most frames lost), 128 + N stopped by signal N
 //   (SIGINT 130, SIGTERM 143) after writing what it had.
 
 #include <iostream>
@@ -37,7 +38,7 @@ int main(int argc, char** argv) {
       "d3vo");
   app.require_subcommand(1, 1);
   app.footer(
-      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet, 130/143 stopped by "
+      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet, 5 run failed (vo: most frames lost), 130/143 stopped by "
       "SIGINT/SIGTERM.");
   d3vo::CommonFlags flags;
   std::vector<CLI::App*> subcommands;
@@ -80,6 +81,8 @@ int main(int argc, char** argv) {
     if (subcommands[i]->parsed()) chosen = i;
   }
   const d3vo::Command& command = commands[chosen];
+  flags.seed_given = subcommands[chosen]->get_option("--seed")->count() > 0;
+  flags.threads_given = subcommands[chosen]->get_option("--threads")->count() > 0;
   if (flags.verbose) d3vo::SetLogLevel(d3vo::LogLevel::kDebug);
   try {
     d3vo::ConfigureTorchThreads(flags.threads);

@@ -173,9 +173,9 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
                     {"paths", paths}};
   const std::string root_marker = (fs::path(flags.out) / kInProgressMarker).string();
   const std::string dataset_marker = (fs::path(writer.DatasetFolder()) / kInProgressMarker).string();
-  WriteFileAtomically(root_marker, marker.dump(2) + "\n");
+  WriteFileAtomically(root_marker, DumpJson(marker, 2) + "\n");
   CreateDirectories(writer.DatasetFolder());
-  WriteFileAtomically(dataset_marker, marker.dump(2) + "\n");
+  WriteFileAtomically(dataset_marker, DumpJson(marker, 2) + "\n");
   WriteResolvedConfig(flags, "synth", OptionsToJson(options));
   InstallInterruptHandler();
   writer.WriteSequenceFiles();
@@ -270,7 +270,7 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
       {"paths", paths},
       {"options", OptionsToJson(options)},
   };
-  WriteFileAtomically((fs::path(flags.out) / "manifest.json").string(), manifest.dump(2) + "\n");
+  WriteFileAtomically((fs::path(flags.out) / "manifest.json").string(), DumpJson(manifest, 2) + "\n");
   fs::remove(dataset_marker);
   fs::remove(root_marker);
 
@@ -292,7 +292,7 @@ Command SynthCommand() {
   command.add_flags = [synth](CLI::App* app) {
     app->add_option("--scene", synth->scene, "road (KITTI-like) | room (EuRoC-like); default road");
     app->add_option("--variant", synth->variant, "room: default | difficult");
-    app->add_option("--frames", synth->frames, "Number of stereo frames (default 200)");
+    app->add_option("--frames", synth->frames, "Number of stereo frames (default 200)")->check(CLI::Range(1, 1 << 30));
     app->add_option("--layout", synth->layout, "auto | kitti-raw | kitti-odometry | euroc (auto: by scene)");
     app->add_option("--phenomena", synth->phenomena,
                     "none | mild | strong: preset for exposure changes, saturation, speculars, mirrors, moving "

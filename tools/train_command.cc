@@ -105,7 +105,6 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
     run.seed = info.seed;
     run.resume = true;
   } else {
-    D3VO_CHECK_AS(ConfigError, !train_flags.data.empty(), "d3vo train needs a DATA folder (or --resume RUN)");
     run.data = train_flags.data;
     run.seed = flags.seed;
   }
@@ -117,6 +116,7 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   }
   overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
   const TrainCommandOptions options = ResolveOptions<TrainCommandOptions>(flags.config, overrides);
+  D3VO_CHECK_AS(ConfigError, !run.data.empty(), "d3vo train needs a DATA folder (or --resume RUN)");
   if (!run.resume) PrepareOutputFolder(f);
   WriteResolvedConfig(f, "train", OptionsToJson(options));
   run.out = f.out;

@@ -190,7 +190,10 @@ Json StatsJson(const FrameStats& s) {
 }  // namespace
 
 int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets) {
-  const VoCommandOptions options = ResolveCommandOptions<VoCommandOptions>(flags, extra_sets);
+  RefuseUnusedFlags(flags, "vo", true, false);
+  std::vector<std::string> sets = extra_sets;
+  if (flags.seed_given) sets.push_back(Override("vo.selector.seed", flags.seed));  // Pixel selection.
+  const VoCommandOptions options = ResolveCommandOptions<VoCommandOptions>(flags, sets);
   const std::unique_ptr<StereoDataset> data = OpenDataset(dataset_path, options.layout);
   std::unique_ptr<DepthPredictor> predictor;
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
@@ -201,6 +204,11 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                   data->root() << " has no synthetic ground_truth/ folder; use --set depth=stereo");
     predictor = std::make_unique<GroundTruthDepth>(*gt);
   } else {
+    size_t right_images = 0;
+    for (size_t i = 0; i < data->NumFrames() && right_images == 0; ++i) right_images += data->HasImage(i, Side::kRight);
+    D3VO_CHECK_AS(DataError, right_images > 0,
+                  data->root() << " has no right images and no synthetic ground truth: the VO has no depth source "
+                                  "(stereo matching needs the right camera; a trained model comes with `d3vo train`)");
     predictor = std::make_unique<StereoDepth>(*data);
   }
   PrepareOutputFolder(flags);
@@ -294,6 +302,13 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
                  << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
+  if (n > 0 && 2 * static_cast<size_t>(lost) > n) {
+    D3VO_LOG(Error) << "vo: FAILED: " << lost << " of " << n
+                    << " frames were lost or diverged; the poses are not a usable trajectory (exit code "
+                    << kExitRunFailed << ")";
+    return kExitRunFailed;
+  }
+  if (lost > 0) D3VO_LOG(Warning) << "vo: " << lost << " of " << n << " frames were lost or diverged";
   if (stopped_at < last) {
     std::ostringstream what;
     what << "vo: interrupted before frame " << stopped_at << "; the poses of the " << n + skipped

@@ -208,10 +208,13 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
           WarpSource(batch.target, right_depth, batch.intrinsics, StereoTransform(batch.baseline, -1.0));
       // The stereo brightness map is I_t ~ a I^s + b, so I^s ~ (I_t - b) / a.
       if (options.affine) synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
-      const at::Tensor right_valid =
+      at::Tensor right_valid =
           options.overexposed < 1.0
               ? (std::get<0>(batch.stereo.max(1, true)) < options.overexposed).to(batch.stereo.dtype())
               : at::ones_like(right_depth);
+      // D^s is the depth of the camera to the target's right: samples whose stereo partner is on
+      // the left (a right-camera target of a split file) do not train it.
+      right_valid = right_valid * (batch.baseline > 0).to(right_valid.dtype()).view({-1, 1, 1, 1});
       const at::Tensor right = (PhotometricError(synthesized, batch.stereo, alpha) * right_valid).sum() /
                                right_valid.sum().clamp_min(1.0);
       terms.right += right.item<double>() / scales;

@@ -104,6 +104,13 @@ DepthDecoderImpl::DepthDecoderImpl() {
   }
   for (int s = 0; s < 4; ++s) {
     heads_[s] = register_module("dispconv_" + std::to_string(s), ConvBlock(kDecoderChannels[s], 3, false));
+    // Metric depth needs a metric start: with sigmoid 0.5 the default range (0.1..100 m) starts at
+    // 0.2 m, where the stereo partner's pixels lie hundreds of pixels away and no gradient reaches
+    // the depth. The disparity heads start at sigmoid(-3) = 0.047 instead (2 m with that range).
+    torch::NoGradGuard no_grad;
+    for (auto& p : heads_[s]->named_parameters()) {
+      if (p.key() == "conv.bias") p.value().narrow(0, 0, 2).fill_(kDisparityBiasInit);
+    }
   }
 }
 

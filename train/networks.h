@@ -63,6 +63,7 @@ TORCH_MODULE(ConvBlock);
 class DepthDecoderImpl : public torch::nn::Module {
  public:
   DepthDecoderImpl();
+  static constexpr double kDisparityBiasInit = -3.0;  // Initial bias of the two disparity channels.
   // Features of ResNet18Encoder -> 4 tensors [B, 3, H / 2^s, W / 2^s], s = 0..3, values in (0, 1):
   // channel 0 left disparity, 1 right disparity, 2 uncertainty (before the floor DepthNet adds).
   std::vector<torch::Tensor> forward(const std::vector<torch::Tensor>& features);

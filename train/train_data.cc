@@ -135,6 +135,7 @@ TrainingSet::TrainingSet(const std::string& data, const TrainDataOptions& option
   };
   if (!options.split.empty()) {
     read_split(options.split, &train_);
+    if (!options.val_data.empty()) val_.clear();
     if (!options.val_split.empty()) read_split(options.val_split, &val_);
   } else {
     const int d = dataset_index(data);
@@ -142,16 +143,26 @@ TrainingSet::TrainingSet(const std::string& data, const TrainDataOptions& option
     for (size_t f = 1; f + 1 < n; ++f) {
       const TrainingItem item{d, f, Side::kLeft};
       if (!usable(item)) continue;
-      if (options.val_split.empty() && options.val_every > 0 && f % static_cast<size_t>(options.val_every) == 0) {
+      if (options.val_split.empty() && options.val_data.empty() && options.val_every > 0 &&
+          f % static_cast<size_t>(options.val_every) == 0) {
         val_.push_back(item);
       } else {
         train_.push_back(item);
       }
     }
     if (!options.val_split.empty()) read_split(options.val_split, &val_);
+    if (!options.val_data.empty()) val_.clear();
     D3VO_CHECK_AS(DataError, !train_.empty(),
                   data << " has no frame with both neighbours and a right image (" << n << " frames): "
                        << "training needs a stereo video");
+  }
+  if (!options.val_data.empty()) {  // Every usable frame of another dataset.
+    const int d = dataset_index(options.val_data);
+    for (size_t f = 1; f + 1 < datasets_[static_cast<size_t>(d)]->NumFrames(); ++f) {
+      const TrainingItem item{d, f, Side::kLeft};
+      if (usable(item)) val_.push_back(item);
+    }
+    D3VO_CHECK_AS(DataError, !val_.empty(), options.val_data << " has no usable validation frame");
   }
 }
 

@@ -26,6 +26,7 @@ namespace d3vo {
 struct TrainDataOptions {
   std::string split;              // "" : every frame with both neighbours; else a split file (folder frame l|r).
   std::string val_split;          // Validation split file ("" : every val_every-th frame of the data).
+  std::string val_data;           // Validate on this dataset folder instead (e.g. a drive of another seed).
   int val_every = 20;             // Without val_split: every Nth frame is held out for validation (0: none).
   int width = 416;                // Training size (multiples of 32); images are resized to it.
   int height = 128;
@@ -40,6 +41,7 @@ struct TrainDataOptions {
   void VisitFields(V& v) {
     v("split", split);
     v("val_split", val_split);
+    v("val_data", val_data);
     v("val_every", val_every);
     v("width", width);
     v("height", height);

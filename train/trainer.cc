@@ -171,7 +171,7 @@ class Training {
                     {"step", step},
                     {"dataset", dataset},
                     {"version", D3VO_VERSION}};
-    archive.write("info", c10::IValue(info.dump()));
+    archive.write("info", c10::IValue(DumpJson(info)));
     std::ostringstream bytes;
     archive.save_to(bytes);
     WriteFileAtomically(path, bytes.str());
@@ -478,7 +478,7 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
   pose_net->save(pose_out);
   out.write("depth_net", depth_out);
   out.write("pose_net", pose_out);
-  out.write("metadata", c10::IValue(metadata.dump()));
+  out.write("metadata", c10::IValue(DumpJson(metadata)));
   std::ostringstream bytes;
   out.save_to(bytes);
   WriteFileAtomically(model_path, bytes.str());

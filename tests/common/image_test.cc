@@ -156,7 +156,21 @@ TEST(ImageIo, CorruptAndMissingFilesAreClearErrors) {
   dir.Write("truncated.png", bytes.substr(0, bytes.size() / 2));
   EXPECT_THROW_WITH(ReadGrey(dir.File("truncated.png")), IoError, "truncated.png is corrupt");
   dir.Write("bad.pfm", "Pf\n4 4\n-1\nxx");
-  EXPECT_THROW_WITH(ReadPfm(dir.File("bad.pfm")), DataError, "truncated");
+  EXPECT_THROW_WITH(ReadPfm(dir.File("bad.pfm")), DataError, "file holds 2 bytes");
+  // Hostile headers are refused from the file size, before anything is allocated for them.
+  dir.Write("huge.pfm", "Pf\n999999 999999\n-1\n" + std::string(64, 'x'));
+  EXPECT_THROW_WITH(ReadPfm(dir.File("huge.pfm")), DataError, "claims 999999x999999");
+  dir.Write("big.pfm", "Pf\n50000 50000\n-1\n" + std::string(64, 'x'));
+  EXPECT_THROW_WITH(ReadPfm(dir.File("big.pfm")), DataError, "claims 50000x50000");
+  dir.Write("long.pfm", "Pf\n1 1\n-1\n" + std::string(8, 'x'));  // Extra bytes: not the size it says.
+  EXPECT_THROW_WITH(ReadPfm(dir.File("long.pfm")), DataError, "claims 1x1");
+  // A PNG whose header claims 100000 x 100000 pixels (the rest of the file is the small image's).
+  std::string hostile = bytes;
+  const unsigned char size[8] = {0x00, 0x01, 0x86, 0xa0, 0x00, 0x01, 0x86, 0xa0};
+  hostile.replace(16, 8, reinterpret_cast<const char*>(size), 8);
+  dir.Write("hostile.png", hostile);
+  EXPECT_THROW_WITH(ReadGrey(dir.File("hostile.png")), DataError, "claims 100000x100000");
+  EXPECT_THROW_WITH(ReadDepthPng(dir.File("hostile.png")), DataError, "claims 100000x100000");
   // Grey as depth: wrong type.
   EXPECT_THROW_WITH(ReadDepthPng(dir.File("full.png")), DataError, "16-bit");
 }

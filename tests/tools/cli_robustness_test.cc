@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <cstdio>
 #include <filesystem>
 
 #include "common/config.h"
 #include "common/files.h"
+#include "common/image_io.h"
 #include "common/trajectory.h"
 #include "tests/test_util.h"
 #include "tests/tools/cli_util.h"
@@ -177,6 +179,94 @@ TEST(CliSynthForce, AnInterruptedRenderIsMarkedRefusedAndCleanedByTheNextForce) 
   const RunResult info = RunD3vo("info " + out);
   EXPECT_EQ(info.exit_code, 0) << info.output;
   EXPECT_NE(info.output.find("3 poses"), std::string::npos) << info.output;
+}
+
+TEST(CliBadInput, FlagsOutOfRangeAreUsageErrorsNamingTheFlag) {
+  testing::TempDir dir;
+  const auto expect = [&](const std::string& args, const std::string& message) {
+    const RunResult r = RunD3vo(args);
+    EXPECT_EQ(r.exit_code, 2) << args << ": " << r.output;
+    EXPECT_NE(r.output.find(message), std::string::npos) << args << ": " << r.output;
+  };
+  expect("synth --frames -1 --out " + dir.File("a"), "--frames");
+  expect("eval-odom --max-dt -5 --est a --gt b", "--max-dt");
+  expect("eval-odom --max-dt nan --est a --gt b", "--max-dt");
+  expect("eval-odom --align-first -7 --est a --gt b", "--align-first");
+  expect("synth --seed 18446744073709551616 --out " + dir.File("a"), "--seed");
+  expect("synth --seed -1 --out " + dir.File("a"), "--seed");
+  // Flags that would do nothing are refused where they do nothing.
+  expect("eval-odom --seed 3 --est a --gt b", "--seed has no effect");
+  expect("info " + dir.path() + " --threads 2", "--threads has no effect");
+  // Numbers beyond a double, in --set and in a config file: the key (and the file) are named.
+  expect("synth --set fps=1e400 --out " + dir.File("a"), "fps=1e400");
+  const std::string config = dir.Write("fps.json", "{\"frames\": 2, \"fps\": 1e400}");
+  expect("synth --config " + config + " --out " + dir.File("a"), "key 'fps' is out of range");
+  EXPECT_FALSE(fs::exists(dir.File("a")));
+}
+
+TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 6));
+  const std::string seq = dir.File("data/sequences/00");
+  // No ground truth and no right image: nothing gives the points a depth.
+  fs::remove_all(seq + "/ground_truth");
+  for (const auto& e : fs::directory_iterator(seq + "/image_3")) fs::remove(e.path());
+  const RunResult none = RunD3vo("vo " + seq + " --out " + dir.File("none"));
+  EXPECT_EQ(none.exit_code, 3) << none.output;
+  EXPECT_NE(none.output.find("no depth source"), std::string::npos) << none.output;
+  // fx = 1e300.
+  std::string calib = ReadTextFile(seq + "/calib.txt");
+  for (const char* row : {"P0: ", "P1: ", "P2: ", "P3: "}) {
+    const size_t at = calib.find(row) + 4;
+    calib.replace(at, calib.find(' ', at) - at, "1e300");
+  }
+  WriteFileAtomically(seq + "/calib.txt", calib);
+  const RunResult absurd = RunD3vo("vo " + seq + " --out " + dir.File("absurd"));
+  EXPECT_EQ(absurd.exit_code, 3) << absurd.output;
+  EXPECT_NE(absurd.output.find("at most 1e6"), std::string::npos) << absurd.output;
+}
+
+TEST(CliBadInput, EurocCalibrationWithAZeroBaselineIsACalibrationError) {
+  testing::TempDir dir;
+  const RunResult r = RunD3vo("synth --scene room --frames 2 --set width=96 --set height=64 --out " + dir.File("room"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  fs::copy_file(dir.File("room/mav0/cam0/sensor.yaml"), dir.File("room/mav0/cam1/sensor.yaml"),
+                fs::copy_options::overwrite_existing);
+  const RunResult info = RunD3vo("info " + dir.File("room"));
+  EXPECT_EQ(info.exit_code, 3) << info.output;
+  EXPECT_NE(info.output.find("baseline"), std::string::npos) << info.output;
+}
+
+TEST(CliBadInput, PathsThatAreNotUtf8AreWrittenToJson) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 3));
+  const std::string odd = dir.File("out_\xff\xfe");
+  const RunResult info = RunD3vo("info " + dir.File("data") + " --out '" + odd + "'");
+  EXPECT_EQ(info.exit_code, 0) << info.output;
+  EXPECT_TRUE(fs::is_regular_file(odd + "/info.json"));
+  EXPECT_NO_THROW(LoadJsonFile(odd + "/info.json"));
+  EXPECT_NO_THROW(LoadJsonFile(odd + "/run.json"));
+}
+
+TEST(CliVoFailure, ARunThatLosesMostFramesSaysSoAndExitsWith5) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 12));
+  // Frames 2..11 are blank (a covered lens): nothing can be tracked in them.
+  for (int i = 2; i < 12; ++i) {
+    char name[16];
+    std::snprintf(name, sizeof(name), "%06d.png", i);
+    WriteRgb(dir.File("data/sequences/00/image_2/") + name, RgbImage(160, 96, 0.5f));
+  }
+  const RunResult r = RunD3vo("vo " + dir.File("data") + " --out " + dir.File("vo"));
+  size_t lost = 0;
+  for (const TextLine& line : ReadTextLines(dir.File("vo/frames.jsonl"))) {
+    const std::string status = Json::parse(line.text)["status"];
+    lost += status == "lost" || status == "diverged";
+  }
+  ASSERT_GT(2 * lost, 12u) << "blank frames should not track: " << r.output;
+  EXPECT_EQ(r.exit_code, 5) << r.output;
+  EXPECT_NE(r.output.find("FAILED"), std::string::npos) << r.output;
+  EXPECT_EQ(CountLinesIn(dir.File("vo/poses.txt")), 12u);  // Written either way.
 }
 
 }  // namespace
