@@ -18,9 +18,9 @@ PinholeCamera::PinholeCamera(double fx, double fy, double cx, double cy, int wid
   // an image width / height of the image.
   D3VO_CHECK_AS(CalibrationError, fx <= 1e6 && fy <= 1e6,
                 "camera focal lengths must be at most 1e6 pixels, got fx=" << fx << " fy=" << fy);
-  D3VO_CHECK_AS(CalibrationError, cx > -width && cx < 2.0 * width && cy > -height && cy < 2.0 * height,
-                "camera principal point (" << cx << ", " << cy << ") is far outside the " << width << "x" << height
-                                           << " image");
+  D3VO_CHECK_AS(
+      CalibrationError, cx > -width && cx < 2.0 * width && cy > -height && cy < 2.0 * height,
+      "camera principal point (" << cx << ", " << cy << ") is far outside the " << width << "x" << height << " image");
 }
 
 PinholeCamera PinholeCamera::FromProjection(const Mat34& P, int width, int height) {

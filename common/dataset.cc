@@ -197,6 +197,10 @@ std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::s
       chosen = "euroc";
     } else if (has("calib.txt") && (has("image_0") || has("image_2"))) {
       chosen = "kitti-odometry";
+    } else if (!has("calib.txt") && (has("image_0") || has("image_2"))) {
+      D3VO_THROW(IoError, "dataset folder " << path << " looks like a KITTI odometry sequence (image_0/ or image_2/) "
+                                            << "but has no calib.txt (" << (folder / "calib.txt").string()
+                                            << " is missing)");
     } else if (has("image_02") || has("image_00")) {
       chosen = "kitti-raw";
     } else {

@@ -25,8 +25,8 @@ bool Valid(float gt, double min_depth, double max_depth, const GreyImage* mask, 
 }
 }  // namespace
 
-DepthMetrics ComputeDepthMetrics(const GreyImage& predicted, const GreyImage& truth, double min_depth,
-                                 double max_depth, double scale, const GreyImage* mask) {
+DepthMetrics ComputeDepthMetrics(const GreyImage& predicted, const GreyImage& truth, double min_depth, double max_depth,
+                                 double scale, const GreyImage* mask) {
   CheckSizes(predicted, truth, mask);
   DepthMetrics m;
   const size_t n = static_cast<size_t>(truth.width()) * truth.height();

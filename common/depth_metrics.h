@@ -30,7 +30,7 @@ DepthMetrics ComputeDepthMetrics(const GreyImage& predicted, const GreyImage& tr
 DepthMetrics MeanDepthMetrics(const std::vector<DepthMetrics>& per_image);
 
 // median(truth) / median(prediction) over the valid pixels (monocular models' scale), 0 when none.
-double MedianScale(const GreyImage& predicted, const GreyImage& truth, double min_depth = 1e-3,
-                   double max_depth = 80.0, const GreyImage* mask = nullptr);
+double MedianScale(const GreyImage& predicted, const GreyImage& truth, double min_depth = 1e-3, double max_depth = 80.0,
+                   const GreyImage* mask = nullptr);
 
 }  // namespace d3vo

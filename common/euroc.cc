@@ -172,15 +172,15 @@ EurocSequence::EurocSequence(const std::string& folder) : maps_(std::make_unique
     return;
   }
   D3VO_CHECK_AS(CalibrationError, t.norm() > 1e-6,
-                "EuRoC calibration: cam1 sits at the same place as cam0 (baseline " << t.norm()
-                                                                                     << " m); a stereo pair needs a baseline");
+                "EuRoC calibration: cam1 sits at the same place as cam0 (baseline "
+                    << t.norm() << " m); a stereo pair needs a baseline");
   const cv::Mat k0 = camera_matrix(cam0_), k1 = camera_matrix(cam1_);
   const cv::Mat d0 = distortion(cam0_), d1 = distortion(cam1_);
   const cv::Mat translation = (cv::Mat_<double>(3, 1) << t.x(), t.y(), t.z());
   cv::Mat r1, r2, p1, p2, q;
   try {
-    cv::stereoRectify(k0, d0, k1, d1, size, ToCv(cam1_from_cam0.rotation().matrix()), translation, r1, r2, p1, p2,
-                      q, cv::CALIB_ZERO_DISPARITY, 0.0, size);
+    cv::stereoRectify(k0, d0, k1, d1, size, ToCv(cam1_from_cam0.rotation().matrix()), translation, r1, r2, p1, p2, q,
+                      cv::CALIB_ZERO_DISPARITY, 0.0, size);
     cv::initUndistortRectifyMap(k0, d0, r1, p1, size, CV_32FC1, maps_->left_x, maps_->left_y);
     cv::initUndistortRectifyMap(k1, d1, r2, p2, size, CV_32FC1, maps_->right_x, maps_->right_y);
   } catch (const cv::Exception& e) {

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -17,15 +18,38 @@
 namespace d3vo {
 namespace fs = std::filesystem;
 
+std::string Printable(const std::string& text, size_t max_length) {
+  std::string out;
+  for (const char c : text.substr(0, max_length)) {
+    const unsigned char u = static_cast<unsigned char>(c);
+    if (u >= 0x20 && u < 0x7f) {
+      out += c;
+    } else {
+      char hex[8];
+      std::snprintf(hex, sizeof(hex), "\\x%02x", u);
+      out += hex;
+    }
+  }
+  if (text.size() > max_length) out += "...";
+  return out;
+}
+
+namespace {
+// "does not exist", or why it cannot be looked at (a symlink loop, no permission).
+std::string Missing(const std::string& path, const std::error_code& ec) {
+  return ec ? "cannot be reached (" + ec.message() + ")" : "does not exist";
+}
+}  // namespace
+
 void RequireDirectory(const std::string& path, const std::string& what) {
   std::error_code ec;
-  D3VO_CHECK_AS(IoError, fs::exists(path, ec), what << " " << path << " does not exist");
+  D3VO_CHECK_AS(IoError, fs::exists(path, ec), what << " " << path << " " << Missing(path, ec));
   D3VO_CHECK_AS(IoError, fs::is_directory(path, ec), what << " " << path << " is not a folder");
 }
 
 void RequireFile(const std::string& path, const std::string& what) {
   std::error_code ec;
-  D3VO_CHECK_AS(IoError, fs::exists(path, ec), what << " " << path << " does not exist");
+  D3VO_CHECK_AS(IoError, fs::exists(path, ec), what << " " << path << " " << Missing(path, ec));
   D3VO_CHECK_AS(IoError, fs::is_regular_file(path, ec), what << " " << path << " is not a file");
 }
 
@@ -106,7 +130,7 @@ double ParseDouble(const std::string& field, const std::string& path, int line, 
   errno = 0;
   const double value = std::strtod(begin, &end);
   D3VO_CHECK_AS(DataError, !field.empty() && end == begin + field.size() && errno != ERANGE && std::isfinite(value),
-                path << " line " << line << ": " << what << " '" << field << "' is not a finite number");
+                path << " line " << line << ": " << what << " '" << Printable(field) << "' is not a finite number");
   return value;
 }
 
@@ -116,7 +140,7 @@ long long ParseInteger(const std::string& field, const std::string& path, int li
   errno = 0;
   const long long value = std::strtoll(begin, &end, 10);
   D3VO_CHECK_AS(DataError, !field.empty() && end == begin + field.size() && errno != ERANGE,
-                path << " line " << line << ": " << what << " '" << field << "' is not an integer");
+                path << " line " << line << ": " << what << " '" << Printable(field) << "' is not an integer");
   return value;
 }
 

@@ -7,7 +7,12 @@
 
 namespace d3vo {
 
-// Throws IoError "<what> <path> does not exist" / "is not a folder".
+// `text` for a message: bytes outside printable ASCII as \xNN, cut after `max_length` bytes (so
+// binary garbage from a file is never echoed to the terminal).
+std::string Printable(const std::string& text, size_t max_length = 60);
+
+// Throws IoError "<what> <path> does not exist" (or "cannot be reached (<reason>)", e.g. a symlink
+// loop) / "is not a folder".
 void RequireDirectory(const std::string& path, const std::string& what);
 // Throws IoError "<what> <path> does not exist" / "is not a file".
 void RequireFile(const std::string& path, const std::string& what);

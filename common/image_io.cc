@@ -32,8 +32,8 @@ cv::Mat ReadMat(const std::string& path) {
     };
     const uint64_t width = be32(16), height = be32(20);
     D3VO_CHECK_AS(DataError, width > 0 && height > 0 && width * height <= kMaxImagePixels,
-                  "image file " << path << ": its PNG header claims " << width << "x" << height
-                                << " pixels (at most " << kMaxImagePixels << " are read)");
+                  "image file " << path << ": its PNG header claims " << width << "x" << height << " pixels (at most "
+                                << kMaxImagePixels << " are read)");
   }
   cv::Mat mat;
   try {

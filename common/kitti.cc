@@ -54,7 +54,7 @@ KeyValueFile::KeyValueFile(const std::string& path) : path_(path) {
     if (Trim(line.text).empty()) continue;
     const size_t colon = line.text.find(':');
     D3VO_CHECK_AS(CalibrationError, colon != std::string::npos && colon > 0,
-                  path << " line " << line.number << ": expected 'KEY: values', got '" << line.text << "'");
+                  path << " line " << line.number << ": expected 'KEY: values', got '" << Printable(line.text) << "'");
     rows_[Trim(line.text.substr(0, colon))] = Row{line.number, SplitFields(line.text.substr(colon + 1))};
   }
   D3VO_CHECK_AS(CalibrationError, !rows_.empty(), "calibration file " << path << " is empty");

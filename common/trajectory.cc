@@ -8,6 +8,7 @@
 
 #include "common/error.h"
 #include "common/files.h"
+#include "common/logging.h"
 
 namespace d3vo {
 namespace {
@@ -66,6 +67,21 @@ TrajectoryFormat ParseTrajectoryFormat(const std::string& name) {
   D3VO_THROW(ConfigError, "unknown trajectory format '" << name << "', expected kitti|tum|euroc");
 }
 
+std::string FullPrecision(double seconds) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(9) << seconds;
+  return out.str();
+}
+
+namespace {
+void ReportRepeated(const std::string& path, long repeated) {
+  if (repeated > 0) {
+    D3VO_LOG(Warning) << path << ": " << repeated
+                      << " poses with a repeated timestamp dropped (the first of each kept)";
+  }
+}
+}  // namespace
+
 Trajectory ReadKittiTrajectory(const std::string& path, double frame_period) {
   Trajectory trajectory;
   for (const TextLine& line : ReadTextLines(path)) {
@@ -77,7 +93,8 @@ Trajectory ReadKittiTrajectory(const std::string& path, double frame_period) {
     const std::vector<double> v = ParseNumbers(fields, path, line.number);
     Mat34 m;
     for (int i = 0; i < 12; ++i) m(i / 4, i % 4) = v[i];
-    trajectory.push_back({static_cast<double>(trajectory.size()) * frame_period, PoseFromMatrix(m, path, line.number)});
+    trajectory.push_back(
+        {static_cast<double>(trajectory.size()) * frame_period, PoseFromMatrix(m, path, line.number), m});
   }
   CheckNotEmpty(trajectory, path);
   return trajectory;
@@ -101,6 +118,7 @@ void WriteKittiTrajectory(const std::string& path, const Trajectory& trajectory)
 Trajectory ReadTumTrajectory(const std::string& path) {
   Trajectory trajectory;
   int previous_line = 0;
+  long repeated = 0;
   for (const TextLine& line : ReadTextLines(path)) {
     if (IsCommentOrBlank(line.text)) continue;
     const std::vector<std::string> fields = SplitFields(line.text);
@@ -108,14 +126,19 @@ Trajectory ReadTumTrajectory(const std::string& path) {
                   path << " line " << line.number << ": " << fields.size()
                        << " columns, expected 8 (TUM format: t tx ty tz qx qy qz qw)");
     const std::vector<double> v = ParseNumbers(fields, path, line.number);
+    if (!trajectory.empty() && v[0] == trajectory.back().timestamp) {  // Camera-rate duplicates: keep the first.
+      ++repeated;
+      continue;
+    }
     D3VO_CHECK_AS(DataError, trajectory.empty() || v[0] > trajectory.back().timestamp,
-                  path << " line " << line.number << ": timestamp " << v[0] << " is not after "
-                       << trajectory.back().timestamp << " (line " << previous_line
-                       << "); timestamps must strictly increase");
+                  path << " line " << line.number << ": timestamp " << FullPrecision(v[0]) << " is before "
+                       << FullPrecision(trajectory.back().timestamp) << " (line " << previous_line
+                       << "); timestamps must not decrease");
     trajectory.push_back({v[0], PoseFromQuaternion(Vec3(v[1], v[2], v[3]), v[7], v[4], v[5], v[6], path, line.number)});
     previous_line = line.number;
   }
   CheckNotEmpty(trajectory, path);
+  ReportRepeated(path, repeated);
   return trajectory;
 }
 
@@ -138,6 +161,8 @@ void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory) {
 Trajectory ReadEurocGroundTruth(const std::string& path) {
   Trajectory trajectory;
   int previous_line = 0;
+  long repeated = 0;
+  long long previous_ns = 0;
   for (const TextLine& line : ReadTextLines(path)) {
     if (IsCommentOrBlank(line.text)) continue;
     const std::vector<std::string> fields = SplitFields(line.text, ',');
@@ -147,13 +172,19 @@ Trajectory ReadEurocGroundTruth(const std::string& path) {
     const long long ns = ParseInteger(fields[0], path, line.number, "timestamp [ns]");
     const std::vector<double> v = ParseNumbers({fields.begin() + 1, fields.begin() + 8}, path, line.number);
     const double t = static_cast<double>(ns) * 1e-9;
-    D3VO_CHECK_AS(DataError, trajectory.empty() || t > trajectory.back().timestamp,
-                  path << " line " << line.number << ": timestamp " << ns << " ns is not after line " << previous_line
-                       << "; timestamps must strictly increase");
+    if (!trajectory.empty() && ns == previous_ns) {  // Repeated stamp: keep the first.
+      ++repeated;
+      continue;
+    }
+    D3VO_CHECK_AS(DataError, trajectory.empty() || ns > previous_ns,
+                  path << " line " << line.number << ": timestamp " << ns << " ns is before line " << previous_line
+                       << " (" << previous_ns << " ns); timestamps must not decrease");
+    previous_ns = ns;
     trajectory.push_back({t, PoseFromQuaternion(Vec3(v[0], v[1], v[2]), v[3], v[4], v[5], v[6], path, line.number)});
     previous_line = line.number;
   }
   CheckNotEmpty(trajectory, path);
+  ReportRepeated(path, repeated);
   return trajectory;
 }
 
@@ -209,8 +240,8 @@ std::vector<double> ReadTimestamps(const std::string& path) {
                   path << " line " << line.number << ": " << fields.size() << " columns, expected one timestamp");
     const double t = ParseDouble(fields[0], path, line.number, "timestamp");
     D3VO_CHECK_AS(DataError, times.empty() || t > times.back(),
-                  path << " line " << line.number << ": timestamp " << t << " is not after " << times.back()
-                       << "; timestamps must strictly increase");
+                  path << " line " << line.number << ": timestamp " << FullPrecision(t) << " is not after "
+                       << FullPrecision(times.back()) << "; timestamps must strictly increase");
     times.push_back(t);
   }
   D3VO_CHECK_AS(DataError, !times.empty(), path << " holds no timestamps (empty file)");

@@ -4,6 +4,7 @@
 // count, non-increasing timestamp, empty file) in a DataError.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -15,6 +16,9 @@ namespace d3vo {
 struct StampedPose {
   double timestamp = 0;  // Seconds.
   SE3 world_from_cam;
+  // The 3x4 matrix exactly as a KITTI file held it (before re-orthonormalization), for evaluations
+  // that must reproduce the KITTI devkit digit for digit; empty for poses from elsewhere.
+  std::optional<Mat34> raw = std::nullopt;
 };
 using Trajectory = std::vector<StampedPose>;
 
@@ -30,7 +34,9 @@ void WriteKittiTrajectory(const std::string& path, const Trajectory& trajectory)
 // One line of that format, '\n' included (for files written as frames finish).
 std::string KittiTrajectoryLine(const SE3& world_from_cam);
 
-// TUM: "t tx ty tz qx qy qz qw" per line, '#' comments allowed, strictly increasing t.
+// TUM: "t tx ty tz qx qy qz qw" per line, '#' comments allowed, non-decreasing t: a repeated
+// timestamp (camera-rate estimates, TUM RGB-D ground truth) keeps its first pose, the others are
+// dropped with a warning that counts them; a decreasing one is a DataError.
 Trajectory ReadTumTrajectory(const std::string& path);
 void WriteTumTrajectory(const std::string& path, const Trajectory& trajectory);
 std::string TumTrajectoryLine(const StampedPose& pose);
@@ -58,5 +64,7 @@ std::vector<std::pair<size_t, size_t>> AssociateTimestamps(const std::vector<dou
                                                            double max_dt, double offset = 0.0);
 
 std::vector<double> Timestamps(const Trajectory& trajectory);
+// Seconds with nanosecond digits ("1403715273.262142976"), for messages about timestamps.
+std::string FullPrecision(double seconds);
 
 }  // namespace d3vo

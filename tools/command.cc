@@ -2,9 +2,9 @@
 
 #include <cerrno>
 #include <cmath>
-#include <sstream>
 #include <cstdlib>
 #include <filesystem>
+#include <sstream>
 
 #include "common/error.h"
 #include "common/files.h"

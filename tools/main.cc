@@ -38,7 +38,8 @@ int main(int argc, char** argv) {
       "d3vo");
   app.require_subcommand(1, 1);
   app.footer(
-      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet, 5 run failed (vo: most frames lost), 130/143 stopped by "
+      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet, 5 run failed (vo: "
+      "most frames lost), 130/143 stopped by "
       "SIGINT/SIGTERM.");
   d3vo::CommonFlags flags;
   std::vector<CLI::App*> subcommands;

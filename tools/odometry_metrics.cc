@@ -14,10 +14,24 @@ namespace {
 constexpr double kRadToDeg = 180.0 / M_PI;
 
 // The devkit's rotation error: acos of (trace - 1) / 2, clamped.
-double DevkitRotationError(const SE3& error) {
-  const Mat3 r = error.rotation().matrix();
-  const double d = 0.5 * (r(0, 0) + r(1, 1) + r(2, 2) - 1.0);
-  return std::acos(std::max(std::min(d, 1.0), -1.0));
+Mat4 RawMatrix(const StampedPose& pose) {
+  Mat4 m = Mat4::Identity();
+  m.topRows<3>() = pose.raw ? *pose.raw : pose.world_from_cam.matrix3x4();
+  return m;
+}
+
+Mat4 RawRelativeError(const PosePairs& pairs, size_t i, size_t j) {
+  const auto at = [](const std::vector<Mat4>& raw, const std::vector<SE3>& poses, size_t k) -> Mat4 {
+    if (k < raw.size()) return raw[k];
+    Mat4 m = Mat4::Identity();
+    m.topRows<3>() = poses[k].matrix3x4();
+    return m;
+  };
+  const Mat4 delta_gt =
+      at(pairs.ground_truth_raw, pairs.ground_truth, i).inverse() * at(pairs.ground_truth_raw, pairs.ground_truth, j);
+  const Mat4 delta_est =
+      at(pairs.estimate_raw, pairs.estimate, i).inverse() * at(pairs.estimate_raw, pairs.estimate, j);
+  return delta_est.inverse() * delta_gt;
 }
 
 SE3 RelativeError(const PosePairs& pairs, size_t i, size_t j) {
@@ -57,6 +71,8 @@ PosePairs PairByIndex(const Trajectory& estimate, const Trajectory& ground_truth
     pairs.estimate.push_back(estimate[i].world_from_cam);
     pairs.ground_truth.push_back(ground_truth[i].world_from_cam);
     pairs.timestamps.push_back(ground_truth[i].timestamp);
+    pairs.estimate_raw.push_back(RawMatrix(estimate[i]));
+    pairs.ground_truth_raw.push_back(RawMatrix(ground_truth[i]));
   }
   return pairs;
 }
@@ -73,6 +89,8 @@ PosePairs PairByTimestamp(const Trajectory& estimate, const Trajectory& ground_t
   for (const auto& [i, j] : matches) {
     pairs.estimate.push_back(estimate[i].world_from_cam);
     pairs.ground_truth.push_back(ground_truth[j].world_from_cam);
+    pairs.estimate_raw.push_back(RawMatrix(estimate[i]));
+    pairs.ground_truth_raw.push_back(RawMatrix(ground_truth[j]));
     pairs.timestamps.push_back(ground_truth[j].timestamp);
   }
   return pairs;
@@ -122,9 +140,12 @@ KittiResult EvaluateKitti(const PosePairs& pairs, const std::vector<double>& len
         }
       }
       if (last == n) continue;
-      const SE3 error = RelativeError(pairs, first, last);
-      result.segments.push_back(
-          {first, length, error.translation().norm() / length, DevkitRotationError(error) / length});
+      // As the devkit computes it: on the files' matrices, with general 4x4 inverses.
+      const Mat4 error = RawRelativeError(pairs, first, last);
+      const double t_err = error.block<3, 1>(0, 3).norm();
+      const double d = 0.5 * (error(0, 0) + error(1, 1) + error(2, 2) - 1.0);
+      const double r_err = std::acos(std::max(std::min(d, 1.0), -1.0));
+      result.segments.push_back({first, length, t_err / length, r_err / length});
     }
   }
   if (result.segments.empty()) return result;

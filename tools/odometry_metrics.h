@@ -16,6 +16,8 @@ struct PosePairs {
   std::vector<SE3> estimate;
   std::vector<SE3> ground_truth;
   std::vector<double> timestamps;  // Of the ground truth.
+  // The files' matrices as read (KITTI: not re-orthonormalized), for the devkit's t_rel / r_rel.
+  std::vector<Mat4> estimate_raw, ground_truth_raw;
 };
 
 // Pairs by index (KITTI files: one pose per frame): lengths must match. Throws DataError naming both.

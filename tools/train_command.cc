@@ -145,7 +145,8 @@ int RunExport(const CommonFlags& flags, const std::string& checkpoint) {
   ResolveCommandOptions<NoOptions>(flags);
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo export needs --out MODEL.d3vo");
   std::error_code ec;
-  D3VO_CHECK_AS(IoError, !fs::is_directory(flags.out, ec), "--out " << flags.out << " is a folder; name the model file");
+  D3VO_CHECK_AS(IoError, !fs::is_directory(flags.out, ec),
+                "--out " << flags.out << " is a folder; name the model file");
   D3VO_CHECK_AS(IoError, flags.force || !fs::exists(flags.out, ec),
                 "--out " << flags.out << " exists; pass --force to replace it");
   const fs::path parent = fs::path(flags.out).parent_path();

@@ -1,6 +1,10 @@
 #include "train/loss.h"
 
+#include <ATen/Parallel.h>
+#include <torch/csrc/autograd/custom_function.h>
+
 #include <cmath>
+#include <optional>
 
 #include "common/error.h"
 
@@ -26,8 +30,12 @@ LossOptions LossOptions::Preset(const std::string& name) {
 }
 
 Json LossOptions::Terms() const {
-  return Json{{"min_reprojection", true}, {"automask", automask},     {"affine", affine},
-              {"uncertainty", uncertainty}, {"right_depth", right_depth}, {"smoothness", smoothness > 0},
+  return Json{{"min_reprojection", true},
+              {"automask", automask},
+              {"affine", affine},
+              {"uncertainty", uncertainty},
+              {"right_depth", right_depth},
+              {"smoothness", smoothness > 0},
               {"ab_regularizer", affine && ab_weight > 0}};
 }
 
@@ -46,6 +54,175 @@ at::Tensor SsimDissimilarity(const at::Tensor& x, const at::Tensor& y) {
   const at::Tensor n = (2 * mu_x * mu_y + c1) * (2 * sigma_xy + c2);
   const at::Tensor d = (mu_x * mu_x + mu_y * mu_y + c1) * (sigma_x + sigma_y + c2);
   return at::clamp((1 - n / d) / 2, 0, 1);
+}
+
+TargetStatistics::TargetStatistics(const at::Tensor& target) {
+  padded = at::reflection_pad2d(target, {1, 1, 1, 1});
+  const int64_t c = target.size(1);
+  const at::Tensor moments = at::avg_pool2d(at::cat({padded, padded * padded}, 1), {3, 3}, {1, 1});
+  mean = moments.narrow(1, 0, c);
+  variance = moments.narrow(1, c, c) - mean * mean;
+  image = target;
+}
+
+at::Tensor PhotometricErrors(const at::Tensor& x, const TargetStatistics& y, double alpha) {
+  // x holds K images per target image: [K * B, C, H, W] against [B, C, H, W].
+  const int64_t b = y.image.size(0), c = y.image.size(1), h = y.image.size(2), w = y.image.size(3);
+  const int64_t k = x.size(0) / b;
+  const at::Tensor l1 = (x.view({k, b, c, h, w}) - y.image.unsqueeze(0)).abs().mean(2, true).view({k * b, 1, h, w});
+  if (alpha <= 0) return l1;
+  constexpr double c1 = 0.01 * 0.01, c2 = 0.03 * 0.03;
+  const at::Tensor xp = at::reflection_pad2d(x, {1, 1, 1, 1});
+  const at::Tensor xy = (xp.view({k, b, c, h + 2, w + 2}) * y.padded.unsqueeze(0)).view({k * b, c, h + 2, w + 2});
+  const at::Tensor moments = at::avg_pool2d(at::cat({xp, xp * xp, xy}, 1), {3, 3}, {1, 1});
+  const at::Tensor mu_x = moments.narrow(1, 0, c).view({k, b, c, h, w});
+  const at::Tensor sigma_x = moments.narrow(1, c, c).view({k, b, c, h, w}) - mu_x * mu_x;
+  const at::Tensor mu_y = y.mean.unsqueeze(0);
+  const at::Tensor sigma_xy = moments.narrow(1, 2 * c, c).view({k, b, c, h, w}) - mu_x * mu_y;
+  const at::Tensor n = (2 * mu_x * mu_y + c1) * (2 * sigma_xy + c2);
+  const at::Tensor d = (mu_x * mu_x + mu_y * mu_y + c1) * (sigma_x + y.variance.unsqueeze(0) + c2);
+  const at::Tensor ssim = at::clamp((1 - n / d) / 2, 0, 1).mean(2, true).view({k * b, 1, h, w});
+  return alpha * ssim + (1 - alpha) * l1;
+}
+
+// ---- The fused photometric error: forward and backward in a few passes over memory, instead of the
+// ~30 tensor operations (and as many saved intermediates) that autograd records for SSIM + L1.
+
+namespace {
+
+inline int64_t Reflect(int64_t i, int64_t n) { return i < 0 ? -i : (i >= n ? 2 * n - 2 - i : i); }
+
+constexpr double kC1 = 0.01 * 0.01, kC2 = 0.03 * 0.03;
+
+// The moments of x over the 3x3 window of (i, j) (reflection at the borders) and y's product term.
+struct Window {
+  double mean, square, cross;  // E[x], E[x^2], E[x y].
+};
+inline Window Moments(const float* x, const float* y, int64_t h, int64_t w, int64_t i, int64_t j) {
+  double sx = 0, sxx = 0, sxy = 0;
+  for (int64_t di = -1; di <= 1; ++di) {
+    const int64_t r = Reflect(i + di, h) * w;
+    for (int64_t dj = -1; dj <= 1; ++dj) {
+      const int64_t k = r + Reflect(j + dj, w);
+      const double v = x[k];
+      sx += v, sxx += v * v, sxy += v * y[k];
+    }
+  }
+  return {sx / 9, sxx / 9, sxy / 9};
+}
+
+class FusedPhotometric : public torch::autograd::Function<FusedPhotometric> {
+ public:
+  // x [K*B, C, H, W] float contiguous; target image, mean, variance [B, C, H, W]. -> [K*B, 1, H, W].
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& x, const at::Tensor& image,
+                            const at::Tensor& mean, const at::Tensor& variance, double alpha) {
+    const at::Tensor xc = x.contiguous(), yc = image.contiguous(), mc = mean.contiguous(), vc = variance.contiguous();
+    const int64_t n = xc.size(0), c = xc.size(1), h = xc.size(2), w = xc.size(3), b = yc.size(0);
+    at::Tensor out = at::zeros({n, 1, h, w}, xc.options());
+    const float *px = xc.data_ptr<float>(), *py = yc.data_ptr<float>(), *pm = mc.data_ptr<float>(),
+                *pv = vc.data_ptr<float>();
+    float* po = out.data_ptr<float>();
+    const int64_t plane = h * w;
+    at::parallel_for(0, n * h, 1, [&](int64_t begin, int64_t end) {
+      for (int64_t row = begin; row < end; ++row) {
+        const int64_t s = row / h, i = row % h, t = s % b;
+        float* o = po + s * plane + i * w;
+        for (int64_t ch = 0; ch < c; ++ch) {
+          const float* xs = px + (s * c + ch) * plane;
+          const float* ys = py + (t * c + ch) * plane;
+          const float* ms = pm + (t * c + ch) * plane;
+          const float* vs = pv + (t * c + ch) * plane;
+          for (int64_t j = 0; j < w; ++j) {
+            const Window m = Moments(xs, ys, h, w, i, j);
+            const double my = ms[i * w + j], vy = vs[i * w + j];
+            const double n1 = 2 * m.mean * my + kC1, n2 = 2 * (m.cross - m.mean * my) + kC2;
+            const double d1 = m.mean * m.mean + my * my + kC1, d2 = m.square - m.mean * m.mean + vy + kC2;
+            const double dissimilarity = std::clamp((1 - n1 * n2 / (d1 * d2)) / 2, 0.0, 1.0);
+            const double l1 = std::abs(static_cast<double>(xs[i * w + j]) - ys[i * w + j]);
+            o[j] += static_cast<float>((alpha * dissimilarity + (1 - alpha) * l1) / static_cast<double>(c));
+          }
+        }
+      }
+    });
+    ctx->save_for_backward({xc, yc, mc, vc});
+    ctx->saved_data["alpha"] = alpha;
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grad_outputs) {
+    const auto saved = ctx->get_saved_variables();
+    const at::Tensor &x = saved[0], &y = saved[1], &mean = saved[2], &variance = saved[3];
+    const double alpha = ctx->saved_data["alpha"].toDouble();
+    const at::Tensor grad = grad_outputs[0].contiguous();
+    const int64_t n = x.size(0), c = x.size(1), h = x.size(2), w = x.size(3), b = y.size(0);
+    at::Tensor grad_x = at::zeros_like(x);
+    const float *px = x.data_ptr<float>(), *py = y.data_ptr<float>(), *pm = mean.data_ptr<float>(),
+                *pv = variance.data_ptr<float>(), *pg = grad.data_ptr<float>();
+    float* pgx = grad_x.data_ptr<float>();
+    const int64_t plane = h * w;
+    // One plane (sample, channel) per task: the 3x3 scatter stays inside it.
+    at::parallel_for(0, n * c, 1, [&](int64_t begin, int64_t end) {
+      std::vector<double> a(static_cast<size_t>(plane)), bq(static_cast<size_t>(plane)), cq(static_cast<size_t>(plane));
+      for (int64_t task = begin; task < end; ++task) {
+        const int64_t s = task / c, ch = task % c, t = s % b;
+        const float* xs = px + task * plane;
+        const float* ys = py + (t * c + ch) * plane;
+        const float* ms = pm + (t * c + ch) * plane;
+        const float* vs = pv + (t * c + ch) * plane;
+        const float* gs = pg + s * plane;
+        float* gx = pgx + task * plane;
+        // Per output pixel: dL/d(E[x]), dL/d(E[x^2]), dL/d(E[xy]) of its window, each / 9.
+        for (int64_t i = 0; i < h; ++i) {
+          for (int64_t j = 0; j < w; ++j) {
+            const int64_t k = i * w + j;
+            const Window m = Moments(xs, ys, h, w, i, j);
+            const double my = ms[k], vy = vs[k];
+            const double n1 = 2 * m.mean * my + kC1, n2 = 2 * (m.cross - m.mean * my) + kC2;
+            const double d1 = m.mean * m.mean + my * my + kC1, d2 = m.square - m.mean * m.mean + vy + kC2;
+            const double ssim = n1 * n2 / (d1 * d2);
+            const double raw = (1 - ssim) / 2;
+            const double g = raw >= 0 && raw <= 1 ? -0.5 * alpha * gs[k] / static_cast<double>(c) : 0.0;
+            const double inv = 1.0 / (d1 * d2);
+            const double ds_dmean =
+                n2 * inv * 2 * my - n1 * inv * 2 * my - ssim / d1 * 2 * m.mean + ssim / d2 * 2 * m.mean;
+            a[static_cast<size_t>(k)] = g * ds_dmean / 9;
+            bq[static_cast<size_t>(k)] = g * (-ssim / d2) / 9;
+            cq[static_cast<size_t>(k)] = g * (2 * n1 * inv) / 9;
+            const double diff = static_cast<double>(xs[k]) - ys[k];
+            gx[k] += static_cast<float>((1 - alpha) / static_cast<double>(c) * gs[k] *
+                                        (diff > 0   ? 1.0
+                                         : diff < 0 ? -1.0
+                                                    : 0.0));
+          }
+        }
+        for (int64_t i = 0; i < h; ++i) {
+          for (int64_t j = 0; j < w; ++j) {
+            const size_t k = static_cast<size_t>(i * w + j);
+            const double ak = a[k], bk = bq[k], ck = cq[k];
+            if (ak == 0 && bk == 0 && ck == 0) continue;
+            for (int64_t di = -1; di <= 1; ++di) {
+              const int64_t r = Reflect(i + di, h) * w;
+              for (int64_t dj = -1; dj <= 1; ++dj) {
+                const int64_t q = r + Reflect(j + dj, w);
+                gx[q] += static_cast<float>(ak + 2 * xs[q] * bk + ys[q] * ck);
+              }
+            }
+          }
+        }
+      }
+    });
+    return {grad_x, at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor()};
+  }
+};
+
+}  // namespace
+
+at::Tensor FusedPhotometricErrors(const at::Tensor& x, const TargetStatistics& target, double alpha) {
+  if (!x.device().is_cpu() || x.scalar_type() != at::kFloat || target.image.scalar_type() != at::kFloat) {
+    return PhotometricErrors(x, target, alpha);  // CUDA and double: the tensor-operation version.
+  }
+  return FusedPhotometric::apply(x, target.image, target.mean, target.variance, alpha);
 }
 
 at::Tensor PhotometricError(const at::Tensor& x, const at::Tensor& y, double alpha) {
@@ -87,10 +264,9 @@ at::Tensor WarpSource(const at::Tensor& source, const at::Tensor& depth, const a
   const at::Tensor z = p.narrow(1, 2, 1).clamp_min(1e-3);
   const at::Tensor u = p.narrow(1, 0, 1) / z, v = p.narrow(1, 1, 1) / z;
   // align_corners = true pairs pixel centre u with u / (W - 1) * 2 - 1.
-  const at::Tensor grid =
-      at::cat({u / static_cast<double>(w - 1) * 2 - 1, v / static_cast<double>(h - 1) * 2 - 1}, 1)
-          .view({b, 2, h, w})
-          .permute({0, 2, 3, 1});
+  const at::Tensor grid = at::cat({u / static_cast<double>(w - 1) * 2 - 1, v / static_cast<double>(h - 1) * 2 - 1}, 1)
+                              .view({b, 2, h, w})
+                              .permute({0, 2, 3, 1});
   return at::grid_sampler(source, grid, /*bilinear*/ 0, /*border*/ 1, /*align_corners=*/true);
 }
 
@@ -156,16 +332,24 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
                                ? (std::get<0>(batch.target.max(1, true)) < options.overexposed).to(batch.target.dtype())
                                : at::ones({bsize, 1, h, w}, batch.target.options());
 
+  // The target's (and the right image's) SSIM statistics are the same for every source and scale.
+  std::optional<TargetStatistics> target_stats, stereo_stats;
+  if (options.shared_target_statistics) {
+    at::NoGradGuard no_grad;
+    target_stats.emplace(batch.target);
+    if (options.right_depth) stereo_stats.emplace(batch.stereo);
+  }
   // The unwarped sources' errors (auto-mask), once for all scales; a tiny offset lets a warped
   // source win ties.
   at::Tensor identity;
   if (options.automask) {
     at::NoGradGuard no_grad;
-    std::vector<at::Tensor> errors;
-    for (const at::Tensor& s : sources) errors.push_back(PhotometricError(s, batch.target, alpha) + 1e-5);
-    identity = std::get<0>(at::cat(errors, 1).min(1, true));
+    const at::Tensor unwarped = at::cat(sources, 0);
+    const at::Tensor errors = options.shared_target_statistics
+                                  ? FusedPhotometricErrors(unwarped, *target_stats, alpha)
+                                  : PhotometricError(unwarped, batch.target.repeat({3, 1, 1, 1}), alpha);
+    identity = std::get<0>(errors.view({3, bsize, 1, h, w}).min(0)) + 1e-5;
   }
-
   LossTerms terms;
   at::Tensor total = at::zeros({}, batch.target.options());
   const int scales = options.scales;
@@ -179,7 +363,9 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
       warped.push_back(image);
     }
-    const at::Tensor errors = PhotometricError(at::cat(warped, 0), batch.target.repeat({3, 1, 1, 1}), alpha)
+    const at::Tensor errors = (options.shared_target_statistics
+                                   ? FusedPhotometricErrors(at::cat(warped, 0), *target_stats, alpha)
+                                   : PhotometricError(at::cat(warped, 0), batch.target.repeat({3, 1, 1, 1}), alpha))
                                   .view({3, bsize, 1, h, w})
                                   .permute({1, 0, 2, 3, 4})
                                   .reshape({bsize, 3, h, w});
@@ -207,7 +393,8 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       at::Tensor synthesized =
           WarpSource(batch.target, right_depth, batch.intrinsics, StereoTransform(batch.baseline, -1.0));
       // The stereo brightness map is I_t ~ a I^s + b, so I^s ~ (I_t - b) / a.
-      if (options.affine) synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
+      if (options.affine)
+        synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
       at::Tensor right_valid =
           options.overexposed < 1.0
               ? (std::get<0>(batch.stereo.max(1, true)) < options.overexposed).to(batch.stereo.dtype())
@@ -215,8 +402,10 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       // D^s is the depth of the camera to the target's right: samples whose stereo partner is on
       // the left (a right-camera target of a split file) do not train it.
       right_valid = right_valid * (batch.baseline > 0).to(right_valid.dtype()).view({-1, 1, 1, 1});
-      const at::Tensor right = (PhotometricError(synthesized, batch.stereo, alpha) * right_valid).sum() /
-                               right_valid.sum().clamp_min(1.0);
+      const at::Tensor right_error = options.shared_target_statistics
+                                         ? FusedPhotometricErrors(synthesized, *stereo_stats, alpha)
+                                         : PhotometricError(synthesized, batch.stereo, alpha);
+      const at::Tensor right = (right_error * right_valid).sum() / right_valid.sum().clamp_min(1.0);
       terms.right += right.item<double>() / scales;
       scale_loss = scale_loss + right;
     }

@@ -25,8 +25,8 @@ struct LossBatch {
 // What the loss needs from PoseNet, per source in the order prev, next, stereo.
 struct SourceMotion {
   at::Tensor prev_from_target, next_from_target;  // [B, 4, 4].
-  std::vector<at::Tensor> a, b;  // 3 x [B, 1]: target ~ a * source + b (prev, next, stereo).
-  std::vector<at::Tensor> raw_a, raw_b;  // PoseNet's own a, b of the 3 pairs (what L_ab regularizes).
+  std::vector<at::Tensor> a, b;                   // 3 x [B, 1]: target ~ a * source + b (prev, next, stereo).
+  std::vector<at::Tensor> raw_a, raw_b;           // PoseNet's own a, b of the 3 pairs (what L_ab regularizes).
 };
 
 // Turns PoseNet outputs for the pairs (prev, target), (target, next), (target, stereo) into the
@@ -35,13 +35,13 @@ SourceMotion MotionFromPoseNet(const PoseOutput& prev_target, const PoseOutput& 
                                const PoseOutput& target_stereo);
 
 struct LossTerms {
-  at::Tensor total;          // Scalar, differentiable.
-  double photometric = 0;    // Mean over scales of the (uncertainty-weighted) min reprojection term.
-  double reprojection = 0;   // Mean over scales of the plain min reprojection error (comparable across presets).
-  double right = 0;          // Mean over scales of the right-depth term.
-  double smoothness = 0;     // Weighted smoothness, mean over scales.
-  double ab = 0;             // beta * L_ab.
-  double automasked = 0;     // Fraction of pixels the auto-mask ignores (scale 0).
+  at::Tensor total;         // Scalar, differentiable.
+  double photometric = 0;   // Mean over scales of the (uncertainty-weighted) min reprojection term.
+  double reprojection = 0;  // Mean over scales of the plain min reprojection error (comparable across presets).
+  double right = 0;         // Mean over scales of the right-depth term.
+  double smoothness = 0;    // Weighted smoothness, mean over scales.
+  double ab = 0;            // beta * L_ab.
+  double automasked = 0;    // Fraction of pixels the auto-mask ignores (scale 0).
 };
 
 LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const DepthOutput& depth,
@@ -53,6 +53,15 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
 at::Tensor SsimDissimilarity(const at::Tensor& x, const at::Tensor& y);
 // alpha/2 (1 - SSIM) + (1 - alpha) |x - y|, averaged over channels: [B, 1, H, W].
 at::Tensor PhotometricError(const at::Tensor& x, const at::Tensor& y, double alpha);
+// The target's part of SSIM, computed once for all sources and scales.
+struct TargetStatistics {
+  explicit TargetStatistics(const at::Tensor& target);  // [B, C, H, W].
+  at::Tensor image, padded, mean, variance;
+};
+// PhotometricError of K images per target ([K * B, C, H, W], grouped by k) against `target`.
+at::Tensor PhotometricErrors(const at::Tensor& x, const TargetStatistics& target, double alpha);
+// The same value with a hand-written forward and backward (CPU, float; otherwise PhotometricErrors).
+at::Tensor FusedPhotometricErrors(const at::Tensor& x, const TargetStatistics& target, double alpha);
 // The source image seen from the target camera: each target pixel back-projected with `depth`
 // [B, 1, H, W] and `intrinsics` [B, 3, 3], moved by `source_from_target` [B, 4, 4], projected and
 // sampled bilinearly (border padding): [B, C, H, W].

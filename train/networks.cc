@@ -39,8 +39,8 @@ BasicBlockImpl::BasicBlockImpl(int64_t in_channels, int64_t out_channels, int64_
   conv2_ = register_module("conv2", Conv(out_channels, out_channels, 3, 1, 1, false));
   bn2_ = register_module("bn2", nn::BatchNorm2d(out_channels));
   if (stride != 1 || in_channels != out_channels) {
-    downsample_ = register_module(
-        "downsample", nn::Sequential(Conv(in_channels, out_channels, 1, stride, 0, false), nn::BatchNorm2d(out_channels)));
+    downsample_ = register_module("downsample", nn::Sequential(Conv(in_channels, out_channels, 1, stride, 0, false),
+                                                               nn::BatchNorm2d(out_channels)));
   }
 }
 
@@ -166,8 +166,8 @@ PoseNetImpl::PoseNetImpl() {
 PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor& second) {
   const torch::Tensor x = at::cat({NormalizeImage(first), NormalizeImage(second)}, 1);
   const torch::Tensor features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
-  const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;         // [B, 6]
-  const torch::Tensor ab = ab_head_(features).flatten(1);                           // [B, 2]
+  const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;           // [B, 6]
+  const torch::Tensor ab = ab_head_(features).flatten(1);                            // [B, 2]
   PoseOutput out;
   out.axis_angle = pose.narrow(1, 0, 3);
   out.translation = pose.narrow(1, 3, 3);
@@ -247,9 +247,9 @@ int ImportTorchvisionResNet18(const std::string& path, ResNet18Encoder& encoder)
     const auto it = source.find(name);
     D3VO_CHECK_AS(DataError, it != source.end(),
                   path << " has no tensor '" << name << "' (" << source.size() << " tensors; not a ResNet-18?)");
-    D3VO_CHECK_AS(DataError, it->second.sizes() == target.sizes(),
-                  path << ": '" << name << "' has shape " << it->second.sizes() << ", ResNet-18 needs "
-                       << target.sizes());
+    D3VO_CHECK_AS(
+        DataError, it->second.sizes() == target.sizes(),
+        path << ": '" << name << "' has shape " << it->second.sizes() << ", ResNet-18 needs " << target.sizes());
     target.copy_(it->second.to(target.dtype()));
     ++copied;
   };

@@ -221,8 +221,9 @@ double TrainingSet::MotionScore(const TrainingSample& sample) {
 
 std::string TrainingSet::Describe() const {
   std::ostringstream out;
-  out << datasets_.front()->layout() << ", " << datasets_.size() << (datasets_.size() == 1 ? " sequence, " : " sequences, ")
-      << train_.size() << " train / " << val_.size() << " val frames at " << options_.width << "x" << options_.height;
+  out << datasets_.front()->layout() << ", " << datasets_.size()
+      << (datasets_.size() == 1 ? " sequence, " : " sequences, ") << train_.size() << " train / " << val_.size()
+      << " val frames at " << options_.width << "x" << options_.height;
   return out.str();
 }
 

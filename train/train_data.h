@@ -24,18 +24,18 @@
 namespace d3vo {
 
 struct TrainDataOptions {
-  std::string split;              // "" : every frame with both neighbours; else a split file (folder frame l|r).
-  std::string val_split;          // Validation split file ("" : every val_every-th frame of the data).
-  std::string val_data;           // Validate on this dataset folder instead (e.g. a drive of another seed).
-  int val_every = 20;             // Without val_split: every Nth frame is held out for validation (0: none).
-  int width = 416;                // Training size (multiples of 32); images are resized to it.
+  std::string split;      // "" : every frame with both neighbours; else a split file (folder frame l|r).
+  std::string val_split;  // Validation split file ("" : every val_every-th frame of the data).
+  std::string val_data;   // Validate on this dataset folder instead (e.g. a drive of another seed).
+  int val_every = 20;     // Without val_split: every Nth frame is held out for validation (0: none).
+  int width = 416;        // Training size (multiples of 32); images are resized to it.
   int height = 128;
-  bool flip = true;               // Horizontal flip with probability 0.5 (stereo roles swapped).
-  double colour_jitter = 0.2;     // Brightness / contrast / saturation factors in [1 - j, 1 + j], p = 0.5.
-  double hue_jitter = 0.05;       // Hue rotation in [-h, h] turns.
+  bool flip = true;                 // Horizontal flip with probability 0.5 (stereo roles swapped).
+  double colour_jitter = 0.2;       // Brightness / contrast / saturation factors in [1 - j, 1 + j], p = 0.5.
+  double hue_jitter = 0.05;         // Hue rotation in [-h, h] turns.
   double static_threshold = 0.003;  // Mean |I_t - I_{t+1}| below this: a static frame, skipped (0: keep all).
-  int loader_threads = 2;         // Threads decoding and augmenting batches ahead of the training step.
-  int prefetch = 4;               // Batches prepared ahead.
+  int loader_threads = 2;           // Threads decoding and augmenting batches ahead of the training step.
+  int prefetch = 4;                 // Batches prepared ahead.
 
   template <class V>
   void VisitFields(V& v) {
@@ -61,7 +61,7 @@ struct TrainingSample {
   std::array<double, 4> intrinsics{};  // fx, fy, cx, cy at the training size.
   // The stereo image's camera sits at +baseline along x of the target camera (negative: to its left).
   double baseline = 0;
-  size_t item = 0;                     // Index into the list the sample came from.
+  size_t item = 0;  // Index into the list the sample came from.
   bool flipped = false;
 };
 

@@ -11,17 +11,20 @@
 namespace d3vo {
 
 struct LossOptions {
-  bool automask = true;        // Monodepth2's auto-mask: a pixel whose unwarped source matches better is ignored.
-  bool affine = true;          // Map each warped source a I + b (a, b from PoseNet) before the error.
-  bool uncertainty = true;     // L = r / Sigma + log Sigma (else the plain min reprojection error).
-  bool right_depth = true;     // Synthesize I_t^s from I_t with D_t^s and compare it with I_t^s.
-  double ssim_weight = 0.85;   // alpha in r = alpha/2 (1 - SSIM) + (1 - alpha) |I - I'|_1.
-  double smoothness = 1e-3;    // lambda of the edge-aware smoothness at scale 0 (halved per scale).
-  double ab_weight = 1e-2;     // beta of L_ab = sum (a - 1)^2 + b^2.
-  double overexposed = 0.99;   // Target pixels with a channel at or above this are masked (>= 1: off).
-  double min_depth = 0.1;      // Disparity 1 maps to this depth (metres) ...
-  double max_depth = 100.0;    // ... and disparity 0 to this one.
-  int scales = 4;              // Decoder scales in the loss (1..4), each upsampled to full resolution.
+  bool automask = true;       // Monodepth2's auto-mask: a pixel whose unwarped source matches better is ignored.
+  bool affine = true;         // Map each warped source a I + b (a, b from PoseNet) before the error.
+  bool uncertainty = true;    // L = r / Sigma + log Sigma (else the plain min reprojection error).
+  bool right_depth = true;    // Synthesize I_t^s from I_t with D_t^s and compare it with I_t^s.
+  double ssim_weight = 0.85;  // alpha in r = alpha/2 (1 - SSIM) + (1 - alpha) |I - I'|_1.
+  double smoothness = 1e-3;   // lambda of the edge-aware smoothness at scale 0 (halved per scale).
+  double ab_weight = 1e-2;    // beta of L_ab = sum (a - 1)^2 + b^2.
+  double overexposed = 0.99;  // Target pixels with a channel at or above this are masked (>= 1: off).
+  double min_depth = 0.1;     // Disparity 1 maps to this depth (metres) ...
+  double max_depth = 100.0;   // ... and disparity 0 to this one.
+  int scales = 4;             // Decoder scales in the loss (1..4), each upsampled to full resolution.
+  // The target's SSIM statistics once per batch and the fused photometric error (false: the plain
+  // tensor-operation way, per source and scale; the same value).
+  bool shared_target_statistics = true;
 
   template <class V>
   void VisitFields(V& v) {
@@ -36,6 +39,7 @@ struct LossOptions {
     v("min_depth", min_depth);
     v("max_depth", max_depth);
     v("scales", scales);
+    v("shared_target_statistics", shared_target_statistics);
   }
   void Check(const std::string& prefix) const;
   // "baseline" (Monodepth2-style: min reprojection, auto-mask, smoothness), "ab" (+ affine
@@ -49,16 +53,16 @@ struct LossOptions {
 struct TrainOptions {
   TrainDataOptions data;
   LossOptions loss;
-  int batch_size = 4;              // Samples per step.
-  int epochs = 20;                 // Passes over the training frames (when steps is 0).
-  long steps = 0;                  // Total steps (0: epochs x steps per epoch).
-  double learning_rate = 1e-4;     // Adam's step size ...
-  double lr_drop_at = 0.75;        // ... divided by 10 after this fraction of the steps.
-  std::string encoder_weights;     // A torchvision ResNet-18 state dict (scripts/export_torchvision_resnet18.py).
-  long checkpoint_every = 500;     // Steps between checkpoints (also at the end of each epoch and of the run).
-  long validate_every = 0;         // Steps between validations (0: at the end of each epoch).
-  int val_frames = 100;            // Validation frames per validation (0: no validation).
-  double max_minutes = 0;          // Stop (with a checkpoint) after this much training time (0: no limit).
+  int batch_size = 4;           // Samples per step.
+  int epochs = 20;              // Passes over the training frames (when steps is 0).
+  long steps = 0;               // Total steps (0: epochs x steps per epoch).
+  double learning_rate = 1e-4;  // Adam's step size ...
+  double lr_drop_at = 0.75;     // ... divided by 10 after this fraction of the steps.
+  std::string encoder_weights;  // A torchvision ResNet-18 state dict (scripts/export_torchvision_resnet18.py).
+  long checkpoint_every = 500;  // Steps between checkpoints (also at the end of each epoch and of the run).
+  long validate_every = 0;      // Steps between validations (0: at the end of each epoch).
+  int val_frames = 100;         // Validation frames per validation (0: no validation).
+  double max_minutes = 0;       // Stop (with a checkpoint) after this much training time (0: no limit).
 
   template <class V>
   void VisitFields(V& v) {

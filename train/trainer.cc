@@ -1,9 +1,11 @@
 #include "train/trainer.h"
 
 #include <ATen/ATen.h>
+#include <sys/resource.h>
 #include <torch/optim/adam.h>
 #include <torch/serialize/archive.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -121,8 +123,9 @@ StepResult Forward(DepthNet& depth_net, PoseNet& pose_net, const LossOptions& op
 }
 
 Json TermsJson(const LossTerms& t) {
-  return Json{{"total", t.total.item<double>()}, {"photometric", t.photometric}, {"reprojection", t.reprojection},
-              {"right", t.right},                {"smoothness", t.smoothness},   {"ab", t.ab},
+  return Json{{"total", t.total.item<double>()}, {"photometric", t.photometric},
+              {"reprojection", t.reprojection},  {"right", t.right},
+              {"smoothness", t.smoothness},      {"ab", t.ab},
               {"automasked", t.automasked}};
 }
 
@@ -226,6 +229,7 @@ class Training {
     if (n == 0) return Json::object();
     double loss = 0, reprojection = 0;
     std::vector<DepthMetrics> metrics;
+    std::vector<double> scales;  // median(truth) / median(prediction) per image.
     for (size_t k = 0; k < n; ++k) {
       // Evenly spread over the validation frames.
       const TrainingItem& item = items[k * items.size() / n];
@@ -238,13 +242,17 @@ class Training {
       if (!truth) continue;
       const DepthOutput out = depth_net_->forward(batch.target);
       const at::Tensor depth = DisparityToDepth(out.disparity[0], options_.loss.min_depth, options_.loss.max_depth);
-      metrics.push_back(ComputeDepthMetrics(ResizeDepth(depth, truth->width(), truth->height()), *truth, 1e-3,
-                                            std::min(80.0, options_.loss.max_depth)));
+      const GreyImage predicted = ResizeDepth(depth, truth->width(), truth->height());
+      const double cap = std::min(80.0, options_.loss.max_depth);
+      metrics.push_back(ComputeDepthMetrics(predicted, *truth, 1e-3, cap));
+      scales.push_back(MedianScale(predicted, *truth, 1e-3, cap));
     }
     Json record{{"loss", loss}, {"reprojection", reprojection}, {"frames", n}};
     if (!metrics.empty()) {
       record["depth"] = MeanDepthMetrics(metrics).ToJson();
       record["depth"]["frames"] = metrics.size();
+      std::nth_element(scales.begin(), scales.begin() + scales.size() / 2, scales.end());
+      record["depth"]["median_scale"] = scales[scales.size() / 2];  // 1: metric scale exact.
       record["depth"]["source"] = "synthetic ground truth, metric (no median scaling), cap 80 m";
     }
     return record;
@@ -262,13 +270,14 @@ class Training {
 Json DatasetRecord(const TrainingSet& set) {
   const StereoDataset& d = set.dataset(0);
   const StereoRig rig = d.Rig();
-  return Json{{"layout", d.layout()},
-              {"root", d.root()},
-              {"baseline", rig.baseline()},
-              {"image_size", {rig.left().width(), rig.left().height()}},
-              {"camera", {{"fx", rig.left().fx()}, {"fy", rig.left().fy()}, {"cx", rig.left().cx()}, {"cy", rig.left().cy()}}},
-              {"train_frames", set.train_items().size()},
-              {"val_frames", set.val_items().size()}};
+  return Json{
+      {"layout", d.layout()},
+      {"root", d.root()},
+      {"baseline", rig.baseline()},
+      {"image_size", {rig.left().width(), rig.left().height()}},
+      {"camera", {{"fx", rig.left().fx()}, {"fy", rig.left().fy()}, {"cx", rig.left().cx()}, {"cy", rig.left().cy()}}},
+      {"train_frames", set.train_items().size()},
+      {"val_frames", set.val_items().size()}};
 }
 
 }  // namespace
@@ -354,12 +363,13 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
               {"lr", lr},
               {"loss", TermsJson(r.terms)},
               {"samples_per_s", options.batch_size / std::max(step_s, 1e-9)},
-              {"ms", {{"data_wait", Ms(t0, t1)},
-                      {"networks", r.ms_networks},
-                      {"loss", r.ms_loss},
-                      {"backward", ms_backward},
-                      {"optimizer", ms_optimizer},
-                      {"step", step_s * 1000}}},
+              {"ms",
+               {{"data_wait", Ms(t0, t1)},
+                {"networks", r.ms_networks},
+                {"loss", r.ms_loss},
+                {"backward", ms_backward},
+                {"optimizer", ms_optimizer},
+                {"step", step_s * 1000}}},
               {"elapsed_s", std::chrono::duration<double>(t2 - start).count()}};
     train_log.AppendLine(line.dump() + "\n");
     summary.last_loss = loss;
@@ -369,8 +379,8 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
     progress.SetStatus(status.str());
     progress.Advance();
     const bool epoch_end = step % loader.steps_per_epoch() == 0;
-    const bool out_of_time =
-        options.max_minutes > 0 && std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
+    const bool out_of_time = options.max_minutes > 0 &&
+                             std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
     if (step % options.checkpoint_every == 0 || epoch_end || step == total || out_of_time) {
       training.Save(checkpoint, step, dataset);
     }
@@ -458,21 +468,20 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
                                << std::string(e.what_without_backtrace()).substr(0, 200));
   }
   const TrainOptions& o = info.options;
-  const Json metadata{
-      {"format", kModelFormat},
-      {"format_version", kModelFormatVersion},
-      {"d3vo_version", D3VO_VERSION},
-      {"input_size", {o.data.width, o.data.height}},
-      {"depth_range", {o.loss.min_depth, o.loss.max_depth}},
-      {"baseline", info.dataset.value("baseline", 0.0)},
-      {"training_camera", info.dataset.value("camera", Json::object())},
-      {"training_image_size", info.dataset.value("image_size", Json::array())},
-      {"normalization", {{"mean", kImageMean}, {"std", kImageStd}, {"input", "RGB in [0, 1]"}}},
-      {"outputs", {"left disparity", "right disparity", "uncertainty"}},
-      {"loss_terms", o.loss.Terms()},
-      {"trained_steps", info.step},
-      {"training_data", info.dataset.value("root", info.data)},
-      {"seed", info.seed}};
+  const Json metadata{{"format", kModelFormat},
+                      {"format_version", kModelFormatVersion},
+                      {"d3vo_version", D3VO_VERSION},
+                      {"input_size", {o.data.width, o.data.height}},
+                      {"depth_range", {o.loss.min_depth, o.loss.max_depth}},
+                      {"baseline", info.dataset.value("baseline", 0.0)},
+                      {"training_camera", info.dataset.value("camera", Json::object())},
+                      {"training_image_size", info.dataset.value("image_size", Json::array())},
+                      {"normalization", {{"mean", kImageMean}, {"std", kImageStd}, {"input", "RGB in [0, 1]"}}},
+                      {"outputs", {"left disparity", "right disparity", "uncertainty"}},
+                      {"loss_terms", o.loss.Terms()},
+                      {"trained_steps", info.step},
+                      {"training_data", info.dataset.value("root", info.data)},
+                      {"seed", info.seed}};
   torch::serialize::OutputArchive out, depth_out, pose_out;
   depth_net->save(depth_out);
   pose_net->save(pose_out);
@@ -496,9 +505,9 @@ Json ReadModelMetadata(const std::string& model_path) {
   D3VO_CHECK_AS(IoError, metadata.value("format", "") == kModelFormat,
                 model_path << " is not a d3vo model file (format '" << metadata.value("format", "") << "')");
   const int version = metadata.value("format_version", 0);
-  D3VO_CHECK_AS(DataError, version == kModelFormatVersion,
-                model_path << " has model format version " << version << "; this d3vo reads version "
-                           << kModelFormatVersion);
+  D3VO_CHECK_AS(
+      DataError, version == kModelFormatVersion,
+      model_path << " has model format version " << version << "; this d3vo reads version " << kModelFormatVersion);
   return metadata;
 }
 
@@ -528,6 +537,53 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
   model.depth_net->eval();
   model.pose_net->eval();
   return model;
+}
+
+}  // namespace d3vo
+
+namespace d3vo {
+
+StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss) {
+  TrainOptions options;
+  options.loss = loss;
+  TrainRun run;
+  Training training(options, run);
+  // Smooth random images (a blurred noise field) and a plausible camera: the cost does not depend on
+  // the content, but saturated or constant images would skip work in masks.
+  at::manual_seed(1);
+  const auto image = [&] {
+    return at::avg_pool2d(at::rand({batch, 3, height + 4, width + 4}), {5, 5}, {1, 1}).clamp(0, 0.95);
+  };
+  LossBatch b;
+  b.target = image(), b.prev = image(), b.next = image(), b.stereo = image();
+  b.intrinsics = at::zeros({batch, 3, 3});
+  b.intrinsics.select(1, 0).select(1, 0).fill_(0.58 * width);
+  b.intrinsics.select(1, 1).select(1, 1).fill_(1.92 * height);
+  b.intrinsics.select(1, 0).select(1, 2).fill_(0.5 * width);
+  b.intrinsics.select(1, 1).select(1, 2).fill_(0.5 * height);
+  b.intrinsics.select(1, 2).select(1, 2).fill_(1.0);
+  b.baseline = at::full({batch}, 0.54);
+  std::vector<std::array<double, 5>> times;
+  for (int i = 0; i < steps + 2; ++i) {
+    const auto t0 = Clock::now();
+    double backward = 0, optimizer = 0;
+    const StepResult r = training.Step(b, &backward, &optimizer);
+    const double total = Ms(t0, Clock::now());
+    if (i >= 2) times.push_back({r.ms_networks, r.ms_loss, backward, optimizer, total});
+  }
+  const auto median = [&](int k) {
+    std::vector<double> v;
+    for (const auto& t : times) v.push_back(t[static_cast<size_t>(k)]);
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  StepTiming t;
+  t.networks_ms = median(0), t.loss_ms = median(1), t.backward_ms = median(2), t.optimizer_ms = median(3);
+  t.total_ms = median(4);
+  struct rusage usage {};
+  getrusage(RUSAGE_SELF, &usage);
+  t.peak_rss_mb = static_cast<double>(usage.ru_maxrss) / 1024.0;
+  return t;
 }
 
 }  // namespace d3vo

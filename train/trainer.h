@@ -11,23 +11,23 @@
 namespace d3vo {
 
 struct TrainRun {
-  std::string data;        // Dataset folder (or the root of a split file's folders).
-  std::string out;         // Run folder: checkpoint.pt, train.jsonl, val.jsonl.
-  uint64_t seed = 1;       // Initialization, sample order and augmentation.
+  std::string data;   // Dataset folder (or the root of a split file's folders).
+  std::string out;    // Run folder: checkpoint.pt, train.jsonl, val.jsonl.
+  uint64_t seed = 1;  // Initialization, sample order and augmentation.
   std::string device = "cpu";
-  bool resume = false;     // Continue from out/checkpoint.pt (exactly as an uninterrupted run would).
-  long stop_at_step = 0;   // Stop (with a checkpoint) once this step is done (0: run to the end).
+  bool resume = false;    // Continue from out/checkpoint.pt (exactly as an uninterrupted run would).
+  long stop_at_step = 0;  // Stop (with a checkpoint) once this step is done (0: run to the end).
   // Called after every validation with the run folder (the command draws the loss curves).
   std::function<void(const std::string& out)> on_validation;
 };
 
 struct TrainSummary {
-  long steps = 0;            // Steps done in total (after resuming, including the earlier ones).
-  double seconds = 0;        // Training time of this process.
+  long steps = 0;      // Steps done in total (after resuming, including the earlier ones).
+  double seconds = 0;  // Training time of this process.
   double samples_per_second = 0;
   double last_loss = 0;
-  Json last_validation;      // The last validation record ({} when none ran).
-  std::string checkpoint;    // The last checkpoint written.
+  Json last_validation;    // The last validation record ({} when none ran).
+  std::string checkpoint;  // The last checkpoint written.
 };
 
 // Trains DepthNet and PoseNet. Writes out/checkpoint.pt (atomically) every checkpoint_every steps,
@@ -55,6 +55,14 @@ Json ExportModel(const std::string& checkpoint, const std::string& model_path);
 // The metadata of a model file. Throws IoError for a truncated or foreign file and DataError for
 // an unsupported format version.
 Json ReadModelMetadata(const std::string& model_path);
+
+// One full training step (DepthNet, PoseNet for the 3 pairs, every enabled loss term, backward,
+// Adam) on synthetic inputs, timed per part: the median over `steps` after 2 warm-up steps.
+struct StepTiming {
+  double networks_ms = 0, loss_ms = 0, backward_ms = 0, optimizer_ms = 0, total_ms = 0;
+  double peak_rss_mb = 0;  // Of the whole process, after the steps.
+};
+StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss);
 
 // Model file format.
 constexpr const char* kModelFormat = "d3vo-model";

@@ -215,6 +215,26 @@ TEST_F(TinyKittiRaw, MissingAndEmptyFoldersAreClearErrors) {
   EXPECT_THROW_WITH(OpenDataset(dir_.File("nowhere")), IoError, "does not exist");
   CreateDirectories(dir_.File("empty"));
   EXPECT_THROW_WITH(OpenDataset(dir_.File("empty")), IoError, "matches no known layout");
+  // A symlink loop is named as such, not as a missing folder.
+  fs::create_symlink(dir_.File("loop_b"), dir_.File("loop_a"));
+  fs::create_symlink(dir_.File("loop_a"), dir_.File("loop_b"));
+  EXPECT_THROW_WITH(OpenDataset(dir_.File("loop_a")), IoError, "symbolic links");
+  // A KITTI odometry sequence without calib.txt names the missing file.
+  CreateDirectories(dir_.File("odometry/image_0"));
+  EXPECT_THROW_WITH(OpenDataset(dir_.File("odometry")), IoError, "calib.txt is missing");
+  // Binary garbage in a calibration file is not echoed to the terminal.
+  CreateDirectories(dir_.File("garbage/image_0"));
+  const std::string garbage("P0 \x01\x02\xff\x1b[2J binary", 19);
+  dir_.Write("garbage/calib.txt", garbage + "\n");
+  try {
+    OpenDataset(dir_.File("garbage"));
+    ADD_FAILURE() << "garbage calibration accepted";
+  } catch (const Error& e) {
+    const std::string message = e.what();
+    EXPECT_EQ(message.find('\x1b'), std::string::npos) << message;
+    EXPECT_EQ(message.find('\xff'), std::string::npos) << message;
+    EXPECT_NE(message.find("\\x1b"), std::string::npos) << message;
+  }
   for (const auto& file : ListFiles(drive_ + "/image_03/data", ".png")) fs::remove(file);
   EXPECT_THROW_WITH(KittiRawDrive{drive_}, IoError, "image_03/data holds no .png images");
 }
@@ -272,7 +292,8 @@ TEST(KittiOdometry, BadCalibrationAndTimes) {
   EXPECT_THROW_WITH(KittiOdometrySequence{seq}, CalibrationError, "fx=0");
   dir.Write("sequences/00/calib.txt", calib);
   dir.Write("sequences/00/times.txt", "0\n0.1\n0.2\n0.2\n0.4\n0.5\n");
-  EXPECT_THROW_WITH(KittiOdometrySequence{seq}, DataError, "times.txt line 4: timestamp 0.2 is not after 0.2");
+  EXPECT_THROW_WITH(KittiOdometrySequence{seq}, DataError,
+                    "times.txt line 4: timestamp 0.200000000 is not after 0.200000000");
   dir.Write("sequences/00/times.txt", "0\n0.1\n0.2\n0.3\n0.4\n0.5\n");
   EXPECT_EQ(KittiOdometrySequence(seq).NumFrames(), 6u);
   dir.Write("poses/00.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");

@@ -80,15 +80,25 @@ TEST(Trajectory, BadLinesNameFileAndLine) {
   EXPECT_THROW_WITH(ReadKittiTrajectory(dir.Write("c.txt", "")), DataError, "empty file");
   EXPECT_THROW_WITH(ReadKittiTrajectory(dir.Write("r.txt", "2 0 0 0 0 1 0 0 0 0 1 0\n")), DataError,
                     "r.txt line 1: pose rotation is invalid");
-  EXPECT_THROW_WITH(ReadTumTrajectory(dir.Write("d.txt", "1 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n")), DataError,
-                    "d.txt line 2: timestamp 1 is not after 1");
+  // Repeated stamps (camera-rate estimates, TUM RGB-D ground truth) keep the first pose; decreasing
+  // ones are refused, with every digit of the stamps in the message.
+  const Trajectory repeated =
+      ReadTumTrajectory(dir.Write("d.txt", "1 0 0 0 0 0 0 1\n1 5 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n"));
+  ASSERT_EQ(repeated.size(), 2u);
+  EXPECT_EQ(repeated[0].world_from_cam.translation().x(), 0.0);
+  EXPECT_THROW_WITH(
+      ReadTumTrajectory(dir.Write("dd.txt", "1403715273.262142 0 0 0 0 0 0 1\n1403715273.262141 0 0 0 0 0 0 1\n")),
+      DataError, "dd.txt line 2: timestamp 1403715273.262141000 is before 1403715273.262142000");
+  const Trajectory euroc_repeated =
+      ReadEurocGroundTruth(dir.Write("rep.csv", "#h\n5,0,0,0,1,0,0,0\n5,1,0,0,1,0,0,0\n6,0,0,0,1,0,0,0\n"));
+  EXPECT_EQ(euroc_repeated.size(), 2u);
   EXPECT_THROW_WITH(ReadTumTrajectory(dir.Write("e.txt", "# comment\n1 0 0 0 0 0 0\n")), DataError,
                     "e.txt line 2: 7 columns, expected 8");
   EXPECT_THROW_WITH(ReadTumTrajectory(dir.Write("q.txt", "1 0 0 0 0 0 0 2\n")), DataError, "quaternion has norm 2");
   EXPECT_THROW_WITH(ReadEurocGroundTruth(dir.Write("f.csv", "#h\n5,0,0,0,1,0,0,0\n4,0,0,0,1,0,0,0\n")), DataError,
-                    "f.csv line 3: timestamp 4 ns is not after line 2");
+                    "f.csv line 3: timestamp 4 ns is before line 2 (5 ns)");
   EXPECT_THROW_WITH(ReadTimestamps(dir.Write("times.txt", "0.0\n0.1\n0.1\n")), DataError,
-                    "times.txt line 3: timestamp 0.1 is not after 0.1");
+                    "times.txt line 3: timestamp 0.100000000 is not after 0.100000000");
   EXPECT_THROW_WITH(DetectTrajectoryFormat(dir.Write("g.txt", "1 2 3\n")), DataError, "g.txt line 1: 3 columns");
   EXPECT_THROW_WITH(ReadKittiTrajectory(dir.File("missing.txt")), IoError, "does not exist");
 }

@@ -107,7 +107,8 @@ TEST(CliSignals, TrainingStopsOnSigintWithACheckpointAndResumes) {
   const std::string out = dir.File("run");
   BackgroundD3vo train("train " + dir.File("data") +
                            " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=2"
-                           " --set train.steps=200 --set train.val_frames=0 --out " + out,
+                           " --set train.steps=200 --set train.val_frames=0 --out " +
+                           out,
                        out + ".log");
   ASSERT_TRUE(train.WaitUntil([&] { return CountLinesIn(out + "/train.jsonl") >= 2; }));
   train.Signal(SIGINT);

@@ -471,11 +471,12 @@ namespace {
 
 TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   testing::TempDir dir;
-  const RunResult synth = RunD3vo("synth --frames 8 --set width=160 --set height=96 --set velodyne=false --out " +
-                                  dir.File("data"));
+  const RunResult synth =
+      RunD3vo("synth --frames 8 --set width=160 --set height=96 --set velodyne=false --out " + dir.File("data"));
   ASSERT_EQ(synth.exit_code, 0) << synth.output;
-  const std::string tiny = " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=2"
-                           " --set train.steps=2 --set train.val_frames=1 --set train.data.val_every=3";
+  const std::string tiny =
+      " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=2"
+      " --set train.steps=2 --set train.val_frames=1 --set train.data.val_every=3";
   const RunResult train = RunD3vo("train " + dir.File("data") + tiny + " --loss full --out " + dir.File("run"));
   ASSERT_EQ(train.exit_code, 0) << train.output;
   EXPECT_NE(train.output.find("train ["), std::string::npos) << train.output;  // Progress bar.
@@ -507,7 +508,8 @@ TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   const RunResult bad_key = RunD3vo("train " + dir.File("data") + " --set train.data.widht=128 --out " + dir.File("x"));
   EXPECT_EQ(bad_key.exit_code, 2) << bad_key.output;
   EXPECT_NE(bad_key.output.find("widht"), std::string::npos) << bad_key.output;
-  const RunResult bad_size = RunD3vo("train " + dir.File("data") + " --set train.data.width=100 --out " + dir.File("x"));
+  const RunResult bad_size =
+      RunD3vo("train " + dir.File("data") + " --set train.data.width=100 --out " + dir.File("x"));
   EXPECT_EQ(bad_size.exit_code, 2) << bad_size.output;
   EXPECT_NE(bad_size.output.find("multiple of 32"), std::string::npos) << bad_size.output;
   EXPECT_EQ(RunD3vo("train " + dir.File("data") + " --loss mono --out " + dir.File("x")).exit_code, 2);

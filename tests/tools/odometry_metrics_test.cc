@@ -3,8 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iomanip>
+#include <sstream>
 
 #include "common/error.h"
+#include "common/trajectory.h"
 #include "tests/test_util.h"
 #include "tools/plot.h"
 
@@ -85,6 +88,76 @@ TEST(KittiMetric, ConstantYawDriftGivesKnownRrel) {
 TEST(KittiMetric, ShortTrajectoriesHaveNoSegments) {
   const std::vector<SE3> gt = StraightLine(50, 1.0);
   EXPECT_FALSE(EvaluateKitti(Pairs(gt, gt)).valid());
+}
+
+// The KITTI devkit's computation, written out on the files' matrices as they are (its Matrix::inv
+// is a general inverse), for comparing digits.
+std::pair<double, double> DevkitReference(const std::vector<Mat4>& est, const std::vector<Mat4>& gt) {
+  std::vector<double> dist{0.0};
+  for (size_t i = 1; i < gt.size(); ++i)
+    dist.push_back(dist.back() + (gt[i].block<3, 1>(0, 3) - gt[i - 1].block<3, 1>(0, 3)).norm());
+  double t = 0, r = 0;
+  int n = 0;
+  for (size_t first = 0; first < gt.size(); first += 10) {
+    for (double len : {100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0}) {
+      size_t last = gt.size();
+      for (size_t i = first; i < gt.size(); ++i) {
+        if (dist[i] > dist[first] + len) {
+          last = i;
+          break;
+        }
+      }
+      if (last == gt.size()) continue;
+      const Mat4 e = (est[first].inverse() * est[last]).inverse() * (gt[first].inverse() * gt[last]);
+      const double d = 0.5 * (e(0, 0) + e(1, 1) + e(2, 2) - 1.0);
+      r += std::acos(std::max(std::min(d, 1.0), -1.0)) / len;
+      t += e.block<3, 1>(0, 3).norm() / len;
+      ++n;
+    }
+  }
+  return {100.0 * t / n, 100.0 * r / n * 180.0 / M_PI};
+}
+
+TEST(KittiMetric, MatchesTheDevkitOnTheFilesRawMatrices) {
+  // Rotations as real result files hold them: 6 significant digits, so not exactly orthonormal.
+  testing::TempDir dir;
+  const std::vector<SE3> gt_poses = CurvyPath(400);
+  std::vector<SE3> est_poses;
+  for (size_t i = 0; i < gt_poses.size(); ++i) {
+    est_poses.push_back(SE3(gt_poses[i].rotation() * SO3::Exp(Vec3(0, 2e-4 * i, 0)), gt_poses[i].translation() * 1.01));
+  }
+  const auto write = [&](const std::vector<SE3>& poses, const std::string& name) {
+    std::ostringstream out;
+    out << std::setprecision(6);
+    for (const SE3& p : poses) {
+      const Mat34 m = p.matrix3x4();
+      for (int k = 0; k < 12; ++k) out << (k ? " " : "") << m(k / 4, k % 4);
+      out << "\n";
+    }
+    return dir.Write(name, out.str());
+  };
+  const Trajectory est = ReadKittiTrajectory(write(est_poses, "est.txt"));
+  const Trajectory gt = ReadKittiTrajectory(write(gt_poses, "gt.txt"));
+  std::vector<Mat4> est_raw, gt_raw;
+  for (const auto& [trajectory, raw] : {std::pair{&est, &est_raw}, std::pair{&gt, &gt_raw}}) {
+    for (const StampedPose& p : *trajectory) {
+      ASSERT_TRUE(p.raw.has_value());
+      Mat4 m = Mat4::Identity();
+      m.topRows<3>() = *p.raw;
+      raw->push_back(m);
+    }
+  }
+  const auto [t_ref, r_ref] = DevkitReference(est_raw, gt_raw);
+  const KittiResult result = EvaluateKitti(PairByIndex(est, gt, "est.txt", "gt.txt"));
+  ASSERT_TRUE(result.valid());
+  EXPECT_NEAR(result.t_rel_percent, t_ref, 1e-12 * t_ref);
+  EXPECT_NEAR(result.r_rel_deg_per_100m, r_ref, 1e-12 * r_ref);
+  // The re-orthonormalized poses give another r_rel in the digits the devkit prints: the test can tell.
+  std::vector<SE3> est_read, gt_read;
+  for (const StampedPose& p : est) est_read.push_back(p.world_from_cam);
+  for (const StampedPose& p : gt) gt_read.push_back(p.world_from_cam);
+  const KittiResult orthonormal = EvaluateKitti(Pairs(est_read, gt_read));
+  EXPECT_GT(std::abs(orthonormal.r_rel_deg_per_100m - r_ref), 1e-9);
 }
 
 TEST(Ate, AlignmentsRecoverKnownRigidAndSimilarityTransforms) {

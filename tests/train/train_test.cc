@@ -88,6 +88,23 @@ TEST(Loss, SsimAndPhotometricErrorMatchADirectPerPixelComputation) {
   EXPECT_NEAR(PhotometricError(x, x, 0.85).abs().max().item<double>(), 0.0, 1e-12);
 }
 
+TEST(Loss, SharedTargetStatisticsGiveTheSameErrors) {
+  const at::Tensor x = Rand({6, 3, 9, 11}, 8).to(at::kFloat), y = Rand({2, 3, 9, 11}, 9).to(at::kFloat);
+  const at::Tensor shared = PhotometricErrors(x, TargetStatistics(y), 0.85);
+  const at::Tensor plain = PhotometricError(x, y.repeat({3, 1, 1, 1}), 0.85);
+  ASSERT_EQ(shared.sizes(), plain.sizes());
+  EXPECT_LT((shared - plain).abs().max().item<double>(), 1e-6);
+  // The fused version: the same values and the same gradient as autograd through the plain one.
+  const at::Tensor xg = x.clone().requires_grad_(true), xf = x.clone().requires_grad_(true);
+  const at::Tensor weights = Rand({6, 1, 9, 11}, 10).to(at::kFloat);
+  const at::Tensor plain_loss = (PhotometricError(xg, y.repeat({3, 1, 1, 1}), 0.85) * weights).sum();
+  const at::Tensor fused = FusedPhotometricErrors(xf, TargetStatistics(y), 0.85);
+  EXPECT_LT((fused - plain).abs().max().item<double>(), 1e-6);
+  plain_loss.backward();
+  (fused * weights).sum().backward();
+  EXPECT_LT((xf.grad() - xg.grad()).abs().max().item<double>(), 1e-5 * xg.grad().abs().max().item<double>());
+}
+
 // ---------------------------------------------------------------- warping
 
 TEST(Loss, WarpingWithTheIdentityPoseReturnsTheSource) {
@@ -219,13 +236,14 @@ std::string SystemPythonWithTorchvision() {
 TEST(Networks, ImportsATorchvisionResNet18AndGivesTheSameFeatures) {
   const std::string python = SystemPythonWithTorchvision();
   if (python.empty()) {
-    if (testing::InCi()) FAIL() << "CI=true but /usr/bin/python3 has no torchvision (apt-get install python3-torchvision)";
+    if (testing::InCi())
+      FAIL() << "CI=true but /usr/bin/python3 has no torchvision (apt-get install python3-torchvision)";
     GTEST_SKIP() << "no python3-torchvision: apt-get install python3-torchvision";
   }
   testing::TempDir dir;
   const std::string script = std::string(D3VO_SOURCE_DIR) + "/scripts/export_torchvision_resnet18.py";
-  const std::string command = python + " " + script + " --seed 3 --out " + dir.File("r18.pt") + " --features " +
-                              dir.File("features.pt");
+  const std::string command =
+      python + " " + script + " --seed 3 --out " + dir.File("r18.pt") + " --features " + dir.File("features.pt");
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
   DepthNet depth;
   EXPECT_EQ(ImportTorchvisionResNet18(dir.File("r18.pt"), depth->encoder()), 120);  // 60 parameters + 60 buffers.
@@ -351,8 +369,8 @@ LossBatch RenderedBatch(const TrainingSet& set, int size) {
     k.back()[1][1] = s.intrinsics[1];
     baseline.push_back(at::full({1}, s.baseline, at::kFloat));
   }
-  return LossBatch{at::stack(target), at::stack(prev), at::stack(next), at::stack(stereo), at::stack(k),
-                   at::cat(baseline)};
+  return LossBatch{at::stack(target), at::stack(prev), at::stack(next),
+                   at::stack(stereo), at::stack(k),    at::cat(baseline)};
 }
 
 TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
@@ -375,8 +393,9 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   PoseNet pose;
   at::NoGradGuard no_grad;
   const DepthOutput d = depth->forward(batch.target);
-  const SourceMotion m = MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
-                                           pose->forward(batch.target, batch.stereo));
+  const SourceMotion m =
+      MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
+                        pose->forward(batch.target, batch.stereo));
   const LossTerms base = ComputeLoss(LossOptions::Preset("baseline"), batch, d, m);
   EXPECT_EQ(base.ab, 0.0);
   EXPECT_EQ(base.right, 0.0);
@@ -412,9 +431,9 @@ TEST(Training, TwentyStepsOnATinyBatchLowerTheLoss) {
   std::vector<double> losses;
   for (int step = 0; step < 20; ++step) {
     const DepthOutput d = depth->forward(batch.target);
-    const SourceMotion m = MotionFromPoseNet(pose->forward(batch.prev, batch.target),
-                                             pose->forward(batch.target, batch.next),
-                                             pose->forward(batch.target, batch.stereo));
+    const SourceMotion m =
+        MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
+                          pose->forward(batch.target, batch.stereo));
     const LossTerms t = ComputeLoss(options, batch, d, m);
     adam.zero_grad();
     t.total.backward();
@@ -454,14 +473,16 @@ std::map<std::string, at::Tensor> CheckpointTensors(const std::string& path) {
 TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   testing::TempDir dir;
   const std::string drive = RenderDrive(dir, 12);
-  TrainRun straight{drive, dir.File("straight"), 5};
+  TrainRun straight;
+  straight.data = drive, straight.out = dir.File("straight"), straight.seed = 5;
   CreateDirectories(straight.out);
   const TrainSummary a = RunTraining(TinyTraining(), straight);
   EXPECT_EQ(a.steps, 4);
   EXPECT_EQ(ReadTextLines(straight.out + "/train.jsonl").size(), 4u);
   EXPECT_TRUE(a.last_validation.contains("depth")) << a.last_validation.dump();  // Synthetic ground truth.
 
-  TrainRun split{drive, dir.File("split"), 5};
+  TrainRun split;
+  split.data = drive, split.out = dir.File("split"), split.seed = 5;
   CreateDirectories(split.out);
   split.stop_at_step = 2;
   EXPECT_EQ(RunTraining(TinyTraining(), split).steps, 2);
