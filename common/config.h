@@ -104,6 +104,17 @@ void FromJsonValue(const Json& value, const std::string& key, T* field) {
   } else if constexpr (std::is_same_v<T, bool>) {
     if (!value.is_boolean()) ThrowWrongType(key, "true or false", value);
     *field = value.get<bool>();
+  } else if constexpr (std::is_integral_v<T> && std::is_unsigned_v<T>) {
+    if (!value.is_number_integer()) ThrowWrongType(key, "an integer", value);
+    if (value.is_number_unsigned()) {
+      const auto v = value.get<unsigned long long>();
+      if (v > static_cast<unsigned long long>(std::numeric_limits<T>::max())) {
+        D3VO_THROW(ConfigError, "config key '" << key << "' = " << v << " does not fit its integer type");
+      }
+      *field = static_cast<T>(v);
+    } else {
+      D3VO_THROW(ConfigError, "config key '" << key << "' = " << value.get<long long>() << " must not be negative");
+    }
   } else if constexpr (std::is_integral_v<T>) {
     if (!value.is_number_integer()) ThrowWrongType(key, "an integer", value);
     const auto v = value.get<long long>();

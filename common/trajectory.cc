@@ -68,9 +68,13 @@ TrajectoryFormat ParseTrajectoryFormat(const std::string& name) {
 }
 
 std::string FullPrecision(double seconds) {
-  std::ostringstream out;
-  out << std::fixed << std::setprecision(9) << seconds;
-  return out.str();
+  // The shortest text that reads back as the same double.
+  for (int digits = 15; digits <= 17; ++digits) {
+    std::ostringstream out;
+    out << std::setprecision(digits) << seconds;
+    if (std::stod(out.str()) == seconds || digits == 17) return out.str();
+  }
+  return std::to_string(seconds);
 }
 
 namespace {

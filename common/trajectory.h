@@ -64,7 +64,8 @@ std::vector<std::pair<size_t, size_t>> AssociateTimestamps(const std::vector<dou
                                                            double max_dt, double offset = 0.0);
 
 std::vector<double> Timestamps(const Trajectory& trajectory);
-// Seconds with nanosecond digits ("1403715273.262142976"), for messages about timestamps.
+// Seconds with every digit the double holds ("1403715273.262142"; the shortest text that reads back
+// as the same number), for messages about timestamps.
 std::string FullPrecision(double seconds);
 
 }  // namespace d3vo

@@ -142,6 +142,7 @@ struct NoOptions {
 };
 
 int RunExport(const CommonFlags& flags, const std::string& checkpoint) {
+  RefuseUnusedFlags(flags, "export", false, false);
   ResolveCommandOptions<NoOptions>(flags);
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo export needs --out MODEL.d3vo");
   std::error_code ec;

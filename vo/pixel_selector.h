@@ -29,6 +29,7 @@ struct PixelSelectorOptions {
     v("threshold_offset", threshold_offset);
     v("coarse_factor", coarse_factor);
     v("border", border);
+    v("seed", seed);
   }
   void Check(const std::string& prefix) const;
 };

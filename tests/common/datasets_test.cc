@@ -293,7 +293,7 @@ TEST(KittiOdometry, BadCalibrationAndTimes) {
   dir.Write("sequences/00/calib.txt", calib);
   dir.Write("sequences/00/times.txt", "0\n0.1\n0.2\n0.2\n0.4\n0.5\n");
   EXPECT_THROW_WITH(KittiOdometrySequence{seq}, DataError,
-                    "times.txt line 4: timestamp 0.200000000 is not after 0.200000000");
+                    "times.txt line 4: timestamp 0.2 is not after 0.2");
   dir.Write("sequences/00/times.txt", "0\n0.1\n0.2\n0.3\n0.4\n0.5\n");
   EXPECT_EQ(KittiOdometrySequence(seq).NumFrames(), 6u);
   dir.Write("poses/00.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");

@@ -88,7 +88,7 @@ TEST(Trajectory, BadLinesNameFileAndLine) {
   EXPECT_EQ(repeated[0].world_from_cam.translation().x(), 0.0);
   EXPECT_THROW_WITH(
       ReadTumTrajectory(dir.Write("dd.txt", "1403715273.262142 0 0 0 0 0 0 1\n1403715273.262141 0 0 0 0 0 0 1\n")),
-      DataError, "dd.txt line 2: timestamp 1403715273.262141000 is before 1403715273.262142000");
+      DataError, "dd.txt line 2: timestamp 1403715273.262141 is before 1403715273.262142");
   const Trajectory euroc_repeated =
       ReadEurocGroundTruth(dir.Write("rep.csv", "#h\n5,0,0,0,1,0,0,0\n5,1,0,0,1,0,0,0\n6,0,0,0,1,0,0,0\n"));
   EXPECT_EQ(euroc_repeated.size(), 2u);
@@ -98,7 +98,7 @@ TEST(Trajectory, BadLinesNameFileAndLine) {
   EXPECT_THROW_WITH(ReadEurocGroundTruth(dir.Write("f.csv", "#h\n5,0,0,0,1,0,0,0\n4,0,0,0,1,0,0,0\n")), DataError,
                     "f.csv line 3: timestamp 4 ns is before line 2 (5 ns)");
   EXPECT_THROW_WITH(ReadTimestamps(dir.Write("times.txt", "0.0\n0.1\n0.1\n")), DataError,
-                    "times.txt line 3: timestamp 0.100000000 is not after 0.100000000");
+                    "times.txt line 3: timestamp 0.1 is not after 0.1");
   EXPECT_THROW_WITH(DetectTrajectoryFormat(dir.Write("g.txt", "1 2 3\n")), DataError, "g.txt line 1: 3 columns");
   EXPECT_THROW_WITH(ReadKittiTrajectory(dir.File("missing.txt")), IoError, "does not exist");
 }

@@ -209,6 +209,11 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
   testing::TempDir dir;
   ASSERT_NO_FATAL_FAILURE(RenderDrive(dir, 6));
   const std::string seq = dir.File("data/sequences/00");
+  // --seed does what it says: it seeds the pixel selection (recorded in the resolved config).
+  const RunResult seeded = RunD3vo("vo " + seq + " --seed 7 --set max_frames=2 --out " + dir.File("seeded"));
+  ASSERT_EQ(seeded.exit_code, 0) << seeded.output;
+  EXPECT_EQ(LoadJsonFile(dir.File("seeded/config.json"))["vo"]["selector"]["seed"], 7);
+  EXPECT_EQ(RunD3vo("vo " + seq + " --threads 2 --out " + dir.File("threads")).exit_code, 2);
   // No ground truth and no right image: nothing gives the points a depth.
   fs::remove_all(seq + "/ground_truth");
   for (const auto& e : fs::directory_iterator(seq + "/image_3")) fs::remove(e.path());

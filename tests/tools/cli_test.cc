@@ -253,7 +253,7 @@ TEST(Cli, EvalOdomBadInputNamesFileAndLine) {
   dir.Write("c.tum", "1.0 0 0 0 0 0 0 1\n0.5 1 0 0 0 0 0 1\n");
   result = RunD3vo("eval-odom --est " + dir.File("c.tum") + " --gt " + dir.File("b.tum"));
   EXPECT_EQ(result.exit_code, 3);
-  EXPECT_NE(result.output.find("c.tum line 2: timestamp 0.5 is not after 1"), std::string::npos) << result.output;
+  EXPECT_NE(result.output.find("c.tum line 2: timestamp 0.5 is before 1"), std::string::npos) << result.output;
 
   result = RunD3vo("eval-odom --est " + dir.File("est.txt"));
   EXPECT_EQ(result.exit_code, 2);
