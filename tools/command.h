@@ -51,6 +51,13 @@ void AddCommonFlags(CLI::App* app, CommonFlags* flags);
 // "key=<value as JSON>": an override for a command flag, with strings quoted and escaped.
 inline std::string Override(const std::string& key, const Json& value) { return key + "=" + value.dump(); }
 
+// Options of a command that has none: any config key is unknown.
+struct NoOptions {
+  template <class V>
+  void VisitFields(V&) {}
+  void Check(const std::string&) const {}
+};
+
 // Resolves the command's options from --config and --set (plus `extra_overrides` from the
 // command's own flags, applied last).
 template <class Options>

@@ -12,13 +12,6 @@
 namespace d3vo {
 namespace {
 
-// Options of a command that has none yet: any config key is unknown.
-struct NoOptions {
-  template <class V>
-  void VisitFields(V&) {}
-  void Check(const std::string&) const {}
-};
-
 Command NotBuilt(const std::string& name, const std::string& summary) {
   Command command;
   command.name = name;

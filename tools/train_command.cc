@@ -135,12 +135,6 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   return 0;
 }
 
-struct NoOptions {
-  template <class V>
-  void VisitFields(V&) {}
-  void Check(const std::string&) const {}
-};
-
 int RunExport(const CommonFlags& flags, const std::string& checkpoint) {
   RefuseUnusedFlags(flags, "export", false, false);
   ResolveCommandOptions<NoOptions>(flags);
