@@ -436,9 +436,8 @@ std::string CheckpointPath(const std::string& path) {
 
 }  // namespace
 
-CheckpointInfo ReadCheckpointInfo(const std::string& path_or_run) {
-  const std::string path = CheckpointPath(path_or_run);
-  torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
+namespace {
+CheckpointInfo InfoFromArchive(torch::serialize::InputArchive& archive, const std::string& path) {
   D3VO_CHECK_AS(IoError, ReadString(archive, "format", path, "checkpoint") == kCheckpointFormat,
                 path << " is not a d3vo checkpoint");
   const Json info = Json::parse(ReadString(archive, "info", path, "checkpoint"));
@@ -450,11 +449,18 @@ CheckpointInfo ReadCheckpointInfo(const std::string& path_or_run) {
   result.dataset = info.value("dataset", Json::object());
   return result;
 }
+}  // namespace
+
+CheckpointInfo ReadCheckpointInfo(const std::string& path_or_run) {
+  const std::string path = CheckpointPath(path_or_run);
+  torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
+  return InfoFromArchive(archive, path);
+}
 
 Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_path) {
   const std::string path = CheckpointPath(checkpoint_or_run);
-  const CheckpointInfo info = ReadCheckpointInfo(path);
   torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
+  const CheckpointInfo info = InfoFromArchive(archive, path);
   torch::serialize::InputArchive depth_in, pose_in;
   DepthNet depth_net;
   PoseNet pose_net;
@@ -494,8 +500,8 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
   return metadata;
 }
 
-Json ReadModelMetadata(const std::string& model_path) {
-  torch::serialize::InputArchive archive = OpenArchive(model_path, "model file");
+namespace {
+Json MetadataFromArchive(torch::serialize::InputArchive& archive, const std::string& model_path) {
   Json metadata;
   try {
     metadata = Json::parse(ReadString(archive, "metadata", model_path, "model file"));
@@ -510,6 +516,12 @@ Json ReadModelMetadata(const std::string& model_path) {
       model_path << " has model format version " << version << "; this d3vo reads version " << kModelFormatVersion);
   return metadata;
 }
+}  // namespace
+
+Json ReadModelMetadata(const std::string& model_path) {
+  torch::serialize::InputArchive archive = OpenArchive(model_path, "model file");
+  return MetadataFromArchive(archive, model_path);
+}
 
 }  // namespace d3vo
 
@@ -517,8 +529,8 @@ namespace d3vo {
 
 LoadedModel LoadModel(const std::string& path, const std::string& device) {
   LoadedModel model;
-  model.metadata = ReadModelMetadata(path);
   torch::serialize::InputArchive archive = OpenArchive(path, "model file");
+  model.metadata = MetadataFromArchive(archive, path);
   model.depth_net = DepthNet();
   model.pose_net = PoseNet();
   try {

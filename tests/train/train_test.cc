@@ -373,6 +373,12 @@ LossBatch RenderedBatch(const TrainingSet& set, int size) {
                    at::stack(stereo), at::stack(k),    at::cat(baseline)};
 }
 
+// PoseNet on the three pairs of a batch, as the trainer runs it.
+SourceMotion Motion(PoseNet& pose, const LossBatch& batch) {
+  return MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
+                           pose->forward(batch.target, batch.stereo));
+}
+
 TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   const Json baseline = OptionsToJson(LossOptions::Preset("baseline"));
   const std::map<std::string, std::set<std::string>> named = {
@@ -393,9 +399,7 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   PoseNet pose;
   at::NoGradGuard no_grad;
   const DepthOutput d = depth->forward(batch.target);
-  const SourceMotion m =
-      MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
-                        pose->forward(batch.target, batch.stereo));
+  const SourceMotion m = Motion(pose, batch);
   const LossTerms base = ComputeLoss(LossOptions::Preset("baseline"), batch, d, m);
   EXPECT_EQ(base.ab, 0.0);
   EXPECT_EQ(base.right, 0.0);
@@ -431,9 +435,7 @@ TEST(Training, TwentyStepsOnATinyBatchLowerTheLoss) {
   std::vector<double> losses;
   for (int step = 0; step < 20; ++step) {
     const DepthOutput d = depth->forward(batch.target);
-    const SourceMotion m =
-        MotionFromPoseNet(pose->forward(batch.prev, batch.target), pose->forward(batch.target, batch.next),
-                          pose->forward(batch.target, batch.stereo));
+    const SourceMotion m = Motion(pose, batch);
     const LossTerms t = ComputeLoss(options, batch, d, m);
     adam.zero_grad();
     t.total.backward();
