@@ -19,6 +19,9 @@ d3vo_require(CLI11 libcli11-dev)
 d3vo_require(Ceres libceres-dev)
 # Debian's libtorch-dev (CPU) or an official libtorch (CPU or CUDA) given by CMAKE_PREFIX_PATH.
 d3vo_require(Torch libtorch-dev)
+# ATen's parallel_for is a header template: with the OpenMP backend it runs on one thread unless the
+# file that calls it is compiled with OpenMP (train/ and infer/ kernels use it).
+d3vo_require(OpenMP g++)
 
 if(D3VO_BUILD_TESTS)
   d3vo_require(GTest libgtest-dev)

@@ -1,8 +1,10 @@
 #include "train/loss.h"
 
 #include <ATen/Parallel.h>
+#include <ATen/record_function.h>
 #include <torch/csrc/autograd/custom_function.h>
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 
@@ -56,13 +58,25 @@ at::Tensor SsimDissimilarity(const at::Tensor& x, const at::Tensor& y) {
   return at::clamp((1 - n / d) / 2, 0, 1);
 }
 
-TargetStatistics::TargetStatistics(const at::Tensor& target) {
-  padded = at::reflection_pad2d(target, {1, 1, 1, 1});
+namespace {
+void BoxMomentsOfPlanes(const at::Tensor& image, at::Tensor& mean, at::Tensor& variance);
+}  // namespace
+
+TargetStatistics::TargetStatistics(const at::Tensor& target) : image(target) {
+  if (target.device().is_cpu() && target.scalar_type() == at::kFloat && target.size(2) >= 2 && target.size(3) >= 2) {
+    BoxMomentsOfPlanes(target.contiguous(), mean, variance);
+    return;
+  }
   const int64_t c = target.size(1);
-  const at::Tensor moments = at::avg_pool2d(at::cat({padded, padded * padded}, 1), {3, 3}, {1, 1});
+  const at::Tensor moments =
+      at::avg_pool2d(at::cat({Padded(), Padded() * Padded()}, 1), {3, 3}, {1, 1});
   mean = moments.narrow(1, 0, c);
   variance = moments.narrow(1, c, c) - mean * mean;
-  image = target;
+}
+
+at::Tensor TargetStatistics::Padded() const {
+  if (!padded.defined()) padded = at::reflection_pad2d(image, {1, 1, 1, 1});
+  return padded;
 }
 
 at::Tensor PhotometricErrors(const at::Tensor& x, const TargetStatistics& y, double alpha) {
@@ -73,7 +87,7 @@ at::Tensor PhotometricErrors(const at::Tensor& x, const TargetStatistics& y, dou
   if (alpha <= 0) return l1;
   constexpr double c1 = 0.01 * 0.01, c2 = 0.03 * 0.03;
   const at::Tensor xp = at::reflection_pad2d(x, {1, 1, 1, 1});
-  const at::Tensor xy = (xp.view({k, b, c, h + 2, w + 2}) * y.padded.unsqueeze(0)).view({k * b, c, h + 2, w + 2});
+  const at::Tensor xy = (xp.view({k, b, c, h + 2, w + 2}) * y.Padded().unsqueeze(0)).view({k * b, c, h + 2, w + 2});
   const at::Tensor moments = at::avg_pool2d(at::cat({xp, xp * xp, xy}, 1), {3, 3}, {1, 1});
   const at::Tensor mu_x = moments.narrow(1, 0, c).view({k, b, c, h, w});
   const at::Tensor sigma_x = moments.narrow(1, c, c).view({k, b, c, h, w}) - mu_x * mu_x;
@@ -93,22 +107,128 @@ namespace {
 inline int64_t Reflect(int64_t i, int64_t n) { return i < 0 ? -i : (i >= n ? 2 * n - 2 - i : i); }
 
 constexpr double kC1 = 0.01 * 0.01, kC2 = 0.03 * 0.03;
+constexpr float kNinth = 1.0f / 9.0f;
 
-// The moments of x over the 3x3 window of (i, j) (reflection at the borders) and y's product term.
-struct Window {
-  double mean, square, cross;  // E[x], E[x^2], E[x y].
+// out[j] = (v[j-1] + v[j] + v[j+1]) / 9 with reflection at both ends (w >= 2).
+inline void BoxRow(const float* __restrict v, float* __restrict out, int64_t w) {
+  out[0] = (2 * v[1] + v[0]) * kNinth;
+  for (int64_t j = 1; j + 1 < w; ++j) out[j] = (v[j - 1] + v[j] + v[j + 1]) * kNinth;
+  out[w - 1] = (2 * v[w - 2] + v[w - 1]) * kNinth;
+}
+
+// The adjoint of BoxRow without the 1/9: t[k] = sum_j a[j] * (how often v[k] enters out[j]).
+inline void BoxRowAdjoint(const float* __restrict a, float* __restrict t, int64_t w) {
+  t[0] = a[0] + a[1];
+  for (int64_t k = 1; k + 1 < w; ++k) t[k] = a[k - 1] + a[k] + a[k + 1];
+  t[w - 1] = a[w - 2] + a[w - 1];
+  t[1] += a[0];          // out[0]'s reflected left neighbour is v[1] ...
+  t[w - 2] += a[w - 1];  // ... and out[w-1]'s right one v[w-2].
+}
+
+// E[x], E[x^2] and E[x y] over the 3x3 window of every pixel of one plane (reflection at the
+// borders, as reflection_pad2d + avg_pool2d): separable sums, rows first.
+struct BoxScratch {
+  explicit BoxScratch(int64_t w) : vx(w), vxx(w), vxy(w) {}
+  std::vector<float> vx, vxx, vxy;
 };
-inline Window Moments(const float* x, const float* y, int64_t h, int64_t w, int64_t i, int64_t j) {
-  double sx = 0, sxx = 0, sxy = 0;
-  for (int64_t di = -1; di <= 1; ++di) {
-    const int64_t r = Reflect(i + di, h) * w;
-    for (int64_t dj = -1; dj <= 1; ++dj) {
-      const int64_t k = r + Reflect(j + dj, w);
-      const double v = x[k];
-      sx += v, sxx += v * v, sxy += v * y[k];
+void BoxMoments(const float* __restrict x, const float* __restrict y, int64_t h, int64_t w, BoxScratch& s,
+                float* __restrict mean, float* __restrict square, float* __restrict cross) {
+  float* __restrict vx = s.vx.data();
+  float* __restrict vxx = s.vxx.data();
+  float* __restrict vxy = s.vxy.data();
+  for (int64_t i = 0; i < h; ++i) {
+    const int64_t r0 = Reflect(i - 1, h) * w, r1 = i * w, r2 = Reflect(i + 1, h) * w;
+    for (int64_t j = 0; j < w; ++j) {
+      const float a = x[r0 + j], b = x[r1 + j], c = x[r2 + j];
+      vx[j] = a + b + c;
+      vxx[j] = a * a + b * b + c * c;
+      vxy[j] = a * y[r0 + j] + b * y[r1 + j] + c * y[r2 + j];
     }
+    BoxRow(vx, mean + r1, w);
+    BoxRow(vxx, square + r1, w);
+    BoxRow(vxy, cross + r1, w);
   }
-  return {sx / 9, sxx / 9, sxy / 9};
+}
+
+// The per-pixel parts, in float (as the tensor-operation version) and written so that the
+// compiler vectorizes them.
+constexpr float kC1f = static_cast<float>(kC1), kC2f = static_cast<float>(kC2);
+
+// o += ssim_weight * clamp((1 - SSIM) / 2, 0, 1) + l1_weight * |x - y| from the window moments.
+void SsimAndL1(const float* __restrict x, const float* __restrict y, const float* __restrict mean,
+               const float* __restrict square, const float* __restrict cross, const float* __restrict mean_y,
+               const float* __restrict variance_y, int64_t n, float ssim_weight, float l1_weight,
+               float* __restrict o) {
+#pragma omp simd
+  for (int64_t k = 0; k < n; ++k) {
+    const float m = mean[k], my = mean_y[k];
+    const float n1 = 2 * m * my + kC1f, n2 = 2 * (cross[k] - m * my) + kC2f;
+    const float d1 = m * m + my * my + kC1f, d2 = square[k] - m * m + variance_y[k] + kC2f;
+    // Clamped to [0, 1] without branches (so that the loop vectorizes), exactly inside the range:
+    // max(d, 0) = (d + |d|) / 2, then min(d, 1) = d - max(d - 1, 0).
+    float dissimilarity = (1 - n1 * n2 / (d1 * d2)) * 0.5f;
+    dissimilarity = 0.5f * (dissimilarity + __builtin_fabsf(dissimilarity));
+    const float over = dissimilarity - 1.0f;
+    dissimilarity -= 0.5f * (over + __builtin_fabsf(over));
+    o[k] += ssim_weight * dissimilarity + l1_weight * __builtin_fabsf(x[k] - y[k]);
+  }
+}
+
+// In place: the moments (mean, square, cross) become the loss's derivatives by them, each / 9.
+void SsimDerivatives(const float* __restrict mean_y, const float* __restrict variance_y,
+                     const float* __restrict grad, int64_t n, float ssim_weight, float* __restrict mean,
+                     float* __restrict square, float* __restrict cross) {
+#pragma omp simd
+  for (int64_t k = 0; k < n; ++k) {
+    const float m = mean[k], my = mean_y[k];
+    const float n1 = 2 * m * my + kC1f, n2 = 2 * (cross[k] - m * my) + kC2f;
+    const float d1 = m * m + my * my + kC1f, d2 = square[k] - m * m + variance_y[k] + kC2f;
+    const float inv = 1.0f / (d1 * d2);
+    const float ssim = n1 * n2 * inv;
+    const float raw = (1 - ssim) * 0.5f;
+    const float inside = static_cast<float>(raw >= 0) * static_cast<float>(raw <= 1);  // The clamp's derivative.
+    const float g = inside * -0.5f * ssim_weight * grad[k] * kNinth;
+    const float inv1 = 1.0f / d1, inv2 = 1.0f / d2;
+    mean[k] = g * (2 * my * (n2 - n1) * inv - 2 * m * ssim * inv1 + 2 * m * ssim * inv2);
+    square[k] = g * (-ssim * inv2);
+    cross[k] = g * (2 * n1 * inv);
+  }
+}
+
+inline void AddRow(const float* __restrict from, float* __restrict to, int64_t w) {
+  for (int64_t j = 0; j < w; ++j) to[j] += from[j];
+}
+
+// dL/dx = box'(A) + 2 x box'(B) + y box'(C) + the L1 term.
+void CombineGradient(const float* __restrict x, const float* __restrict y, const float* __restrict grad,
+                     const float* __restrict ga, const float* __restrict gb, const float* __restrict gc, int64_t n,
+                     float l1_weight, float* __restrict out) {
+#pragma omp simd
+  for (int64_t k = 0; k < n; ++k) {
+    const float diff = x[k] - y[k];
+    const float sign = static_cast<float>(diff > 0) - static_cast<float>(diff < 0);
+    out[k] = ga[k] + 2 * x[k] * gb[k] + y[k] * gc[k] + l1_weight * grad[k] * sign;
+  }
+}
+
+// E[x] and E[x^2] - E[x]^2 over the 3x3 windows of every plane of a [B, C, H, W] image.
+void BoxMomentsOfPlanes(const at::Tensor& image, at::Tensor& mean, at::Tensor& variance) {
+  const int64_t planes = image.size(0) * image.size(1), h = image.size(2), w = image.size(3), plane = h * w;
+  mean = at::empty_like(image);
+  variance = at::empty_like(image);
+  const float* px = image.data_ptr<float>();
+  float *pm = mean.data_ptr<float>(), *pv = variance.data_ptr<float>();
+  at::parallel_for(0, planes, 1, [&](int64_t begin, int64_t end) {
+    BoxScratch scratch(w);
+    std::vector<float> cross(static_cast<size_t>(plane));
+    for (int64_t q = begin; q < end; ++q) {
+      const float* x = px + q * plane;
+      float* __restrict m = pm + q * plane;
+      float* __restrict v = pv + q * plane;
+      BoxMoments(x, x, h, w, scratch, m, v, cross.data());
+      for (int64_t k = 0; k < plane; ++k) v[k] -= m[k] * m[k];
+    }
+  });
 }
 
 class FusedPhotometric : public torch::autograd::Function<FusedPhotometric> {
@@ -116,31 +236,31 @@ class FusedPhotometric : public torch::autograd::Function<FusedPhotometric> {
   // x [K*B, C, H, W] float contiguous; target image, mean, variance [B, C, H, W]. -> [K*B, 1, H, W].
   static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& x, const at::Tensor& image,
                             const at::Tensor& mean, const at::Tensor& variance, double alpha) {
+    RECORD_FUNCTION("d3vo::FusedPhotometric::forward", std::vector<c10::IValue>());
     const at::Tensor xc = x.contiguous(), yc = image.contiguous(), mc = mean.contiguous(), vc = variance.contiguous();
     const int64_t n = xc.size(0), c = xc.size(1), h = xc.size(2), w = xc.size(3), b = yc.size(0);
+    D3VO_CHECK(h >= 2 && w >= 2, "photometric error of a " << w << "x" << h << " image");
     at::Tensor out = at::zeros({n, 1, h, w}, xc.options());
     const float *px = xc.data_ptr<float>(), *py = yc.data_ptr<float>(), *pm = mc.data_ptr<float>(),
                 *pv = vc.data_ptr<float>();
     float* po = out.data_ptr<float>();
     const int64_t plane = h * w;
-    at::parallel_for(0, n * h, 1, [&](int64_t begin, int64_t end) {
-      for (int64_t row = begin; row < end; ++row) {
-        const int64_t s = row / h, i = row % h, t = s % b;
-        float* o = po + s * plane + i * w;
+    const float l1_weight = static_cast<float>((1 - alpha) / static_cast<double>(c));
+    const float ssim_weight = static_cast<float>(alpha / static_cast<double>(c));
+    // One sample per task (its channels add into one output plane).
+    at::parallel_for(0, n, 1, [&](int64_t begin, int64_t end) {
+      BoxScratch scratch(w);
+      std::vector<float> mx(static_cast<size_t>(plane)), sx(static_cast<size_t>(plane)), cx(static_cast<size_t>(plane));
+      for (int64_t s = begin; s < end; ++s) {
+        const int64_t t = s % b;
+        float* o = po + s * plane;
         for (int64_t ch = 0; ch < c; ++ch) {
           const float* xs = px + (s * c + ch) * plane;
           const float* ys = py + (t * c + ch) * plane;
           const float* ms = pm + (t * c + ch) * plane;
           const float* vs = pv + (t * c + ch) * plane;
-          for (int64_t j = 0; j < w; ++j) {
-            const Window m = Moments(xs, ys, h, w, i, j);
-            const double my = ms[i * w + j], vy = vs[i * w + j];
-            const double n1 = 2 * m.mean * my + kC1, n2 = 2 * (m.cross - m.mean * my) + kC2;
-            const double d1 = m.mean * m.mean + my * my + kC1, d2 = m.square - m.mean * m.mean + vy + kC2;
-            const double dissimilarity = std::clamp((1 - n1 * n2 / (d1 * d2)) / 2, 0.0, 1.0);
-            const double l1 = std::abs(static_cast<double>(xs[i * w + j]) - ys[i * w + j]);
-            o[j] += static_cast<float>((alpha * dissimilarity + (1 - alpha) * l1) / static_cast<double>(c));
-          }
+          BoxMoments(xs, ys, h, w, scratch, mx.data(), sx.data(), cx.data());
+          SsimAndL1(xs, ys, mx.data(), sx.data(), cx.data(), ms, vs, plane, ssim_weight, l1_weight, o);
         }
       }
     });
@@ -156,14 +276,20 @@ class FusedPhotometric : public torch::autograd::Function<FusedPhotometric> {
     const double alpha = ctx->saved_data["alpha"].toDouble();
     const at::Tensor grad = grad_outputs[0].contiguous();
     const int64_t n = x.size(0), c = x.size(1), h = x.size(2), w = x.size(3), b = y.size(0);
-    at::Tensor grad_x = at::zeros_like(x);
+    at::Tensor grad_x = at::empty_like(x);
     const float *px = x.data_ptr<float>(), *py = y.data_ptr<float>(), *pm = mean.data_ptr<float>(),
                 *pv = variance.data_ptr<float>(), *pg = grad.data_ptr<float>();
     float* pgx = grad_x.data_ptr<float>();
     const int64_t plane = h * w;
-    // One plane (sample, channel) per task: the 3x3 scatter stays inside it.
+    const float ssim_weight = static_cast<float>(alpha / static_cast<double>(c));
+    const float l1_weight = static_cast<float>((1 - alpha) / static_cast<double>(c));
+    // One plane (sample, channel) per task. The error at p depends on x through its window's
+    // E[x], E[x^2], E[xy]: per pixel the derivatives by those three (A, B, C, each / 9), then the
+    // adjoint of the box filter spreads them back: dL/dx = box'(A) + 2 x box'(B) + y box'(C).
     at::parallel_for(0, n * c, 1, [&](int64_t begin, int64_t end) {
-      std::vector<double> a(static_cast<size_t>(plane)), bq(static_cast<size_t>(plane)), cq(static_cast<size_t>(plane));
+      BoxScratch scratch(w);
+      const size_t p = static_cast<size_t>(plane), ws = static_cast<size_t>(w);
+      std::vector<float> ca(p), cb(p), cc(p), ga(p), gb(p), gc(p), ta(ws), tb(ws), tc(ws);
       for (int64_t task = begin; task < end; ++task) {
         const int64_t s = task / c, ch = task % c, t = s % b;
         const float* xs = px + task * plane;
@@ -172,44 +298,22 @@ class FusedPhotometric : public torch::autograd::Function<FusedPhotometric> {
         const float* vs = pv + (t * c + ch) * plane;
         const float* gs = pg + s * plane;
         float* gx = pgx + task * plane;
-        // Per output pixel: dL/d(E[x]), dL/d(E[x^2]), dL/d(E[xy]) of its window, each / 9.
+        BoxMoments(xs, ys, h, w, scratch, ca.data(), cb.data(), cc.data());
+        SsimDerivatives(ms, vs, gs, plane, ssim_weight, ca.data(), cb.data(), cc.data());
+        std::fill(ga.begin(), ga.end(), 0.0f);
+        std::fill(gb.begin(), gb.end(), 0.0f);
+        std::fill(gc.begin(), gc.end(), 0.0f);
         for (int64_t i = 0; i < h; ++i) {
-          for (int64_t j = 0; j < w; ++j) {
-            const int64_t k = i * w + j;
-            const Window m = Moments(xs, ys, h, w, i, j);
-            const double my = ms[k], vy = vs[k];
-            const double n1 = 2 * m.mean * my + kC1, n2 = 2 * (m.cross - m.mean * my) + kC2;
-            const double d1 = m.mean * m.mean + my * my + kC1, d2 = m.square - m.mean * m.mean + vy + kC2;
-            const double ssim = n1 * n2 / (d1 * d2);
-            const double raw = (1 - ssim) / 2;
-            const double g = raw >= 0 && raw <= 1 ? -0.5 * alpha * gs[k] / static_cast<double>(c) : 0.0;
-            const double inv = 1.0 / (d1 * d2);
-            const double ds_dmean =
-                n2 * inv * 2 * my - n1 * inv * 2 * my - ssim / d1 * 2 * m.mean + ssim / d2 * 2 * m.mean;
-            a[static_cast<size_t>(k)] = g * ds_dmean / 9;
-            bq[static_cast<size_t>(k)] = g * (-ssim / d2) / 9;
-            cq[static_cast<size_t>(k)] = g * (2 * n1 * inv) / 9;
-            const double diff = static_cast<double>(xs[k]) - ys[k];
-            gx[k] += static_cast<float>((1 - alpha) / static_cast<double>(c) * gs[k] *
-                                        (diff > 0   ? 1.0
-                                         : diff < 0 ? -1.0
-                                                    : 0.0));
+          BoxRowAdjoint(ca.data() + i * w, ta.data(), w);
+          BoxRowAdjoint(cb.data() + i * w, tb.data(), w);
+          BoxRowAdjoint(cc.data() + i * w, tc.data(), w);
+          for (const int64_t r : {Reflect(i - 1, h), i, Reflect(i + 1, h)}) {
+            AddRow(ta.data(), ga.data() + r * w, w);
+            AddRow(tb.data(), gb.data() + r * w, w);
+            AddRow(tc.data(), gc.data() + r * w, w);
           }
         }
-        for (int64_t i = 0; i < h; ++i) {
-          for (int64_t j = 0; j < w; ++j) {
-            const size_t k = static_cast<size_t>(i * w + j);
-            const double ak = a[k], bk = bq[k], ck = cq[k];
-            if (ak == 0 && bk == 0 && ck == 0) continue;
-            for (int64_t di = -1; di <= 1; ++di) {
-              const int64_t r = Reflect(i + di, h) * w;
-              for (int64_t dj = -1; dj <= 1; ++dj) {
-                const int64_t q = r + Reflect(j + dj, w);
-                gx[q] += static_cast<float>(ak + 2 * xs[q] * bk + ys[q] * ck);
-              }
-            }
-          }
-        }
+        CombineGradient(xs, ys, gs, ga.data(), gb.data(), gc.data(), plane, l1_weight, gx);
       }
     });
     return {grad_x, at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor()};
@@ -268,6 +372,249 @@ at::Tensor WarpSource(const at::Tensor& source, const at::Tensor& depth, const a
                               .view({b, 2, h, w})
                               .permute({0, 2, 3, 1});
   return at::grid_sampler(source, grid, /*bilinear*/ 0, /*border*/ 1, /*align_corners=*/true);
+}
+
+// ---- The fused warp: back-projection, motion, projection, bilinear sampling (border padding,
+// align_corners = true, as WarpSource) and the brightness map a I + b of K sources in one pass per
+// pixel, and a backward that recomputes the projection instead of keeping ~15 saved intermediates.
+// The sources take no gradient (they are images); depth, the transforms and a, b do.
+
+namespace {
+
+// Pinhole intrinsics of one sample (the last row of K is (0, 0, 1)).
+struct PinholeK {
+  float fx, s, cx, fy, cy;
+};
+PinholeK ReadIntrinsics(const float* k) { return {k[0], k[1], k[2], k[4], k[5]}; }
+
+// The row buffers of one image row and one source: the point in the source camera and its
+// (unclipped) projection. Written by a loop the compiler vectorizes.
+struct RowProjection {
+  explicit RowProjection(int64_t w) : px(w), py(w), iz(w), unclamped(w), u(w), v(w) {}
+  std::vector<float> px, py, iz, unclamped, u, v;
+};
+
+// Row i of one target: x = depth * K^-1 (j, i, 1), p = R x + t, z = max(p_z, 1e-3).
+void ProjectRow(const PinholeK& k, const float* t, const float* __restrict depth, int64_t i, int64_t w,
+                RowProjection& out) {
+  const float ry = (static_cast<float>(i) - k.cy) / k.fy;
+  const float ifx = 1.0f / k.fx;
+  float* __restrict px = out.px.data();
+  float* __restrict py = out.py.data();
+  float* __restrict iz = out.iz.data();
+  float* __restrict unclamped = out.unclamped.data();
+  float* __restrict u = out.u.data();
+  float* __restrict v = out.v.data();
+#pragma omp simd
+  for (int64_t j = 0; j < w; ++j) {
+    const float d = depth[j];
+    const float rx = (static_cast<float>(j) - k.cx - k.s * ry) * ifx;
+    const float x0 = d * rx, x1 = d * ry, x2 = d;
+    const float p0 = t[0] * x0 + t[1] * x1 + t[2] * x2 + t[3];
+    const float p1 = t[4] * x0 + t[5] * x1 + t[6] * x2 + t[7];
+    const float p2 = t[8] * x0 + t[9] * x1 + t[10] * x2 + t[11];
+    const float ok = static_cast<float>(p2 >= 1e-3f);
+    const float z = ok * p2 + (1 - ok) * 1e-3f;
+    const float inv = 1.0f / z;
+    px[j] = p0, py[j] = p1, iz[j] = inv, unclamped[j] = ok;
+    u[j] = (k.fx * p0 + k.s * p1) * inv + k.cx;
+    v[j] = k.fy * p1 * inv + k.cy;
+  }
+}
+
+// A bilinear sample of the source at (u, v) with border padding (align_corners = true, as
+// grid_sample): coordinates clipped to the image, corners outside it count as 0.
+struct Bilinear {
+  int64_t offset;  // Of the top-left corner.
+  float wx, wy;
+  bool in_x1, in_y1;
+  float du_ok, dv_ok;  // 1 where the coordinate was not clipped (its derivative passes), else 0.
+};
+inline Bilinear BilinearAt(float u, float v, int64_t h, int64_t w) {
+  const float umax = static_cast<float>(w - 1), vmax = static_cast<float>(h - 1);
+  Bilinear b;
+  b.du_ok = u > 0 && u < umax ? 1.0f : 0.0f;
+  b.dv_ok = v > 0 && v < vmax ? 1.0f : 0.0f;
+  u = std::min(std::max(u, 0.0f), umax);
+  v = std::min(std::max(v, 0.0f), vmax);
+  const int64_t x0 = static_cast<int64_t>(u), y0 = static_cast<int64_t>(v);  // floor: both >= 0.
+  b.offset = y0 * w + x0;
+  b.wx = u - static_cast<float>(x0);
+  b.wy = v - static_cast<float>(y0);
+  b.in_x1 = x0 + 1 < w;
+  b.in_y1 = y0 + 1 < h;
+  return b;
+}
+struct Corners4 {
+  float i00, i01, i10, i11;
+};
+inline Corners4 CornersAt(const float* img, const Bilinear& b, int64_t w) {
+  const float* p = img + b.offset;
+  return {p[0], b.in_x1 ? p[1] : 0.0f, b.in_y1 ? p[w] : 0.0f, b.in_x1 && b.in_y1 ? p[w + 1] : 0.0f};
+}
+
+class FusedWarp : public torch::autograd::Function<FusedWarp> {
+ public:
+  // sources [K*B, C, H, W] (grouped by k), depth [B, 1, H, W], intrinsics [B, 3, 3],
+  // transforms [K*B, 4, 4] (source_from_target), gain and bias [K*B]: -> [K*B, C, H, W].
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& sources,
+                            const at::Tensor& depth, const at::Tensor& intrinsics, const at::Tensor& transforms,
+                            const at::Tensor& gain, const at::Tensor& bias) {
+    RECORD_FUNCTION("d3vo::FusedWarp::forward", std::vector<c10::IValue>());
+    const at::Tensor src = sources.contiguous(), dep = depth.contiguous(), kk = intrinsics.contiguous(),
+                     tr = transforms.contiguous(), ga = gain.contiguous(), bi = bias.contiguous();
+    const int64_t n = src.size(0), c = src.size(1), h = src.size(2), w = src.size(3), b = dep.size(0);
+    const int64_t sources_per_target = n / b;
+    at::Tensor out = at::empty_like(src);
+    const float *ps = src.data_ptr<float>(), *pd = dep.data_ptr<float>(), *pk = kk.data_ptr<float>(),
+                *pt = tr.data_ptr<float>(), *pa = ga.data_ptr<float>(), *pb = bi.data_ptr<float>();
+    float* po = out.data_ptr<float>();
+    const int64_t plane = h * w;
+    at::parallel_for(0, b * h, 1, [&](int64_t begin, int64_t end) {
+      RowProjection row_projection(w);
+      for (int64_t row = begin; row < end; ++row) {
+        const int64_t target = row / h, i = row % h;
+        const PinholeK k = ReadIntrinsics(pk + 9 * target);
+        for (int64_t s = 0; s < sources_per_target; ++s) {
+          const int64_t sample = s * b + target;
+          ProjectRow(k, pt + 16 * sample, pd + target * plane + i * w, i, w, row_projection);
+          const float gain_s = pa[sample], bias_s = pb[sample];
+          for (int64_t j = 0; j < w; ++j) {
+            const float u = row_projection.u[j], v = row_projection.v[j];
+            float* o = po + sample * c * plane + i * w + j;
+            if (!(std::isfinite(u) && std::isfinite(v))) {
+              for (int64_t ch = 0; ch < c; ++ch) o[ch * plane] = NAN;
+              continue;
+            }
+            const Bilinear bl = BilinearAt(u, v, h, w);
+            for (int64_t ch = 0; ch < c; ++ch) {
+              const Corners4 q = CornersAt(ps + (sample * c + ch) * plane, bl, w);
+              const float value = (q.i00 * (1 - bl.wx) + q.i01 * bl.wx) * (1 - bl.wy) + (q.i10 * (1 - bl.wx) + q.i11 * bl.wx) * bl.wy;
+              o[ch * plane] = gain_s * value + bias_s;
+            }
+          }
+        }
+      }
+    });
+    ctx->save_for_backward({src, dep, kk, tr, ga});
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grad_outputs) {
+    const auto saved = ctx->get_saved_variables();
+    const at::Tensor &src = saved[0], &dep = saved[1], &kk = saved[2], &tr = saved[3], &ga = saved[4];
+    const at::Tensor grad = grad_outputs[0].contiguous();
+    const int64_t n = src.size(0), c = src.size(1), h = src.size(2), w = src.size(3), b = dep.size(0);
+    const int64_t sources_per_target = n / b;
+    at::Tensor grad_depth = at::empty_like(dep);
+    // Per image row and source: d/d(transform 3x4), d/da, d/db, summed per sample afterwards in a
+    // fixed order (the result does not depend on the thread count).
+    constexpr int kParts = 14;
+    at::Tensor partial = at::zeros({b * h, sources_per_target, kParts}, dep.options().dtype(at::kDouble));
+    const float *ps = src.data_ptr<float>(), *pd = dep.data_ptr<float>(), *pk = kk.data_ptr<float>(),
+                *pt = tr.data_ptr<float>(), *pa = ga.data_ptr<float>(), *pg = grad.data_ptr<float>();
+    float* pgd = grad_depth.data_ptr<float>();
+    double* pp = partial.data_ptr<double>();
+    const int64_t plane = h * w;
+    at::parallel_for(0, b * h, 1, [&](int64_t begin, int64_t end) {
+      RowProjection rp(w);
+      std::vector<float> grad_u(static_cast<size_t>(w)), grad_v(static_cast<size_t>(w));
+      for (int64_t row = begin; row < end; ++row) {
+        const int64_t target = row / h, i = row % h;
+        const PinholeK k = ReadIntrinsics(pk + 9 * target);
+        const float* __restrict depth = pd + target * plane + i * w;
+        float* __restrict gd = pgd + target * plane + i * w;
+        std::fill(gd, gd + w, 0.0f);
+        const float ry = (static_cast<float>(i) - k.cy) / k.fy, ifx = 1.0f / k.fx;
+        for (int64_t s = 0; s < sources_per_target; ++s) {
+          const int64_t sample = s * b + target;
+          const float* t = pt + 16 * sample;
+          ProjectRow(k, t, depth, i, w, rp);
+          const float gain_s = pa[sample];
+          // The image part (gathers): d/du, d/dv per pixel, d/da, d/db summed.
+          double g_gain = 0, g_bias = 0;
+          for (int64_t j = 0; j < w; ++j) {
+            const float u = rp.u[j], v = rp.v[j];
+            grad_u[j] = grad_v[j] = 0;
+            if (!(std::isfinite(u) && std::isfinite(v))) continue;
+            const Bilinear bl = BilinearAt(u, v, h, w);
+            float gu = 0, gv = 0;
+            for (int64_t ch = 0; ch < c; ++ch) {
+              const Corners4 q = CornersAt(ps + (sample * c + ch) * plane, bl, w);
+              const float value = (q.i00 * (1 - bl.wx) + q.i01 * bl.wx) * (1 - bl.wy) + (q.i10 * (1 - bl.wx) + q.i11 * bl.wx) * bl.wy;
+              const float g = pg[(sample * c + ch) * plane + i * w + j];
+              g_gain += static_cast<double>(g * value);
+              g_bias += static_cast<double>(g);
+              const float gs = g * gain_s;
+              gu += gs * ((q.i01 - q.i00) * (1 - bl.wy) + (q.i11 - q.i10) * bl.wy);
+              gv += gs * ((q.i10 - q.i00) * (1 - bl.wx) + (q.i11 - q.i01) * bl.wx);
+            }
+            grad_u[j] = gu * bl.du_ok;
+            grad_v[j] = gv * bl.dv_ok;
+          }
+          // The geometric part (vectorized): u = (fx p0 + s p1) / z + cx, v = fy p1 / z + cy,
+          // p = R x + t, x = depth * ray.
+          float sums[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+          float s00 = 0, s01 = 0, s02 = 0, s03 = 0, s10 = 0, s11 = 0, s12 = 0, s13 = 0, s20 = 0, s21 = 0, s22 = 0,
+                s23 = 0;
+          const float* __restrict gu_row = grad_u.data();
+          const float* __restrict gv_row = grad_v.data();
+          const float* __restrict px = rp.px.data();
+          const float* __restrict py = rp.py.data();
+          const float* __restrict iz = rp.iz.data();
+          const float* __restrict unclamped = rp.unclamped.data();
+#pragma omp simd reduction(+ : s00, s01, s02, s03, s10, s11, s12, s13, s20, s21, s22, s23)
+          for (int64_t j = 0; j < w; ++j) {
+            const float gu = gu_row[j], gv = gv_row[j], inv = iz[j];
+            const float gp0 = gu * k.fx * inv, gp1 = (gu * k.s + gv * k.fy) * inv;
+            const float gp2 = -unclamped[j] * (gu * (k.fx * px[j] + k.s * py[j]) + gv * k.fy * py[j]) * inv * inv;
+            const float rx = (static_cast<float>(j) - k.cx - k.s * ry) * ifx;
+            const float d = depth[j];
+            const float x0 = d * rx, x1 = d * ry, x2 = d;
+            s00 += gp0 * x0, s01 += gp0 * x1, s02 += gp0 * x2, s03 += gp0;
+            s10 += gp1 * x0, s11 += gp1 * x1, s12 += gp1 * x2, s13 += gp1;
+            s20 += gp2 * x0, s21 += gp2 * x1, s22 += gp2 * x2, s23 += gp2;
+            gd[j] += gp0 * (t[0] * rx + t[1] * ry + t[2]) + gp1 * (t[4] * rx + t[5] * ry + t[6]) +
+                     gp2 * (t[8] * rx + t[9] * ry + t[10]);
+          }
+          sums[0] = s00, sums[1] = s01, sums[2] = s02, sums[3] = s03, sums[4] = s10, sums[5] = s11;
+          sums[6] = s12, sums[7] = s13, sums[8] = s20, sums[9] = s21, sums[10] = s22, sums[11] = s23;
+          double* part = pp + (row * sources_per_target + s) * kParts;
+          for (int q = 0; q < 12; ++q) part[q] = sums[q];
+          part[12] = g_gain;
+          part[13] = g_bias;
+        }
+      }
+    });
+    // [B*H, K, 14] -> [K*B, 14]: rows of one target image summed in order.
+    const at::Tensor per_sample =
+        partial.view({b, h, sources_per_target, kParts}).sum(1).permute({1, 0, 2}).reshape({n, kParts}).to(at::kFloat);
+    at::Tensor grad_transform = at::zeros({n, 4, 4}, dep.options());
+    grad_transform.narrow(1, 0, 3).copy_(per_sample.narrow(1, 0, 12).view({n, 3, 4}));
+    return {at::Tensor(), grad_depth, at::Tensor(), grad_transform, per_sample.select(1, 12).contiguous(),
+            per_sample.select(1, 13).contiguous()};
+  }
+};
+
+}  // namespace
+
+at::Tensor WarpSources(const at::Tensor& sources, const at::Tensor& depth, const at::Tensor& intrinsics,
+                       const at::Tensor& source_from_target, const at::Tensor& gain, const at::Tensor& bias) {
+  const int64_t b = depth.size(0), k = sources.size(0) / b;
+  D3VO_CHECK(sources.size(0) == k * b && source_from_target.size(0) == k * b, "WarpSources: " << sources.size(0)
+                                                                                   << " sources for " << b << " targets");
+  const bool fused = sources.device().is_cpu() && sources.scalar_type() == at::kFloat &&
+                     depth.scalar_type() == at::kFloat && source_from_target.scalar_type() == at::kFloat;
+  if (fused) {
+    return FusedWarp::apply(sources, depth, intrinsics.to(at::kFloat), source_from_target, gain.reshape({k * b}),
+                            bias.reshape({k * b}));
+  }
+  // CUDA and double: the tensor-operation version.
+  const int64_t c = sources.size(1), h = sources.size(2), w = sources.size(3);
+  const at::Tensor warped = WarpSource(sources, depth.repeat({k, 1, 1, 1}), intrinsics.repeat({k, 1, 1}),
+                                       source_from_target);
+  return warped * gain.reshape({k * b, 1, 1, 1}).expand({k * b, c, h, w}) + bias.reshape({k * b, 1, 1, 1});
 }
 
 at::Tensor UncertaintyLoss(const at::Tensor& error, const at::Tensor& sigma, const at::Tensor& mask) {
@@ -350,6 +697,25 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
                                   : PhotometricError(unwarped, batch.target.repeat({3, 1, 1, 1}), alpha);
     identity = std::get<0>(errors.view({3, bsize, 1, h, w}).min(0)) + 1e-5;
   }
+  // The fused warp's inputs: the 3 sources, their motions and brightness maps stacked by source.
+  at::Tensor all_sources, all_transforms, all_gain, all_bias, stereo_gain, stereo_bias, left_from_right;
+  if (options.fused_warp) {
+    all_sources = at::cat(sources, 0);
+    all_transforms = at::cat(source_from_target, 0);
+    if (options.affine) {
+      all_gain = at::cat({motion.a[0].reshape({bsize}), motion.a[1].reshape({bsize}), motion.a[2].reshape({bsize})});
+      all_bias = at::cat({motion.b[0].reshape({bsize}), motion.b[1].reshape({bsize}), motion.b[2].reshape({bsize})});
+      // I^s ~ (I_t - b) / a for the stereo pair's map I_t ~ a I^s + b.
+      stereo_gain = 1.0 / motion.a[2].reshape({bsize});
+      stereo_bias = -motion.b[2].reshape({bsize}) / motion.a[2].reshape({bsize});
+    } else {
+      all_gain = at::ones({3 * bsize}, batch.target.options());
+      all_bias = at::zeros({3 * bsize}, batch.target.options());
+      stereo_gain = at::ones({bsize}, batch.target.options());
+      stereo_bias = at::zeros({bsize}, batch.target.options());
+    }
+  }
+  if (options.right_depth) left_from_right = StereoTransform(batch.baseline, -1.0);
   LossTerms terms;
   at::Tensor total = at::zeros({}, batch.target.options());
   const int scales = options.scales;
@@ -357,15 +723,21 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     const at::Tensor disparity = Upsample(depth.disparity[s], h, w);
     const at::Tensor left_depth = DisparityToDepth(disparity, options.min_depth, options.max_depth);
     // All sources warped in one batch.
-    std::vector<at::Tensor> warped;
-    for (size_t k = 0; k < sources.size(); ++k) {
-      at::Tensor image = WarpSource(sources[k], left_depth, batch.intrinsics, source_from_target[k]);
-      if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
-      warped.push_back(image);
+    at::Tensor all_warped;
+    if (options.fused_warp) {
+      all_warped = WarpSources(all_sources, left_depth, batch.intrinsics, all_transforms, all_gain, all_bias);
+    } else {
+      std::vector<at::Tensor> warped;
+      for (size_t k = 0; k < sources.size(); ++k) {
+        at::Tensor image = WarpSource(sources[k], left_depth, batch.intrinsics, source_from_target[k]);
+        if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
+        warped.push_back(image);
+      }
+      all_warped = at::cat(warped, 0);
     }
     const at::Tensor errors = (options.shared_target_statistics
-                                   ? FusedPhotometricErrors(at::cat(warped, 0), *target_stats, alpha)
-                                   : PhotometricError(at::cat(warped, 0), batch.target.repeat({3, 1, 1, 1}), alpha))
+                                   ? FusedPhotometricErrors(all_warped, *target_stats, alpha)
+                                   : PhotometricError(all_warped, batch.target.repeat({3, 1, 1, 1}), alpha))
                                   .view({3, bsize, 1, h, w})
                                   .permute({1, 0, 2, 3, 4})
                                   .reshape({bsize, 3, h, w});
@@ -390,11 +762,16 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       // I_t^s synthesized from I_t with the right depth D_t^s.
       const at::Tensor right_depth =
           DisparityToDepth(Upsample(depth.right_disparity[s], h, w), options.min_depth, options.max_depth);
-      at::Tensor synthesized =
-          WarpSource(batch.target, right_depth, batch.intrinsics, StereoTransform(batch.baseline, -1.0));
-      // The stereo brightness map is I_t ~ a I^s + b, so I^s ~ (I_t - b) / a.
-      if (options.affine)
-        synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
+      at::Tensor synthesized;
+      if (options.fused_warp) {
+        synthesized =
+            WarpSources(batch.target, right_depth, batch.intrinsics, left_from_right, stereo_gain, stereo_bias);
+      } else {
+        synthesized = WarpSource(batch.target, right_depth, batch.intrinsics, left_from_right);
+        // The stereo brightness map is I_t ~ a I^s + b, so I^s ~ (I_t - b) / a.
+        if (options.affine)
+          synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
+      }
       at::Tensor right_valid =
           options.overexposed < 1.0
               ? (std::get<0>(batch.stereo.max(1, true)) < options.overexposed).to(batch.stereo.dtype())

@@ -56,7 +56,11 @@ at::Tensor PhotometricError(const at::Tensor& x, const at::Tensor& y, double alp
 // The target's part of SSIM, computed once for all sources and scales.
 struct TargetStatistics {
   explicit TargetStatistics(const at::Tensor& target);  // [B, C, H, W].
-  at::Tensor image, padded, mean, variance;
+  at::Tensor image, mean, variance;
+  at::Tensor Padded() const;  // The image with reflection padding of 1 (made when first asked for).
+
+ private:
+  mutable at::Tensor padded;
 };
 // PhotometricError of K images per target ([K * B, C, H, W], grouped by k) against `target`.
 at::Tensor PhotometricErrors(const at::Tensor& x, const TargetStatistics& target, double alpha);
@@ -67,6 +71,12 @@ at::Tensor FusedPhotometricErrors(const at::Tensor& x, const TargetStatistics& t
 // sampled bilinearly (border padding): [B, C, H, W].
 at::Tensor WarpSource(const at::Tensor& source, const at::Tensor& depth, const at::Tensor& intrinsics,
                       const at::Tensor& source_from_target);
+// K sources per target ([K * B, C, H, W], grouped by k) warped with one depth map as WarpSource does,
+// each mapped gain * I + bias (gain, bias [K * B] or [K * B, 1]); `source_from_target` [K * B, 4, 4].
+// One pass per pixel with a hand-written backward on the CPU in float (pinhole intrinsics without a
+// last-row skew); otherwise the tensor-operation version.
+at::Tensor WarpSources(const at::Tensor& sources, const at::Tensor& depth, const at::Tensor& intrinsics,
+                       const at::Tensor& source_from_target, const at::Tensor& gain, const at::Tensor& bias);
 // mean(error / sigma + log sigma) over the pixels where `mask` is 1 (all when undefined).
 at::Tensor UncertaintyLoss(const at::Tensor& error, const at::Tensor& sigma, const at::Tensor& mask = {});
 // Edge-aware smoothness of a mean-normalized disparity [B, 1, h, w] with the image [B, 3, h, w].

@@ -10,6 +10,8 @@
 #include <iostream>
 #include <string>
 
+#include <torch/csrc/autograd/profiler_legacy.h>
+
 #include "common/malloc_tuning.h"
 #include "train/torch_runtime.h"
 #include "train/trainer.h"
@@ -17,7 +19,7 @@
 int main(int argc, char** argv) {
   d3vo::KeepLargeAllocationsMapped();
   int threads = 0, steps = 5, width = 0, height = 0, batch = 4;
-  std::string loss = "full";
+  std::string loss = "full", profile;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
     if (flag == "--threads")
@@ -32,31 +34,52 @@ int main(int argc, char** argv) {
       batch = std::atoi(value.c_str());
     else if (flag == "--loss")
       loss = value;
+    else if (flag == "--profile")
+      profile = value;
     else {
       std::cerr << "unknown flag " << flag << "\n";
       return 2;
     }
   }
   d3vo::ConfigureTorchThreads(threads);
+  if (!profile.empty()) {
+    // One step of the default loss under the autograd profiler: a Chrome trace (chrome://tracing)
+    // with every operator, forward and backward; scripts/profile_summary.py sums it per operator.
+    const int w = width > 0 ? width : 512, h = height > 0 ? height : 256;
+    d3vo::BenchmarkTrainingStep(w, h, batch, 1, d3vo::LossOptions::Preset(loss), [&] {
+      return std::make_unique<torch::autograd::profiler::RecordProfile>(profile);
+    });
+    std::cout << "wrote " << profile << "\n";
+    return 0;
+  }
   std::vector<std::pair<int, int>> shapes = {{512, 256}, {416, 128}};
   if (width > 0 && height > 0) shapes = {{width, height}};
   std::cout << "one training step, loss '" << loss << "', batch " << batch << ", " << d3vo::TorchDescription()
             << ", median of " << steps << " steps (ms)\n"
-            << "size       networks      loss  backward  optimizer     total   peak RSS\n";
-  // The baseline (the target's SSIM statistics per source and scale, the plain way) in the same run.
+            << "size       networks      loss  backward  optimizer     total   peak RSS  speed-up\n";
+  // The baselines in the same run: the plain tensor-operation loss (SSIM statistics per source and
+  // scale, grid_sample warps), then with the shared target statistics and fused photometric error,
+  // then also with the fused warp (the default).
+  struct Variant {
+    bool shared, fused_warp;
+    const char* name;
+  };
+  const Variant variants[] = {{false, false, "plain tensor operations"},
+                              {true, false, "+ shared target statistics, fused SSIM"},
+                              {true, true, "+ fused warp (default)"}};
   for (const auto& [w, h] : shapes) {
-    double totals[2] = {0, 0};
-    for (const bool shared : {false, true}) {
+    double plain = 0;
+    for (const Variant& v : variants) {
       d3vo::LossOptions options = d3vo::LossOptions::Preset(loss);
-      options.shared_target_statistics = shared;
+      options.shared_target_statistics = v.shared;
+      options.fused_warp = v.fused_warp;
       const d3vo::StepTiming t = d3vo::BenchmarkTrainingStep(w, h, batch, steps, options);
-      totals[shared] = t.total_ms;
+      if (plain == 0) plain = t.total_ms;
       std::cout << std::fixed << std::setprecision(0) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
                 << std::right << std::setw(9) << t.networks_ms << std::setw(10) << t.loss_ms << std::setw(10)
                 << t.backward_ms << std::setw(11) << t.optimizer_ms << std::setw(10) << t.total_ms << std::setw(8)
-                << t.peak_rss_mb << " MB  " << (shared ? "shared target statistics" : "baseline (plain SSIM)") << "\n";
+                << t.peak_rss_mb << " MB  " << std::setprecision(2) << plain / t.total_ms << "x  " << v.name << "\n";
     }
-    std::cout << std::setprecision(2) << "  speed-up over the baseline: " << totals[0] / totals[1] << "x\n";
   }
   return 0;
 }

@@ -25,6 +25,9 @@ struct LossOptions {
   // The target's SSIM statistics once per batch and the fused photometric error (false: the plain
   // tensor-operation way, per source and scale; the same value).
   bool shared_target_statistics = true;
+  // All sources warped in one pass per pixel with a hand-written backward (false: grid_sample and
+  // the tensor operations of the projection; the same value).
+  bool fused_warp = true;
 
   template <class V>
   void VisitFields(V& v) {
@@ -40,6 +43,7 @@ struct LossOptions {
     v("max_depth", max_depth);
     v("scales", scales);
     v("shared_target_statistics", shared_target_statistics);
+    v("fused_warp", fused_warp);
   }
   void Check(const std::string& prefix) const;
   // "baseline" (Monodepth2-style: min reprojection, auto-mask, smoothness), "ab" (+ affine

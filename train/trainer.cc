@@ -555,7 +555,8 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
 
 namespace d3vo {
 
-StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss) {
+StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss,
+                                 const std::function<std::shared_ptr<void>()>& scope) {
   TrainOptions options;
   options.loss = loss;
   TrainRun run;
@@ -576,13 +577,16 @@ StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, co
   b.intrinsics.select(1, 2).select(1, 2).fill_(1.0);
   b.baseline = at::full({batch}, 0.54);
   std::vector<std::array<double, 5>> times;
+  std::shared_ptr<void> scoped;
   for (int i = 0; i < steps + 2; ++i) {
+    if (i == 2 && scope) scoped = scope();
     const auto t0 = Clock::now();
     double backward = 0, optimizer = 0;
     const StepResult r = training.Step(b, &backward, &optimizer);
     const double total = Ms(t0, Clock::now());
     if (i >= 2) times.push_back({r.ms_networks, r.ms_loss, backward, optimizer, total});
   }
+  scoped.reset();
   const auto median = [&](int k) {
     std::vector<double> v;
     for (const auto& t : times) v.push_back(t[static_cast<size_t>(k)]);

@@ -62,7 +62,10 @@ struct StepTiming {
   double networks_ms = 0, loss_ms = 0, backward_ms = 0, optimizer_ms = 0, total_ms = 0;
   double peak_rss_mb = 0;  // Of the whole process, after the steps.
 };
-StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss);
+// `scope`, when given, is called before the measured steps and its result released after them
+// (a profiler, say).
+StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss,
+                                 const std::function<std::shared_ptr<void>()>& scope = {});
 
 // Model file format.
 constexpr const char* kModelFormat = "d3vo-model";

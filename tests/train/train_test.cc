@@ -89,20 +89,24 @@ TEST(Loss, SsimAndPhotometricErrorMatchADirectPerPixelComputation) {
 }
 
 TEST(Loss, SharedTargetStatisticsGiveTheSameErrors) {
-  const at::Tensor x = Rand({6, 3, 9, 11}, 8).to(at::kFloat), y = Rand({2, 3, 9, 11}, 9).to(at::kFloat);
-  const at::Tensor shared = PhotometricErrors(x, TargetStatistics(y), 0.85);
-  const at::Tensor plain = PhotometricError(x, y.repeat({3, 1, 1, 1}), 0.85);
-  ASSERT_EQ(shared.sizes(), plain.sizes());
-  EXPECT_LT((shared - plain).abs().max().item<double>(), 1e-6);
-  // The fused version: the same values and the same gradient as autograd through the plain one.
-  const at::Tensor xg = x.clone().requires_grad_(true), xf = x.clone().requires_grad_(true);
-  const at::Tensor weights = Rand({6, 1, 9, 11}, 10).to(at::kFloat);
-  const at::Tensor plain_loss = (PhotometricError(xg, y.repeat({3, 1, 1, 1}), 0.85) * weights).sum();
-  const at::Tensor fused = FusedPhotometricErrors(xf, TargetStatistics(y), 0.85);
-  EXPECT_LT((fused - plain).abs().max().item<double>(), 1e-6);
-  plain_loss.backward();
-  (fused * weights).sum().backward();
-  EXPECT_LT((xf.grad() - xg.grad()).abs().max().item<double>(), 1e-5 * xg.grad().abs().max().item<double>());
+  // Also the smallest images reflection allows (2 pixels: both neighbours are the same one).
+  for (const auto& [h, w] : std::vector<std::pair<int64_t, int64_t>>{{9, 11}, {2, 5}, {4, 2}, {2, 2}}) {
+    SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
+    const at::Tensor x = Rand({6, 3, h, w}, 8).to(at::kFloat), y = Rand({2, 3, h, w}, 9).to(at::kFloat);
+    const at::Tensor shared = PhotometricErrors(x, TargetStatistics(y), 0.85);
+    const at::Tensor plain = PhotometricError(x, y.repeat({3, 1, 1, 1}), 0.85);
+    ASSERT_EQ(shared.sizes(), plain.sizes());
+    EXPECT_LT((shared - plain).abs().max().item<double>(), 1e-6);
+    // The fused version: the same values and the same gradient as autograd through the plain one.
+    const at::Tensor xg = x.clone().requires_grad_(true), xf = x.clone().requires_grad_(true);
+    const at::Tensor weights = Rand({6, 1, h, w}, 10).to(at::kFloat);
+    const at::Tensor plain_loss = (PhotometricError(xg, y.repeat({3, 1, 1, 1}), 0.85) * weights).sum();
+    const at::Tensor fused = FusedPhotometricErrors(xf, TargetStatistics(y), 0.85);
+    EXPECT_LT((fused - plain).abs().max().item<double>(), 1e-6);
+    plain_loss.backward();
+    (fused * weights).sum().backward();
+    EXPECT_LT((xf.grad() - xg.grad()).abs().max().item<double>(), 1e-5 * xg.grad().abs().max().item<double>());
+  }
 }
 
 // ---------------------------------------------------------------- warping
@@ -134,6 +138,50 @@ TEST(Loss, StereoWarpOfAFrontoParallelPlaneWithItsTrueDepthMatches) {
   // And the right image synthesized from the left one (left_from_right) matches the right image.
   const at::Tensor synthesized = WarpSource(left, depth, k, StereoTransform(baseline_t, -1.0));
   EXPECT_LT((synthesized - right).narrow(3, 2, w - 12).abs().mean().item<double>(), 2e-3);
+}
+
+TEST(Loss, FusedWarpGivesTheValuesAndGradientsOfTheTensorOperations) {
+  // Two targets, three sources each; motions large enough that some samples leave the image (border
+  // clipping) and one point behind the source camera (the depth clamp).
+  const int64_t b = 2, k = 3, h = 13, w = 19;
+  const at::Tensor sources = Rand({k * b, 3, h, w}, 21).to(at::kFloat);
+  const at::Tensor depth0 = (Rand({b, 1, h, w}, 22) * 6 + 0.5).to(at::kFloat);
+  at::Tensor intrinsics = Intrinsics(15, 9.2, 6.1, b).to(at::kFloat);
+  intrinsics[1][0][0] = 17;  // Per-sample intrinsics.
+  const at::Tensor axis_angle = (Rand({k * b, 3}, 23) - 0.5) * 0.3;
+  const at::Tensor translation = (Rand({k * b, 3}, 24) - 0.5) * 1.5;
+  const at::Tensor transforms0 = PoseMatrix(axis_angle, translation).to(at::kFloat);
+  const at::Tensor gain0 = (Rand({k * b}, 25) * 0.4 + 0.8).to(at::kFloat);
+  const at::Tensor bias0 = (Rand({k * b}, 26) * 0.2 - 0.1).to(at::kFloat);
+  const at::Tensor weights = Rand({k * b, 3, h, w}, 27).to(at::kFloat);
+  struct Result {
+    at::Tensor value, depth, transforms, gain, bias;
+  };
+  const auto run = [&](bool fused) {
+    const at::Tensor depth = depth0.clone().requires_grad_(true), transforms = transforms0.clone().requires_grad_(true),
+                     gain = gain0.clone().requires_grad_(true), bias = bias0.clone().requires_grad_(true);
+    at::Tensor value;
+    if (fused) {
+      value = WarpSources(sources, depth, intrinsics, transforms, gain, bias);
+    } else {
+      value = WarpSource(sources, depth.repeat({k, 1, 1, 1}), intrinsics.repeat({k, 1, 1}), transforms) *
+                  gain.view({-1, 1, 1, 1}) +
+              bias.view({-1, 1, 1, 1});
+    }
+    (value * weights).sum().backward();
+    return Result{value.detach(), depth.grad(), transforms.grad(), gain.grad(), bias.grad()};
+  };
+  const Result fused = run(true), plain = run(false);
+  const auto relative = [](const at::Tensor& a, const at::Tensor& b) {
+    return ((a - b).abs().max() / b.abs().max().clamp_min(1e-12)).item<double>();
+  };
+  EXPECT_LT((fused.value - plain.value).abs().max().item<double>(), 1e-5);
+  EXPECT_LT(relative(fused.depth, plain.depth), 1e-4);
+  EXPECT_LT(relative(fused.transforms.narrow(1, 0, 3), plain.transforms.narrow(1, 0, 3)), 1e-4);
+  EXPECT_LT(relative(fused.gain, plain.gain), 1e-5);
+  EXPECT_LT(relative(fused.bias, plain.bias), 1e-5);
+  // The motions are large enough to matter: a good part of the samples leave the image.
+  EXPECT_GT(plain.depth.abs().gt(0).to(at::kFloat).mean().item<double>(), 0.3);
 }
 
 TEST(Loss, PoseMatrixIsRodriguesAndInvertRigidInverts) {
