@@ -6,6 +6,7 @@ add_library(d3vo_common
   depth_metrics.cc
   euroc.cc
   kitti.cc
+  kitti_depth.cc
   error.cc
   files.cc
   image.cc

@@ -117,6 +117,8 @@ KittiRawCalibration KittiRawCalibration::Read(const std::string& date_folder) {
   const std::vector<double> t = velo.Numbers("T", 3);
   try {
     calib.cam0_from_velo = SE3(SO3::FromMatrix(velo.Matrix3("R")), Vec3(t[0], t[1], t[2]));
+    calib.velo_to_cam0_raw.leftCols<3>() = velo.Matrix3("R");
+    calib.velo_to_cam0_raw.col(3) = Vec3(t[0], t[1], t[2]);
     SO3::FromMatrix(calib.r_rect_00);
   } catch (const DataError& e) {
     D3VO_THROW(CalibrationError, "KITTI calibration in " << date_folder << ": " << WithoutLocation(e));
@@ -134,6 +136,14 @@ Mat34 KittiRawCalibration::VeloToImage(int camera) const {
   Mat4 r_rect = Mat4::Identity();
   r_rect.topLeftCorner<3, 3>() = r_rect_00;
   return p_rect[camera] * r_rect * cam0_from_velo.matrix();
+}
+
+Mat34 KittiRawCalibration::VeloToImageRaw(int camera) const {
+  Mat4 r_rect = Mat4::Identity();
+  r_rect.topLeftCorner<3, 3>() = r_rect_00;
+  Mat4 velo_to_cam = Mat4::Identity();
+  velo_to_cam.topRows<3>() = velo_to_cam0_raw;
+  return p_rect[camera] * r_rect * velo_to_cam;
 }
 
 SE3 KittiRawCalibration::RectCamFromVelo(int camera) const {

@@ -36,6 +36,7 @@ struct KittiRawCalibration {
   Vec2 image_size[4];  // S_rect_0i: (width, height) of the rectified images.
   Mat3 r_rect_00;      // Rectifying rotation of camera 0.
   SE3 cam0_from_velo;  // calib_velo_to_cam.txt R, T.
+  Mat34 velo_to_cam0_raw = Mat34::Zero();  // The same [R|T] with the file's numbers as they are.
 
   // Reads both files from `date_folder`. Throws IoError/CalibrationError naming file and row.
   static KittiRawCalibration Read(const std::string& date_folder);
@@ -45,6 +46,9 @@ struct KittiRawCalibration {
   // 3x4 matrix mapping homogeneous velodyne points to homogeneous pixels of camera i:
   // P_rect_0i * R_rect_00 * cam0_from_velo (the standard depth-benchmark projection).
   Mat34 VeloToImage(int camera) const;
+  // The same product from the files' numbers as they are (R not re-orthonormalized), as the
+  // standard depth-benchmark export computes it.
+  Mat34 VeloToImageRaw(int camera) const;
   // Rectified camera i from velodyne (R_rect_00 * cam0_from_velo, then camera i's offset).
   SE3 RectCamFromVelo(int camera) const;
 };

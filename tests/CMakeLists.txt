@@ -13,6 +13,7 @@ add_executable(common_tests
   common/config_test.cc
   common/datasets_test.cc
   common/image_test.cc
+  common/kitti_depth_test.cc
   common/lie_test.cc
   common/logging_test.cc
   common/trajectory_test.cc

@@ -273,7 +273,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
         progress.Advance();
         continue;
       }
-      const FrameStats s = vo.AddFrame(image, data->Timestamp(i));
+      const FrameStats s = vo.AddFrame(image, data->Timestamp(i), i);
       processed.push_back(i);
       Json line = StatsJson(s);
       line["frame"] = i;  // The dataset's index (the VO counts the frames it was given).

@@ -164,7 +164,7 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   }
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
   const int activated = ActivateCandidates();
-  GreyImage depth = predictor_->PredictDepth(job.index, frame->image());
+  GreyImage depth = predictor_->PredictDepth(job.source_index, frame->image());
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
@@ -359,18 +359,20 @@ double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBright
          o.exposure_weight * std::abs(affine.a);
 }
 
-FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp) {
+FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, size_t source_index) {
   const auto start = std::chrono::steady_clock::now();
   RethrowMappingError();
   AdoptPublication();
   FrameStats stats;
   stats.index = records_.size();
+  stats.source_index = source_index;
   stats.timestamp = timestamp;
   CheckImageSize(image, cameras_[0].width(), cameras_[0].height(), "VO frame " + std::to_string(stats.index));
   auto frame = std::make_shared<Frame>(static_cast<int>(stats.index), timestamp, image, cameras_);
   MappingJob job;
   job.frame = frame;
   job.index = stats.index;
+  job.source_index = source_index;
   if (stats.index == 0) {
     records_.push_back({timestamp, 0, SE3()});
     keyframe_poses_[0] = SE3();

@@ -32,7 +32,8 @@ namespace d3vo {
 class DepthPredictor {
  public:
   virtual ~DepthPredictor() = default;
-  // Metric z-depth (0 = unknown) of frame `index`'s image, the image's size.
+  // Metric z-depth (0 = unknown) of `image`, the image's size. `index` is the frame's index in its
+  // dataset (what the caller gave AddFrame), not the VO's own count of the frames it was given.
   virtual GreyImage PredictDepth(size_t index, const GreyImage& image) = 0;
 };
 
@@ -96,7 +97,8 @@ struct VoOptions {
 };
 
 struct FrameStats {
-  size_t index = 0;
+  size_t index = 0;         // The VO's count: 0 for the first frame it was given.
+  size_t source_index = 0;  // The frame's index in its dataset (as given to AddFrame).
   double timestamp = 0.0;
   bool keyframe = false;
   std::string status;  // ok | lost | diverged | first
@@ -134,7 +136,9 @@ class VisualOdometry {
 
   // Processes the next frame (grey, [0, 255], the camera's size). Throws DataError on a wrong size;
   // an error of the mapping thread is rethrown here (or by Poses / Finish).
-  FrameStats AddFrame(const GreyImage& image, double timestamp);
+  // `source_index` is the frame's index in its dataset: what the predictor is asked for (frames may
+  // start anywhere and skip).
+  FrameStats AddFrame(const GreyImage& image, double timestamp, size_t source_index);
   // world_from_cam of every frame so far (world = the first camera), keyframes at their latest
   // estimates and other frames relative to their reference keyframe. Waits for the mapping; after
   // an error of the mapping thread, the poses up to it.
@@ -154,7 +158,8 @@ class VisualOdometry {
   // Work for the mapper: a tracked frame to trace candidates in, or to make a keyframe of.
   struct MappingJob {
     std::shared_ptr<Frame> frame;
-    size_t index = 0;
+    size_t index = 0;         // The VO's count.
+    size_t source_index = 0;  // The dataset's index (for the predictor).
     bool keyframe = false;
     bool tracked = false;
     int reference_id = -1;  // What the tracker tracked against.

@@ -3,12 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <memory>
 
 #include "common/dataset.h"
 #include "common/euroc.h"
 #include "common/image_io.h"
 #include "common/kitti.h"
+#include "common/kitti_depth.h"
 #include "common/trajectory.h"
 #include "tests/test_util.h"
 #include "tools/synth/intersect.h"
@@ -352,6 +354,42 @@ TEST_F(SynthSequences, VelodynePointsLieOnTheDepthMaps) {
   }
 }
 
+TEST_F(SynthSequences, VelodyneGroundTruthMapsMatchTheRenderedDepth) {
+  // The benchmark's ground truth (velodyne x at pixel round(u) - 1) against the renderer's exact
+  // depth: the map's pixel (x, y) holds a point seen near (x + 1, y + 1), and velodyne x is the
+  // camera depth up to the sensors' forward offset and the small rotation between them.
+  TempDir dir;
+  const LayoutWriter writer(*road_, dir.path());
+  writer.WriteSequenceFiles();
+  // The calibration as a reader of the written files sees it.
+  const KittiRawCalibration calib =
+      KittiRawCalibration::Read(fs::path(writer.DatasetFolder()).parent_path().string());
+  const double forward_offset = calib.RectCamFromVelo(2).translation().z();
+  for (const size_t frame : {size_t{0}, size_t{6}}) {
+    const GreyImage truth = road_->Render(frame, false).left_depth;
+    const GreyImage map = VelodyneDepthMap(writer.Scan(frame), calib, 2);
+    ASSERT_EQ(map.width(), truth.width());
+    ASSERT_EQ(map.height(), truth.height());
+    std::vector<double> at_shift, unshifted;
+    for (int y = 1; y + 2 < map.height(); ++y) {
+      for (int x = 1; x + 2 < map.width(); ++x) {
+        const float d = map.at(x, y);
+        if (d <= 0) continue;
+        const float z = SmoothDepthAt(truth, x + 1, y + 1), z0 = SmoothDepthAt(truth, x, y);
+        if (z <= 0 || z0 <= 0) continue;
+        at_shift.push_back(std::abs(d + forward_offset - z) / z);
+        unshifted.push_back(std::abs(d + forward_offset - z0) / z0);
+      }
+    }
+    ASSERT_GT(at_shift.size(), 1000u);
+    const double median = Quantile(at_shift, 0.5);
+    EXPECT_LT(median, 5e-3);
+    EXPECT_LT(Quantile(at_shift, 0.9), 2e-2);
+    // Without the -1 the maps would be a pixel off: measurably worse.
+    EXPECT_GT(Quantile(unshifted, 0.5), 3 * median);
+  }
+}
+
 // ---------------------------------------------------------------- layouts
 
 void WriteAll(const SyntheticSequence& seq, const LayoutWriter& writer) {
@@ -366,6 +404,46 @@ void ExpectPosesMatch(const Trajectory& read, const Trajectory& expected, double
     EXPECT_NEAR(read[i].timestamp, expected[i].timestamp, 1e-6);
     const SE3 rel = read_first_inv * read[i].world_from_cam;
     EXPECT_MATRIX_NEAR(rel.matrix(), expected[i].world_from_cam.matrix(), tolerance) << "frame " << i;
+  }
+}
+
+TEST(SynthLayouts, SplitEntriesOfAKittiRawRenderGiveItsVelodyneGroundTruth) {
+  SynthOptions o = SmallOptions("road");
+  o.frames = 4;
+  o.layout = "kitti-raw";
+  const SyntheticSequence seq(o, 11);
+  TempDir dir;
+  const LayoutWriter writer(seq, dir.path());
+  WriteAll(seq, writer);
+  const std::vector<SplitEntry> entries = ReadSplitFile(writer.SplitsFolder() + "/test_files.txt");
+  ASSERT_FALSE(entries.empty());
+  std::map<std::string, KittiRawCalibration> calibrations;
+  for (const SplitEntry& e : entries) {
+    SCOPED_TRACE(e.folder + " " + std::to_string(e.frame));
+    const GreyImage map = SplitEntryGroundTruth(dir.path(), e, &calibrations);
+    const SyntheticFrame f = seq.Render(static_cast<size_t>(e.frame), false);
+    const GreyImage& truth = e.side == Side::kLeft ? f.left_depth : f.right_depth;
+    ASSERT_EQ(map.width(), truth.width());
+    std::vector<double> errors;
+    for (int y = 1; y + 2 < map.height(); ++y) {
+      for (int x = 1; x + 2 < map.width(); ++x) {
+        const float z = SmoothDepthAt(truth, x + 1, y + 1);
+        if (map.at(x, y) > 0 && z > 0) errors.push_back(std::abs(map.at(x, y) - 0.27 - z) / z);
+      }
+    }
+    ASSERT_GT(errors.size(), 500u);
+    EXPECT_LT(Quantile(errors, 0.5), 5e-3);
+  }
+  EXPECT_EQ(calibrations.size(), 1u);  // One date folder, read once.
+  // A listed frame without its scan is an error naming the entry and the file.
+  SplitEntry missing = entries.front();
+  missing.frame = 999;
+  try {
+    SplitEntryGroundTruth(dir.path(), missing, &calibrations);
+    FAIL() << "expected IoError";
+  } catch (const IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("0000000999.bin"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(missing.folder + " 999 "), std::string::npos) << e.what();
   }
 }
 

@@ -427,6 +427,57 @@ SourceMotion Motion(PoseNet& pose, const LossBatch& batch) {
                            pose->forward(batch.target, batch.stereo));
 }
 
+// A rendered batch of two samples of a 5-frame drive and freshly initialized (seeded) networks.
+struct TinyBatchAndNets {
+  explicit TinyBatchAndNets(uint64_t seed) : set(RenderDrive(dir, 5), TinyData()), batch(RenderedBatch(set, 2)) {
+    at::manual_seed(seed);
+    depth = DepthNet();
+    pose = PoseNet();
+  }
+  testing::TempDir dir;
+  TrainingSet set;
+  LossBatch batch;
+  DepthNet depth{nullptr};
+  PoseNet pose{nullptr};
+};
+
+TEST(Loss, TheFusedLossHasTheValueAndGradientsOfThePlainOne) {
+  // The whole D3VO loss on a rendered batch through the networks: the hand-written kernels (fused
+  // warp, fused SSIM) against the tensor operations, value and every parameter's gradient.
+  TinyBatchAndNets t(3);
+  const LossBatch& batch = t.batch;
+  DepthNet& depth = t.depth;
+  PoseNet& pose = t.pose;
+  const auto run = [&](bool fused, double* total) {
+    LossOptions options = LossOptions::Preset("full");
+    options.fused_warp = options.shared_target_statistics = fused;
+    depth->zero_grad();
+    pose->zero_grad();
+    const LossTerms terms = ComputeLoss(options, batch, depth->forward(batch.target), Motion(pose, batch));
+    terms.total.backward();
+    *total = terms.total.item<double>();
+    std::vector<at::Tensor> grads;
+    for (const auto& p : depth->parameters()) grads.push_back(p.grad().flatten().clone());
+    for (const auto& p : pose->parameters()) grads.push_back(p.grad().flatten().clone());
+    return at::cat(grads);
+  };
+  double fused_total = 0, plain_total = 0;
+  const at::Tensor fused = run(true, &fused_total), plain = run(false, &plain_total);
+  EXPECT_NEAR(fused_total, plain_total, 2e-5);  // Float rounding of a total made of cancelling terms.
+  const double relative = ((fused - plain).norm() / plain.norm()).item<double>();
+  EXPECT_LT(relative, 1e-3);
+  // PoseNet's gradient alone (the transforms' and a, b's backward), which is much smaller.
+  const int64_t pose_size = [&] {
+    int64_t n = 0;
+    for (const auto& p : pose->parameters()) n += p.numel();
+    return n;
+  }();
+  const at::Tensor fused_pose = fused.narrow(0, fused.numel() - pose_size, pose_size);
+  const at::Tensor plain_pose = plain.narrow(0, plain.numel() - pose_size, pose_size);
+  EXPECT_GT(plain_pose.norm().item<double>(), 0.0);
+  EXPECT_LT(((fused_pose - plain_pose).norm() / plain_pose.norm()).item<double>(), 1e-3);
+}
+
 TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   const Json baseline = OptionsToJson(LossOptions::Preset("baseline"));
   const std::map<std::string, std::set<std::string>> named = {
@@ -439,12 +490,10 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   }
   EXPECT_THROW(LossOptions::Preset("mono"), ConfigError);
   // On a real batch: the terms that are off contribute nothing.
-  testing::TempDir dir;
-  const TrainingSet set(RenderDrive(dir, 5), TinyData());
-  const LossBatch batch = RenderedBatch(set, 2);
-  at::manual_seed(2);
-  DepthNet depth;
-  PoseNet pose;
+  TinyBatchAndNets t(2);
+  const LossBatch& batch = t.batch;
+  DepthNet& depth = t.depth;
+  PoseNet& pose = t.pose;
   at::NoGradGuard no_grad;
   const DepthOutput d = depth->forward(batch.target);
   const SourceMotion m = Motion(pose, batch);
@@ -470,12 +519,10 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
 }
 
 TEST(Training, TwentyStepsOnATinyBatchLowerTheLoss) {
-  testing::TempDir dir;
-  const TrainingSet set(RenderDrive(dir, 5), TinyData());
-  const LossBatch batch = RenderedBatch(set, 2);
-  at::manual_seed(3);
-  DepthNet depth;
-  PoseNet pose;
+  TinyBatchAndNets t(3);
+  const LossBatch& batch = t.batch;
+  DepthNet& depth = t.depth;
+  PoseNet& pose = t.pose;
   std::vector<at::Tensor> params = depth->parameters();
   for (const at::Tensor& p : pose->parameters()) params.push_back(p);
   torch::optim::Adam adam(params, torch::optim::AdamOptions(1e-3));

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include "tests/test_util.h"
@@ -66,7 +67,7 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
   for (int i = 0; i < frames; ++i) {
     const SyntheticFrame f = seq.Render(i, false);
     predictor.Set(i, f.left_depth);
-    const FrameStats s = system.AddFrame(f.left_grey, f.time);
+    const FrameStats s = system.AddFrame(f.left_grey, f.time, static_cast<size_t>(i));
     result.keyframes += s.keyframe;
     result.lost += s.status == "lost" || s.status == "diverged";
     truth.push_back({f.time, first_inv * f.world_from_left});
@@ -94,6 +95,50 @@ void Report(const std::string& name, const RunResult& r) {
 
 // The engine's targets with the true depth as predictor, phenomena off, 500 frames: ATE after
 // SE(3) alignment (no scale correction) below 0.5% of the path, KITTI t_rel below 1%.
+// Remembers every frame it was given and checks that each request names the frame whose image
+// comes with it.
+class IndexCheckingDepth : public DepthPredictor {
+ public:
+  void Add(size_t index, const SyntheticFrame& f) { frames_[index] = {f.left_grey, f.left_depth}; }
+  GreyImage PredictDepth(size_t index, const GreyImage& image) override {
+    const auto it = frames_.find(index);
+    EXPECT_TRUE(it != frames_.end()) << "asked for frame " << index << ", which was never given";
+    if (it == frames_.end()) return GreyImage(image.width(), image.height(), 0.0f);
+    EXPECT_TRUE(it->second.first == image) << "the depth of frame " << index << " asked for with another image";
+    requested.push_back(index);
+    return it->second.second;
+  }
+  std::vector<size_t> requested;
+
+ private:
+  std::map<size_t, std::pair<GreyImage, GreyImage>> frames_;
+};
+
+TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
+  // Frames 5..24 of a drive without frame 11, as `first_frame = 5` and a skipped frame give them.
+  SynthOptions o;
+  o.scene = "road";
+  o.frames = 25;
+  o.width = 320, o.height = 160;
+  o.phenomena = Phenomena::Preset("none");
+  const SyntheticSequence seq(o, 2);
+  IndexCheckingDepth predictor;
+  VoOptions vo;
+  vo.window.depth_prior_sigma = 0.01;
+  VisualOdometry system(seq.rig().left(), vo, &predictor);
+  for (size_t i = 5; i < 25; ++i) {
+    if (i == 11) continue;
+    const SyntheticFrame f = seq.Render(i, false);
+    predictor.Add(i, f);
+    const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+    EXPECT_EQ(s.source_index, i);
+  }
+  system.Finish();
+  ASSERT_GE(predictor.requested.size(), 2u);
+  EXPECT_EQ(predictor.requested.front(), 5u);
+  EXPECT_GT(predictor.requested.back(), 11u);
+}
+
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
   const RunResult r = RunOn("road", 500, 320, 160);
   Report("road", r);
@@ -159,7 +204,7 @@ TEST(VisualOdometry, MappingErrorsReachTheCallerInBothModes) {
     EXPECT_THROW_WITH(
         {
           for (int i = 0; i < o.frames; ++i) {
-            system.AddFrame(seq.Render(i, false).left_grey, 0.05 * i);
+            system.AddFrame(seq.Render(i, false).left_grey, 0.05 * i, static_cast<size_t>(i));
             ++added;
           }
           system.Finish();

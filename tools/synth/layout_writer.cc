@@ -71,6 +71,7 @@ LayoutWriter::LayoutWriter(const SyntheticSequence& sequence, const std::string&
   Mat3 r;
   r << 0, -1, 0, 0, 0, -1, 1, 0, 0;
   calibration_.cam0_from_velo = SE3(SO3::FromMatrix(r), Vec3(0.0, -0.08, -0.27));
+  calibration_.velo_to_cam0_raw = calibration_.cam0_from_velo.matrix().topRows<3>();
   Mat3 body;
   body << 0, -1, 0, 1, 0, 0, 0, 0, 1;
   body_from_cam0_ = SE3(SO3::FromMatrix(body), Vec3(-0.0216, -0.0647, 0.0098));
