@@ -452,6 +452,9 @@ inline Corners4 CornersAt(const float* img, const Bilinear& b, int64_t w) {
   const float* p = img + b.offset;
   return {p[0], b.in_x1 ? p[1] : 0.0f, b.in_y1 ? p[w] : 0.0f, b.in_x1 && b.in_y1 ? p[w + 1] : 0.0f};
 }
+inline float Interpolate(const Corners4& q, const Bilinear& b) {
+  return (q.i00 * (1 - b.wx) + q.i01 * b.wx) * (1 - b.wy) + (q.i10 * (1 - b.wx) + q.i11 * b.wx) * b.wy;
+}
 
 class FusedWarp : public torch::autograd::Function<FusedWarp> {
  public:
@@ -489,7 +492,7 @@ class FusedWarp : public torch::autograd::Function<FusedWarp> {
             const Bilinear bl = BilinearAt(u, v, h, w);
             for (int64_t ch = 0; ch < c; ++ch) {
               const Corners4 q = CornersAt(ps + (sample * c + ch) * plane, bl, w);
-              const float value = (q.i00 * (1 - bl.wx) + q.i01 * bl.wx) * (1 - bl.wy) + (q.i10 * (1 - bl.wx) + q.i11 * bl.wx) * bl.wy;
+              const float value = Interpolate(q, bl);
               o[ch * plane] = gain_s * value + bias_s;
             }
           }
@@ -542,7 +545,7 @@ class FusedWarp : public torch::autograd::Function<FusedWarp> {
             float gu = 0, gv = 0;
             for (int64_t ch = 0; ch < c; ++ch) {
               const Corners4 q = CornersAt(ps + (sample * c + ch) * plane, bl, w);
-              const float value = (q.i00 * (1 - bl.wx) + q.i01 * bl.wx) * (1 - bl.wy) + (q.i10 * (1 - bl.wx) + q.i11 * bl.wx) * bl.wy;
+              const float value = Interpolate(q, bl);
               const float g = pg[(sample * c + ch) * plane + i * w + j];
               g_gain += static_cast<double>(g * value);
               g_bias += static_cast<double>(g);
@@ -555,7 +558,6 @@ class FusedWarp : public torch::autograd::Function<FusedWarp> {
           }
           // The geometric part (vectorized): u = (fx p0 + s p1) / z + cx, v = fy p1 / z + cy,
           // p = R x + t, x = depth * ray.
-          float sums[12] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
           float s00 = 0, s01 = 0, s02 = 0, s03 = 0, s10 = 0, s11 = 0, s12 = 0, s13 = 0, s20 = 0, s21 = 0, s22 = 0,
                 s23 = 0;
           const float* __restrict gu_row = grad_u.data();
@@ -578,10 +580,9 @@ class FusedWarp : public torch::autograd::Function<FusedWarp> {
             gd[j] += gp0 * (t[0] * rx + t[1] * ry + t[2]) + gp1 * (t[4] * rx + t[5] * ry + t[6]) +
                      gp2 * (t[8] * rx + t[9] * ry + t[10]);
           }
-          sums[0] = s00, sums[1] = s01, sums[2] = s02, sums[3] = s03, sums[4] = s10, sums[5] = s11;
-          sums[6] = s12, sums[7] = s13, sums[8] = s20, sums[9] = s21, sums[10] = s22, sums[11] = s23;
           double* part = pp + (row * sources_per_target + s) * kParts;
-          for (int q = 0; q < 12; ++q) part[q] = sums[q];
+          const float sums[12] = {s00, s01, s02, s03, s10, s11, s12, s13, s20, s21, s22, s23};
+          std::copy(sums, sums + 12, part);
           part[12] = g_gain;
           part[13] = g_bias;
         }
