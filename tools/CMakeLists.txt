@@ -12,7 +12,10 @@ target_link_libraries(d3vo_eval PUBLIC d3vo_common PRIVATE ${OpenCV_LIBS})
 add_library(d3vo_tools STATIC
   command.cc
   commands.cc
+  depth_maps.cc
+  eval_depth_command.cc
   eval_odom_command.cc
+  infer_command.cc
   info_command.cc
   synth_command.cc
   train_command.cc

@@ -99,6 +99,8 @@ Command SynthCommand();
 Command VoCommand();
 Command TrainCommand();
 Command ExportCommand();
+Command InferCommand();
+Command EvalDepthCommand();
 Command EvalOdomCommand();
 
 }  // namespace d3vo

@@ -17,6 +17,7 @@
 #include "common/interrupt.h"
 #include "common/logging.h"
 #include "tools/command.h"
+#include "tools/depth_maps.h"
 #include "tools/plot.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
@@ -30,32 +31,6 @@ namespace fs = std::filesystem;
 namespace {
 
 // Inverse depth as colours (near: yellow, far: dark purple; no depth: black).
-RgbImage ColourizeDepth(const GreyImage& depth) {
-  std::vector<float> inverse;
-  for (int i = 0; i < depth.width() * depth.height(); ++i) {
-    if (depth.data()[i] > 0) inverse.push_back(1.0f / depth.data()[i]);
-  }
-  float top = 1.0f;
-  if (!inverse.empty()) {
-    std::nth_element(inverse.begin(), inverse.begin() + inverse.size() * 95 / 100, inverse.end());
-    top = inverse[inverse.size() * 95 / 100];
-  }
-  static const float kStops[6][3] = {{0.05f, 0.03f, 0.2f}, {0.3f, 0.07f, 0.5f},  {0.7f, 0.15f, 0.45f},
-                                     {0.95f, 0.4f, 0.25f}, {0.99f, 0.75f, 0.2f}, {0.99f, 0.99f, 0.6f}};
-  RgbImage out(depth.width(), depth.height());
-  for (int y = 0; y < depth.height(); ++y) {
-    for (int x = 0; x < depth.width(); ++x) {
-      const float d = depth.at(x, y);
-      if (d <= 0) continue;
-      const float v = std::clamp(1.0f / d / top, 0.0f, 1.0f) * 5.0f;
-      const int k = std::min(static_cast<int>(v), 4);
-      const float t = v - static_cast<float>(k);
-      for (int c = 0; c < 3; ++c) out.at(x, y, c) = kStops[k][c] * (1 - t) + kStops[k + 1][c] * t;
-    }
-  }
-  return out;
-}
-
 // While `d3vo synth` writes, a marker in --out (and in the dataset folder, where the readers look)
 // names the folders it writes; it is removed once the manifest is written. The readers refuse a
 // dataset folder holding it ("incomplete render").

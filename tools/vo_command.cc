@@ -17,6 +17,7 @@
 #include "common/lie.h"
 #include "common/logging.h"
 #include "common/trajectory.h"
+#include "infer/depth_model.h"
 #include "tools/command.h"
 #include "vo/system.h"
 
@@ -26,7 +27,10 @@ namespace {
 
 struct VoCommandOptions {
   std::string layout = "auto";        // auto | kitti-raw | kitti-odometry | euroc.
-  std::string depth = "auto";         // auto (ground-truth when present, else stereo) | ground-truth | stereo.
+  // auto (model when `model` is given, else ground-truth when present, else stereo) | model |
+  // ground-truth | stereo.
+  std::string depth = "auto";
+  std::string model;                  // Model file (d3vo export) for depth = model.
   std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                // First frame to process.
   int max_frames = 0;                 // 0: all.
@@ -36,6 +40,7 @@ struct VoCommandOptions {
   void VisitFields(V& v) {
     v("layout", layout);
     v("depth", depth);
+    v("model", model);
     v("on_bad_frame", on_bad_frame);
     v("first_frame", first_frame);
     v("max_frames", max_frames);
@@ -43,7 +48,7 @@ struct VoCommandOptions {
   }
   void Check(const std::string& prefix) const {
     CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
-    CheckOneOf(prefix, "depth", depth, {"auto", "ground-truth", "stereo"});
+    CheckOneOf(prefix, "depth", depth, {"auto", "model", "ground-truth", "stereo"});
     CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
     CheckRange(prefix, "first_frame", first_frame, 0, 1 << 30);
     CheckRange(prefix, "max_frames", max_frames, 0, 1 << 30);
@@ -51,24 +56,35 @@ struct VoCommandOptions {
   }
 };
 
-class GroundTruthDepth : public DepthPredictor {
+class GroundTruthDepth : public Predictor {
  public:
   explicit GroundTruthDepth(SyntheticGroundTruth gt) : gt_(std::move(gt)) {}
-  GreyImage PredictDepth(size_t index, const GreyImage&) override { return gt_.ReadDepth(index, Side::kLeft); }
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    KeyframePrediction p;
+    p.depth = gt_.ReadDepth(frame.index, Side::kLeft);
+    return p;
+  }
 
  private:
   SyntheticGroundTruth gt_;
 };
 
 // Depth from semi-global matching of the rectified pair (a stand-in for the network's depth).
-class StereoDepth : public DepthPredictor {
+class StereoDepth : public Predictor {
  public:
   explicit StereoDepth(const StereoDataset& data) : data_(data), rig_(data.Rig()) {}
-  GreyImage PredictDepth(size_t index, const GreyImage& left) override {
-    if (!data_.HasImage(index, Side::kRight)) {
-      D3VO_LOG(Debug) << "frame " << index << " has no right image: its keyframe inherits the window's depth";
-      return GreyImage(left.width(), left.height());
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    KeyframePrediction p;
+    if (!data_.HasImage(frame.index, Side::kRight)) {
+      D3VO_LOG(Debug) << "frame " << frame.index << " has no right image: its keyframe inherits the window's depth";
+      return p;
     }
+    p.depth = Match(frame.index, *frame.grey);
+    return p;
+  }
+
+ private:
+  GreyImage Match(size_t index, const GreyImage& left) const {
     const GreyImage right = data_.ReadGrey(index, Side::kRight);
     cv::Mat l(left.height(), left.width(), CV_8U), r(right.height(), right.width(), CV_8U);
     for (int y = 0; y < left.height(); ++y) {
@@ -92,7 +108,6 @@ class StereoDepth : public DepthPredictor {
     return depth;
   }
 
- private:
   const StereoDataset& data_;
   StereoRig rig_;
 };
@@ -195,11 +210,16 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   if (flags.seed_given) sets.push_back(Override("vo.selector.seed", flags.seed));  // Pixel selection.
   const VoCommandOptions options = ResolveCommandOptions<VoCommandOptions>(flags, sets);
   const std::unique_ptr<StereoDataset> data = OpenDataset(dataset_path, options.layout);
-  std::unique_ptr<DepthPredictor> predictor;
+  std::unique_ptr<Predictor> predictor;
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
   std::string depth = options.depth;
-  if (depth == "auto") depth = gt ? "ground-truth" : "stereo";
-  if (depth == "ground-truth") {
+  if (depth == "auto") depth = !options.model.empty() ? "model" : gt ? "ground-truth" : "stereo";
+  std::unique_ptr<DepthModel> model;
+  if (depth == "model") {
+    D3VO_CHECK_AS(ConfigError, !options.model.empty(), "depth = model needs --model MODEL.d3vo");
+    model = std::make_unique<DepthModel>(options.model, flags.device);
+    predictor = std::make_unique<ModelPredictor>(*model, data->Rig().left().fx());
+  } else if (depth == "ground-truth") {
     D3VO_CHECK_AS(DataError, gt.has_value(),
                   data->root() << " has no synthetic ground_truth/ folder; use --set depth=stereo");
     predictor = std::make_unique<GroundTruthDepth>(*gt);
@@ -320,14 +340,18 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
 
 Command VoCommand() {
   auto dataset = std::make_shared<std::string>();
+  auto model = std::make_shared<std::string>();
   Command command;
   command.name = "vo";
   command.summary = "Run monocular visual odometry on a dataset";
-  command.add_flags = [dataset](CLI::App* app) {
+  command.add_flags = [dataset, model](CLI::App* app) {
     app->add_option("dataset", *dataset, "Dataset folder (KITTI raw drive, KITTI odometry sequence, EuRoC)")
         ->required();
+    app->add_option("--model", *model, "Model file (d3vo export): point depth from the network");
   };
-  command.run = [dataset](const CommonFlags& flags) { return RunVo(flags, *dataset, {}); };
+  command.run = [dataset, model](const CommonFlags& flags) {
+    return RunVo(flags, *dataset, model->empty() ? std::vector<std::string>{} : std::vector<std::string>{Override("model", *model)});
+  };
   return command;
 }
 

@@ -181,6 +181,28 @@ PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor&
 
 torch::Tensor NormalizeImage(const torch::Tensor& rgb) { return (rgb - kImageMean) / kImageStd; }
 
+torch::Tensor ImagesToTensor(const std::vector<const RgbImage*>& images, const torch::Device& device) {
+  std::vector<at::Tensor> list;
+  for (const RgbImage* image : images) {
+    list.push_back(at::from_blob(const_cast<float*>(image->data()), {image->height(), image->width(), 3},
+                                 at::TensorOptions().dtype(at::kFloat))
+                       .permute({2, 0, 1}));
+  }
+  return at::stack(list, 0).contiguous().to(device);
+}
+
+torch::Tensor ResizeMaps(const torch::Tensor& maps, int64_t height, int64_t width) {
+  if (maps.size(2) == height && maps.size(3) == width) return maps;
+  return at::upsample_bilinear2d(maps, {height, width}, /*align_corners=*/false);
+}
+
+GreyImage MapToImage(const torch::Tensor& maps, int64_t index, int64_t channel) {
+  const at::Tensor map = maps.select(0, index).select(0, channel).to(at::kCPU, at::kFloat).contiguous();
+  GreyImage out(static_cast<int>(map.size(1)), static_cast<int>(map.size(0)));
+  std::copy(map.data_ptr<float>(), map.data_ptr<float>() + map.numel(), out.data());
+  return out;
+}
+
 torch::Tensor DisparityToDepth(const torch::Tensor& disparity, double min_depth, double max_depth) {
   const double min_disp = 1.0 / max_depth, max_disp = 1.0 / min_depth;
   return 1.0 / (min_disp + (max_disp - min_disp) * disparity);

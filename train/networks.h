@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "common/image.h"
+
 namespace d3vo {
 
 // torchvision's BasicBlock: conv3x3-bn-relu-conv3x3-bn + identity (or 1x1 conv-bn "downsample").
@@ -122,6 +124,14 @@ constexpr double kImageMean = 0.45, kImageStd = 0.225;
 
 // Disparity (0, 1) -> depth in [min_depth, max_depth]: 1 / (1/max + (1/min - 1/max) * disparity).
 torch::Tensor DisparityToDepth(const torch::Tensor& disparity, double min_depth, double max_depth);
+
+// RGB images (interleaved, [0, 1], all of one size) as a [B, 3, H, W] tensor on `device`.
+torch::Tensor ImagesToTensor(const std::vector<const RgbImage*>& images, const torch::Device& device);
+// Maps [B, C, h, w] resized to height x width by bilinear interpolation (align_corners = false:
+// pixel centres map to pixel centres), as validation and inference resize depth to the image's size.
+torch::Tensor ResizeMaps(const torch::Tensor& maps, int64_t height, int64_t width);
+// Channel 0 of item `index` of [B, C, H, W] maps as a grey image (copied to the CPU).
+GreyImage MapToImage(const torch::Tensor& maps, int64_t index, int64_t channel = 0);
 
 // b_from_a as [B, 4, 4] from PoseNet's axis-angle and translation (Rodrigues' formula).
 torch::Tensor PoseMatrix(const torch::Tensor& axis_angle, const torch::Tensor& translation);

@@ -40,15 +40,6 @@ uint64_t Mix(uint64_t a, uint64_t b) {
   return x;
 }
 
-RgbImage Resize(const RgbImage& image, int width, int height) {
-  if (image.width() == width && image.height() == height) return image;
-  cv::Mat src(image.height(), image.width(), CV_32FC3, const_cast<float*>(image.data()));
-  RgbImage out(width, height);
-  cv::Mat dst(height, width, CV_32FC3, out.data());
-  cv::resize(src, dst, dst.size(), 0, 0, width < image.width() ? cv::INTER_AREA : cv::INTER_LINEAR);
-  return out;
-}
-
 RgbImage FlipHorizontally(const RgbImage& image) {
   RgbImage out(image.width(), image.height());
   const int w = image.width();
@@ -166,6 +157,15 @@ TrainingSet::TrainingSet(const std::string& data, const TrainDataOptions& option
   }
 }
 
+RgbImage ResizeToNetwork(const RgbImage& image, int width, int height) {
+  if (image.width() == width && image.height() == height) return image;
+  cv::Mat src(image.height(), image.width(), CV_32FC3, const_cast<float*>(image.data()));
+  RgbImage out(width, height);
+  cv::Mat dst(height, width, CV_32FC3, out.data());
+  cv::resize(src, dst, dst.size(), 0, 0, width < image.width() ? cv::INTER_AREA : cv::INTER_LINEAR);
+  return out;
+}
+
 TrainingSample TrainingSet::Load(const TrainingItem& item, std::optional<uint64_t> augmentation_seed) const {
   const StereoDataset& data = *datasets_[static_cast<size_t>(item.dataset)];
   std::mt19937_64 rng(augmentation_seed.value_or(0));
@@ -177,7 +177,7 @@ TrainingSample TrainingSet::Load(const TrainingItem& item, std::optional<uint64_
   const Side stereo_side = Other(target_side);
   const int w = options_.width, h = options_.height;
   const auto load = [&](size_t frame, Side side) {
-    RgbImage image = Resize(data.ReadRgb(frame, side), w, h);
+    RgbImage image = ResizeToNetwork(data.ReadRgb(frame, side), w, h);
     return flip ? FlipHorizontally(image) : image;
   };
   TrainingSample s;

@@ -61,16 +61,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
 
-at::Tensor ImagesToTensor(const std::vector<const RgbImage*>& images, const at::Device& device) {
-  std::vector<at::Tensor> list;
-  for (const RgbImage* image : images) {
-    list.push_back(at::from_blob(const_cast<float*>(image->data()), {image->height(), image->width(), 3},
-                                 at::TensorOptions().dtype(at::kFloat))
-                       .permute({2, 0, 1}));
-  }
-  return at::stack(list, 0).contiguous().to(device);
-}
-
 LossBatch ToBatch(const std::vector<TrainingSample>& samples, const at::Device& device) {
   std::vector<const RgbImage*> target, prev, next, stereo;
   std::vector<float> k, baseline;
@@ -127,16 +117,6 @@ Json TermsJson(const LossTerms& t) {
               {"reprojection", t.reprojection},  {"right", t.right},
               {"smoothness", t.smoothness},      {"ab", t.ab},
               {"automasked", t.automasked}};
-}
-
-GreyImage ResizeDepth(const at::Tensor& depth, int width, int height) {
-  const at::Tensor resized =
-      at::upsample_bilinear2d(depth.view({1, 1, depth.size(-2), depth.size(-1)}), {height, width}, false)
-          .contiguous()
-          .cpu();
-  GreyImage out(width, height);
-  std::copy(resized.data_ptr<float>(), resized.data_ptr<float>() + static_cast<size_t>(width) * height, out.data());
-  return out;
 }
 
 class Training {
@@ -242,7 +222,7 @@ class Training {
       if (!truth) continue;
       const DepthOutput out = depth_net_->forward(batch.target);
       const at::Tensor depth = DisparityToDepth(out.disparity[0], options_.loss.min_depth, options_.loss.max_depth);
-      const GreyImage predicted = ResizeDepth(depth, truth->width(), truth->height());
+      const GreyImage predicted = MapToImage(ResizeMaps(depth, truth->height(), truth->width()), 0);
       const double cap = std::min(80.0, options_.loss.max_depth);
       metrics.push_back(ComputeDepthMetrics(predicted, *truth, 1e-3, cap));
       scales.push_back(MedianScale(predicted, *truth, 1e-3, cap));

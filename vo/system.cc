@@ -41,7 +41,7 @@ void VoOptions::Check(const std::string& prefix) const {
   keyframes.Check(sub("keyframes"));
 }
 
-VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& options, DepthPredictor* predictor)
+VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& options, Predictor* predictor)
     : options_(options), predictor_(predictor), window_(options.window), tracker_(options.tracker) {
   options_.Check("vo");
   D3VO_CHECK_AS(ConfigError, predictor != nullptr, "the VO needs a depth predictor");
@@ -164,7 +164,12 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   }
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
   const int activated = ActivateCandidates();
-  GreyImage depth = predictor_->PredictDepth(job.source_index, frame->image());
+  PredictorFrame input;
+  input.index = job.source_index;
+  input.timestamp = frame->timestamp();
+  input.grey = &frame->image();
+  GreyImage depth = predictor_->PredictKeyframe(input).depth;
+  if (depth.empty()) depth = GreyImage(frame->camera(0).width(), frame->camera(0).height(), 0.0f);  // None: inherited.
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);

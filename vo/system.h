@@ -24,18 +24,10 @@
 #include "vo/coarse_tracker.h"
 #include "vo/immature_point.h"
 #include "vo/pixel_selector.h"
+#include "vo/predictor.h"
 #include "vo/window.h"
 
 namespace d3vo {
-
-// Where new points get their depth (the torch model, or ground truth in tests): torch-free.
-class DepthPredictor {
- public:
-  virtual ~DepthPredictor() = default;
-  // Metric z-depth (0 = unknown) of `image`, the image's size. `index` is the frame's index in its
-  // dataset (what the caller gave AddFrame), not the VO's own count of the frames it was given.
-  virtual GreyImage PredictDepth(size_t index, const GreyImage& image) = 0;
-};
 
 struct KeyframePolicyOptions {
   double flow_translation_weight = 0.04;  // x (640 + 480) / (w + h): RMS flow (translation only) share.
@@ -129,7 +121,7 @@ class VoObserver {
 
 class VisualOdometry {
  public:
-  VisualOdometry(const PinholeCamera& camera, const VoOptions& options, DepthPredictor* predictor);
+  VisualOdometry(const PinholeCamera& camera, const VoOptions& options, Predictor* predictor);
   ~VisualOdometry();
   VisualOdometry(const VisualOdometry&) = delete;
   VisualOdometry& operator=(const VisualOdometry&) = delete;
@@ -202,7 +194,7 @@ class VisualOdometry {
 
   std::vector<PinholeCamera> cameras_;
   VoOptions options_;
-  DepthPredictor* predictor_;
+  Predictor* predictor_;
   std::vector<VoObserver*> observers_;
 
   // Mapper state.

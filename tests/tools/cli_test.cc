@@ -58,7 +58,7 @@ TEST(Cli, UnknownFlagListsTheFlags) {
 }
 
 TEST(Cli, CommandsNotBuiltSaySoAndFail) {
-  for (const char* command : {"infer", "eval-depth", "report", "bench"}) {
+  for (const char* command : {"report", "bench"}) {
     const RunResult result = RunD3vo(command);
     EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
     EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
@@ -515,6 +515,138 @@ TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   EXPECT_EQ(RunD3vo("train " + dir.File("data") + " --loss mono --out " + dir.File("x")).exit_code, 2);
   const RunResult no_data = RunD3vo("train " + dir.File("nothing") + " --out " + dir.File("y"));
   EXPECT_EQ(no_data.exit_code, 3) << no_data.output;
+}
+
+
+// train -> export -> infer -> eval-depth on the synthetic KITTI raw layout: the abs_rel eval-depth
+// reports for the trainer's validation frames is the one the trainer reported (the model is
+// validated on the drive it was trained on: this checks the pipeline, not accuracy). Then the
+// split path with velodyne ground truth, its cache, --write-gt, --skip-missing and median scaling.
+TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
+  testing::TempDir dir;
+  ASSERT_EQ(RunD3vo("synth --frames 8 --set width=160 --set height=96 --out " + dir.File("data")).exit_code, 0);
+  const std::string drive = dir.File("data/2020_06_16/2020_06_16_drive_0001_sync");
+  const RunResult train = RunD3vo("train " + drive +
+                                  " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=2"
+                                  " --set train.steps=2 --set train.val_frames=100 --set train.data.val_data=" +
+                                  drive + " --out " + dir.File("run"));
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  const std::vector<TextLine> validations = ReadTextLines(dir.File("run/val.jsonl"));
+  ASSERT_FALSE(validations.empty());
+  const Json validation = Json::parse(validations.back().text)["depth"];
+  ASSERT_EQ(validation["frames"], 6) << validation.dump();  // Frames 1..6 of 8 have both neighbours.
+  ASSERT_EQ(RunD3vo("export " + dir.File("run") + " --out " + dir.File("m.d3vo")).exit_code, 0);
+
+  const RunResult infer = RunD3vo("infer --model " + dir.File("m.d3vo") + " " + drive + " --out " + dir.File("inf"));
+  ASSERT_EQ(infer.exit_code, 0) << infer.output;
+  EXPECT_NE(infer.output.find("images/s"), std::string::npos) << infer.output;
+  EXPECT_NE(infer.output.find("infer ["), std::string::npos) << infer.output;  // Progress bar.
+  for (const char* file : {"depth/000000.png", "depth/000007.pfm", "right_depth/000003.pfm", "uncertainty/000003.pfm",
+                           "preview/000003.jpg", "infer.json", "config.json"}) {
+    EXPECT_TRUE(fs::exists(dir.File(std::string("inf/") + file))) << file;
+  }
+  const GreyImage depth = ReadPfm(dir.File("inf/depth/000003.pfm"));
+  EXPECT_EQ(depth.width(), 160);  // The input's size, not the network's 128x64.
+  EXPECT_EQ(depth.height(), 96);
+  const GreyImage png = ReadDepthPng(dir.File("inf/depth/000003.png"));
+  EXPECT_NEAR(png.at(80, 60), depth.at(80, 60), 1.0 / 256);
+
+  for (const std::string& source : {"--pred " + dir.File("inf"), "--model " + dir.File("m.d3vo")}) {
+    const std::string out = dir.File("ev" + std::to_string(source.size()));
+    const RunResult eval = RunD3vo("eval-depth " + drive + " " + source + " --set eval_depth.frames=1:-1 --out " + out);
+    ASSERT_EQ(eval.exit_code, 0) << eval.output;
+    EXPECT_NE(eval.output.find("abs_rel"), std::string::npos) << eval.output;
+    const Json metrics = LoadJsonFile(out + "/metrics.json");
+    EXPECT_EQ(metrics["frames"], 6);
+    for (const char* name : {"abs_rel", "sq_rel", "rmse", "a1"}) {
+      EXPECT_NEAR(metrics["metrics"][name].get<double>(), validation[name].get<double>(),
+                  1e-5 * std::max(1.0, validation[name].get<double>()))
+          << source << " " << name;
+    }
+    EXPECT_EQ(CountLinesIn(out + "/per_image.csv"), 7u);  // Header + 6 frames.
+    EXPECT_EQ(ListFiles(out + "/error_maps", ".png").size(), 5u);
+  }
+
+  // Any input size: the maps come back at it.
+  RgbImage odd(100, 70);
+  for (int y = 0; y < 70; ++y) {
+    for (int x = 0; x < 100; ++x) odd.at(x, y, x % 3) = 0.3f + 0.5f * ((x / 7 + y / 5) % 2);
+  }
+  WriteRgb(dir.File("odd.png"), odd);
+  ASSERT_EQ(RunD3vo("infer --model " + dir.File("m.d3vo") + " " + dir.File("odd.png") + " --out " + dir.File("inf2"))
+                .exit_code,
+            0);
+  const GreyImage odd_depth = ReadPfm(dir.File("inf2/depth/odd.pfm"));
+  EXPECT_EQ(odd_depth.width(), 100);
+  EXPECT_EQ(odd_depth.height(), 70);
+
+  // A split file over the synthetic raw root: velodyne ground truth, one entry missing.
+  const std::string split = dir.Write("split.txt",
+                                      "2020_06_16/2020_06_16_drive_0001_sync 3 l\n"
+                                      "2020_06_16/2020_06_16_drive_0001_sync 4 r\n"
+                                      "2020_06_16/2020_06_16_drive_0001_sync 99 l\n");
+  const std::string split_args = "eval-depth " + dir.File("data") + " --split " + split + " --model " +
+                                 dir.File("m.d3vo") + " --set eval_depth.cache_dir=" + dir.File("cache");
+  const RunResult missing = RunD3vo(split_args + " --out " + dir.File("ev_split"));
+  EXPECT_EQ(missing.exit_code, 3) << missing.output;
+  EXPECT_NE(missing.output.find("split line 3"), std::string::npos) << missing.output;
+  EXPECT_NE(missing.output.find("--skip-missing"), std::string::npos) << missing.output;
+  const RunResult first = RunD3vo(split_args + " --skip-missing --write-gt " + dir.File("gt1") + " --out " +
+                                  dir.File("ev_split"));
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  EXPECT_NE(first.output.find("1 skipped"), std::string::npos) << first.output;
+  const Json split_metrics = LoadJsonFile(dir.File("ev_split/metrics.json"));
+  EXPECT_EQ(split_metrics["frames"], 2);
+  EXPECT_EQ(split_metrics["skipped"], 1);
+  EXPECT_NE(split_metrics["ground_truth"].get<std::string>().find("Garg crop"), std::string::npos);
+  // The written ground truth is the sparse velodyne map at the image's size (the projection itself is
+  // checked against the renderer's depth in synth_tests).
+  const GreyImage velodyne = ReadPfm(dir.File("gt1/000000.pfm"));
+  EXPECT_EQ(velodyne.width(), 160);
+  long points = 0;
+  for (int i = 0; i < velodyne.width() * velodyne.height(); ++i) points += velodyne.data()[i] > 0;
+  EXPECT_GT(points, 100);
+  // Without the missing entry every scan exists: the second run is cached, the third reads the cache.
+  const std::string complete = dir.Write("complete.txt",
+                                         "2020_06_16/2020_06_16_drive_0001_sync 3 l\n"
+                                         "2020_06_16/2020_06_16_drive_0001_sync 4 r\n");
+  const std::string complete_args = "eval-depth " + dir.File("data") + " --split " + complete +
+                                    " --set eval_depth.cache_dir=" + dir.File("cache") + " --write-gt ";
+  const RunResult built = RunD3vo(complete_args + dir.File("gt2"));
+  ASSERT_EQ(built.exit_code, 0) << built.output;
+  EXPECT_NE(built.output.find("cached in"), std::string::npos) << built.output;
+  const RunResult cached = RunD3vo(complete_args + dir.File("gt3"));
+  ASSERT_EQ(cached.exit_code, 0) << cached.output;
+  EXPECT_NE(cached.output.find("from the cache"), std::string::npos) << cached.output;
+  EXPECT_EQ(FilesUnder(dir.File("gt2")), FilesUnder(dir.File("gt3")));
+  EXPECT_EQ(FilesUnder(dir.File("gt2")).at("000000.pfm"), FilesUnder(dir.File("gt1")).at("000000.pfm"));
+
+  // Maps against maps: a prediction at half the truth is 50% off metric and exact after median scaling.
+  CreateDirectories(dir.File("half"));
+  for (const char* name : {"000000", "000001"}) {
+    GreyImage half = ReadPfm(dir.File(std::string("gt2/") + name + ".pfm"));
+    for (int i = 0; i < half.width() * half.height(); ++i) half.data()[i] *= 0.5f;
+    WritePfm(dir.File(std::string("half/") + name + ".pfm"), half);
+  }
+  const std::string maps_args = "eval-depth --gt " + dir.File("gt2") + " --pred " + dir.File("half");
+  ASSERT_EQ(RunD3vo(maps_args + " --out " + dir.File("ev_metric")).exit_code, 0);
+  EXPECT_NEAR(LoadJsonFile(dir.File("ev_metric/metrics.json"))["metrics"]["abs_rel"].get<double>(), 0.5, 1e-6);
+  const RunResult median = RunD3vo(maps_args + " --median-scaling --out " + dir.File("ev_median"));
+  ASSERT_EQ(median.exit_code, 0) << median.output;
+  EXPECT_NE(median.output.find("scaling ratios median 2.000"), std::string::npos) << median.output;
+  const Json median_metrics = LoadJsonFile(dir.File("ev_median/metrics.json"));
+  EXPECT_LT(median_metrics["metrics"]["abs_rel"].get<double>(), 1e-6);
+  EXPECT_NEAR(median_metrics["median_scaling"]["median"].get<double>(), 2.0, 1e-6);
+
+  // Bad input: clear errors, exit codes as documented.
+  EXPECT_EQ(RunD3vo("eval-depth " + drive + " --out " + dir.File("x")).exit_code, 2);  // Nothing to evaluate.
+  const RunResult no_input = RunD3vo("infer --model " + dir.File("m.d3vo") + " " + dir.File("nothing") + " --out " +
+                                     dir.File("y"));
+  EXPECT_EQ(no_input.exit_code, 3) << no_input.output;
+  EXPECT_NE(no_input.output.find("nothing"), std::string::npos) << no_input.output;
+  const RunResult no_model = RunD3vo("infer --model " + dir.File("none.d3vo") + " " + drive + " --out " + dir.File("z"));
+  EXPECT_EQ(no_model.exit_code, 3) << no_model.output;
+  EXPECT_FALSE(fs::exists(dir.File("z")));  // Nothing created before the model loaded.
 }
 
 }  // namespace

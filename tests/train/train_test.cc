@@ -15,6 +15,7 @@
 #include "common/dataset.h"
 #include "common/error.h"
 #include "common/files.h"
+#include "infer/depth_model.h"
 #include "tests/test_util.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
@@ -625,6 +626,83 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   }
   EXPECT_THROW_WITH(ReadModelMetadata(dir.File("future.d3vo")), DataError, "version 99");
   EXPECT_THROW_WITH(ExportModel(dir.File("foreign.d3vo"), dir.File("x.d3vo")), IoError, "foreign.d3vo");
+}
+
+
+// The run-time side of a model file: maps of every input size, the focal scaling, PoseNet's pair,
+// and the VO's predictor.
+TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  TrainRun run;
+  run.data = drive, run.out = dir.File("run"), run.seed = 3;
+  CreateDirectories(run.out);
+  run.stop_at_step = 1;
+  RunTraining(TinyTraining(), run);
+  const std::string path = dir.File("model.d3vo");
+  ExportModel(run.out, path);
+  const DepthModel model(path);
+  EXPECT_EQ(model.input_width(), 128);
+  EXPECT_EQ(model.input_height(), 64);
+  const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
+  const double fx = data->Rig().left().fx();
+  EXPECT_NEAR(model.training_focal(), fx * 128 / 192, 1e-9);
+
+  const RgbImage frame = data->ReadRgb(2, Side::kLeft);  // 192x96, the training camera.
+  const RgbImage small = ResizeToNetwork(frame, 57, 33), large = ResizeToNetwork(frame, 300, 150);
+  const std::vector<DepthMaps> maps = model.Predict({&frame, &small, &large}, {fx, 0.0, 2 * fx * 300 / 192});
+  ASSERT_EQ(maps.size(), 3u);
+  const int sizes[3][2] = {{192, 96}, {57, 33}, {300, 150}};
+  for (int i = 0; i < 3; ++i) {
+    for (const GreyImage* m : {&maps[i].depth, &maps[i].right_depth, &maps[i].uncertainty}) {
+      EXPECT_EQ(m->width(), sizes[i][0]) << i;
+      EXPECT_EQ(m->height(), sizes[i][1]) << i;
+    }
+  }
+  EXPECT_EQ(maps[0].focal_scale, 1.0);  // The training camera: exactly 1.
+  EXPECT_EQ(maps[1].focal_scale, 1.0);  // Unknown fx: no scaling.
+  EXPECT_NEAR(maps[2].focal_scale, 2.0, 1e-12);
+  // The same image alone, with its depth unscaled, is half the scaled one; a batch gives what single
+  // calls give; depth lies in the model's range (times the scale), uncertainty is positive.
+  const DepthMaps alone = model.Predict({&large}).front();
+  EXPECT_EQ(alone.focal_scale, 1.0);
+  double worst = 0;
+  for (int y = 0; y < 150; ++y) {
+    for (int x = 0; x < 300; ++x) {
+      worst = std::max(worst, std::abs(maps[2].depth.at(x, y) - 2.0 * alone.depth.at(x, y)) / alone.depth.at(x, y));
+      EXPECT_GE(alone.depth.at(x, y), 0.1 - 1e-4);
+      EXPECT_LE(alone.depth.at(x, y), 100.0 + 1e-3);
+      EXPECT_GT(alone.uncertainty.at(x, y), 0.0f);
+    }
+  }
+  EXPECT_LT(worst, 1e-4);
+  // At the input size the depth is the network's own map, DisparityToDepth of scale 0.
+  const RgbImage input = ResizeToNetwork(frame, 128, 64);
+  const DepthMaps direct = model.Predict({&input}).front();
+  LoadedModel loaded = LoadModel(path);
+  at::NoGradGuard no_grad;
+  const at::Tensor expected =
+      DisparityToDepth(loaded.depth_net->forward(ImagesToTensor({&input}, at::kCPU)).disparity[0], 0.1, 100.0);
+  EXPECT_TRUE(MapToImage(expected, 0) == direct.depth);
+
+  const PairPrediction pair = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
+  EXPECT_GT(pair.a, 0.0);
+  EXPECT_TRUE(pair.second_from_first.translation().allFinite());
+  EXPECT_NEAR(pair.information(0, 0), 1.0 / (0.05 * 0.05), 1e-6);
+
+  ModelPredictor predictor(model, fx);
+  const GreyImage grey = data->ReadGrey(2, Side::kLeft);
+  PredictorFrame f;
+  f.index = 2, f.grey = &grey;
+  const KeyframePrediction p = predictor.PredictKeyframe(f);
+  EXPECT_EQ(p.depth.width(), 192);
+  EXPECT_EQ(p.uncertainty.height(), 96);
+  EXPECT_NEAR(p.baseline, 0.54, 1e-9);
+  PredictorFrame g = f;
+  g.index = 3;
+  EXPECT_TRUE(predictor.PredictPair(f, g).has_value());
+
+  EXPECT_THROW_WITH(DepthModel(dir.File("missing.d3vo")), IoError, "missing.d3vo");
 }
 
 }  // namespace

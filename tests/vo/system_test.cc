@@ -15,12 +15,14 @@ namespace d3vo {
 namespace {
 
 // The oracle: the renderer's ground-truth depth of the frame just rendered.
-class TrueDepth : public DepthPredictor {
+class TrueDepth : public Predictor {
  public:
   void Set(size_t index, const GreyImage& depth) { index_ = index, depth_ = depth; }
-  GreyImage PredictDepth(size_t index, const GreyImage&) override {
-    EXPECT_EQ(index, index_);
-    return depth_;
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    EXPECT_EQ(frame.index, index_);
+    KeyframePrediction p;
+    p.depth = depth_;
+    return p;
   }
 
  private:
@@ -97,16 +99,20 @@ void Report(const std::string& name, const RunResult& r) {
 // SE(3) alignment (no scale correction) below 0.5% of the path, KITTI t_rel below 1%.
 // Remembers every frame it was given and checks that each request names the frame whose image
 // comes with it.
-class IndexCheckingDepth : public DepthPredictor {
+class IndexCheckingDepth : public Predictor {
  public:
   void Add(size_t index, const SyntheticFrame& f) { frames_[index] = {f.left_grey, f.left_depth}; }
-  GreyImage PredictDepth(size_t index, const GreyImage& image) override {
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    const size_t index = frame.index;
+    const GreyImage& image = *frame.grey;
+    KeyframePrediction p;
     const auto it = frames_.find(index);
     EXPECT_TRUE(it != frames_.end()) << "asked for frame " << index << ", which was never given";
-    if (it == frames_.end()) return GreyImage(image.width(), image.height(), 0.0f);
+    if (it == frames_.end()) return p;
     EXPECT_TRUE(it->second.first == image) << "the depth of frame " << index << " asked for with another image";
     requested.push_back(index);
-    return it->second.second;
+    p.depth = it->second.second;
+    return p;
   }
   std::vector<size_t> requested;
 
@@ -178,11 +184,16 @@ TEST(VisualOdometry, SplitThreadsTrackAsWell) {
 }
 
 // A predictor failing in the mapping thread: the error reaches the caller, the poses so far stay.
-class FailingDepth : public DepthPredictor {
+class FailingDepth : public Predictor {
  public:
-  GreyImage PredictDepth(size_t index, const GreyImage& image) override {
-    if (index >= 12) return GreyImage(8, 8, 1.0f);  // The wrong size.
-    return GreyImage(image.width(), image.height(), 5.0f);
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    KeyframePrediction p;
+    if (frame.index >= 12) {
+      p.depth = GreyImage(8, 8, 1.0f);  // The wrong size.
+    } else {
+      p.depth = GreyImage(frame.grey->width(), frame.grey->height(), 5.0f);
+    }
+    return p;
   }
 };
 

@@ -1,0 +1,192 @@
+#include "infer/depth_model.h"
+
+#include <ATen/ATen.h>
+#include <torch/nn/module.h>
+#include <torch/utils.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "common/error.h"
+#include "train/model_file.h"
+#include "train/networks.h"
+#include "train/train_data.h"
+
+namespace d3vo {
+
+struct DepthModel::State {
+  std::string path;
+  LoadedModel model;
+  at::Device device{at::kCPU};
+  int width = 0, height = 0;
+  double min_depth = 0.1, max_depth = 100, baseline = 0, focal = 0;
+};
+
+DepthModel::DepthModel(const std::string& path, const std::string& device) : state_(std::make_unique<State>()) {
+  State& s = *state_;
+  s.path = path;
+  s.model = LoadModel(path, device);
+  s.device = at::Device(device == "cuda" ? at::kCUDA : at::kCPU);
+  const Json& m = s.model.metadata;
+  try {
+    s.width = m.at("input_size").at(0).get<int>();
+    s.height = m.at("input_size").at(1).get<int>();
+    s.min_depth = m.at("depth_range").at(0).get<double>();
+    s.max_depth = m.at("depth_range").at(1).get<double>();
+    s.baseline = m.value("baseline", 0.0);
+    // fx of the training images, scaled to the input width (training scales it so, train_data.cc).
+    const Json camera = m.value("training_camera", Json::object());
+    const Json size = m.value("training_image_size", Json::array());
+    if (camera.contains("fx") && size.size() == 2 && size[0].get<double>() > 0) {
+      s.focal = camera["fx"].get<double>() * s.width / size[0].get<double>();
+    }
+  } catch (const Json::exception& e) {
+    D3VO_THROW(DataError, path << ": the model's metadata lacks its input size or depth range (" << e.what() << ")");
+  }
+  D3VO_CHECK_AS(DataError, s.width > 0 && s.height > 0 && s.width % 32 == 0 && s.height % 32 == 0,
+                path << ": input size " << s.width << "x" << s.height << " is not a positive multiple of 32");
+  D3VO_CHECK_AS(DataError, s.min_depth > 0 && s.max_depth > s.min_depth,
+                path << ": bad depth range " << s.min_depth << ".." << s.max_depth);
+}
+
+DepthModel::~DepthModel() = default;
+
+const Json& DepthModel::metadata() const { return state_->model.metadata; }
+const std::string& DepthModel::path() const { return state_->path; }
+int DepthModel::input_width() const { return state_->width; }
+int DepthModel::input_height() const { return state_->height; }
+double DepthModel::baseline() const { return state_->baseline; }
+double DepthModel::training_focal() const { return state_->focal; }
+
+std::vector<DepthMaps> DepthModel::Predict(const std::vector<const RgbImage*>& images,
+                                           const std::vector<double>& focal_x) const {
+  State& s = *state_;  // The modules are not const-callable; inference changes nothing.
+  D3VO_CHECK_AS(DataError, focal_x.empty() || focal_x.size() == images.size(),
+                "DepthModel::Predict: " << focal_x.size() << " focal lengths for " << images.size() << " images");
+  std::vector<DepthMaps> maps(images.size());
+  if (images.empty()) return maps;
+  std::vector<RgbImage> resized;
+  resized.reserve(images.size());
+  std::vector<const RgbImage*> inputs;
+  for (const RgbImage* image : images) {
+    D3VO_CHECK_AS(DataError, image != nullptr && image->width() > 0 && image->height() > 0,
+                  "DepthModel::Predict: an empty image");
+    resized.push_back(ResizeToNetwork(*image, s.width, s.height));
+    inputs.push_back(&resized.back());
+  }
+  at::NoGradGuard no_grad;
+  const DepthOutput out = s.model.depth_net->forward(ImagesToTensor(inputs, s.device));
+  const at::Tensor left = DisparityToDepth(out.disparity[0], s.min_depth, s.max_depth);
+  const at::Tensor right = DisparityToDepth(out.right_disparity[0], s.min_depth, s.max_depth);
+  const at::Tensor all = at::cat({left, right, out.uncertainty[0]}, 1).to(at::kCPU);  // [B, 3, H, W]
+  for (size_t i = 0; i < images.size(); ++i) {
+    const int64_t k = static_cast<int64_t>(i);
+    const at::Tensor item = ResizeMaps(all.narrow(0, k, 1), images[i]->height(), images[i]->width());
+    DepthMaps& m = maps[i];
+    m.depth = MapToImage(item, 0, 0);
+    m.right_depth = MapToImage(item, 0, 1);
+    m.uncertainty = MapToImage(item, 0, 2);
+    if (!focal_x.empty() && focal_x[i] > 0 && s.focal > 0) {
+      const double f = focal_x[i] * s.width / images[i]->width();
+      // The training camera itself: exactly 1 (no rounding noise in the metric comparison).
+      m.focal_scale = std::abs(f - s.focal) <= 1e-9 * s.focal ? 1.0 : f / s.focal;
+    }
+    if (m.focal_scale != 1.0) {
+      const float scale = static_cast<float>(m.focal_scale);
+      for (GreyImage* d : {&m.depth, &m.right_depth}) {
+        float* p = d->data();
+        for (size_t j = 0, n = static_cast<size_t>(d->width()) * d->height(); j < n; ++j) p[j] *= scale;
+      }
+    }
+  }
+  return maps;
+}
+
+PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& second, double translation_sigma,
+                                       double rotation_sigma) const {
+  State& s = *state_;  // The modules are not const-callable; inference changes nothing.
+  const RgbImage a = ResizeToNetwork(first, s.width, s.height);
+  const RgbImage b = ResizeToNetwork(second, s.width, s.height);
+  at::NoGradGuard no_grad;
+  const PoseOutput out = s.model.pose_net->forward(ImagesToTensor({&a}, s.device), ImagesToTensor({&b}, s.device));
+  const at::Tensor m = PoseMatrix(out.axis_angle, out.translation).to(at::kCPU, at::kDouble).contiguous();
+  const auto values = m.accessor<double, 3>();
+  Mat4 matrix;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) matrix(r, c) = values[0][r][c];
+  }
+  PairPrediction p;
+  p.second_from_first = SE3::FromMatrix(matrix);
+  p.a = out.a.item<double>();
+  p.b = 255.0 * out.b.item<double>();
+  Vec6 diagonal;
+  diagonal << Vec3::Constant(1.0 / (translation_sigma * translation_sigma)),
+      Vec3::Constant(1.0 / (rotation_sigma * rotation_sigma));
+  p.information = diagonal.asDiagonal();
+  return p;
+}
+
+InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
+                                   const std::function<std::shared_ptr<void>()>& scope) {
+  DepthNet depth_net;
+  PoseNet pose_net;
+  depth_net->eval();
+  pose_net->eval();
+  at::NoGradGuard no_grad;
+  at::manual_seed(1);
+  const at::Tensor images = at::rand({batch, 3, height, width});
+  const at::Tensor others = at::rand({batch, 3, height, width});
+  using Clock = std::chrono::steady_clock;
+  std::vector<double> depth_ms, pose_ms;
+  std::shared_ptr<void> scoped;
+  for (int i = 0; i < runs + 1; ++i) {
+    if (i == 1 && scope) scoped = scope();
+    const auto t0 = Clock::now();
+    const DepthOutput d = depth_net->forward(images);
+    (void)d.disparity[0].sum().item<float>();
+    const auto t1 = Clock::now();
+    const PoseOutput p = pose_net->forward(images, others);
+    (void)p.a.sum().item<float>();
+    const auto t2 = Clock::now();
+    if (i == 0) continue;  // Warm-up (oneDNN picks its kernels on the first call).
+    depth_ms.push_back(std::chrono::duration<double, std::milli>(t1 - t0).count());
+    pose_ms.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
+  }
+  scoped.reset();
+  const auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  InferenceTiming t;
+  t.depth_ms = median(depth_ms);
+  t.pose_ms = median(pose_ms);
+  return t;
+}
+
+// ---------------------------------------------------------------- the VO's predictor
+
+namespace {
+RgbImage ColourOf(const PredictorFrame& frame) {
+  if (frame.rgb != nullptr) return *frame.rgb;
+  D3VO_CHECK_AS(DataError, frame.grey != nullptr, "the predictor was given a frame without an image");
+  return GreyToRgb(*frame.grey, 1.0f / 255.0f);
+}
+}  // namespace
+
+KeyframePrediction ModelPredictor::PredictKeyframe(const PredictorFrame& frame) {
+  const RgbImage rgb = ColourOf(frame);
+  DepthMaps maps = std::move(model_.Predict({&rgb}, {fx_}).front());
+  KeyframePrediction p;
+  p.depth = std::move(maps.depth);
+  p.right_depth = std::move(maps.right_depth);
+  p.baseline = model_.baseline();
+  p.uncertainty = std::move(maps.uncertainty);
+  return p;
+}
+
+std::optional<PairPrediction> ModelPredictor::PredictPair(const PredictorFrame& first, const PredictorFrame& second) {
+  return model_.PredictPair(ColourOf(first), ColourOf(second));
+}
+
+}  // namespace d3vo

@@ -1,0 +1,87 @@
+// A trained model file (`d3vo export`) at run time: metric depth, right-image depth and
+// uncertainty maps for images of any size, and PoseNet's relative pose and brightness for frame
+// pairs. Torch-free header (the implementation holds the networks), so the command line and the VO
+// tools include it without libtorch's compile cost.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/config.h"
+#include "common/image.h"
+#include "vo/predictor.h"
+
+namespace d3vo {
+
+// One image's maps at the image's own size.
+struct DepthMaps {
+  GreyImage depth;        // Metric z-depth (metres), of the left image.
+  GreyImage right_depth;  // Metric z-depth of the virtual right image (the training baseline).
+  GreyImage uncertainty;  // Sigma: the photometric-error scale the network predicts (loss units).
+  double focal_scale = 1;  // The factor the depths were multiplied by for the camera (see Predict).
+};
+
+class DepthModel {
+ public:
+  // Loads `path` onto `device` ("cpu" | "cuda"). Throws IoError for a missing, truncated or foreign
+  // file and DataError for an unsupported version or weights that do not fit.
+  explicit DepthModel(const std::string& path, const std::string& device = "cpu");
+  ~DepthModel();
+  DepthModel(const DepthModel&) = delete;
+  DepthModel& operator=(const DepthModel&) = delete;
+
+  const Json& metadata() const;
+  const std::string& path() const;
+  int input_width() const;   // The networks' input size (the training size).
+  int input_height() const;
+  double baseline() const;   // Metres, of the training rig.
+  // fx of the training camera in pixels of the networks' input size (0 when the file lacks it).
+  double training_focal() const;
+
+  // Maps for a batch of RGB images ([0, 1], any sizes; each is resized to the input size as in
+  // training, and the maps are resized back bilinearly). `focal_x[i]`, when given and > 0, is image
+  // i's fx in its own pixels: the network learned depth for the training camera's focal length, so
+  // the depths are multiplied by (fx_i * W_in / w_i) / training_focal() (1 for the training camera;
+  // a camera with a wider field of view sees the same object smaller). Empty: no scaling.
+  std::vector<DepthMaps> Predict(const std::vector<const RgbImage*>& images,
+                                 const std::vector<double>& focal_x = {}) const;
+
+  // PoseNet on (first, second) in temporal order: second_from_first, and a, b with
+  // I_second ~ a I_first + b in grey levels [0, 255]. The information is the diagonal of a fixed
+  // model: translation sigma `translation_sigma` metres, rotation sigma `rotation_sigma` radians.
+  PairPrediction PredictPair(const RgbImage& first, const RgbImage& second, double translation_sigma = 0.05,
+                             double rotation_sigma = 0.005) const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+// The networks' inference time alone (eval mode, no gradients, weights untrained: the time does not
+// depend on them) on `batch` images of width x height: the median of `runs` after one warm-up, ms.
+struct InferenceTiming {
+  double depth_ms = 0;  // DepthNet (all 4 scales' heads).
+  double pose_ms = 0;   // PoseNet on `batch` pairs.
+};
+// `scope`, when given, is called before the measured runs and its result released after them (a
+// profiler, say).
+InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
+                                   const std::function<std::shared_ptr<void>()>& scope = {});
+
+// The VO's predictor from a model file: keyframe depth, right depth and uncertainty at the image's
+// size (focal scaling from the VO's camera), and PoseNet's prediction for frame pairs. Grey images
+// are given to the networks as three equal channels when the caller has no colour.
+class ModelPredictor : public Predictor {
+ public:
+  ModelPredictor(const DepthModel& model, double camera_fx) : model_(model), fx_(camera_fx) {}
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override;
+  std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override;
+
+ private:
+  const DepthModel& model_;
+  double fx_;
+};
+
+}  // namespace d3vo

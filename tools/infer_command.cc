@@ -1,0 +1,166 @@
+// `d3vo infer --model M.d3vo INPUT --out DIR`: metric depth, right-image depth and uncertainty maps
+// for an image, a folder of images or a dataset's left images, with previews.
+#include <chrono>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+
+#include "common/error.h"
+#include "common/files.h"
+#include "common/image_io.h"
+#include "common/interrupt.h"
+#include "common/logging.h"
+#include "infer/depth_model.h"
+#include "tools/command.h"
+#include "tools/depth_maps.h"
+
+namespace d3vo {
+namespace fs = std::filesystem;
+namespace {
+
+struct InferOptions {
+  int batch = 4;           // Images per network call.
+  int loader_threads = 2;  // Threads reading the next images meanwhile.
+  bool right_depth = true;  // Also write right_depth/ (the virtual right image's depth).
+  bool uncertainty = true;  // Also write uncertainty/.
+  bool preview = true;      // preview/NAME.jpg: input, depth and uncertainty side by side.
+  // Depth is multiplied by fx_input / fx_training at the networks' size, where the input's fx is
+  // known (a dataset's calibration, or `fx` below); off: the maps as the network gives them.
+  bool focal_scaling = true;
+  double fx = 0;  // fx (pixels) of plain image inputs; 0: unknown (no scaling).
+  int png_compression = 1;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("batch", batch);
+    v("loader_threads", loader_threads);
+    v("right_depth", right_depth);
+    v("uncertainty", uncertainty);
+    v("preview", preview);
+    v("focal_scaling", focal_scaling);
+    v("fx", fx);
+    v("png_compression", png_compression);
+  }
+  void Check(const std::string& prefix) const {
+    CheckRange(prefix, "batch", batch, 1, 256);
+    CheckRange(prefix, "loader_threads", loader_threads, 1, 64);
+    CheckRange(prefix, "fx", fx, 0.0, 1e7);
+    CheckRange(prefix, "png_compression", png_compression, 0, 9);
+  }
+};
+
+struct InferCommandOptions {
+  InferOptions infer;
+  template <class V>
+  void VisitFields(V& v) {
+    v("infer", infer);
+  }
+  void Check(const std::string& prefix) const { infer.Check(prefix.empty() ? "infer" : prefix + ".infer"); }
+};
+
+struct InferFlags {
+  std::string model;
+  std::string input;
+};
+
+// The 99th percentile of a map's positive values (the preview's colour scale for uncertainty).
+float Percentile99(const GreyImage& map) {
+  std::vector<float> v;
+  for (int i = 0; i < map.width() * map.height(); ++i) {
+    if (map.data()[i] > 0) v.push_back(map.data()[i]);
+  }
+  if (v.empty()) return 1.0f;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() * 99 / 100), v.end());
+  return v[v.size() * 99 / 100];
+}
+
+int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
+  RefuseUnusedFlags(flags, "infer", false, true);
+  const InferCommandOptions options = ResolveCommandOptions<InferCommandOptions>(flags);
+  const InferOptions& o = options.infer;
+  D3VO_CHECK_AS(ConfigError, !infer_flags.model.empty(), "d3vo infer needs --model MODEL.d3vo");
+  D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo infer needs --out DIR");
+  std::string description;
+  std::vector<DepthInput> inputs = ListDepthInputs(infer_flags.input, &description);
+  if (o.fx > 0) {
+    for (DepthInput& input : inputs) {
+      if (input.fx == 0) input.fx = o.fx;
+    }
+  }
+  const DepthModel model(infer_flags.model, flags.device);
+  PrepareOutputFolder(flags);
+  WriteResolvedConfig(flags, "infer", OptionsToJson(options));
+  const fs::path out(flags.out);
+  std::vector<std::string> folders = {"depth"};
+  if (o.right_depth) folders.push_back("right_depth");
+  if (o.uncertainty) folders.push_back("uncertainty");
+  if (o.preview) folders.push_back("preview");
+  for (const std::string& f : folders) CreateDirectories((out / f).string());
+  D3VO_LOG(Info) << "infer: " << description << " with " << model.path() << " (" << model.input_width() << "x"
+                 << model.input_height() << ")";
+
+  InstallInterruptHandler();
+  double min_scale = 1e300, max_scale = 0;
+  size_t written = 0;
+  const auto start = std::chrono::steady_clock::now();
+  PredictAll(
+      model, inputs, o.batch, o.loader_threads, o.focal_scaling,
+      [&](size_t i, const RgbImage& image, DepthMaps& maps) {
+        const std::string& name = inputs[i].name;
+        WriteDepthPng((out / "depth" / (name + ".png")).string(), maps.depth, o.png_compression);
+        WritePfm((out / "depth" / (name + ".pfm")).string(), maps.depth);
+        if (o.right_depth) WritePfm((out / "right_depth" / (name + ".pfm")).string(), maps.right_depth);
+        if (o.uncertainty) WritePfm((out / "uncertainty" / (name + ".pfm")).string(), maps.uncertainty);
+        if (o.preview) {
+          WriteRgb((out / "preview" / (name + ".jpg")).string(),
+                   SideBySide({image, ColourizeDepth(maps.depth),
+                               ColourMap(maps.uncertainty, Percentile99(maps.uncertainty))}));
+        }
+        min_scale = std::min(min_scale, maps.focal_scale);
+        max_scale = std::max(max_scale, maps.focal_scale);
+        ++written;
+        ThrowIfInterrupted("infer: interrupted after " + std::to_string(written) + " of " +
+                           std::to_string(inputs.size()) + " images (their maps are in " + flags.out + ")");
+      },
+      "infer");
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double rate = static_cast<double>(written) / std::max(seconds, 1e-9);
+  const Json summary{{"model", model.path()},
+                     {"model_input_size", {model.input_width(), model.input_height()}},
+                     {"input", infer_flags.input},
+                     {"images", written},
+                     {"seconds", seconds},
+                     {"images_per_second", rate},
+                     {"focal_scale", {min_scale, max_scale}},
+                     {"outputs",
+                      {{"depth", "depth/NAME.png (KITTI 16-bit: metres x 256) and depth/NAME.pfm (float metres)"},
+                       {"right_depth", o.right_depth ? "right_depth/NAME.pfm" : ""},
+                       {"uncertainty", o.uncertainty ? "uncertainty/NAME.pfm" : ""},
+                       {"preview", o.preview ? "preview/NAME.jpg (input | depth | uncertainty)" : ""}}}};
+  WriteFileAtomically((out / "infer.json").string(), summary.dump(2) + "\n");
+  std::cout << std::fixed << std::setprecision(2) << "infer: " << written << " images in " << FormatDuration(seconds)
+            << " (" << rate << " images/s including reading and writing); focal scale " << std::setprecision(3)
+            << min_scale;
+  if (max_scale != min_scale) std::cout << ".." << max_scale;
+  std::cout << "\n  maps in " << flags.out << "/depth (png + pfm)" << (o.right_depth ? ", right_depth" : "")
+            << (o.uncertainty ? ", uncertainty" : "") << (o.preview ? ", preview" : "") << "\n";
+  return 0;
+}
+
+}  // namespace
+
+Command InferCommand() {
+  auto f = std::make_shared<InferFlags>();
+  Command command;
+  command.name = "infer";
+  command.summary = "Predict depth and uncertainty maps for images";
+  command.add_flags = [f](CLI::App* app) {
+    app->add_option("input", f->input, "An image, a folder of images, or a dataset folder")->required();
+    app->add_option("--model", f->model, "Model file (d3vo export)")->required();
+  };
+  command.run = [f](const CommonFlags& flags) { return RunInfer(flags, *f); };
+  return command;
+}
+
+}  // namespace d3vo

@@ -1,0 +1,52 @@
+// What the VO asks of a network (paper Section 3.2), as plain types: torch-free, so the engine,
+// its tests and its stand-ins (ground truth, stereo matching) build without libtorch. `infer/`
+// implements it with a trained model file (infer/torch_predictor.h).
+#pragma once
+
+#include <cstddef>
+#include <optional>
+
+#include "common/image.h"
+#include "common/lie.h"
+
+namespace d3vo {
+
+// One frame as the VO hands it over.
+struct PredictorFrame {
+  size_t index = 0;                 // The frame's index in its dataset (what AddFrame was given).
+  double timestamp = 0;             // Seconds.
+  const GreyImage* grey = nullptr;  // Always given: the (rectified, left) image, grey levels [0, 255].
+  const RgbImage* rgb = nullptr;    // The same image in colour, [0, 1], when the caller has it.
+};
+
+// A keyframe's maps, each at the image's size; an empty map (0 x 0) was not predicted.
+struct KeyframePrediction {
+  GreyImage depth;        // Metric z-depth of the image (0 = unknown).
+  GreyImage right_depth;  // Metric z-depth of the virtual right image, from this image alone.
+  double baseline = 0;    // The stereo baseline right_depth belongs to (metres), when it is given.
+  // Photometric uncertainty Sigma (the Laplacian scale of the photometric residual; the training
+  // loss's units: the SSIM + L1 error of images in [0, 1]). Large where the image cannot be trusted.
+  GreyImage uncertainty;
+};
+
+// The motion between two frames (first, then second in time) and their brightness relation.
+struct PairPrediction {
+  SE3 second_from_first;
+  double a = 1, b = 0;  // I_second ~ a I_first + b, grey levels [0, 255].
+  // Information (inverse covariance) of the pose error in SE3's tangent (Vec6 as SE3::Log orders
+  // it); the predictor documents how it is modelled.
+  Mat6 information = Mat6::Identity();
+};
+
+class Predictor {
+ public:
+  virtual ~Predictor() = default;
+  // Called once per new keyframe. Throwing stops the VO with the error.
+  virtual KeyframePrediction PredictKeyframe(const PredictorFrame& frame) = 0;
+  // Called per tracked frame pair where the predictor can (the default cannot: nullopt).
+  virtual std::optional<PairPrediction> PredictPair(const PredictorFrame& /*first*/, const PredictorFrame& /*second*/) {
+    return std::nullopt;
+  }
+};
+
+}  // namespace d3vo
