@@ -15,6 +15,9 @@
 
 namespace d3vo {
 
+// The fastest of the three in build/infer/infer_bench on this kind of machine (README).
+constexpr InferenceMode kInferenceMode = InferenceMode::kOneDnn;
+
 struct DepthModel::State {
   std::string path;
   LoadedModel model;
@@ -27,6 +30,13 @@ DepthModel::DepthModel(const std::string& path, const std::string& device) : sta
   State& s = *state_;
   s.path = path;
   s.model = LoadModel(path, device);
+  if (s.device.is_cpu()) {  // oneDNN is a CPU library; on CUDA the folded networks run as they are.
+    s.model.depth_net->PrepareForInference(kInferenceMode);
+    s.model.pose_net->PrepareForInference(kInferenceMode);
+  } else {
+    s.model.depth_net->PrepareForInference(InferenceMode::kFolded);
+    s.model.pose_net->PrepareForInference(InferenceMode::kFolded);
+  }
   s.device = at::Device(device == "cuda" ? at::kCUDA : at::kCPU);
   const Json& m = s.model.metadata;
   try {
@@ -76,7 +86,7 @@ std::vector<DepthMaps> DepthModel::Predict(const std::vector<const RgbImage*>& i
     inputs.push_back(&resized.back());
   }
   at::NoGradGuard no_grad;
-  const DepthOutput out = s.model.depth_net->forward(ImagesToTensor(inputs, s.device));
+  const DepthOutput out = s.model.depth_net->forward(ImagesToTensor(inputs, s.device), /*scales=*/1);
   const at::Tensor left = DisparityToDepth(out.disparity[0], s.min_depth, s.max_depth);
   const at::Tensor right = DisparityToDepth(out.right_disparity[0], s.min_depth, s.max_depth);
   const at::Tensor all = at::cat({left, right, out.uncertainty[0]}, 1).to(at::kCPU);  // [B, 3, H, W]
@@ -127,12 +137,21 @@ PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& se
   return p;
 }
 
-InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
+InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, InferenceVariant variant,
                                    const std::function<std::shared_ptr<void>()>& scope) {
   DepthNet depth_net;
   PoseNet pose_net;
   depth_net->eval();
   pose_net->eval();
+  int scales = 4;
+  if (variant != InferenceVariant::kAsTrained) {
+    const InferenceMode mode = variant == InferenceVariant::kFolded         ? InferenceMode::kFolded
+                               : variant == InferenceVariant::kChannelsLast ? InferenceMode::kChannelsLast
+                                                                            : InferenceMode::kOneDnn;
+    depth_net->PrepareForInference(mode);
+    pose_net->PrepareForInference(mode);
+    scales = 1;
+  }
   at::NoGradGuard no_grad;
   at::manual_seed(1);
   const at::Tensor images = at::rand({batch, 3, height, width});
@@ -143,7 +162,7 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
   for (int i = 0; i < runs + 1; ++i) {
     if (i == 1 && scope) scoped = scope();
     const auto t0 = Clock::now();
-    const DepthOutput d = depth_net->forward(images);
+    const DepthOutput d = depth_net->forward(images, scales);
     (void)d.disparity[0].sum().item<float>();
     const auto t1 = Clock::now();
     const PoseOutput p = pose_net->forward(images, others);

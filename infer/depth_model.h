@@ -62,12 +62,16 @@ class DepthModel {
 // The networks' inference time alone (eval mode, no gradients, weights untrained: the time does not
 // depend on them) on `batch` images of width x height: the median of `runs` after one warm-up, ms.
 struct InferenceTiming {
-  double depth_ms = 0;  // DepthNet (all 4 scales' heads).
+  double depth_ms = 0;  // DepthNet.
   double pose_ms = 0;   // PoseNet on `batch` pairs.
 };
+// How the networks run: as in training (4 scales' heads, batch norm), or prepared for inference
+// (scale 0 only, batch norms folded) in one of InferenceMode's ways (kOneDnn: what DepthModel runs).
+enum class InferenceVariant { kAsTrained, kFolded, kChannelsLast, kOneDnn };
 // `scope`, when given, is called before the measured runs and its result released after them (a
 // profiler, say).
 InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
+                                   InferenceVariant variant = InferenceVariant::kOneDnn,
                                    const std::function<std::shared_ptr<void>()>& scope = {});
 
 // The VO's predictor from a model file: keyframe depth, right depth and uncertainty at the image's

@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
     // One run of each network at 512x256 (or the given size) under the autograd profiler: a Chrome
     // trace that scripts/profile_summary.py sums per operator.
     d3vo::BenchmarkInference(width > 0 ? width : 512, height > 0 ? height : 256, batch, 1,
-                             [&] { return std::make_shared<torch::autograd::profiler::RecordProfile>(profile); });
+                             d3vo::InferenceVariant::kOneDnn, [&] { return std::make_shared<torch::autograd::profiler::RecordProfile>(profile); });
     std::cout << "wrote " << profile << "\n";
     return 0;
   }
@@ -59,11 +59,23 @@ int main(int argc, char** argv) {
   if (width > 0 && height > 0) shapes = {{width, height}};
   std::cout << "inference, batch " << batch << ", " << threads << " threads, " << d3vo::TorchDescription()
             << ", median of " << runs << " runs (ms)\n"
-            << "size       DepthNet   PoseNet\n";
+            << "size       DepthNet   PoseNet   speed-up (DepthNet, PoseNet)\n";
+  // The baseline in the same run: the networks as training runs them.
+  const std::pair<d3vo::InferenceVariant, const char*> variants[] = {
+      {d3vo::InferenceVariant::kAsTrained, "as in training (4 scales, batch norm)"},
+      {d3vo::InferenceVariant::kFolded, "scale 0 only, batch norms folded"},
+      {d3vo::InferenceVariant::kChannelsLast, "the same, channels-last layout"},
+      {d3vo::InferenceVariant::kOneDnn, "the same, oneDNN weights packed once (d3vo infer)"}};
   for (const auto& [w, h] : shapes) {
-    const d3vo::InferenceTiming t = d3vo::BenchmarkInference(w, h, batch, runs);
-    std::cout << std::fixed << std::setprecision(1) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
-              << std::right << std::setw(10) << t.depth_ms << std::setw(10) << t.pose_ms << "\n";
+    d3vo::InferenceTiming base;
+    for (const auto& [variant, name] : variants) {
+      const d3vo::InferenceTiming t = d3vo::BenchmarkInference(w, h, batch, runs, variant);
+      if (base.depth_ms == 0) base = t;
+      std::cout << std::fixed << std::setprecision(1) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
+                << std::right << std::setw(10) << t.depth_ms << std::setw(10) << t.pose_ms << std::setprecision(2)
+                << std::setw(8) << base.depth_ms / t.depth_ms << "x " << std::setw(5) << base.pose_ms / t.pose_ms
+                << "x  " << name << "\n";
+    }
   }
   return 0;
 }

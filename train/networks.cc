@@ -25,11 +25,35 @@ nn::Conv2d Conv(int64_t in, int64_t out, int64_t kernel, int64_t stride, int64_t
   return nn::Conv2d(nn::Conv2dOptions(in, out, kernel).stride(stride).padding(padding).bias(bias));
 }
 
+torch::Tensor FoldedConv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                         int64_t stride, int64_t padding) {
+  const int64_t strides[2] = {stride, stride}, paddings[2] = {padding, padding};
+  return at::conv2d(x, weight, bias, at::IntArrayRef(strides), at::IntArrayRef(paddings));
+}
+
 nn::Sequential ResLayer(int64_t in, int64_t out, int64_t stride) {
   return nn::Sequential(BasicBlock(in, out, stride), BasicBlock(out, out, 1));
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------- inference helpers
+
+PackedConv::PackedConv(const torch::Tensor& dense_weight, const torch::Tensor& dense_bias, int64_t stride_,
+                       int64_t padding_)
+    : stride(stride_), padding(padding_) {
+  torch::NoGradGuard no_grad;
+  const int64_t strides[2] = {stride, stride}, paddings[2] = {padding, padding}, dilations[2] = {1, 1};
+  weight = at::mkldnn_reorder_conv2d_weight(dense_weight.contiguous().to_mkldnn(), at::IntArrayRef(paddings),
+                                            at::IntArrayRef(strides), at::IntArrayRef(dilations), 1);
+  bias = dense_bias.defined() ? dense_bias.contiguous() : at::zeros({dense_weight.size(0)});
+}
+
+torch::Tensor PackedConv::operator()(const torch::Tensor& mkldnn_input) const {
+  const int64_t strides[2] = {stride, stride}, paddings[2] = {padding, padding}, dilations[2] = {1, 1};
+  return at::mkldnn_convolution(mkldnn_input, weight, bias, at::IntArrayRef(paddings), at::IntArrayRef(strides),
+                                at::IntArrayRef(dilations), 1);
+}
 
 // ---------------------------------------------------------------- encoder
 
@@ -45,9 +69,44 @@ BasicBlockImpl::BasicBlockImpl(int64_t in_channels, int64_t out_channels, int64_
 }
 
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
+  if (p1_.defined()) {  // oneDNN tensors in and out.
+    const torch::Tensor y = at::relu(p1_(x));
+    return at::relu(at::add(p2_(y), pd_.defined() ? pd_(x) : x));
+  }
+  if (w1_.defined()) {
+    D3VO_CHECK(!is_training(), "a block with folded batch norms cannot be trained");
+    const torch::Tensor y = at::relu(FoldedConv(x, w1_, b1_, stride_, 1));
+    const torch::Tensor shortcut = wd_.defined() ? FoldedConv(x, wd_, bd_, stride_, 0) : x;
+    return at::relu(FoldedConv(y, w2_, b2_, 1, 1) + shortcut);
+  }
   torch::Tensor y = at::relu(bn1_(conv1_(x)));
   y = bn2_(conv2_(y));
   return at::relu(y + (downsample_ ? downsample_->forward(x) : x));
+}
+
+namespace {
+// conv (no bias) then eval-mode batch norm as one convolution: w * s, beta - mean * s with
+// s = gamma / sqrt(var + eps) per output channel.
+std::pair<torch::Tensor, torch::Tensor> Fold(const nn::Conv2d& conv, const nn::BatchNorm2d& bn) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor scale = bn->weight / at::sqrt(bn->running_var + bn->options.eps());
+  const torch::Tensor weight = conv->weight * scale.view({-1, 1, 1, 1});
+  const torch::Tensor bias = bn->bias - bn->running_mean * scale;
+  return {weight.contiguous(conv->weight.suggest_memory_format()), bias.contiguous()};
+}
+}  // namespace
+
+void BasicBlockImpl::FoldBatchNorm() {
+  D3VO_CHECK(!is_training(), "fold batch norms in eval mode only");
+  stride_ = (*conv1_->options.stride())[0];
+  std::tie(w1_, b1_) = Fold(conv1_, bn1_);
+  std::tie(w2_, b2_) = Fold(conv2_, bn2_);
+  if (downsample_) {
+    const auto conv = std::dynamic_pointer_cast<nn::Conv2dImpl>(downsample_->ptr(0));
+    const auto bn = std::dynamic_pointer_cast<nn::BatchNorm2dImpl>(downsample_->ptr(1));
+    D3VO_CHECK(conv && bn, "a downsample branch that is not conv + batch norm");
+    std::tie(wd_, bd_) = Fold(nn::Conv2d(conv), nn::BatchNorm2d(bn));
+  }
 }
 
 ResNet18EncoderImpl::ResNet18EncoderImpl() {
@@ -65,9 +124,48 @@ ResNet18EncoderImpl::ResNet18EncoderImpl() {
   }
 }
 
+void BasicBlockImpl::PackForOneDnn() {
+  D3VO_CHECK(w1_.defined(), "PackForOneDnn needs the folded weights");
+  p1_ = PackedConv(w1_, b1_, stride_, 1);
+  p2_ = PackedConv(w2_, b2_, 1, 1);
+  if (wd_.defined()) pd_ = PackedConv(wd_, bd_, stride_, 0);
+}
+
+void ResNet18EncoderImpl::PackForOneDnn() {
+  D3VO_CHECK(w1_.defined(), "PackForOneDnn needs the folded weights");
+  p1_ = PackedConv(w1_, b1_, 2, 3);
+  for (auto& module : modules(/*include_self=*/false)) {
+    if (auto* block = module->as<BasicBlock>()) block->PackForOneDnn();
+  }
+}
+
+void ResNet18EncoderImpl::FoldBatchNorm() {
+  D3VO_CHECK(!is_training(), "fold batch norms in eval mode only");
+  std::tie(w1_, b1_) = Fold(conv1_, bn1_);
+  for (auto& module : modules(/*include_self=*/false)) {
+    if (auto* block = module->as<BasicBlock>()) block->FoldBatchNorm();
+  }
+}
+
 std::vector<torch::Tensor> ResNet18EncoderImpl::forward(const torch::Tensor& x) {
   std::vector<torch::Tensor> features;
-  features.push_back(at::relu(bn1_(conv1_(x))));
+  if (p1_.defined()) {
+    D3VO_CHECK(!is_training(), "an encoder prepared for inference cannot be trained");
+    torch::Tensor y = at::relu(p1_(x.contiguous().to_mkldnn()));
+    features.push_back(y.to_dense());
+    y = at::max_pool2d(y, {3, 3}, {2, 2}, {1, 1});
+    for (nn::Sequential* layer : {&layer1_, &layer2_, &layer3_, &layer4_}) {
+      for (size_t k = 0; k < (*layer)->size(); ++k) y = (*layer)[k]->as<BasicBlock>()->forward(y);
+      features.push_back(y.to_dense());
+    }
+    return features;
+  }
+  if (w1_.defined()) {
+    D3VO_CHECK(!is_training(), "an encoder with folded batch norms cannot be trained");
+    features.push_back(at::relu(FoldedConv(x, w1_, b1_, 2, 3)));
+  } else {
+    features.push_back(at::relu(bn1_(conv1_(x))));
+  }
   features.push_back(layer1_->forward(at::max_pool2d(features.back(), {3, 3}, {2, 2}, {1, 1})));
   features.push_back(layer2_->forward(features.back()));
   features.push_back(layer3_->forward(features.back()));
@@ -82,8 +180,27 @@ ConvBlockImpl::ConvBlockImpl(int64_t in_channels, int64_t out_channels, bool elu
       "conv", nn::Conv2d(nn::Conv2dOptions(in_channels, out_channels, 3).padding(1).padding_mode(torch::kReflect)));
 }
 
+namespace {
+// Reflection padding by 1 as copies (the same values as at::reflection_pad2d, which runs several
+// times slower here): the interior, the top and bottom rows, then the left and right columns.
+torch::Tensor ReflectionPad1(const torch::Tensor& x) {
+  const int64_t h = x.size(2), w = x.size(3);
+  D3VO_CHECK(h >= 2 && w >= 2, "reflection padding of a " << h << "x" << w << " map");
+  torch::Tensor out = at::empty({x.size(0), x.size(1), h + 2, w + 2}, x.options());
+  out.narrow(2, 1, h).narrow(3, 1, w).copy_(x);
+  out.narrow(2, 0, 1).narrow(3, 1, w).copy_(x.narrow(2, 1, 1));
+  out.narrow(2, h + 1, 1).narrow(3, 1, w).copy_(x.narrow(2, h - 2, 1));
+  out.narrow(3, 0, 1).copy_(out.narrow(3, 2, 1));
+  out.narrow(3, w + 1, 1).copy_(out.narrow(3, w - 1, 1));
+  return out;
+}
+}  // namespace
+
+void ConvBlockImpl::PackForOneDnn() { packed_ = PackedConv(conv_->weight, conv_->bias, 1, 0); }
+
 torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
-  torch::Tensor y = conv_(x);
+  const torch::Tensor y =
+      packed_.defined() ? packed_(ReflectionPad1(x).to_mkldnn()).to_dense() : conv_(x);
   return elu_ ? at::elu(y) : y;
 }
 
@@ -114,16 +231,17 @@ DepthDecoderImpl::DepthDecoderImpl() {
   }
 }
 
-std::vector<torch::Tensor> DepthDecoderImpl::forward(const std::vector<torch::Tensor>& features) {
+std::vector<torch::Tensor> DepthDecoderImpl::forward(const std::vector<torch::Tensor>& features, int scales) {
   D3VO_CHECK(features.size() == 5, "the decoder takes 5 encoder features, got " << features.size());
-  std::vector<torch::Tensor> outputs(4);
+  D3VO_CHECK(scales >= 1 && scales <= 4, "the decoder has scales 1..4, asked for " << scales);
+  std::vector<torch::Tensor> outputs(static_cast<size_t>(scales));
   torch::Tensor x = features[4];
   for (int i = 4; i >= 0; --i) {
     x = upconv0_[i](x);
     x = at::upsample_nearest2d(x, {x.size(2) * 2, x.size(3) * 2});
     if (i > 0) x = at::cat({x, features[i - 1]}, 1);
     x = upconv1_[i](x);
-    if (i < 4) outputs[i] = at::sigmoid(heads_[i](x));
+    if (i < scales) outputs[i] = at::sigmoid(heads_[i](x));
   }
   return outputs;
 }
@@ -133,10 +251,12 @@ DepthNetImpl::DepthNetImpl() {
   decoder_ = register_module("decoder", DepthDecoder());
 }
 
-DepthOutput DepthNetImpl::forward(const torch::Tensor& rgb) {
+DepthOutput DepthNetImpl::forward(const torch::Tensor& rgb, int scales) {
   D3VO_CHECK_AS(DataError, rgb.dim() == 4 && rgb.size(1) == 3 && rgb.size(2) % 32 == 0 && rgb.size(3) % 32 == 0,
                 "DepthNet takes [B, 3, H, W] with H and W multiples of 32, got " << rgb.sizes());
-  const std::vector<torch::Tensor> maps = decoder_(encoder_(NormalizeImage(rgb)));
+  torch::Tensor input = NormalizeImage(rgb);
+  if (channels_last_) input = input.contiguous(at::MemoryFormat::ChannelsLast);
+  const std::vector<torch::Tensor> maps = decoder_(encoder_(input), scales);
   DepthOutput out;
   for (const torch::Tensor& m : maps) {
     out.disparity.push_back(m.narrow(1, 0, 1));
@@ -144,6 +264,28 @@ DepthOutput DepthNetImpl::forward(const torch::Tensor& rgb) {
     out.uncertainty.push_back(m.narrow(1, 2, 1) + kUncertaintyFloor);
   }
   return out;
+}
+
+namespace {
+void ToChannelsLast(nn::Module& module) {
+  torch::NoGradGuard no_grad;
+  for (auto& p : module.parameters()) {
+    if (p.dim() == 4) p.set_data(p.contiguous(at::MemoryFormat::ChannelsLast));
+  }
+}
+}  // namespace
+
+void DepthNetImpl::PrepareForInference(InferenceMode mode) {
+  eval();
+  channels_last_ = mode == InferenceMode::kChannelsLast;
+  if (channels_last_) ToChannelsLast(*this);  // First: the folded weights keep the layout.
+  encoder_->FoldBatchNorm();
+  if (mode == InferenceMode::kOneDnn) {
+    encoder_->PackForOneDnn();
+    for (auto& module : decoder_->modules(/*include_self=*/false)) {
+      if (auto* block = module->as<ConvBlock>()) block->PackForOneDnn();
+    }
+  }
 }
 
 // ---------------------------------------------------------------- PoseNet
@@ -164,8 +306,17 @@ PoseNetImpl::PoseNetImpl() {
 }
 
 PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor& second) {
-  const torch::Tensor x = at::cat({NormalizeImage(first), NormalizeImage(second)}, 1);
-  const torch::Tensor features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
+  torch::Tensor x = at::cat({NormalizeImage(first), NormalizeImage(second)}, 1);
+  if (channels_last_) x = x.contiguous(at::MemoryFormat::ChannelsLast);
+  torch::Tensor features;
+  if (!packed_.empty()) {
+    D3VO_CHECK(!is_training(), "a PoseNet prepared for inference cannot be trained");
+    torch::Tensor y = x.contiguous().to_mkldnn();
+    for (const PackedConv& conv : packed_) y = at::relu(conv(y));
+    features = y.to_dense().mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
+  } else {
+    features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);
+  }
   const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;           // [B, 6]
   const torch::Tensor ab = ab_head_(features).flatten(1);                            // [B, 2]
   PoseOutput out;
@@ -175,6 +326,20 @@ PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor&
   out.a = at::softplus(ab.narrow(1, 0, 1) + std::log(std::exp(1.0) - 1.0));
   out.b = at::tanh(ab.narrow(1, 1, 1));
   return out;
+}
+
+void PoseNetImpl::PrepareForInference(InferenceMode mode) {
+  eval();
+  channels_last_ = mode == InferenceMode::kChannelsLast;
+  if (channels_last_) ToChannelsLast(*this);
+  if (mode == InferenceMode::kOneDnn) {
+    packed_.clear();
+    for (size_t k = 0; k < convs_->size(); ++k) {
+      if (auto* conv = convs_[k]->as<nn::Conv2d>()) {
+        packed_.emplace_back(conv->weight, conv->bias, 2, conv->weight.size(-1) / 2);
+      }
+    }
+  }
 }
 
 // ---------------------------------------------------------------- helpers

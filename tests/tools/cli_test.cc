@@ -567,6 +567,12 @@ TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
     EXPECT_EQ(ListFiles(out + "/error_maps", ".png").size(), 5u);
   }
 
+  // The VO with the model's depth: a pose for every frame.
+  const RunResult vo = RunD3vo("vo " + drive + " --model " + dir.File("m.d3vo") + " --out " + dir.File("vo"));
+  ASSERT_EQ(vo.exit_code, 0) << vo.output;
+  EXPECT_NE(vo.output.find("depth from model"), std::string::npos) << vo.output;
+  EXPECT_EQ(CountLinesIn(dir.File("vo/poses.txt")), 8u);
+
   // Any input size: the maps come back at it.
   RgbImage odd(100, 70);
   for (int y = 0; y < 70; ++y) {

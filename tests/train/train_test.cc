@@ -683,7 +683,23 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   at::NoGradGuard no_grad;
   const at::Tensor expected =
       DisparityToDepth(loaded.depth_net->forward(ImagesToTensor({&input}, at::kCPU)).disparity[0], 0.1, 100.0);
-  EXPECT_TRUE(MapToImage(expected, 0) == direct.depth);
+  // Prepared for inference (batch norms folded, oneDNN's layout) it is the same map to float rounding.
+  const GreyImage reference = MapToImage(expected, 0);
+  double largest = 0;
+  for (int y = 0; y < 64; ++y) {
+    for (int x = 0; x < 128; ++x) {
+      largest = std::max(largest, std::abs(double(direct.depth.at(x, y)) - reference.at(x, y)) / reference.at(x, y));
+    }
+  }
+  EXPECT_LT(largest, 1e-4);
+  EXPECT_GT(largest, 0.0);  // Not the same computation.
+  // PoseNet prepared likewise gives the pose of the network as trained.
+  const RgbImage previous = ResizeToNetwork(data->ReadRgb(1, Side::kLeft), 128, 64);
+  const PoseOutput trained = loaded.pose_net->forward(ImagesToTensor({&previous}, at::kCPU), ImagesToTensor({&input}, at::kCPU));
+  const PairPrediction prepared = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
+  EXPECT_NEAR(prepared.a, trained.a.item<double>(), 1e-5);
+  EXPECT_NEAR(prepared.second_from_first.translation().x(),
+              PoseMatrix(trained.axis_angle, trained.translation)[0][0][3].item<double>(), 1e-6);
 
   const PairPrediction pair = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
   EXPECT_GT(pair.a, 0.0);
