@@ -102,6 +102,27 @@ GreyImage SyntheticGroundTruth::ReadDepth(size_t frame, Side side) const {
   return ReadPfm(DepthPath(frame, side, ".pfm"));
 }
 
+namespace {
+const char* FlagsFolder(Side side) { return side == Side::kLeft ? "flags_left" : "flags_right"; }
+}  // namespace
+
+GreyImage SyntheticGroundTruth::ReadFlags(size_t frame, Side side) const {
+  D3VO_CHECK_AS(
+      DataError, frame < NumFrames(),
+      "ground-truth frame " << frame << " is out of range (" << NumFrames() << " frames in " << folder_ << ")");
+  const std::string path = (fs::path(folder_) / FlagsFolder(side) / FrameFileName(frame, ".png")).string();
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return GreyImage();
+  return ReadGrey(path);
+}
+
+void SyntheticGroundTruth::WriteFlags(const std::string& folder, size_t frame, Side side, const GreyImage& flags,
+                                      int png_compression) {
+  const fs::path dir = fs::path(folder) / FlagsFolder(side);
+  CreateDirectories(dir.string());
+  WriteGrey((dir / FrameFileName(frame, ".png")).string(), flags, false, png_compression);
+}
+
 void SyntheticGroundTruth::WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth,
                                       int png_compression) {
   const fs::path dir = fs::path(folder) / DepthFolder(side);

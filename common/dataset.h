@@ -44,6 +44,14 @@ class StereoDataset {
   void CheckFrame(size_t frame) const;
 };
 
+// Per-pixel surface flags that `d3vo synth` writes (ground_truth/flags_left|right/NNNNNN.png, 8-bit,
+// a bit set per property of the surface the pixel's centre ray hits): where a network's depth or
+// the photometric model is expected to fail.
+constexpr int kMirrorFlag = 1;     // A mirror-like (reflective) surface: the image shows another place.
+constexpr int kSpecularFlag = 2;   // View-dependent highlights.
+constexpr int kMovingFlag = 4;     // A moving object.
+constexpr int kSaturatedFlag = 8;  // The observed grey value is clipped at 255.
+
 // Ground truth that `d3vo synth` writes into `<sequence>/ground_truth/` beside the usual layout.
 struct FrameExposure {
   // Observed intensity = gain * scene intensity + bias (intensities in [0, 255]).
@@ -64,9 +72,14 @@ class SyntheticGroundTruth {
   // Exact float depth (z, metres; 0 = none) of the frame's left or right image.
   GreyImage ReadDepth(size_t frame, Side side) const;
   std::string DepthPath(size_t frame, Side side, const std::string& extension) const;
+  // The frame's surface flags (k*Flag bits as float values), or an empty image for renders that
+  // predate them.
+  GreyImage ReadFlags(size_t frame, Side side) const;
 
   // Writers used by the renderer. Depth is written as .pfm (exact) and .png (KITTI 16-bit).
   static void WriteDepth(const std::string& folder, size_t frame, Side side, const GreyImage& depth,
+                         int png_compression = -1);
+  static void WriteFlags(const std::string& folder, size_t frame, Side side, const GreyImage& flags,
                          int png_compression = -1);
   static void WritePosesAndExposures(const std::string& folder, const Trajectory& poses,
                                      const std::vector<FrameExposure>& exposures);

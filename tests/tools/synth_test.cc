@@ -330,6 +330,42 @@ TEST_F(SynthSequences, PhenomenaBreakPhotometricConsistency) {
   EXPECT_GT(Quantile(broken.photometric_error, 0.98), 2.0 * Quantile(clean.photometric_error, 0.98));
 }
 
+TEST_F(SynthSequences, SurfaceFlagsMarkMirrorsHighlightsMovingObjectsAndClipping) {
+  // Without phenomena: no surface is flagged.
+  const SyntheticFrame clean = road_->Render(4);
+  ASSERT_EQ(clean.left_flags.width(), clean.left_depth.width());
+  for (int i = 0; i < clean.left_flags.width() * clean.left_flags.height(); ++i) {
+    ASSERT_EQ(static_cast<int>(clean.left_flags.data()[i]) & (kMirrorFlag | kSpecularFlag | kMovingFlag), 0);
+  }
+  SynthOptions strong = road_->options();
+  strong.phenomena = Phenomena::Preset("strong");
+  strong.phenomena.motion_blur = 0;
+  strong.frames = 40;  // Long enough for the oncoming car to come into view.
+  const SyntheticSequence seq(strong, road_->seed());
+  std::map<int, long> counts;
+  for (size_t frame = 0; frame < 40; frame += 4) {
+    const SyntheticFrame f = seq.Render(frame);
+    for (int i = 0; i < f.left_flags.width() * f.left_flags.height(); ++i) {
+      const int flags = static_cast<int>(f.left_flags.data()[i]);
+      for (int bit : {kMirrorFlag, kSpecularFlag, kMovingFlag, kSaturatedFlag}) counts[bit] += (flags & bit) != 0;
+      // Surface properties only where there is a surface; clipping exactly where the grey is 255.
+      if (f.left_depth.data()[i] == 0) EXPECT_EQ(flags & (kMirrorFlag | kSpecularFlag | kMovingFlag), 0);
+      EXPECT_EQ((flags & kSaturatedFlag) != 0, f.left_grey.data()[i] >= 255.0f);
+    }
+  }
+  for (int bit : {kMirrorFlag, kSpecularFlag, kMovingFlag, kSaturatedFlag}) EXPECT_GT(counts[bit], 50) << "flag " << bit;
+  // Written beside the depth and read back.
+  TempDir dir;
+  const LayoutWriter writer(seq, dir.path());
+  writer.WriteSequenceFiles();
+  const SyntheticFrame f = seq.Render(0);
+  writer.WriteFrame(f);
+  const SyntheticGroundTruth gt((fs::path(writer.DatasetFolder()) / SyntheticGroundTruth::kFolder).string());
+  EXPECT_EQ(gt.ReadFlags(0, Side::kLeft), f.left_flags);
+  EXPECT_EQ(gt.ReadFlags(0, Side::kRight), f.right_flags);
+  EXPECT_TRUE(gt.ReadFlags(1, Side::kLeft).empty());  // Not rendered (as in renders without flags).
+}
+
 TEST_F(SynthSequences, VelodynePointsLieOnTheDepthMaps) {
   TempDir dir;
   const LayoutWriter writer(*road_, dir.path());

@@ -297,6 +297,8 @@ void LayoutWriter::WriteFrame(const SyntheticFrame& frame) const {
     }
     const GreyImage& depth = left ? frame.left_depth : frame.right_depth;
     if (!depth.empty()) SyntheticGroundTruth::WriteDepth(GroundTruthFolder(), frame.index, side, depth, level);
+    const GreyImage& flags = left ? frame.left_flags : frame.right_flags;
+    if (!flags.empty()) SyntheticGroundTruth::WriteFlags(GroundTruthFolder(), frame.index, side, flags, level);
   }
   if (layout_ == "kitti-raw" && sequence_.options().velodyne) {
     const fs::path path = fs::path(DatasetFolder()) / "velodyne_points" / "data" / (Padded(frame.index, 10) + ".bin");

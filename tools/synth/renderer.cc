@@ -292,7 +292,7 @@ Renderer::Shading Renderer::Shade(const PosedScene& posed, const Primitive& prim
 }
 
 void Renderer::Render(const PosedScene& posed, const PinholeCamera& camera, const SE3& world_from_cam,
-                      RgbImage* radiance, GreyImage* depth) const {
+                      RgbImage* radiance, GreyImage* depth, GreyImage* flags) const {
   const int w = camera.width(), h = camera.height();
   const Mat3 world_from_cam_r = world_from_cam.rotation().matrix();
   const Vec3 origin = world_from_cam.translation();
@@ -340,6 +340,19 @@ void Renderer::Render(const PosedScene& posed, const PinholeCamera& camera, cons
     *depth = GreyImage(w, h);
     for (size_t k = 0; k < zbuffer.size(); ++k)
       depth->data()[k] = owner[k] >= 0 ? static_cast<float>(zbuffer[k]) : 0.0f;
+  }
+  if (flags != nullptr) {
+    *flags = GreyImage(w, h);
+    for (size_t k = 0; k < owner.size(); ++k) {
+      if (owner[k] < 0) continue;
+      const Primitive& p = posed[owner[k]];
+      const Material& m = scene_.materials[static_cast<size_t>(p.material)];
+      int f = 0;
+      if (m.mirror > 0) f |= kMirrorFlag;
+      if (m.specular > 0) f |= kSpecularFlag;
+      if (p.body >= 0) f |= kMovingFlag;
+      flags->data()[k] = static_cast<float>(f);
+    }
   }
   if (radiance == nullptr) return;
   *radiance = RgbImage(w, h);

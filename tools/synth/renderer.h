@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "common/camera.h"
+#include "common/dataset.h"
 #include "common/image.h"
 #include "tools/synth/scene.h"
 
@@ -55,9 +56,10 @@ class Renderer {
   PosedScene Pose(const Vec3& centre, double t) const;
 
   // Radiance (intensity units, not clamped: light sources and bright sky may exceed 255) and
-  // z-depth in metres (0 where no surface: sky) of the view. Either output may be null.
+  // z-depth in metres (0 where no surface: sky) of the view, and the surface flags of each pixel's
+  // centre ray (kMirrorFlag | kSpecularFlag | kMovingFlag; 0: none or sky). Any output may be null.
   void Render(const PosedScene& posed, const PinholeCamera& camera, const SE3& world_from_cam, RgbImage* radiance,
-              GreyImage* depth) const;
+              GreyImage* depth, GreyImage* flags = nullptr) const;
 
   // Ranges (0: no return within max_range) and surface albedo luma of rays from `origin` along
   // unit `directions` (world frame).

@@ -193,7 +193,7 @@ std::vector<Primitive> Scene::PosedNear(const Vec3& centre, double radius, doubl
     const Mat3 r = world_from_body.rotation().matrix();
     p.rotation = r * p.rotation;
     p.origin = r * p.origin + world_from_body.translation();
-    p.body = -1;
+    // Posed: world coordinates; `body` still names the moving body (the renderer flags its pixels).
     p.ComputeBounds();
     if (near(p)) out.push_back(p);
   }

@@ -186,7 +186,8 @@ SyntheticSequence::SyntheticSequence(const SynthOptions& options, uint64_t seed)
 
 FrameExposure SyntheticSequence::Exposure(size_t frame) const { return exposure_model_->At(Time(frame)); }
 
-void SyntheticSequence::RenderRadiance(size_t frame, Side side, RgbImage* radiance, GreyImage* depth) const {
+void SyntheticSequence::RenderRadiance(size_t frame, Side side, RgbImage* radiance, GreyImage* depth,
+                                       GreyImage* flags) const {
   const int ss = options_.supersample;
   const PinholeCamera camera =
       ss == 1 ? rig_.left() : rig_.left().Scaled(rig_.left().width() * ss, rig_.left().height() * ss);
@@ -202,7 +203,8 @@ void SyntheticSequence::RenderRadiance(size_t frame, Side side, RgbImage* radian
     RgbImage image;
     // The depth comes with the radiance when one centred ray per pixel at the frame time is cast.
     const bool exact_depth = ss == 1 && samples == 1 && depth != nullptr;
-    renderer_->Render(posed, camera, world_from_cam, &image, exact_depth ? depth : nullptr);
+    renderer_->Render(posed, camera, world_from_cam, &image, exact_depth ? depth : nullptr,
+                      exact_depth ? flags : nullptr);
     if (ss > 1) image = BoxDownsample(image, ss);
     if (k == 0) {
       sum = std::move(image);
@@ -227,13 +229,16 @@ SyntheticFrame SyntheticSequence::Render(size_t frame, bool with_right_depth) co
   const bool depth_separately = options_.supersample > 1 || options_.phenomena.motion_blur > 0;
   if (depth_separately) {
     const PosedScene posed = renderer_->Pose(out.world_from_left.translation(), out.time);
-    renderer_->Render(posed, rig_.left(), out.world_from_left, nullptr, &out.left_depth);
-    if (with_right_depth) renderer_->Render(posed, rig_.left(), world_from_right, nullptr, &out.right_depth);
+    renderer_->Render(posed, rig_.left(), out.world_from_left, nullptr, &out.left_depth, &out.left_flags);
+    if (with_right_depth) {
+      renderer_->Render(posed, rig_.left(), world_from_right, nullptr, &out.right_depth, &out.right_flags);
+    }
   }
   for (const Side side : {Side::kLeft, Side::kRight}) {
     RgbImage radiance;
     GreyImage* depth = side == Side::kLeft ? &out.left_depth : (with_right_depth ? &out.right_depth : nullptr);
-    RenderRadiance(frame, side, &radiance, depth_separately ? nullptr : depth);
+    GreyImage* flags = side == Side::kLeft ? &out.left_flags : (with_right_depth ? &out.right_flags : nullptr);
+    RenderRadiance(frame, side, &radiance, depth_separately ? nullptr : depth, depth_separately ? nullptr : flags);
     BlurInPlace(&radiance, options_.blur);
     const double gain = side == Side::kLeft ? out.exposure.left_gain : out.exposure.right_gain;
     const double bias = side == Side::kLeft ? out.exposure.left_bias : out.exposure.right_bias;
@@ -257,6 +262,11 @@ SyntheticFrame SyntheticSequence::Render(size_t frame, bool with_right_depth) co
         rgb.at(x, y, 1) = observe(c.g, bits, 1) / 255.0f;
         rgb.at(x, y, 2) = observe(c.b, bits, 2) / 255.0f;
         grey.at(x, y) = observe(c.Luma(), bits, 3);
+      }
+    }
+    if (flags != nullptr && !flags->empty()) {  // Clipped observations.
+      for (size_t i = 0; i < static_cast<size_t>(grey.width()) * grey.height(); ++i) {
+        if (grey.data()[i] >= 255.0f) flags->data()[i] = static_cast<float>(static_cast<int>(flags->data()[i]) | kSaturatedFlag);
       }
     }
   }

@@ -88,6 +88,7 @@ struct SyntheticFrame {
   RgbImage left_rgb, right_rgb;       // Observed colours in [0, 1] (8-bit values / 255).
   GreyImage left_grey, right_grey;    // Observed grey in [0, 255] (8-bit values), from the same radiance.
   GreyImage left_depth, right_depth;  // z-depth, metres, 0 where no surface (sky).
+  GreyImage left_flags, right_flags;  // k*Flag bits of each pixel (common/dataset.h), with the depths.
 };
 
 class SyntheticSequence {
@@ -118,7 +119,7 @@ class SyntheticSequence {
  private:
   // Radiance of one camera (supersampled and motion-blurred as configured); `depth` (may be null)
   // is filled only when it is exact (one centred ray per pixel at the frame time).
-  void RenderRadiance(size_t frame, Side side, RgbImage* radiance, GreyImage* depth) const;
+  void RenderRadiance(size_t frame, Side side, RgbImage* radiance, GreyImage* depth, GreyImage* flags) const;
 
   SynthOptions options_;
   uint64_t seed_;
