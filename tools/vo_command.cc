@@ -19,6 +19,7 @@
 #include "common/trajectory.h"
 #include "infer/depth_model.h"
 #include "tools/command.h"
+#include "vo/oracle_predictor.h"
 #include "vo/system.h"
 
 namespace d3vo {
@@ -28,9 +29,10 @@ namespace {
 struct VoCommandOptions {
   std::string layout = "auto";        // auto | kitti-raw | kitti-odometry | euroc.
   // auto (model when `model` is given, else ground-truth when present, else stereo) | model |
-  // ground-truth | stereo.
+  // ground-truth | oracle (the ground truth degraded as `oracle` says) | stereo.
   std::string depth = "auto";
   std::string model;                  // Model file (d3vo export) for depth = model.
+  OracleOptions oracle;               // For depth = oracle (vo/oracle_predictor.h).
   std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                // First frame to process.
   int max_frames = 0;                 // 0: all.
@@ -41,6 +43,7 @@ struct VoCommandOptions {
     v("layout", layout);
     v("depth", depth);
     v("model", model);
+    v("oracle", oracle);
     v("on_bad_frame", on_bad_frame);
     v("first_frame", first_frame);
     v("max_frames", max_frames);
@@ -48,7 +51,8 @@ struct VoCommandOptions {
   }
   void Check(const std::string& prefix) const {
     CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
-    CheckOneOf(prefix, "depth", depth, {"auto", "model", "ground-truth", "stereo"});
+    CheckOneOf(prefix, "depth", depth, {"auto", "model", "ground-truth", "oracle", "stereo"});
+    oracle.Check(prefix.empty() ? "oracle" : prefix + ".oracle");
     CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
     CheckRange(prefix, "first_frame", first_frame, 0, 1 << 30);
     CheckRange(prefix, "max_frames", max_frames, 0, 1 << 30);
@@ -219,6 +223,10 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
     D3VO_CHECK_AS(ConfigError, !options.model.empty(), "depth = model needs --model MODEL.d3vo");
     model = std::make_unique<DepthModel>(options.model, flags.device);
     predictor = std::make_unique<ModelPredictor>(*model, data->Rig().left().fx());
+  } else if (depth == "oracle") {
+    D3VO_CHECK_AS(DataError, gt.has_value(),
+                  data->root() << " has no synthetic ground_truth/ folder: the oracle is built from it");
+    predictor = std::make_unique<OraclePredictor>(*gt, data->Rig().baseline(), options.oracle);
   } else if (depth == "ground-truth") {
     D3VO_CHECK_AS(DataError, gt.has_value(),
                   data->root() << " has no synthetic ground_truth/ folder; use --set depth=stereo");

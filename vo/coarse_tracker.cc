@@ -50,21 +50,28 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
     const double scale = 1.0 / static_cast<double>(1 << l);
     // At coarse levels several points fall into one pixel: merge them (mean inverse depth), so
     // that no area is counted many times.
-    std::map<std::pair<int, int>, std::pair<Vec2, std::pair<double, int>>> cells;
+    struct Cell {
+      Vec2 uv = Vec2::Zero();
+      double idepth = 0.0, sigma = 0.0;
+      int count = 0, with_sigma = 0;
+    };
+    std::map<std::pair<int, int>, Cell> cells;
     for (const TrackPoint& p : points) {
       if (!(p.idepth > 0) || !std::isfinite(p.idepth)) continue;
       const Vec2 uv = (p.uv + Vec2(0.5, 0.5)) * scale - Vec2(0.5, 0.5);
       const std::pair<int, int> key(static_cast<int>(std::lround(uv.x())), static_cast<int>(std::lround(uv.y())));
-      auto& cell = cells[key];
-      if (cell.second.second == 0) cell.first = Vec2::Zero();
-      cell.first += uv;
-      cell.second.first += p.idepth;
-      cell.second.second += 1;
+      Cell& cell = cells[key];
+      cell.uv += uv;
+      cell.idepth += p.idepth;
+      cell.count += 1;
+      if (p.uncertainty >= 0) cell.sigma += p.uncertainty, cell.with_sigma += 1;
     }
     for (const auto& [key, cell] : cells) {
-      const int n = cell.second.second;
-      const Vec2 uv = cell.first / n;
-      const double idepth = cell.second.first / n;
+      const int n = cell.count;
+      const Vec2 uv = cell.uv / n;
+      const double idepth = cell.idepth / n;
+      const bool deep_weight = options_.uncertainty_alpha > 0 && cell.with_sigma > 0;
+      const double deep = deep_weight ? UncertaintyWeight(cell.sigma / cell.with_sigma, options_.uncertainty_alpha) : 0;
       for (const auto& offset : kPattern) {
         const double x = uv.x() + offset[0], y = uv.y() + offset[1];
         Vec3f sample;
@@ -73,7 +80,8 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
         lp.ray = cam.Ray(Vec2(x, y));
         lp.idepth = idepth;
         lp.host_intensity = sample[0];
-        lp.weight = options_.gradient_weight > 0
+        lp.weight = deep_weight ? static_cast<float>(deep)
+                    : options_.gradient_weight > 0
                         ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
                         : 1.0f;
         levels_[l].push_back(lp);

@@ -24,6 +24,9 @@ struct TrackerOptions {
   double huber = 9.0;               // Huber threshold, grey levels.
   double outlier_threshold = 60.0;  // Residuals above this are outliers (no weight, capped cost).
   double gradient_weight = 50.0;    // c of the gradient weight c^2 / (c^2 + |grad I|^2); 0: off.
+  // > 0: points with the predictor's uncertainty Sigma are weighted alpha^2 / (alpha^2 + Sigma^2)
+  // instead (D3VO's Du; alpha in Sigma's units); 0: off.
+  double uncertainty_alpha = 0.0;
   double lambda = 0.01;             // Initial Levenberg-Marquardt damping.
   double affine_prior = 0.0;        // Weight pulling (a, b) to the initial guess (0: free).
   bool estimate_affine = true;      // Estimate (a, b); false keeps the initial values.
@@ -40,6 +43,7 @@ struct TrackerOptions {
     v("huber", huber);
     v("outlier_threshold", outlier_threshold);
     v("gradient_weight", gradient_weight);
+    v("uncertainty_alpha", uncertainty_alpha);
     v("lambda", lambda);
     v("affine_prior", affine_prior);
     v("estimate_affine", estimate_affine);
@@ -54,6 +58,7 @@ struct TrackerOptions {
 struct TrackPoint {
   Vec2 uv = Vec2::Zero();
   double idepth = 0.0;
+  float uncertainty = -1.0f;  // The predictor's Sigma at the pixel (< 0: none).
 };
 
 struct TrackResult {

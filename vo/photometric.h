@@ -46,6 +46,9 @@ inline double HuberCost(double r, double k) {
 // DSO's gradient-dependent weight: c^2 / (c^2 + |grad I|^2); down-weights pixels on strong edges,
 // where small geometric errors cause large photometric ones.
 inline double GradientWeight(double gx, double gy, double c) { return c * c / (c * c + gx * gx + gy * gy); }
+// D3VO's deep-uncertainty weight alpha^2 / (alpha^2 + Sigma^2) (paper Eq. 11), Sigma the
+// predictor's photometric uncertainty at the pixel: replaces the gradient weight where it is known.
+inline double UncertaintyWeight(double sigma, double alpha) { return alpha * alpha / (alpha * alpha + sigma * sigma); }
 
 // h += w j j^T on the upper triangle of h (column-major: each column's upper part is contiguous,
 // so the inner loop vectorizes); the hot loop of tracking and bundle adjustment, where Eigen's

@@ -120,7 +120,7 @@ int VisualOdometry::ActivateCandidates() {
   for (double s = 0; s < usable.size(); s += stride) {
     const ImmaturePoint& p = *usable[static_cast<size_t>(s)];
     added += window_.AddPoint(candidates_host_, p.uv, p.FusedIdepth(options_.window.depth_prior_sigma), p.idepth_prior,
-                              &candidates_depth_);
+                              &candidates_depth_, &candidates_uncertainty_);
   }
   candidates_.clear();
   return added;
@@ -168,8 +168,11 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   input.index = job.source_index;
   input.timestamp = frame->timestamp();
   input.grey = &frame->image();
-  GreyImage depth = predictor_->PredictKeyframe(input).depth;
+  KeyframePrediction prediction = predictor_->PredictKeyframe(input);
+  GreyImage depth = std::move(prediction.depth);
   if (depth.empty()) depth = GreyImage(frame->camera(0).width(), frame->camera(0).height(), 0.0f);  // None: inherited.
+  GreyImage uncertainty = std::move(prediction.uncertainty);
+  if (!uncertainty.empty()) CheckImageSize(uncertainty, frame->camera(0).width(), frame->camera(0).height(), "predicted uncertainty");
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
@@ -178,7 +181,9 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   for (const SelectedPixel& p : pixels) {
     const float z = depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
     if (!(z > 0) || !std::isfinite(z)) continue;
-    points.push_back({p.uv, 1.0 / z});
+    const float sigma = uncertainty.empty() ? -1.0f
+                                            : uncertainty.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
+    points.push_back({p.uv, 1.0 / z, sigma});
     with_depth.push_back(&p);
   }
   // The tracker uses every pixel with depth; an even share of them become candidates for the
@@ -193,6 +198,7 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   }
   candidates_host_ = id;
   candidates_depth_ = std::move(depth);
+  candidates_uncertainty_ = std::move(uncertainty);
   // The tracker can go on with the new reference while the window is optimized.
   Publish(frame, std::move(points), {});
   if (window_.keyframes().size() >= 2) window_.Optimize();

@@ -202,7 +202,8 @@ class VisualOdometry {
   std::vector<std::pair<int, SE3>> final_keyframes_;  // Marginalized keyframes: id, cam_from_world.
   std::vector<ImmaturePoint> candidates_;             // Immature points of the newest keyframe.
   int candidates_host_ = -1;
-  GreyImage candidates_depth_;  // The predictor's depth of the newest keyframe.
+  GreyImage candidates_depth_;        // The predictor's depth of the newest keyframe.
+  GreyImage candidates_uncertainty_;  // Its uncertainty (empty when the predictor gives none).
 
   // Tracker state.
   CoarseTracker tracker_;

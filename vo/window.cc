@@ -77,7 +77,7 @@ void WindowedBundleAdjustment::AddKeyframe(std::shared_ptr<const Frame> frame, i
 }
 
 bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
-                                        const GreyImage* predicted_depth) {
+                                        const GreyImage* predicted_depth, const GreyImage* uncertainty) {
   const int k = KeyframeIndex(host_id);
   D3VO_CHECK(k >= 0, "host keyframe " << host_id << " is not in the window");
   const Frame& frame = *keyframes_[k].frame;
@@ -95,6 +95,11 @@ bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idep
     p.weight[j] = options_.gradient_weight > 0
                       ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
                       : 1.0f;
+    if (options_.uncertainty_alpha > 0 && uncertainty != nullptr && !uncertainty->empty()) {
+      const int x = std::clamp(static_cast<int>(std::lround(q.x())), 0, uncertainty->width() - 1);
+      const int y = std::clamp(static_cast<int>(std::lround(q.y())), 0, uncertainty->height() - 1);
+      p.weight[j] = static_cast<float>(UncertaintyWeight(uncertainty->at(x, y), options_.uncertainty_alpha));
+    }
   }
   p.idepth_ratio.fill(1.0f);
   if (predicted_depth != nullptr) {

@@ -35,6 +35,9 @@ struct WindowOptions {
   double outlier_factor = 1.5;
   double outlier_min = 5.0;
   double gradient_weight = 50.0;     // c of the gradient weight; 0: off.
+  // > 0: points with the predictor's uncertainty map get alpha^2 / (alpha^2 + Sigma^2) per pattern
+  // pixel instead of the gradient weight (D3VO's Du); 0: off.
+  double uncertainty_alpha = 0.0;
   double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
   double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
   double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
@@ -56,6 +59,7 @@ struct WindowOptions {
     v("outlier_factor", outlier_factor);
     v("outlier_min", outlier_min);
     v("gradient_weight", gradient_weight);
+    v("uncertainty_alpha", uncertainty_alpha);
     v("depth_prior_weight", depth_prior_weight);
     v("depth_prior_sigma", depth_prior_sigma);
     v("gauge_weight", gauge_weight);
@@ -105,9 +109,10 @@ class WindowedBundleAdjustment {
   void AddKeyframe(std::shared_ptr<const Frame> frame, int id, const SE3& cam_from_world, double a, double b);
   // Adds a point hosted in keyframe `host_id` (level-0 pixel, inverse depth, predictor prior).
   // Returns false when the pattern leaves the host image.
-  // `predicted_depth` (optional): the predictor's depth map of the host, for the pattern's shape.
+  // `predicted_depth` (optional): the predictor's depth map of the host, for the pattern's shape;
+  // `uncertainty` (optional): its uncertainty map, for the weights when uncertainty_alpha > 0.
   bool AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
-                const GreyImage* predicted_depth = nullptr);
+                const GreyImage* predicted_depth = nullptr, const GreyImage* uncertainty = nullptr);
 
   WindowSummary Optimize();
   // Marginalizes the oldest keyframe and the points it hosts into the prior; residuals of other

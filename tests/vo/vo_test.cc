@@ -243,6 +243,32 @@ void ExpectTracks(const std::string& scene, size_t ref, size_t cur, double max_t
 TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks("road", 10, 11, 0.01, 0.05); }
 TEST(CoarseTracker, RecoversRoomMotionFromRest) { ExpectTracks("room", 10, 12, 0.005, 0.1); }
 
+// D3VO's deep-uncertainty weight: a third of the points with depth 15% too far (too little for the
+// robust weights to reject) but a large Sigma (as a network's uncertainty marks its mistakes) pull
+// the pose off; weighted by alpha^2 / (alpha^2 + Sigma^2) they barely matter.
+TEST(CoarseTracker, UncertaintyWeightsDiscountPointsWithWrongDepth) {
+  const RenderedPair p = Render("road", 10, 12, 4);
+  std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
+  for (size_t i = 0; i < points.size(); ++i) {
+    const bool wrong = i % 3 == 0;
+    if (wrong) points[i].idepth /= 1.15;
+    points[i].uncertainty = wrong ? 0.15f : 0.01f;
+  }
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  const auto error = [&](double alpha) {
+    TrackerOptions o;
+    o.uncertainty_alpha = alpha;
+    CoarseTracker tracker(o);
+    tracker.SetReference(p.ref, points);
+    const TrackResult r = tracker.Track(*p.cur, {SE3()});
+    EXPECT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
+    return (r.cur_from_ref * truth.inverse()).translation().norm();
+  };
+  const double plain = error(0.0), weighted = error(0.05);
+  EXPECT_LT(weighted, 0.5 * plain) << "moved " << truth.translation().norm() << " m";
+  EXPECT_LT(weighted, 0.02);
+}
+
 TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
   const RenderedPair p = Render("road", 20, 22, 4);
   CoarseTracker tracker(TrackerOptions{});

@@ -130,6 +130,26 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
 namespace d3vo {
 namespace {
 
+TEST(WindowedBundleAdjustment, UncertaintyMapsReplaceTheGradientWeight) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  const auto frame = std::make_shared<Frame>(0, 0.0, testing::AnalyticImage(200, 150, 0.0), CameraPyramid(cam, 1));
+  const GreyImage sigma(200, 150, 0.1f);
+  WindowOptions options;
+  options.uncertainty_alpha = 0.05;
+  WindowedBundleAdjustment ba(options);
+  ba.AddKeyframe(frame, 0, SE3(), 0, 0);
+  ASSERT_TRUE(ba.AddPoint(0, Vec2(100, 70), 0.25, 0.25, nullptr, &sigma));
+  ASSERT_TRUE(ba.AddPoint(0, Vec2(60, 50), 0.25, 0.25));  // No map: the gradient weight.
+  for (float w : ba.points()[0].weight) EXPECT_NEAR(w, 0.05 * 0.05 / (0.05 * 0.05 + 0.1 * 0.1), 1e-6);
+  WindowOptions plain_options;
+  WindowedBundleAdjustment plain(plain_options);  // alpha = 0: the map is ignored.
+  plain.AddKeyframe(frame, 0, SE3(), 0, 0);
+  ASSERT_TRUE(plain.AddPoint(0, Vec2(100, 70), 0.25, 0.25, nullptr, &sigma));
+  ASSERT_TRUE(plain.AddPoint(0, Vec2(60, 50), 0.25, 0.25));
+  EXPECT_EQ(plain.points()[1].weight, ba.points()[1].weight);
+  EXPECT_NE(plain.points()[0].weight, ba.points()[0].weight);
+}
+
 TEST(WindowedBundleAdjustment, GradientMatchesFiniteDifferencesOnASmoothImage) {
   const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
   WindowOptions options;
