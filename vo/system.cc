@@ -33,6 +33,7 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "hypothesis_rmse_ratio", hypothesis_rmse_ratio, 0.0, 100.0);
   CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
   CheckOneOf(prefix, "threading", threading, {"single", "split"});
+  CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
   CheckRange(prefix, "max_queued_frames", max_queued_frames, 1, 1000);
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
@@ -200,8 +201,16 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   candidates_depth_ = std::move(depth);
   candidates_uncertainty_ = std::move(uncertainty);
   // The tracker can go on with the new reference while the window is optimized.
+  const bool from_window = options_.track_against != "prediction";
+  const std::vector<TrackPoint> predicted = from_window ? points : std::vector<TrackPoint>();
   Publish(frame, std::move(points), {});
   if (window_.keyframes().size() >= 2) window_.Optimize();
+  if (from_window && window_.keyframes().size() >= 2) {
+    std::vector<TrackPoint> reference =
+        WindowReference(options_.track_against == "both" ? predicted : std::vector<TrackPoint>());
+    // Too few window points (the start): the prediction stays the reference.
+    if (reference.size() >= 200) Publish(frame, std::move(reference), {});
+  }
   std::vector<std::pair<int, SE3>> marginalized;
   while (static_cast<int>(window_.keyframes().size()) > options_.window.max_keyframes) {
     std::vector<WindowPoint> gone;
@@ -213,6 +222,47 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   }
   Publish(nullptr, {}, std::move(marginalized));
   return activated;
+}
+
+std::vector<TrackPoint> VisualOdometry::WindowReference(const std::vector<TrackPoint>& fill) const {
+  const WindowKeyframe& newest = window_.keyframes().back();
+  const PinholeCamera& cam = newest.frame->camera(0);
+  const int w = cam.width(), h = cam.height();
+  std::map<int, TrackPoint> by_pixel;  // Key y * w + x: one point per pixel, the nearest.
+  for (const WindowPoint& p : window_.points()) {
+    if (p.state != PointState::kActive || !(p.idepth > 0)) continue;
+    const int k = window_.KeyframeIndex(p.host_id);
+    if (k < 0) continue;
+    const WindowKeyframe& host = window_.keyframes()[k];
+    const Vec3 x_host = host.frame->camera(0).Ray(p.uv) / p.idepth;
+    const Vec3 x_new = newest.cam_from_world * (host.cam_from_world.inverse() * x_host);
+    Vec2 uv;
+    if (!(x_new.z() > 1e-3) || !cam.Project(x_new, &uv)) continue;
+    const int x = static_cast<int>(std::lround(uv.x())), y = static_cast<int>(std::lround(uv.y()));
+    if (x < 0 || y < 0 || x >= w || y >= h) continue;
+    TrackPoint t{uv, 1.0 / x_new.z(), -1.0f};
+    if (!candidates_uncertainty_.empty() && p.host_id == newest.id) t.uncertainty = candidates_uncertainty_.at(x, y);
+    const auto [it, inserted] = by_pixel.emplace(y * w + x, t);
+    if (!inserted && t.idepth > it->second.idepth) it->second = t;
+  }
+  std::vector<TrackPoint> out;
+  out.reserve(by_pixel.size() + fill.size());
+  for (const auto& [key, t] : by_pixel) out.push_back(t);
+  if (!fill.empty()) {
+    // The prediction where no window point lies within 2 pixels.
+    std::vector<char> covered(static_cast<size_t>(w) * h, 0);
+    for (const auto& [key, t] : by_pixel) {
+      const int x0 = key % w, y0 = key / w;
+      for (int y = std::max(0, y0 - 2); y <= std::min(h - 1, y0 + 2); ++y) {
+        for (int x = std::max(0, x0 - 2); x <= std::min(w - 1, x0 + 2); ++x) covered[static_cast<size_t>(y) * w + x] = 1;
+      }
+    }
+    for (const TrackPoint& t : fill) {
+      const int x = static_cast<int>(std::lround(t.uv.x())), y = static_cast<int>(std::lround(t.uv.y()));
+      if (x >= 0 && y >= 0 && x < w && y < h && !covered[static_cast<size_t>(y) * w + x]) out.push_back(t);
+    }
+  }
+  return out;
 }
 
 void VisualOdometry::Publish(const std::shared_ptr<const Frame>& reference, std::vector<TrackPoint> points,
@@ -336,11 +386,12 @@ void VisualOdometry::AdoptPublication() {
   }
   if (!p) return;
   for (const auto& [id, pose] : p->poses) keyframe_poses_[id] = pose;
-  if (p->frame && p->reference_id != reference_id_) {
+  // A new reference, or new points for the same one (the window's after an optimization).
+  if (p->frame) {
     tracker_.SetReference(p->frame, p->points);
     reference_points_ = std::move(p->points);
+    if (p->reference_id != reference_id_) reference_rmse_ = -1;
     reference_id_ = p->reference_id;
-    reference_rmse_ = -1;
   }
 }
 

@@ -63,6 +63,11 @@ struct VoOptions {
   // 3.3 cm instead of 1.2 cm per frame): oldest stays the default.
   std::string marginalize = "oldest";
   std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
+  // What the tracker's reference depth is: "prediction" (the predictor's depth of the newest
+  // keyframe's pixels), "window" (DSO's: the window's bundle-adjusted points projected into the
+  // newest keyframe, republished after every optimization) or "both" (the window's points, and the
+  // prediction where none of them lands).
+  std::string track_against = "prediction";
   int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
   PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
@@ -78,6 +83,7 @@ struct VoOptions {
     v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
     v("marginalize", marginalize);
     v("threading", threading);
+    v("track_against", track_against);
     v("max_queued_frames", max_queued_frames);
     v("selector", selector);
     v("tracker", tracker);
@@ -131,6 +137,9 @@ class VisualOdometry {
   // `source_index` is the frame's index in its dataset: what the predictor is asked for (frames may
   // start anywhere and skip).
   FrameStats AddFrame(const GreyImage& image, double timestamp, size_t source_index);
+  // The tracker's current reference points (pixel and inverse depth in the reference keyframe), as
+  // last adopted: the prediction's or the window's (track_against).
+  const std::vector<TrackPoint>& ReferencePoints() const { return reference_points_; }
   // world_from_cam of every frame so far (world = the first camera), keyframes at their latest
   // estimates and other frames relative to their reference keyframe. Waits for the mapping; after
   // an error of the mapping thread, the poses up to it.
@@ -202,6 +211,9 @@ class VisualOdometry {
   std::vector<std::pair<int, SE3>> final_keyframes_;  // Marginalized keyframes: id, cam_from_world.
   std::vector<ImmaturePoint> candidates_;             // Immature points of the newest keyframe.
   int candidates_host_ = -1;
+  // The window's active points projected into its newest keyframe (merged per pixel, nearest wins),
+  // with the prediction's `fill` points where none lands (track_against = both).
+  std::vector<TrackPoint> WindowReference(const std::vector<TrackPoint>& fill) const;
   GreyImage candidates_depth_;        // The predictor's depth of the newest keyframe.
   GreyImage candidates_uncertainty_;  // Its uncertainty (empty when the predictor gives none).
 

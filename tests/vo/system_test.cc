@@ -145,6 +145,52 @@ TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
   EXPECT_GT(predictor.requested.back(), 11u);
 }
 
+// track_against = window: after a keyframe the tracker's reference is the window's optimized points
+// projected into it (with exact depth: the true depth there), not the prediction's pixels.
+TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
+  SynthOptions o;
+  o.scene = "road";
+  o.frames = 24;
+  o.width = 320, o.height = 160;
+  o.phenomena = Phenomena::Preset("none");
+  const SyntheticSequence seq(o, 2);
+  TrueDepth predictor;
+  VoOptions vo;
+  vo.window.depth_prior_sigma = 0.01;
+  vo.track_against = "window";
+  VisualOdometry system(seq.rig().left(), vo, &predictor);
+  GreyImage keyframe_depth;
+  bool previous_was_keyframe = false;
+  int checked = 0;
+  std::vector<double> errors;
+  for (size_t i = 0; i < 24; ++i) {
+    const SyntheticFrame f = seq.Render(i, false);
+    predictor.Set(i, f.left_depth);
+    const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+    EXPECT_NE(s.status, "lost") << i;
+    if (previous_was_keyframe && i > 6) {  // The reference adopted in this frame: keyframe i - 1's.
+      ++checked;
+      for (const TrackPoint& p : system.ReferencePoints()) {
+        float z = 0;
+        if (SampleBilinear(keyframe_depth, p.uv.x(), p.uv.y(), &z) && z > 0) {
+          errors.push_back(std::abs(1.0 / p.idepth - z) / z);
+        }
+      }
+    }
+    previous_was_keyframe = s.keyframe;
+    if (s.keyframe) keyframe_depth = f.left_depth;
+  }
+  system.Finish();
+  ASSERT_GT(checked, 0);
+  ASSERT_GT(errors.size(), 500u);
+  std::sort(errors.begin(), errors.end());
+  // The optimized points, not the exact prediction: measured 1.9% off at the median and 5.6% at the
+  // 80th percentile on this drive (the prediction would be exact).
+  EXPECT_GT(errors[errors.size() / 2], 1e-3);
+  EXPECT_LT(errors[errors.size() / 2], 0.03);
+  EXPECT_LT(errors[errors.size() * 8 / 10], 0.08);
+}
+
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
   const RunResult r = RunOn("road", 500, 320, 160);
   Report("road", r);
