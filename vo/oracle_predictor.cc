@@ -6,6 +6,7 @@
 
 #include "common/config.h"
 #include "common/error.h"
+#include "common/hash.h"
 
 namespace d3vo {
 
@@ -33,13 +34,7 @@ OracleOptions OracleOptions::Preset(const std::string& name) {
 
 namespace {
 
-// splitmix64: a counter-based generator, so every draw is a function of (seed, frame, stream, k).
-uint64_t Mix(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
+uint64_t Mix(uint64_t x) { return SplitMix64(x); }
 
 class Draws {
  public:

@@ -5,17 +5,13 @@
 
 #include "common/config.h"
 #include "common/error.h"
+#include "common/hash.h"
 #include "vo/photometric.h"
 
 namespace d3vo {
 namespace {
 
-uint64_t Mix(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
+uint64_t Mix(uint64_t x) { return SplitMix64(x); }
 
 // Per-pixel threshold on |grad I|: the region median plus an offset, smoothed over 3x3 regions.
 std::vector<float> Thresholds(const GradientImage& image, const std::vector<float>& magnitude,

@@ -120,14 +120,19 @@ class IndexCheckingDepth : public Predictor {
   std::map<size_t, std::pair<GreyImage, GreyImage>> frames_;
 };
 
-TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
-  // Frames 5..24 of a drive without frame 11, as `first_frame = 5` and a skipped frame give them.
+// A short road drive at 320x160 without phenomena.
+SynthOptions ShortRoad(int frames) {
   SynthOptions o;
   o.scene = "road";
-  o.frames = 25;
+  o.frames = frames;
   o.width = 320, o.height = 160;
   o.phenomena = Phenomena::Preset("none");
-  const SyntheticSequence seq(o, 2);
+  return o;
+}
+
+TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
+  // Frames 5..24 of a drive without frame 11, as `first_frame = 5` and a skipped frame give them.
+  const SyntheticSequence seq(ShortRoad(25), 2);
   IndexCheckingDepth predictor;
   VoOptions vo;
   vo.window.depth_prior_sigma = 0.01;
@@ -148,12 +153,7 @@ TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
 // track_against = window: after a keyframe the tracker's reference is the window's optimized points
 // projected into it (with exact depth: the true depth there), not the prediction's pixels.
 TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
-  SynthOptions o;
-  o.scene = "road";
-  o.frames = 24;
-  o.width = 320, o.height = 160;
-  o.phenomena = Phenomena::Preset("none");
-  const SyntheticSequence seq(o, 2);
+  const SyntheticSequence seq(ShortRoad(24), 2);
   TrueDepth predictor;
   VoOptions vo;
   vo.window.depth_prior_sigma = 0.01;
