@@ -192,6 +192,8 @@ Json StatsJson(const FrameStats& s) {
               {"inlier_ratio", s.inlier_ratio},
               {"tracker_iterations", s.tracker_iterations},
               {"hypotheses_tried", s.hypotheses_tried},
+              {"hypothesis", s.hypothesis},
+              {"pose_predicted", s.pose_predicted},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
               {"immature_points", s.immature_points},

@@ -452,7 +452,16 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       const FrameRecord& prev = records_[records_.size() - 2];
       velocity = last_cw * (prev.cur_from_ref * KeyframeCamFromWorld(prev.reference_id)).inverse();
     }
-    const std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
+    std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
+    if (options_.pose_hypothesis && !last_image_.empty()) {
+      PredictorFrame previous, current;
+      previous.index = last_source_index_, previous.timestamp = last_timestamp_, previous.grey = &last_image_;
+      current.index = source_index, current.timestamp = timestamp, current.grey = &image;
+      if (const std::optional<PairPrediction> pair = predictor_->PredictPair(previous, current)) {
+        hypotheses.insert(hypotheses.begin(), pair->second_from_first * last_cw * ref_cw.inverse());
+        stats.pose_predicted = true;
+      }
+    }
     const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
     // Brightness starts where the previous frame ended when it was tracked against the same keyframe.
     const AffineBrightness start_affine = last_affine_reference_ == reference_id_ ? last_affine_ : AffineBrightness();
@@ -464,6 +473,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     stats.inlier_ratio = r.inlier_ratio;
     stats.tracker_iterations = r.iterations;
     stats.hypotheses_tried = r.hypotheses_tried;
+    stats.hypothesis = r.hypothesis;
     stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
     const bool ok = r.status == TrackResult::Status::kOk;
     last_rmse_ = ok ? r.rmse : -1;
@@ -514,6 +524,11 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
   stats.traced_good = mapping.traced_good;
   stats.traced_outliers = mapping.traced_outliers;
   stats.activated_points = mapping.activated_points;
+  if (options_.pose_hypothesis) {
+    last_image_ = image;
+    last_source_index_ = source_index;
+    last_timestamp_ = timestamp;
+  }
   stats.ms_total = Milliseconds(start, std::chrono::steady_clock::now());
   if (!observers_.empty()) {
     const FrameRecord& rec = records_.back();

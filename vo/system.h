@@ -68,6 +68,9 @@ struct VoOptions {
   // newest keyframe, republished after every optimization) or "both" (the window's points, and the
   // prediction where none of them lands).
   std::string track_against = "prediction";
+  // D3VO's deep pose in the front end: the predictor's relative pose from the previous frame (PoseNet)
+  // is the first motion hypothesis, before constant velocity and no motion (false: DSO's).
+  bool pose_hypothesis = false;
   int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
   PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
@@ -84,6 +87,7 @@ struct VoOptions {
     v("marginalize", marginalize);
     v("threading", threading);
     v("track_against", track_against);
+    v("pose_hypothesis", pose_hypothesis);
     v("max_queued_frames", max_queued_frames);
     v("selector", selector);
     v("tracker", tracker);
@@ -105,6 +109,8 @@ struct FrameStats {
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;
   int hypotheses_tried = 0;
+  int hypothesis = -1;          // The motion hypothesis tracking started from (0 = the first).
+  bool pose_predicted = false;  // The first hypothesis was the predictor's pose (pose_hypothesis).
   double keyframe_score = 0.0;
   int active_points = 0;                     // In the window after this frame.
   int immature_points = 0;                   // Candidates of the reference keyframe not dropped.
@@ -220,6 +226,9 @@ class VisualOdometry {
   // Tracker state.
   CoarseTracker tracker_;
   std::vector<FrameRecord> records_;
+  GreyImage last_image_;           // The previous frame (for the predictor's pair prediction).
+  size_t last_source_index_ = 0;
+  double last_timestamp_ = 0;
   std::map<int, SE3> keyframe_poses_;  // As last published.
   std::vector<TrackPoint> reference_points_;
   int reference_id_ = -1;

@@ -191,6 +191,60 @@ TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
   EXPECT_LT(errors[errors.size() * 8 / 10], 0.08);
 }
 
+// Deep pose in the front end: the predictor's relative pose is tried first; a wrong one loses to the
+// constant-velocity hypothesis and tracking goes on.
+class TrueDepthAndPose : public Predictor {
+ public:
+  TrueDepthAndPose(const SyntheticSequence& seq, double error_m) : seq_(seq), error_m_(error_m) {}
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    KeyframePrediction p;
+    p.depth = seq_.Render(frame.index, false).left_depth;
+    return p;
+  }
+  std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override {
+    PairPrediction p;
+    p.second_from_first = SE3(SO3(), Vec3(error_m_, 0, 0)) * seq_.WorldFromLeft(second.index).inverse() *
+                          seq_.WorldFromLeft(first.index);
+    ++calls;
+    return p;
+  }
+  int calls = 0;
+
+ private:
+  const SyntheticSequence& seq_;
+  double error_m_;
+};
+
+TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
+  const SyntheticSequence seq(ShortRoad(12), 2);
+  for (const double error : {0.0, 5.0}) {
+    TrueDepthAndPose predictor(seq, error);
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.01;
+    vo.pose_hypothesis = true;  // Hypotheses tried in turn until one tracks well enough (the default).
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    int predicted_won = 0, tried = 0;
+    for (size_t i = 0; i < 12; ++i) {
+      const SyntheticFrame f = seq.Render(i, false);
+      const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+      if (i == 0) continue;
+      EXPECT_EQ(s.status, "ok") << "error " << error << " frame " << i;
+      EXPECT_TRUE(s.pose_predicted);
+      predicted_won += s.hypothesis == 0;
+      tried += s.hypotheses_tried;
+    }
+    system.Finish();
+    EXPECT_EQ(predictor.calls, 11);
+    if (error == 0.0) {
+      EXPECT_EQ(predicted_won, 11) << "the true pose is good enough at once";
+      EXPECT_LE(tried, 11 + 2);  // The first tracked frame has no RMSE to compare with: it tries all 3.
+    } else {
+      EXPECT_EQ(predicted_won, 0) << "a pose 5 m off never wins";
+      EXPECT_GE(tried, 22);
+    }
+  }
+}
+
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
   const RunResult r = RunOn("road", 500, 320, 160);
   Report("road", r);
