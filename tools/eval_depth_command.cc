@@ -461,6 +461,9 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
 
   std::vector<DepthMetrics> metrics;
   std::vector<double> ratios;
+  // The same metrics per ground-truth depth range (where the error comes from).
+  const std::vector<std::pair<double, double>> ranges = {{0, 10}, {10, 20}, {20, 40}, {40, 80}};
+  std::vector<std::vector<DepthMetrics>> by_range(ranges.size());
   std::vector<Worst> worst;
   const auto evaluate = [&](const EvalFrame& f, const RgbImage* image, const GreyImage& predicted) {
     const GreyImage truth = f.truth();
@@ -485,6 +488,15 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       return;
     }
     metrics.push_back(d);
+    for (size_t r = 0; r < ranges.size(); ++r) {
+      GreyImage in_range(truth.width(), truth.height(), 0.0f);
+      for (int i = 0; i < truth.width() * truth.height(); ++i) {
+        const float t = truth.data()[i];
+        in_range.data()[i] = t >= ranges[r].first && t < ranges[r].second && (!m || m->data()[i] != 0) ? 1.0f : 0.0f;
+      }
+      const DepthMetrics part = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, &in_range);
+      if (part.pixels > 0) by_range[r].push_back(part);
+    }
     if (o.worst_frames > 0) {
       const bool enters = worst.size() < static_cast<size_t>(o.worst_frames) || d.abs_rel > worst.back().abs_rel;
       if (enters) {
@@ -531,6 +543,15 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
               {"prediction", prediction_source},
               {"depth_range", {o.min_depth, o.max_depth}},
               {"scaling", e.median_scaling ? "median (per image)" : "metric (none)"}};
+  Json ranges_json = Json::array();
+  for (size_t r = 0; r < ranges.size(); ++r) {
+    if (by_range[r].empty()) continue;
+    Json entry = MeanDepthMetrics(by_range[r]).ToJson();
+    entry["range_m"] = {ranges[r].first, ranges[r].second};
+    entry["frames"] = by_range[r].size();
+    ranges_json.push_back(entry);
+  }
+  result["by_depth_range"] = ranges_json;
   if (e.median_scaling) {
     std::vector<double> sorted = ratios;
     std::sort(sorted.begin(), sorted.end());
@@ -568,7 +589,14 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   std::cout << "\n" << std::fixed << std::setprecision(4);
   const Json m = mean.ToJson();
   for (const std::string& n : DepthMetrics::Names()) std::cout << std::setw(10) << m[n].get<double>();
-  std::cout << "\n  " << (out / "metrics.json").string() << ", per_image.csv"
+  std::cout << "\n";
+  for (const Json& r : ranges_json) {  // Where the error comes from.
+    std::cout << "  truth " << std::setprecision(0) << r["range_m"][0].get<double>() << "-"
+              << r["range_m"][1].get<double>() << " m: " << std::setprecision(4) << "abs_rel "
+              << r["abs_rel"].get<double>() << "  rmse " << r["rmse"].get<double>() << "  a1 " << r["a1"].get<double>()
+              << "  (" << r["pixels"].get<long>() << " pixels)\n";
+  }
+  std::cout << "  " << (out / "metrics.json").string() << ", per_image.csv"
             << (worst.empty() ? "" : ", error_maps/ (worst frames: image | prediction | abs_rel 0..0.5)") << "\n";
   return 0;
 }

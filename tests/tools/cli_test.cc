@@ -636,7 +636,15 @@ TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
   }
   const std::string maps_args = "eval-depth --gt " + dir.File("gt2") + " --pred " + dir.File("half");
   ASSERT_EQ(RunD3vo(maps_args + " --out " + dir.File("ev_metric")).exit_code, 0);
-  EXPECT_NEAR(LoadJsonFile(dir.File("ev_metric/metrics.json"))["metrics"]["abs_rel"].get<double>(), 0.5, 1e-6);
+  const Json metric = LoadJsonFile(dir.File("ev_metric/metrics.json"));
+  EXPECT_NEAR(metric["metrics"]["abs_rel"].get<double>(), 0.5, 1e-6);
+  ASSERT_FALSE(metric["by_depth_range"].empty());  // Each range of the truth is 50% off too.
+  long range_pixels = 0;
+  for (const Json& r : metric["by_depth_range"]) {
+    EXPECT_NEAR(r["abs_rel"].get<double>(), 0.5, 1e-6) << r.dump();
+    range_pixels += r["pixels"].get<long>();
+  }
+  EXPECT_EQ(range_pixels, metric["metrics"]["pixels"].get<long>());
   const RunResult median = RunD3vo(maps_args + " --median-scaling --out " + dir.File("ev_median"));
   ASSERT_EQ(median.exit_code, 0) << median.output;
   EXPECT_NE(median.output.find("scaling ratios median 2.000"), std::string::npos) << median.output;
