@@ -6,7 +6,7 @@
 
 #include "common/config.h"
 #include "common/error.h"
-#include "common/hash.h"
+#include "common/random.h"
 
 namespace d3vo {
 
@@ -34,24 +34,9 @@ OracleOptions OracleOptions::Preset(const std::string& name) {
 
 namespace {
 
-uint64_t Mix(uint64_t x) { return SplitMix64(x); }
-
-class Draws {
- public:
-  Draws(uint64_t seed, uint64_t frame, uint64_t stream) : state_(Mix(Mix(Mix(seed) ^ frame) ^ (stream + 1))) {}
-  double Uniform() { return static_cast<double>(Mix(state_++) >> 11) * (1.0 / 9007199254740992.0); }
-  double Normal() {  // Box-Muller.
-    const double u = std::max(Uniform(), 1e-300), v = Uniform();
-    return std::sqrt(-2.0 * std::log(u)) * std::cos(2.0 * M_PI * v);
-  }
-
- private:
-  uint64_t state_;
-};
-
 // A smooth field in [-1, 1]: six plane waves of random direction and phase, wavelengths between
 // `wavelength` and 4 x `wavelength` (in pixels), amplitudes falling with frequency.
-std::vector<float> SmoothField(int width, int height, double wavelength, Draws* draws) {
+std::vector<float> SmoothField(int width, int height, double wavelength, Rng* draws) {
   struct Wave {
     double kx, ky, phase, amplitude;
   };
@@ -90,9 +75,10 @@ void OraclePredictor::Degrade(const GreyImage& truth, const GreyImage& flags, si
   D3VO_CHECK_AS(DataError, flags.empty() || (flags.width() == w && flags.height() == h),
                 "surface flags of frame " << frame << " are " << flags.width() << "x" << flags.height()
                                           << ", its depth " << w << "x" << h);
-  Draws pixel_draws(o.seed, frame, 4 * static_cast<uint64_t>(stream));
-  Draws bias_draws(o.seed, frame, 4 * static_cast<uint64_t>(stream) + 1);
-  Draws hole_draws(o.seed, frame, 4 * static_cast<uint64_t>(stream) + 2);
+  // Every draw is a function of (seed, frame, stream): independent of call order.
+  Rng pixel_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(stream)));
+  Rng bias_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(stream) + 1));
+  Rng hole_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(stream) + 2));
   std::vector<float> bias, holes;
   if (o.bias > 0) bias = SmoothField(w, h, o.bias_wavelength * w, &bias_draws);
   float hole_threshold = 2.0f;  // Above every field value: no holes.
@@ -144,7 +130,7 @@ std::optional<PairPrediction> OraclePredictor::PredictPair(const PredictorFrame&
                 "the oracle has ground truth for " << n << " frames, asked for frames " << first.index << ", "
                                                    << second.index);
   const SE3 truth = gt_.poses()[second.index].world_from_cam.inverse() * gt_.poses()[first.index].world_from_cam;
-  Draws draws(options_.seed, first.index * 1000003ull + second.index, 7);
+  Rng draws(Hash(options_.seed, first.index * 1000003ull + second.index, 7));
   Vec6 xi;
   for (int k = 0; k < 3; ++k) xi[k] = options_.pose_translation_noise * draws.Normal();
   for (int k = 3; k < 6; ++k) xi[k] = options_.pose_rotation_noise * draws.Normal();

@@ -5,13 +5,11 @@
 
 #include "common/config.h"
 #include "common/error.h"
-#include "common/hash.h"
+#include "common/random.h"
 #include "vo/photometric.h"
 
 namespace d3vo {
 namespace {
-
-uint64_t Mix(uint64_t x) { return SplitMix64(x); }
 
 // Per-pixel threshold on |grad I|: the region median plus an offset, smoothed over 3x3 regions.
 std::vector<float> Thresholds(const GradientImage& image, const std::vector<float>& magnitude,
@@ -74,7 +72,7 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
         int best_x = -1, best_y = -1;
         float best = 0;
         const uint64_t hash =
-            Mix(o.seed ^ Mix((static_cast<uint64_t>(level) << 40) ^ (static_cast<uint64_t>(by) << 20) ^ bx));
+            Mix64(o.seed ^ Mix64((static_cast<uint64_t>(level) << 40) ^ (static_cast<uint64_t>(by) << 20) ^ bx));
         const double angle = static_cast<double>(hash >> 11) * (6.283185307179586 / 9007199254740992.0);
         const float dx = static_cast<float>(std::cos(angle)), dy = static_cast<float>(std::sin(angle));
         for (int y = std::max(by * size, o.border); y < std::min((by + 1) * size, h - o.border); ++y) {
@@ -143,7 +141,7 @@ std::vector<SelectedPixel> SelectPixels(const Frame& frame, const PixelSelectorO
   // Too many: keep a deterministic, spatially uniform subset.
   if (static_cast<int>(best.size()) > options.target_points) {
     std::vector<std::pair<uint64_t, size_t>> keys;
-    for (size_t i = 0; i < best.size(); ++i) keys.push_back({Mix(options.seed * 7919 + i), i});
+    for (size_t i = 0; i < best.size(); ++i) keys.push_back({Mix64(options.seed * 7919 + i), i});
     std::sort(keys.begin(), keys.end());
     keys.resize(options.target_points);
     std::vector<size_t> keep;

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "common/error.h"
-#include "tools/synth/random.h"
+#include "common/random.h"
 
 namespace d3vo {
 namespace {

@@ -6,7 +6,7 @@
 #include <sstream>
 
 #include "common/error.h"
-#include "tools/synth/random.h"
+#include "common/random.h"
 
 namespace d3vo {
 namespace {

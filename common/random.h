@@ -1,5 +1,6 @@
-// Portable seeded randomness for the renderer: the same seed gives the same numbers with any
-// compiler and standard library (std:: distributions are not specified bit-exactly).
+// Portable seeded randomness (the renderer, the pixel selector, the depth oracle): the same seed
+// gives the same numbers with any compiler and standard library (std:: distributions are not
+// specified bit-exactly).
 #pragma once
 
 #include <cmath>
