@@ -214,14 +214,16 @@ std::string CacheDir(const std::string& option) {
 struct FrameList {
   std::vector<EvalFrame> frames;
   std::string source;  // "KITTI split ... (velodyne ground truth, Garg crop)".
-  // The split's velodyne maps, built (or read from the cache) before evaluating.
+  // The split's entries and their velodyne maps, built (or read from the cache) before evaluating.
+  std::vector<SplitEntry> entries;
   std::shared_ptr<std::vector<GreyImage>> velodyne;
 };
 
 FrameList SplitFrames(const std::string& root, const std::string& split, const EvalDepthOptions& o) {
   RequireDirectory(root, "KITTI raw root (the folder holding the date folders)");
   FrameList list;
-  const std::vector<SplitEntry> entries = ReadSplitFile(split);
+  list.entries = ReadSplitFile(split);
+  const std::vector<SplitEntry>& entries = list.entries;
   auto drives = std::make_shared<std::map<std::string, std::shared_ptr<KittiRawDrive>>>();
   list.velodyne = std::make_shared<std::vector<GreyImage>>();
   for (size_t i = 0; i < entries.size(); ++i) {
@@ -306,9 +308,13 @@ struct Worst {
   std::string name;
   RgbImage image;  // Empty when the source has no image.
   GreyImage predicted, truth;
+  GreyImage mask;      // The crop (empty: none).
+  double scale = 1.0;  // The prediction's scale (median scaling).
 };
 
-RgbImage ErrorMap(const Worst& w, const GreyImage& mask, double scale, double min_depth, double max_depth) {
+RgbImage ErrorMap(const Worst& w, double min_depth, double max_depth) {
+  const GreyImage& mask = w.mask;
+  const double scale = w.scale;
   GreyImage error(w.truth.width(), w.truth.height(), 0.0f);
   for (int y = 0; y < error.height(); ++y) {
     for (int x = 0; x < error.width(); ++x) {
@@ -413,7 +419,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   if (list.velodyne && e.gt.empty()) {
     std::ostringstream key;
     key << "v1\n" << fs::absolute(e.data).lexically_normal().string() << "\n" << ReadTextFile(e.split) << "\n";
-    std::vector<SplitEntry> entries = ReadSplitFile(e.split);
+    const std::vector<SplitEntry>& entries = list.entries;
     for (const SplitEntry& s : entries) {
       std::error_code ec;
       const std::string scan = SplitEntryVelodynePath(e.data, s);
@@ -500,7 +506,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     if (o.worst_frames > 0) {
       const bool enters = worst.size() < static_cast<size_t>(o.worst_frames) || d.abs_rel > worst.back().abs_rel;
       if (enters) {
-        Worst w{d.abs_rel, f.name, image ? *image : RgbImage(), predicted, truth};
+        Worst w{d.abs_rel, f.name, image ? *image : RgbImage(), predicted, truth, mask, scale};
         worst.insert(std::upper_bound(worst.begin(), worst.end(), w,
                                       [](const Worst& a, const Worst& b) { return a.abs_rel > b.abs_rel; }),
                      std::move(w));
@@ -567,13 +573,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     CreateDirectories((out / "error_maps").string());
     Json list_json = Json::array();
     for (const Worst& w : worst) {
-      GreyImage mask;
-      const EvalFrame& f = *std::find_if(frames.begin(), frames.end(), [&](const EvalFrame& x) { return x.name == w.name; });
-      if (f.crop) mask = CropMask(w.truth.width(), w.truth.height(), GargCrop(w.truth.width(), w.truth.height()));
-      const double scale = e.median_scaling ? MedianScale(w.predicted, w.truth, o.min_depth, o.max_depth,
-                                                          mask.empty() ? nullptr : &mask)
-                                            : 1.0;
-      WriteRgb((out / "error_maps" / (w.name + ".png")).string(), ErrorMap(w, mask, scale, o.min_depth, o.max_depth));
+      WriteRgb((out / "error_maps" / (w.name + ".png")).string(), ErrorMap(w, o.min_depth, o.max_depth));
       list_json.push_back({{"name", w.name}, {"abs_rel", w.abs_rel}});
     }
     result["worst_frames"] = list_json;
