@@ -88,7 +88,15 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth);
 
 // Runs the VO on a dataset folder into flags.out (the vo command, also used by the demo);
 // `extra_sets` are --set overrides applied after the user's.
-int RunVo(const CommonFlags& flags, const std::string& dataset, const std::vector<std::string>& extra_sets);
+// `mode`: "" (as configured) or an ablation mode of D3VO's terms (VoModeNames), applied after
+// --config and before --set (which can change any of its values).
+int RunVo(const CommonFlags& flags, const std::string& dataset, const std::vector<std::string>& extra_sets,
+          const std::string& mode = "");
+// dso (no D3VO term: the predictor's depth initializes points and is their prior), dd (+ virtual
+// stereo), dd+dp (+ the predicted pose), dd+du (+ the uncertainty weights), full (all).
+std::vector<std::string> VoModeNames();
+// The option values a mode stands for, as --set assignments.
+std::vector<std::string> VoModeOverrides(const std::string& mode);
 
 // The commands of this build, in the order `d3vo --help` lists them.
 std::vector<Command> AllCommands();

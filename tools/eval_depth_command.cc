@@ -96,7 +96,22 @@ struct EvalFrame {
   std::string truth_file;             // What must exist for the truth ("" = built in memory).
   std::optional<DepthInput> image;    // The image, where the source has one.
   bool crop = false;                  // Garg crop.
+  std::function<GreyImage()> flags;   // The renderer's surface flags (empty function or image: none).
 };
+
+// The surfaces of a rendered frame that the metrics are also given for (the renderer's flags).
+struct Surface {
+  const char* name;
+  int bits;  // 0: no flag at all.
+};
+const std::vector<Surface>& Surfaces() {
+  static const std::vector<Surface> surfaces = {{"plain", 0},
+                                                {"mirror", kMirrorFlag},
+                                                {"specular", kSpecularFlag},
+                                                {"moving", kMovingFlag},
+                                                {"clipped", kSaturatedFlag}};
+  return surfaces;
+}
 
 std::string SixDigits(size_t i) {
   char name[32];
@@ -273,6 +288,7 @@ FrameList DatasetFrames(const std::string& path, const EvalDepthOptions& o, bool
     if (gt) {
       f.truth_file = gt->DepthPath(frame, Side::kLeft, ".pfm");
       f.truth = [gt, frame] { return gt->ReadDepth(frame, Side::kLeft); };
+      f.flags = [gt, frame] { return gt->ReadFlags(frame, Side::kLeft); };
     }
     if (data->HasImage(frame, Side::kLeft)) {
       f.image = DepthInput{f.name, data->ImagePath(frame, Side::kLeft),
@@ -389,6 +405,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       const std::string file = f.truth_file;
       f.truth = [file] { return ReadMap(file); };
       f.crop = false;
+      f.flags = nullptr;
     }
   }
 
@@ -470,6 +487,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   // The same metrics per ground-truth depth range (where the error comes from).
   const std::vector<std::pair<double, double>> ranges = {{0, 10}, {10, 20}, {20, 40}, {40, 80}};
   std::vector<std::vector<DepthMetrics>> by_range(ranges.size());
+  // And per surface kind where the ground truth is a render with flags.
+  std::vector<std::vector<DepthMetrics>> by_surface(Surfaces().size());
   std::vector<Worst> worst;
   const auto evaluate = [&](const EvalFrame& f, const RgbImage* image, const GreyImage& predicted) {
     const GreyImage truth = f.truth();
@@ -502,6 +521,20 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       }
       const DepthMetrics part = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, &in_range);
       if (part.pixels > 0) by_range[r].push_back(part);
+    }
+    const GreyImage flags = f.flags ? f.flags() : GreyImage();
+    if (!flags.empty() && flags.width() == truth.width() && flags.height() == truth.height()) {
+      for (size_t k = 0; k < Surfaces().size(); ++k) {
+        const int bits = Surfaces()[k].bits;
+        GreyImage on(truth.width(), truth.height(), 0.0f);
+        for (int i = 0; i < truth.width() * truth.height(); ++i) {
+          const int v = static_cast<int>(flags.data()[i]);
+          const bool is = bits == 0 ? v == 0 : (v & bits) != 0;
+          on.data()[i] = is && (!m || m->data()[i] != 0) ? 1.0f : 0.0f;
+        }
+        const DepthMetrics part = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, &on);
+        if (part.pixels > 0) by_surface[k].push_back(part);
+      }
     }
     if (o.worst_frames > 0) {
       const bool enters = worst.size() < static_cast<size_t>(o.worst_frames) || d.abs_rel > worst.back().abs_rel;
@@ -558,6 +591,16 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     ranges_json.push_back(entry);
   }
   result["by_depth_range"] = ranges_json;
+  Json surfaces_json = Json::array();
+  for (size_t k = 0; k < Surfaces().size(); ++k) {
+    if (by_surface[k].empty()) continue;
+    Json entry = MeanDepthMetrics(by_surface[k]).ToJson();
+    entry["surface"] = Surfaces()[k].name;
+    entry["frames"] = by_surface[k].size();
+    entry["pixel_fraction"] = static_cast<double>(entry["pixels"].get<long>()) / std::max<long>(mean.pixels, 1);
+    surfaces_json.push_back(entry);
+  }
+  if (!surfaces_json.empty()) result["by_surface"] = surfaces_json;
   if (e.median_scaling) {
     std::vector<double> sorted = ratios;
     std::sort(sorted.begin(), sorted.end());
@@ -595,6 +638,12 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
               << r["range_m"][1].get<double>() << " m: " << std::setprecision(4) << "abs_rel "
               << r["abs_rel"].get<double>() << "  rmse " << r["rmse"].get<double>() << "  a1 " << r["a1"].get<double>()
               << "  (" << r["pixels"].get<long>() << " pixels)\n";
+  }
+  for (const Json& r : surfaces_json) {  // The renderer's surface kinds (rendered ground truth only).
+    std::cout << "  " << std::left << std::setw(9) << r["surface"].get<std::string>() << std::right
+              << " surfaces: abs_rel " << std::setprecision(4) << r["abs_rel"].get<double>() << "  rmse "
+              << r["rmse"].get<double>() << "  a1 " << r["a1"].get<double>() << "  (" << std::setprecision(1)
+              << 100 * r["pixel_fraction"].get<double>() << "% of the pixels)\n";
   }
   std::cout << "  " << (out / "metrics.json").string() << ", per_image.csv"
             << (worst.empty() ? "" : ", error_maps/ (worst frames: image | prediction | abs_rel 0..0.5)") << "\n";

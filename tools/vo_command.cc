@@ -2,6 +2,7 @@
 // depth from a stand-in predictor until a trained model is given: the synthetic ground truth
 // (`--depth ground-truth`) or stereo matching of the right image (`--depth stereo`, OpenCV SGBM).
 // Writes poses (KITTI and TUM), per-frame statistics (JSONL), keyframe points (PLY).
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -210,11 +211,31 @@ Json StatsJson(const FrameStats& s) {
 
 }  // namespace
 
-int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets) {
+std::vector<std::string> VoModeNames() { return {"dso", "dd", "dd+dp", "dd+du", "full"}; }
+
+std::vector<std::string> VoModeOverrides(const std::string& mode) {
+  if (mode.empty()) return {};
+  const std::vector<std::string> names = VoModeNames();
+  D3VO_CHECK_AS(ConfigError, std::find(names.begin(), names.end(), mode) != names.end(),
+                "--mode '" << mode << "': expected dso, dd, dd+dp, dd+du or full");
+  const bool dd = mode != "dso", dp = mode == "dd+dp" || mode == "full", du = mode == "dd+du" || mode == "full";
+  // The weights each term gets when on (measured on rendered drives: README, "D3VO's terms").
+  constexpr double kVirtualStereoWeight = 1.0, kUncertaintyAlpha = 0.1;
+  return {Override("vo.window.virtual_stereo_weight", dd ? kVirtualStereoWeight : 0.0),
+          Override("vo.window.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
+          Override("vo.tracker.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
+          Override("vo.pose_hypothesis", dp)};
+}
+
+int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets,
+          const std::string& mode) {
   RefuseUnusedFlags(flags, "vo", true, false);
-  std::vector<std::string> sets = extra_sets;
+  // The mode's values first, so that --set changes any of them; then what the caller adds.
+  std::vector<std::string> sets = VoModeOverrides(mode);
+  sets.insert(sets.end(), flags.sets.begin(), flags.sets.end());
+  sets.insert(sets.end(), extra_sets.begin(), extra_sets.end());
   if (flags.seed_given) sets.push_back(Override("vo.selector.seed", flags.seed));  // Pixel selection.
-  const VoCommandOptions options = ResolveCommandOptions<VoCommandOptions>(flags, sets);
+  const VoCommandOptions options = ResolveOptions<VoCommandOptions>(flags.config, sets);
   const std::unique_ptr<StereoDataset> data = OpenDataset(dataset_path, options.layout);
   std::unique_ptr<Predictor> predictor;
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
@@ -254,7 +275,11 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   size_t last = data->NumFrames();
   if (options.max_frames > 0) last = std::min(last, first + options.max_frames);
   D3VO_LOG(Info) << "vo: " << data->layout() << " " << data->root() << ", frames " << first << ".." << last - 1
-                 << ", depth from " << depth;
+                 << ", depth from " << depth << "; D3VO terms: virtual stereo "
+                 << (options.vo.window.virtual_stereo_weight > 0 ? "on" : "off") << ", uncertainty weights "
+                 << (options.vo.window.uncertainty_alpha > 0 || options.vo.tracker.uncertainty_alpha > 0 ? "on" : "off")
+                 << ", predicted pose " << (options.vo.pose_hypothesis ? "on" : "off")
+                 << (mode.empty() ? "" : " (--mode " + mode + ")");
 
   // Poses and statistics are appended as frames finish (whole lines), so an interrupted or killed run
   // leaves a valid prefix; at the end (also after an error or a signal) the poses are rewritten with
@@ -351,16 +376,22 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
 Command VoCommand() {
   auto dataset = std::make_shared<std::string>();
   auto model = std::make_shared<std::string>();
+  auto mode = std::make_shared<std::string>();
   Command command;
   command.name = "vo";
   command.summary = "Run monocular visual odometry on a dataset";
-  command.add_flags = [dataset, model](CLI::App* app) {
+  command.add_flags = [dataset, model, mode](CLI::App* app) {
     app->add_option("dataset", *dataset, "Dataset folder (KITTI raw drive, KITTI odometry sequence, EuRoC)")
         ->required();
     app->add_option("--model", *model, "Model file (d3vo export): point depth from the network");
+    app->add_option("--mode", *mode,
+                    "D3VO's terms: dso (none) | dd (+ virtual stereo) | dd+dp (+ predicted pose) | dd+du (+ "
+                    "uncertainty weights) | full (default: as configured)");
   };
-  command.run = [dataset, model](const CommonFlags& flags) {
-    return RunVo(flags, *dataset, model->empty() ? std::vector<std::string>{} : std::vector<std::string>{Override("model", *model)});
+  command.run = [dataset, model, mode](const CommonFlags& flags) {
+    return RunVo(flags, *dataset,
+                 model->empty() ? std::vector<std::string>{} : std::vector<std::string>{Override("model", *model)},
+                 *mode);
   };
   return command;
 }

@@ -9,6 +9,7 @@ add_library(d3vo_vo STATIC
   pixel_selector.cc
   immature_point.cc
   oracle_predictor.cc
+  virtual_stereo.cc
 )
 target_include_directories(d3vo_vo PUBLIC ${D3VO_ROOT})
 target_link_libraries(d3vo_vo PUBLIC d3vo_common Ceres::ceres)

@@ -77,7 +77,7 @@ void OraclePredictor::Degrade(const GreyImage& truth, const GreyImage& flags, si
                                           << ", its depth " << w << "x" << h);
   // Every draw is a function of (seed, frame, stream): independent of call order.
   Rng pixel_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(stream)));
-  Rng bias_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(stream) + 1));
+  Rng bias_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(o.right_shares_bias ? 0 : stream) + 1));
   Rng hole_draws(Hash(o.seed, frame, 4 * static_cast<uint64_t>(stream) + 2));
   std::vector<float> bias, holes;
   if (o.bias > 0) bias = SmoothField(w, h, o.bias_wavelength * w, &bias_draws);

@@ -31,6 +31,10 @@ struct OracleOptions {
   // true affine brightness of the exposures.
   double pose_translation_noise = 0.0;  // Metres (per axis).
   double pose_rotation_noise = 0.0;     // Radians (per axis).
+  // The right depth shares the left depth's smooth bias (a network predicts both from one image,
+  // so their errors are alike); its per-pixel noise and holes are drawn on their own. false: all
+  // drawn independently (what virtual stereo would gain from an independent second estimate).
+  bool right_shares_bias = true;
   uint64_t seed = 1;                    // The degradations are a function of (seed, frame index).
 
   template <class V>
@@ -45,6 +49,7 @@ struct OracleOptions {
     v("uncertainty_floor", uncertainty_floor);
     v("pose_translation_noise", pose_translation_noise);
     v("pose_rotation_noise", pose_rotation_noise);
+    v("right_shares_bias", right_shares_bias);
     v("seed", seed);
   }
   void Check(const std::string& prefix) const;

@@ -76,6 +76,11 @@ void SchurSystem::AddPointPrior(int point, double residual, double w) {
   gd_[point] += w * residual;
 }
 
+void SchurSystem::AddPointOnly(int point, double h, double g) {
+  hdd_[point] += h;
+  gd_[point] += g;
+}
+
 void SchurSystem::AddFramePrior(const MatX& h, const VecX& g) {
   D3VO_CHECK(h.rows() == hff_.rows() && h.cols() == hff_.cols() && g.size() == gf_.size(),
              "frame prior of size " << h.rows() << " for " << hff_.rows() << " frame parameters");

@@ -43,6 +43,9 @@ class SchurSystem {
                      double h_point, double g_point);
   // A prior on one point's inverse depth: w (d - d0)^2 / 2 with residual (d - d0).
   void AddPointPrior(int point, double residual, double w);
+  // Terms of one point alone (no frame): adds h to its H_dd and g to its gradient (e.g. the
+  // virtual stereo term: sum of w j^2 and of w j r).
+  void AddPointOnly(int point, double h, double g);
   // A dense prior 1/2 dx^T H dx + g^T dx on all frame parameters (8 * num_frames).
   void AddFramePrior(const MatX& h, const VecX& g);
   // A prior on one frame's parameters (diagonal weights), e.g. the gauge of the first keyframe.

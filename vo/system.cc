@@ -175,6 +175,13 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   GreyImage uncertainty = std::move(prediction.uncertainty);
   if (!uncertainty.empty()) CheckImageSize(uncertainty, frame->camera(0).width(), frame->camera(0).height(), "predicted uncertainty");
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
+  if (options_.window.virtual_stereo_weight > 0 && !prediction.right_depth.empty()) {
+    D3VO_CHECK_AS(DataError, prediction.baseline > 0,
+                  "the predictor gave a right depth without its baseline (needed for virtual stereo)");
+    CheckImageSize(prediction.right_depth, frame->camera(0).width(), frame->camera(0).height(), "predicted right depth");
+    window_.SetVirtualStereo(id, MakeVirtualStereoImage(frame->level(0), prediction.right_depth,
+                                                        frame->camera(0).fx(), prediction.baseline));
+  }
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
   std::vector<TrackPoint> points;

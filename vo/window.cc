@@ -29,6 +29,7 @@ void WindowOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "outlier_factor", outlier_factor, 0.0, 100.0);
   CheckRange(prefix, "outlier_min", outlier_min, 0.0, 1000.0);
   CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
+  CheckRange(prefix, "virtual_stereo_weight", virtual_stereo_weight, 0.0, 1e6);
   CheckRange(prefix, "depth_prior_weight", depth_prior_weight, 0.0, 1e12);
   CheckRange(prefix, "depth_prior_sigma", depth_prior_sigma, 1e-6, 10.0);
   CheckRange(prefix, "gauge_weight", gauge_weight, 0.0, 1e15);
@@ -74,6 +75,16 @@ void WindowedBundleAdjustment::AddKeyframe(std::shared_ptr<const Frame> frame, i
   if (gauge_id_ < 0 && keyframes_.size() == 1) {
     gauge_id_ = id, gauge_pose_ = cam_from_world, gauge_a_ = a, gauge_b_ = b;
   }
+}
+
+void WindowedBundleAdjustment::SetVirtualStereo(int id, std::shared_ptr<const VirtualStereoImage> image) {
+  const int k = KeyframeIndex(id);
+  D3VO_CHECK(k >= 0, "keyframe " << id << " is not in the window");
+  D3VO_CHECK(!image || (image->image.width() == keyframes_[k].frame->camera(0).width() &&
+                        image->image.height() == keyframes_[k].frame->camera(0).height()),
+             "the virtual right image of keyframe " << id << " is not the image's size");
+  keyframes_[k].virtual_stereo = std::move(image);
+  prior_at_[k].virtual_stereo = keyframes_[k].virtual_stereo;
 }
 
 bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
@@ -277,6 +288,7 @@ double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& 
                                              const std::vector<double>& idepths, SchurSystem* system,
                                              int only_frame) const {
   double energy = 0.0;
+  energy += VirtualStereoTerm(keyframes, idepths, system);
   // Inverse-depth priors from the predictor.
   int pi = 0;
   for (const WindowPoint& p : points_) {
@@ -318,6 +330,56 @@ double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& 
     if (system) system->AddFramePrior(prior_h_, prior_g_ + prior_h_ * dx);
   }
   return energy;
+}
+
+double WindowedBundleAdjustment::VirtualStereoTerm(const std::vector<WindowKeyframe>& keyframes,
+                                                   const std::vector<double>& idepths, SchurSystem* system) const {
+  const double lambda = options_.virtual_stereo_weight;
+  if (!(lambda > 0)) return 0.0;
+  const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
+  double energy = 0.0;
+  int pi = 0;
+  for (const WindowPoint& p : points_) {
+    if (p.state != PointState::kActive) continue;
+    const int point = pi++;
+    const VirtualStereoImage* v = nullptr;
+    for (const WindowKeyframe& kf : keyframes) {
+      if (kf.id == p.host_id) v = kf.virtual_stereo.get();
+    }
+    if (v == nullptr) continue;
+    double h = 0.0, g = 0.0;
+    for (int j = 0; j < kPatternSize; ++j) {
+      const Vec2 q = p.uv + Vec2(kPattern[j][0], kPattern[j][1]);
+      double r = 0.0, jd = 0.0;
+      const double w = lambda * p.weight[j];
+      if (!EvaluateVirtualStereoResidual(*v, q, idepths[point] * p.idepth_ratio[j], p.host_intensity[j], &r,
+                                         system ? &jd : nullptr)) {
+        energy += w * outlier_cost;  // As a photometric pixel that left its target.
+        continue;
+      }
+      energy += w * HuberCost(r, options_.huber);
+      if (!system) continue;
+      jd *= p.idepth_ratio[j];
+      const double wh = w * HuberWeight(r, options_.huber);
+      h += wh * jd * jd;
+      g += wh * jd * r;
+    }
+    if (system) system->AddPointOnly(point, h, g);
+  }
+  return energy;
+}
+
+double WindowedBundleAdjustment::VirtualStereoEnergy() const {
+  return VirtualStereoTerm(keyframes_, ActiveIdepths(), nullptr);
+}
+
+double WindowedBundleAdjustment::EnergyAfterPoint(int point, double delta) const {
+  std::vector<double> idepths = ActiveIdepths();
+  D3VO_CHECK(point >= 0 && point < static_cast<int>(idepths.size()), "active point " << point << " of " << idepths.size());
+  std::vector<uint8_t> blocks;
+  Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr);  // The blocks of the current state.
+  idepths[static_cast<size_t>(point)] += delta;
+  return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
 }
 
 double WindowedBundleAdjustment::Energy() const {

@@ -20,6 +20,7 @@
 #include "vo/frame.h"
 #include "vo/photometric.h"
 #include "vo/schur_system.h"
+#include "vo/virtual_stereo.h"
 
 namespace d3vo {
 
@@ -38,6 +39,10 @@ struct WindowOptions {
   // > 0: points with the predictor's uncertainty map get alpha^2 / (alpha^2 + Sigma^2) per pattern
   // pixel instead of the gradient weight (D3VO's Du); 0: off.
   double uncertainty_alpha = 0.0;
+  // lambda of D3VO's virtual stereo term (paper Eq. 9): each point's pattern compared with the
+  // keyframe's virtual right image (vo/virtual_stereo.h), weighted and Huber-robust like the
+  // photometric residuals; 0: off. Applies to keyframes given a virtual image (SetVirtualStereo).
+  double virtual_stereo_weight = 0.0;
   double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
   double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
   double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
@@ -60,6 +65,7 @@ struct WindowOptions {
     v("outlier_min", outlier_min);
     v("gradient_weight", gradient_weight);
     v("uncertainty_alpha", uncertainty_alpha);
+    v("virtual_stereo_weight", virtual_stereo_weight);
     v("depth_prior_weight", depth_prior_weight);
     v("depth_prior_sigma", depth_prior_sigma);
     v("gauge_weight", gauge_weight);
@@ -75,6 +81,7 @@ struct WindowKeyframe {
   std::shared_ptr<const Frame> frame;
   SE3 cam_from_world;
   double a = 0.0, b = 0.0;  // Absolute affine brightness.
+  std::shared_ptr<const VirtualStereoImage> virtual_stereo;  // The predicted virtual right image, if any.
 };
 
 enum class PointState { kActive, kOutlier, kMarginalized };
@@ -114,6 +121,9 @@ class WindowedBundleAdjustment {
   bool AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
                 const GreyImage* predicted_depth = nullptr, const GreyImage* uncertainty = nullptr);
 
+  // Gives keyframe `id` its virtual right image (used when virtual_stereo_weight > 0).
+  void SetVirtualStereo(int id, std::shared_ptr<const VirtualStereoImage> image);
+
   WindowSummary Optimize();
   // Marginalizes the oldest keyframe and the points it hosts into the prior; residuals of other
   // points in it are dropped. Returns the removed keyframe.
@@ -138,6 +148,11 @@ class WindowedBundleAdjustment {
   // Energy after moving keyframe k by `delta` (left increment; a, b added) with the residual
   // blocks of the current state (tests).
   double EnergyAfter(int k, const Vec8& delta) const;
+  // Energy after adding `delta` to the inverse depth of the active point `point` (its index among
+  // the active points; tests).
+  double EnergyAfterPoint(int point, double delta) const;
+  // The virtual stereo part of Energy() (tests, diagnostics).
+  double VirtualStereoEnergy() const;
   // The normal equations over [keyframe params (8 each); active point inverse depths] at the
   // current state, as the optimizer builds them (first-estimate Jacobians included).
   void NormalEquations(MatX* h, VecX* g) const;
@@ -164,6 +179,9 @@ class WindowedBundleAdjustment {
   // or only of keyframe `only_frame`, and the marginalization prior.
   double PriorEnergy(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
                      SchurSystem* system, int only_frame = -1) const;
+  // The virtual stereo term of the active points (with the normal equations when `system`).
+  double VirtualStereoTerm(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
+                           SchurSystem* system) const;
   // Inverse depths of the active points, in order (the optimizer's point parameters).
   std::vector<double> ActiveIdepths() const;
   // Tangent of keyframe k relative to the prior's linearization point.

@@ -214,6 +214,30 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
   ASSERT_EQ(seeded.exit_code, 0) << seeded.output;
   EXPECT_EQ(LoadJsonFile(dir.File("seeded/config.json"))["vo"]["selector"]["seed"], 7);
   EXPECT_EQ(RunD3vo("vo " + seq + " --threads 2 --out " + dir.File("threads")).exit_code, 2);
+  // Each --mode switches exactly its terms (virtual stereo, uncertainty weights, predicted pose);
+  // --set after it still changes a value; an unknown mode is a usage error naming it.
+  struct Mode {
+    const char* name;
+    bool vs, du, dp;
+  };
+  for (const Mode& m : {Mode{"dso", false, false, false}, Mode{"dd", true, false, false}, Mode{"dd+dp", true, false, true},
+                        Mode{"dd+du", true, true, false}, Mode{"full", true, true, true}}) {
+    const std::string out = dir.File(std::string("mode_") + m.name);
+    const RunResult r = RunD3vo("vo " + seq + " --mode " + m.name + " --set max_frames=2 --out " + out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const Json vo = LoadJsonFile(out + "/config.json")["vo"];
+    EXPECT_EQ(vo["window"]["virtual_stereo_weight"].get<double>() > 0, m.vs) << m.name;
+    EXPECT_EQ(vo["window"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
+    EXPECT_EQ(vo["tracker"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
+    EXPECT_EQ(vo["pose_hypothesis"].get<bool>(), m.dp) << m.name;
+  }
+  const RunResult changed = RunD3vo("vo " + seq + " --mode full --set vo.window.virtual_stereo_weight=3 --set max_frames=2 "
+                                    "--out " + dir.File("mode_changed"));
+  ASSERT_EQ(changed.exit_code, 0) << changed.output;
+  EXPECT_EQ(LoadJsonFile(dir.File("mode_changed/config.json"))["vo"]["window"]["virtual_stereo_weight"], 3.0);
+  const RunResult unknown = RunD3vo("vo " + seq + " --mode d3vo --out " + dir.File("mode_unknown"));
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
+  EXPECT_NE(unknown.output.find("--mode 'd3vo'"), std::string::npos) << unknown.output;
   // No ground truth and no right image: nothing gives the points a depth.
   fs::remove_all(seq + "/ground_truth");
   for (const auto& e : fs::directory_iterator(seq + "/image_3")) fs::remove(e.path());

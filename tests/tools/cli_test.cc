@@ -9,6 +9,7 @@
 #include <map>
 
 #include "common/config.h"
+#include "common/dataset.h"
 #include "common/files.h"
 #include "common/image_io.h"
 #include "tests/test_util.h"
@@ -565,6 +566,26 @@ TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
     }
     EXPECT_EQ(CountLinesIn(out + "/per_image.csv"), 7u);  // Header + 6 frames.
     EXPECT_EQ(ListFiles(out + "/error_maps", ".png").size(), 5u);
+    // Per surface kind of the render: the plain pixels are those without any flag, counted directly.
+    const SyntheticGroundTruth gt((fs::path(drive) / SyntheticGroundTruth::kFolder).string());
+    long plain = 0, flagged = 0;
+    for (size_t frame = 1; frame <= 6; ++frame) {
+      const GreyImage truth = gt.ReadDepth(frame, Side::kLeft), flags = gt.ReadFlags(frame, Side::kLeft);
+      ASSERT_FALSE(flags.empty());
+      for (int i = 0; i < truth.width() * truth.height(); ++i) {
+        if (truth.data()[i] > 1e-3f && truth.data()[i] < 80.0f) (flags.data()[i] == 0 ? plain : flagged) += 1;
+      }
+    }
+    ASSERT_TRUE(metrics.contains("by_surface")) << metrics.dump();
+    ASSERT_EQ(metrics["by_surface"][0]["surface"], "plain");
+    EXPECT_EQ(metrics["by_surface"][0]["pixels"].get<long>(), plain);
+    EXPECT_EQ(metrics["metrics"]["pixels"].get<long>(), plain + flagged);
+    long flagged_reported = 0;
+    for (const Json& s : metrics["by_surface"]) {
+      if (s["surface"] != "plain") flagged_reported += s["pixels"].get<long>();
+    }
+    EXPECT_GE(flagged_reported, flagged);  // A pixel may carry several flags.
+    EXPECT_EQ(flagged > 0, flagged_reported > 0);
   }
 
   // The VO with the model's depth: a pose for every frame.

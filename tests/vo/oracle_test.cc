@@ -87,6 +87,25 @@ TEST(Oracle, EachDegradationHasTheSizeAskedFor) {
   const std::vector<double> biased = LogRatios(OraclePredictor(*r->gt, 0.54, o).PredictKeyframe(frame).depth, truth);
   EXPECT_LE(*std::max_element(biased.begin(), biased.end()), 0.2 + 1e-6);
   EXPECT_GT(Std(biased), 0.02);  // Not a constant.
+  {  // The right depth carries the same smooth bias (one image predicts both), unless told otherwise.
+    const GreyImage right_truth = r->gt->ReadDepth(1, Side::kRight);
+    for (const bool shared : {true, false}) {
+      o.right_shares_bias = shared;
+      const KeyframePrediction p = OraclePredictor(*r->gt, 0.54, o).PredictKeyframe(frame);
+      double largest = 0;
+      for (int i = 0; i < truth.width() * truth.height(); ++i) {
+        if (!(truth.data()[i] > 0 && right_truth.data()[i] > 0)) continue;
+        const double left_error = std::log(static_cast<double>(p.depth.data()[i]) / truth.data()[i]);
+        const double right_error = std::log(static_cast<double>(p.right_depth.data()[i]) / right_truth.data()[i]);
+        largest = std::max(largest, std::abs(left_error - right_error));
+      }
+      if (shared) {
+        EXPECT_LT(largest, 1e-5);  // The same field at the same pixel.
+      } else {
+        EXPECT_GT(largest, 0.05);
+      }
+    }
+  }
   o = OracleOptions();
   o.holes = 0.2;
   const GreyImage holed = OraclePredictor(*r->gt, 0.54, o).PredictKeyframe(frame).depth;

@@ -243,3 +243,124 @@ TEST(WindowedBundleAdjustment, FirstEstimateJacobiansKeepTheGaugeUnobservable) {
 
 }  // namespace
 }  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+// The rendered left image warped with the true right depth is the rendered right image, and the
+// virtual stereo residuals vanish at the true depth (the term's geometry and signs).
+TEST(VirtualStereo, VirtualRightImageFromTheTrueRightDepthIsTheRightImage) {
+  SynthOptions o;
+  o.scene = "room";
+  o.frames = 1;
+  o.width = 320, o.height = 240;
+  o.phenomena = Phenomena::Preset("none");
+  o.phenomena.exposure = 0.0;  // Both cameras expose alike.
+  const SyntheticSequence seq(o, 3);
+  const SyntheticFrame f = seq.Render(0, true);
+  const std::vector<PinholeCamera> cams = CameraPyramid(seq.rig().left(), 1);
+  const auto frame = std::make_shared<Frame>(0, 0.0, f.left_grey, cams);
+  const auto v = MakeVirtualStereoImage(frame->level(0), f.right_depth, cams[0].fx(), seq.rig().baseline());
+  std::vector<double> errors;
+  int unknown = 0;
+  for (int y = 2; y + 2 < o.height; ++y) {
+    for (int x = 2; x + 2 < o.width; ++x) {
+      const float value = v->image.at(x, y);
+      if (!std::isfinite(value)) {
+        ++unknown;
+        continue;
+      }
+      errors.push_back(std::abs(value - f.right_grey.at(x, y)));
+    }
+  }
+  ASSERT_GT(errors.size(), 0.8 * o.width * o.height);  // Unknown: sky-free room, so only the border band.
+  std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
+  EXPECT_LT(errors[errors.size() / 2], 1.5) << unknown << " unknown";
+
+  // At its true inverse depth a point's term is lower than 10% nearer or farther (0.7 pixels of
+  // disparity here) for most points: not for all, as the selected pixels lie on edges, some next to
+  // occlusions (the virtual camera sees another surface there) and some along horizontal edges
+  // (which say nothing about disparity).
+  WindowOptions options;
+  options.virtual_stereo_weight = 1.0;
+  options.depth_prior_weight = 0.0;
+  WindowedBundleAdjustment ba(options);
+  ba.AddKeyframe(frame, 0, SE3(), 0, 0);
+  ba.SetVirtualStereo(0, v);
+  PixelSelectorOptions select;
+  select.target_points = 300;
+  for (const SelectedPixel& s : SelectPixels(*frame, select)) {
+    const float z = f.left_depth.at(static_cast<int>(s.uv.x()), static_cast<int>(s.uv.y()));
+    if (z > 0) ba.AddPoint(0, s.uv, 1.0 / z, 0.0, &f.left_depth);
+  }
+  const int n = ba.num_active_points();
+  ASSERT_GT(n, 100);
+  const double at_truth = ba.Energy();
+  EXPECT_EQ(at_truth, ba.VirtualStereoEnergy());  // One keyframe, no depth prior: the term alone.
+  int lowest = 0;
+  for (int p = 0; p < n; ++p) {
+    const double d = ba.points()[static_cast<size_t>(p)].idepth;
+    lowest += at_truth < std::min(ba.EnergyAfterPoint(p, 0.1 * d), ba.EnergyAfterPoint(p, -0.1 * d));
+  }
+  EXPECT_GT(lowest, 0.75 * n) << lowest << " of " << n;
+  // Without the weight the term is off.
+  WindowedBundleAdjustment none{WindowOptions()};
+  none.AddKeyframe(frame, 0, SE3(), 0, 0);
+  none.SetVirtualStereo(0, v);
+  none.AddPoint(0, ba.points()[0].uv, ba.points()[0].idepth, 0.0);
+  EXPECT_EQ(none.VirtualStereoEnergy(), 0.0);
+}
+
+// dE/d(inverse depth) of the virtual stereo term (with the photometric and prior terms) against
+// central differences of the energy, on a smooth image where the energy is smooth.
+TEST(VirtualStereo, PointGradientMatchesFiniteDifferences) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  WindowOptions options;
+  options.gauge_weight = 0;
+  options.huber = 255;
+  options.outlier_threshold = 500;
+  options.virtual_stereo_weight = 2.0;
+  WindowedBundleAdjustment ba(options);
+  GreyImage right_depth(200, 150);
+  for (int y = 0; y < 150; ++y) {
+    for (int x = 0; x < 200; ++x) right_depth.at(x, y) = static_cast<float>(3.0 + 0.01 * x + 0.005 * y);
+  }
+  // The virtual images come from a gentler image than the frames' (any image will do for the
+  // derivatives): central-difference gradients then match the interpolated image's slope, which
+  // on the frames' sinusoids differs by a few percent near their extrema.
+  GreyImage gentle(200, 150);
+  for (int y = 0; y < 150; ++y) {
+    for (int x = 0; x < 200; ++x) gentle.at(x, y) = static_cast<float>(60 + 0.8 * x + 0.3 * y + 15 * std::sin(0.015 * x));
+  }
+  const Frame gentle_frame(9, 0.0, gentle, CameraPyramid(cam, 1));
+  for (int i = 0; i < 2; ++i) {
+    auto frame = std::make_shared<Frame>(i, 0.1 * i, testing::AnalyticImage(200, 150, 0.3 * i), CameraPyramid(cam, 1));
+    const SE3 pose = SE3::Exp((Vec6() << 0.02 * i, -0.01 * i, 0.03 * i, 0.002 * i, -0.001 * i, 0.001 * i).finished());
+    ba.AddKeyframe(frame, i, pose, 0.02 * i, 1.5 * i);
+    ba.SetVirtualStereo(i, MakeVirtualStereoImage(gentle_frame.level(0), right_depth, cam.fx(), 0.3));
+    for (int y = 50; y < 100; y += 12)
+      for (int x = 60; x < 140; x += 12) ba.AddPoint(i, Vec2(x, y), 0.25 + 0.001 * x, 0.25);
+  }
+  ASSERT_GT(ba.VirtualStereoEnergy(), 0.0);
+  const VecX g = ba.Gradient();
+  const int points = ba.num_active_points();
+  ASSERT_EQ(g.size(), 16 + points);
+  double largest = 0;
+  for (int p = 0; p < points; ++p) largest = std::max(largest, std::abs(g(16 + p)));
+  for (int p = 0; p < points; ++p) {
+    const double eps = 1e-4;
+    const double numeric = (ba.EnergyAfterPoint(p, eps) - ba.EnergyAfterPoint(p, -eps)) / (2 * eps);
+    EXPECT_NEAR(g(16 + p), numeric, 0.02 * std::abs(numeric) + 1e-3 * largest) << "point " << p;
+  }
+  // The term is a real part of what was checked: without it the point gradients differ.
+  WindowOptions no_vs = options;
+  no_vs.virtual_stereo_weight = 0.0;
+  WindowedBundleAdjustment plain(no_vs);
+  for (const WindowKeyframe& kf : ba.keyframes()) plain.AddKeyframe(kf.frame, kf.id, kf.cam_from_world, kf.a, kf.b);
+  for (const WindowPoint& p : ba.points()) plain.AddPoint(p.host_id, p.uv, p.idepth, p.idepth_prior);
+  const VecX g_plain = plain.Gradient();
+  EXPECT_GT((g.tail(points) - g_plain.tail(points)).cwiseAbs().maxCoeff(), 0.05 * largest);
+}
+
+}  // namespace
+}  // namespace d3vo
