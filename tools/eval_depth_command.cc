@@ -513,27 +513,29 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       return;
     }
     metrics.push_back(d);
-    for (size_t r = 0; r < ranges.size(); ++r) {
-      GreyImage in_range(truth.width(), truth.height(), 0.0f);
+    // The metrics over the (cropped) pixels where `selected(i)` holds, added to `parts` when any.
+    const auto add_part = [&](const auto& selected, std::vector<DepthMetrics>* parts) {
+      GreyImage on(truth.width(), truth.height(), 0.0f);
       for (int i = 0; i < truth.width() * truth.height(); ++i) {
-        const float t = truth.data()[i];
-        in_range.data()[i] = t >= ranges[r].first && t < ranges[r].second && (!m || m->data()[i] != 0) ? 1.0f : 0.0f;
+        on.data()[i] = selected(i) && (!m || m->data()[i] != 0) ? 1.0f : 0.0f;
       }
-      const DepthMetrics part = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, &in_range);
-      if (part.pixels > 0) by_range[r].push_back(part);
+      const DepthMetrics part = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, &on);
+      if (part.pixels > 0) parts->push_back(part);
+    };
+    for (size_t r = 0; r < ranges.size(); ++r) {
+      const auto [low, high] = ranges[r];
+      add_part([&](int i) { return truth.data()[i] >= low && truth.data()[i] < high; }, &by_range[r]);
     }
     const GreyImage flags = f.flags ? f.flags() : GreyImage();
     if (!flags.empty() && flags.width() == truth.width() && flags.height() == truth.height()) {
       for (size_t k = 0; k < Surfaces().size(); ++k) {
         const int bits = Surfaces()[k].bits;
-        GreyImage on(truth.width(), truth.height(), 0.0f);
-        for (int i = 0; i < truth.width() * truth.height(); ++i) {
-          const int v = static_cast<int>(flags.data()[i]);
-          const bool is = bits == 0 ? v == 0 : (v & bits) != 0;
-          on.data()[i] = is && (!m || m->data()[i] != 0) ? 1.0f : 0.0f;
-        }
-        const DepthMetrics part = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, &on);
-        if (part.pixels > 0) by_surface[k].push_back(part);
+        add_part(
+            [&](int i) {
+              const int v = static_cast<int>(flags.data()[i]);
+              return bits == 0 ? v == 0 : (v & bits) != 0;
+            },
+            &by_surface[k]);
       }
     }
     if (o.worst_frames > 0) {

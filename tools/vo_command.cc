@@ -216,8 +216,10 @@ std::vector<std::string> VoModeNames() { return {"dso", "dd", "dd+dp", "dd+du", 
 std::vector<std::string> VoModeOverrides(const std::string& mode) {
   if (mode.empty()) return {};
   const std::vector<std::string> names = VoModeNames();
+  std::string list;
+  for (const std::string& n : names) list += (list.empty() ? "" : ", ") + n;
   D3VO_CHECK_AS(ConfigError, std::find(names.begin(), names.end(), mode) != names.end(),
-                "--mode '" << mode << "': expected dso, dd, dd+dp, dd+du or full");
+                "--mode '" << mode << "': expected one of " << list);
   const bool dd = mode != "dso", dp = mode == "dd+dp" || mode == "full", du = mode == "dd+du" || mode == "full";
   // The weights each term gets when on (measured on rendered drives: README, "D3VO's terms").
   constexpr double kVirtualStereoWeight = 1.0, kUncertaintyAlpha = 0.1;

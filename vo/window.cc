@@ -84,7 +84,6 @@ void WindowedBundleAdjustment::SetVirtualStereo(int id, std::shared_ptr<const Vi
                         image->image.height() == keyframes_[k].frame->camera(0).height()),
              "the virtual right image of keyframe " << id << " is not the image's size");
   keyframes_[k].virtual_stereo = std::move(image);
-  prior_at_[k].virtual_stereo = keyframes_[k].virtual_stereo;
 }
 
 bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
@@ -376,10 +375,8 @@ double WindowedBundleAdjustment::VirtualStereoEnergy() const {
 double WindowedBundleAdjustment::EnergyAfterPoint(int point, double delta) const {
   std::vector<double> idepths = ActiveIdepths();
   D3VO_CHECK(point >= 0 && point < static_cast<int>(idepths.size()), "active point " << point << " of " << idepths.size());
-  std::vector<uint8_t> blocks;
-  Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr);  // The blocks of the current state.
   idepths[static_cast<size_t>(point)] += delta;
-  return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
+  return EnergyWithCurrentBlocks(keyframes_, idepths);
 }
 
 double WindowedBundleAdjustment::Energy() const {
@@ -433,15 +430,19 @@ VecX WindowedBundleAdjustment::Gradient() const {
   return g;
 }
 
-double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
-  const std::vector<double> idepths = ActiveIdepths();
+double WindowedBundleAdjustment::EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes,
+                                                         const std::vector<double>& idepths) const {
   std::vector<uint8_t> blocks;
-  Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr);
+  Evaluate(keyframes_, ActiveIdepths(), nullptr, &blocks, nullptr, nullptr);  // The blocks of the current state.
+  return Evaluate(keyframes, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes, idepths, nullptr);
+}
+
+double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
   std::vector<WindowKeyframe> moved = keyframes_;
   moved[k].cam_from_world = SE3::Exp(Vec6(delta.head<6>())) * moved[k].cam_from_world;
   moved[k].a += delta(6);
   moved[k].b += delta(7);
-  return Evaluate(moved, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(moved, idepths, nullptr);
+  return EnergyWithCurrentBlocks(moved, ActiveIdepths());
 }
 
 WindowSummary WindowedBundleAdjustment::Optimize() {

@@ -182,6 +182,8 @@ class WindowedBundleAdjustment {
   // The virtual stereo term of the active points (with the normal equations when `system`).
   double VirtualStereoTerm(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
                            SchurSystem* system) const;
+  // Energy at (keyframes, idepths) over the residual blocks chosen at the current state (tests).
+  double EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths) const;
   // Inverse depths of the active points, in order (the optimizer's point parameters).
   std::vector<double> ActiveIdepths() const;
   // Tangent of keyframe k relative to the prior's linearization point.
