@@ -195,6 +195,8 @@ Json StatsJson(const FrameStats& s) {
               {"hypotheses_tried", s.hypotheses_tried},
               {"hypothesis", s.hypothesis},
               {"pose_predicted", s.pose_predicted},
+              {"pose_prior", s.pose_prior},
+              {"pose_factor", s.pose_factor},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
               {"immature_points", s.immature_points},
@@ -222,11 +224,12 @@ std::vector<std::string> VoModeOverrides(const std::string& mode) {
                 "--mode '" << mode << "': expected one of " << list);
   const bool dd = mode != "dso", dp = mode == "dd+dp" || mode == "full", du = mode == "dd+du" || mode == "full";
   // The weights each term gets when on (measured on rendered drives: README, "D3VO's terms").
-  constexpr double kVirtualStereoWeight = 1.0, kUncertaintyAlpha = 0.1;
+  constexpr double kVirtualStereoWeight = 1.0, kUncertaintyAlpha = 0.1, kPosePriorWeight = 1.0;
   return {Override("vo.window.virtual_stereo_weight", dd ? kVirtualStereoWeight : 0.0),
           Override("vo.window.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
           Override("vo.tracker.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
-          Override("vo.pose_hypothesis", dp)};
+          Override("vo.pose_hypothesis", dp), Override("vo.tracker.pose_prior_weight", dp ? kPosePriorWeight : 0.0),
+          Override("vo.window.pose_factor_weight", dp ? kPosePriorWeight : 0.0)};
 }
 
 int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets,

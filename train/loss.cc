@@ -38,6 +38,7 @@ Json LossOptions::Terms() const {
               {"uncertainty", uncertainty},
               {"right_depth", right_depth},
               {"smoothness", smoothness > 0},
+              {"second_order_smoothness", smoothness2 > 0},
               {"ab_regularizer", affine && ab_weight > 0}};
 }
 
@@ -634,6 +635,18 @@ at::Tensor EdgeAwareSmoothness(const at::Tensor& disparity, const at::Tensor& im
   return (dx * at::exp(-ix)).mean() + (dy * at::exp(-iy)).mean();
 }
 
+at::Tensor EdgeAwareSmoothness2(const at::Tensor& disparity, const at::Tensor& image) {
+  const at::Tensor d = disparity / (disparity.mean({2, 3}, true) + 1e-7);
+  const int64_t h = d.size(2), w = d.size(3);
+  const at::Tensor dxx = (d.narrow(3, 0, w - 2) - 2 * d.narrow(3, 1, w - 2) + d.narrow(3, 2, w - 2)).abs();
+  const at::Tensor dyy = (d.narrow(2, 0, h - 2) - 2 * d.narrow(2, 1, h - 2) + d.narrow(2, 2, h - 2)).abs();
+  const at::Tensor ix = (image.narrow(3, 0, w - 1) - image.narrow(3, 1, w - 1)).abs().mean(1, true);
+  const at::Tensor iy = (image.narrow(2, 0, h - 1) - image.narrow(2, 1, h - 1)).abs().mean(1, true);
+  const at::Tensor gx = (ix.narrow(3, 0, w - 2) + ix.narrow(3, 1, w - 2)) / 2;
+  const at::Tensor gy = (iy.narrow(2, 0, h - 2) + iy.narrow(2, 1, h - 2)) / 2;
+  return (dxx * at::exp(-gx)).mean() + (dyy * at::exp(-gy)).mean();
+}
+
 SourceMotion MotionFromPoseNet(const PoseOutput& prev_target, const PoseOutput& target_next,
                                const PoseOutput& target_stereo) {
   SourceMotion m;
@@ -794,6 +807,17 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       at::Tensor smooth = EdgeAwareSmoothness(depth.disparity[s], Downsample(batch.target, sh, sw));
       if (options.right_depth) {
         smooth = smooth + EdgeAwareSmoothness(depth.right_disparity[s], Downsample(batch.stereo, sh, sw));
+      }
+      smooth = weight * smooth;
+      terms.smoothness += smooth.item<double>() / scales;
+      scale_loss = scale_loss + smooth;
+    }
+    if (options.smoothness2 > 0) {
+      const double weight = options.smoothness2 / std::pow(2.0, s);
+      const int64_t sh = depth.disparity[s].size(2), sw = depth.disparity[s].size(3);
+      at::Tensor smooth = EdgeAwareSmoothness2(depth.disparity[s], Downsample(batch.target, sh, sw));
+      if (options.right_depth) {
+        smooth = smooth + EdgeAwareSmoothness2(depth.right_disparity[s], Downsample(batch.stereo, sh, sw));
       }
       smooth = weight * smooth;
       terms.smoothness += smooth.item<double>() / scales;

@@ -81,6 +81,9 @@ at::Tensor WarpSources(const at::Tensor& sources, const at::Tensor& depth, const
 at::Tensor UncertaintyLoss(const at::Tensor& error, const at::Tensor& sigma, const at::Tensor& mask = {});
 // Edge-aware smoothness of a mean-normalized disparity [B, 1, h, w] with the image [B, 3, h, w].
 at::Tensor EdgeAwareSmoothness(const at::Tensor& disparity, const at::Tensor& image);
+// The second-order version: mean |d_xx| e^{-|I_x|} + mean |d_yy| e^{-|I_y|} of the mean-normalized
+// disparity (central second differences; the image gradient is the mean of the two one-sided ones).
+at::Tensor EdgeAwareSmoothness2(const at::Tensor& disparity, const at::Tensor& image);
 // Inverse of rigid transforms [B, 4, 4].
 at::Tensor InvertRigid(const at::Tensor& transform);
 // [B, 4, 4] transforms of the stereo camera pair: right_from_left (sign = +1) or left_from_right (-1).

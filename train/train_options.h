@@ -17,6 +17,9 @@ struct LossOptions {
   bool right_depth = true;    // Synthesize I_t^s from I_t with D_t^s and compare it with I_t^s.
   double ssim_weight = 0.85;  // alpha in r = alpha/2 (1 - SSIM) + (1 - alpha) |I - I'|_1.
   double smoothness = 1e-3;   // lambda of the edge-aware smoothness at scale 0 (halved per scale).
+  // lambda of the second-order edge-aware smoothness (|d_xx|, |d_yy|; zero on any plane, whose
+  // disparity is affine in the pixel coordinates), at scale 0, halved per scale; 0: off.
+  double smoothness2 = 0.0;
   double ab_weight = 1e-2;    // beta of L_ab = sum (a - 1)^2 + b^2.
   double overexposed = 0.99;  // Target pixels with a channel at or above this are masked (>= 1: off).
   double min_depth = 0.1;     // Disparity 1 maps to this depth (metres) ...
@@ -37,6 +40,7 @@ struct LossOptions {
     v("right_depth", right_depth);
     v("ssim_weight", ssim_weight);
     v("smoothness", smoothness);
+    v("smoothness2", smoothness2);
     v("ab_weight", ab_weight);
     v("overexposed", overexposed);
     v("min_depth", min_depth);

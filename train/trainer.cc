@@ -33,6 +33,7 @@ namespace fs = std::filesystem;
 void LossOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "ssim_weight", ssim_weight, 0.0, 1.0);
   CheckRange(prefix, "smoothness", smoothness, 0.0, 1.0);
+  CheckRange(prefix, "smoothness2", smoothness2, 0.0, 1.0);
   CheckRange(prefix, "ab_weight", ab_weight, 0.0, 100.0);
   CheckRange(prefix, "overexposed", overexposed, 0.0, 2.0);
   CheckRange(prefix, "min_depth", min_depth, 1e-4, 1e4);

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <map>
 
+#include <Eigen/Eigenvalues>
+
 #include "common/config.h"
 #include "common/error.h"
 
@@ -19,6 +21,8 @@ void TrackerOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
   CheckRange(prefix, "lambda", lambda, 0.0, 1e6);
   CheckRange(prefix, "affine_prior", affine_prior, 0.0, 1e12);
+  CheckRange(prefix, "pose_prior_weight", pose_prior_weight, 0.0, 1e6);
+  CheckRange(prefix, "residual_sigma", residual_sigma, 0.01, 255.0);
   CheckRange(prefix, "max_rmse", max_rmse, 0.0, 255.0);
   CheckRange(prefix, "min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
   CheckRange(prefix, "min_residuals", min_residuals, 0, 1 << 30);
@@ -34,6 +38,24 @@ const char* StatusName(TrackResult::Status status) {
       return "diverged";
   }
   return "?";
+}
+
+TrackPrior ComposePosePrior(const SE3& last_from_ref, const Mat6& last_information, const SE3& cur_from_last,
+                            const Mat6& predicted_information) {
+  // cur = Exp(e2) P Exp(e1) L = Exp(e2) Exp(Ad(P) e1) P L: to first order e = e2 + Ad(P) e1.
+  const Eigen::SelfAdjointEigenSolver<Mat6> last(last_information);
+  Mat6 last_covariance = Mat6::Zero();
+  for (int k = 0; k < 6; ++k) {
+    const double lambda = last.eigenvalues()(k);
+    if (lambda > 1e-12) last_covariance += last.eigenvectors().col(k) * last.eigenvectors().col(k).transpose() / lambda;
+  }
+  const Mat6 adjoint = cur_from_last.Adjoint();
+  const Mat6 covariance = predicted_information.inverse() + adjoint * last_covariance * adjoint.transpose();
+  TrackPrior prior;
+  prior.cur_from_ref = cur_from_last * last_from_ref;
+  prior.information = covariance.inverse();
+  prior.information = 0.5 * (prior.information + prior.information.transpose()).eval();
+  return prior;
 }
 
 CoarseTracker::CoarseTracker(const TrackerOptions& options) : options_(options) { options_.Check("tracker"); }
@@ -125,9 +147,24 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
   return s;
 }
 
-TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels) const {
+TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
+                                 const TrackPrior* pose_prior) const {
   TrackResult result;
   const AffineBrightness prior = affine;
+  // The pose prior in the tracker's units (grey levels^2): x residual_sigma^2.
+  const bool with_pose_prior = pose_prior != nullptr && options_.pose_prior_weight > 0;
+  const double pose_prior_scale = options_.pose_prior_weight * options_.residual_sigma * options_.residual_sigma;
+  const SE3 prior_ref_from_cur = with_pose_prior ? pose_prior->cur_from_ref.inverse() : SE3();
+  const auto add_pose_prior = [&](LevelSystem* s, const SE3& at) {
+    if (!with_pose_prior) return;
+    // e(delta) = Log(Exp(delta) at mean^-1) ~ e0 + J_l(e0)^-1 delta.
+    const Vec6 e0 = (at * prior_ref_from_cur).Log();
+    const Mat6 j = SE3::LeftJacobian(e0).inverse();
+    const Mat6 lambda = pose_prior_scale * pose_prior->information;
+    s->h.topLeftCorner<6, 6>() += j.transpose() * lambda * j;
+    s->g.head<6>() += j.transpose() * lambda * e0;
+    s->cost += 0.5 * e0.dot(lambda * e0);
+  };
   result.level_rmse.assign(levels, 0.0);
   for (int level = levels - 1; level >= 0; --level) {
     const int max_iterations =
@@ -142,6 +179,7 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
           0.5 * options_.affine_prior * ((at.a - prior.a) * (at.a - prior.a) + (at.b - prior.b) * (at.b - prior.b));
     };
     add_prior(&current, affine);
+    add_pose_prior(&current, cur_from_ref);
     for (int it = 0; it < max_iterations && current.residuals > 8; ++it) {
       Eigen::Matrix<double, 8, 8> h = current.h;
       for (int k = 0; k < 8; ++k) h(k, k) *= 1.0 + lambda;
@@ -157,6 +195,7 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
       if (options_.estimate_affine) candidate_affine.a += step(6), candidate_affine.b += step(7);
       LevelSystem next = Linearize(frame, level, candidate, candidate_affine, true);
       add_prior(&next, candidate_affine);
+      add_pose_prior(&next, candidate);
       ++result.iterations;
       // Accept when the cost per usable residual falls (the set of usable residuals may change).
       const double cost_now = current.cost / std::max(current.residuals, 1);
@@ -180,6 +219,21 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
     if (level == 0) {
       result.residuals = current.residuals;
       result.inlier_ratio = current.residuals > 0 ? static_cast<double>(current.inliers) / current.residuals : 0.0;
+      // The pose's information with the affine parameters marginalized, in normalized units.
+      const auto pose_information = [&](const Eigen::Matrix<double, 8, 8>& h) {
+        Mat6 info = h.topLeftCorner<6, 6>();
+        if (options_.estimate_affine) {
+          const Eigen::Matrix2d haa = h.bottomRightCorner<2, 2>();
+          if (std::abs(haa.determinant()) > 1e-12) {
+            info -= h.topRightCorner<6, 2>() * haa.inverse() * h.bottomLeftCorner<2, 6>();
+          }
+        }
+        return Mat6(info / (options_.residual_sigma * options_.residual_sigma));
+      };
+      result.information = pose_information(current.h);
+      LevelSystem photometric = current;
+      if (with_pose_prior) photometric = Linearize(frame, 0, cur_from_ref, affine, true);
+      result.photometric_information = pose_information(photometric.h);
     }
   }
   result.cur_from_ref = cur_from_ref;
@@ -205,7 +259,7 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
 }
 
 TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hypotheses, const AffineBrightness& affine,
-                                 double good_enough_rmse) const {
+                                 double good_enough_rmse, const TrackPrior* prior) const {
   D3VO_CHECK(reference_ != nullptr, "Track() before SetReference()");
   D3VO_CHECK_AS(DataError,
                 frame.camera(0).width() == reference_->camera(0).width() &&
@@ -218,7 +272,7 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
   best.rmse = 1e300;
   int tried = 0;
   for (size_t i = 0; i < hypotheses.size(); ++i) {
-    TrackResult r = Align(frame, hypotheses[i], affine, levels);
+    TrackResult r = Align(frame, hypotheses[i], affine, levels, prior);
     ++tried;
     r.hypothesis = static_cast<int>(i);
     const bool better =

@@ -28,6 +28,11 @@ struct TrackerOptions {
   // instead (D3VO's Du; alpha in Sigma's units); 0: off.
   double uncertainty_alpha = 0.0;
   double lambda = 0.01;             // Initial Levenberg-Marquardt damping.
+  // D3VO's deep-pose prior factor (the predictor's pose composed with the previous frame's
+  // estimate, TrackPrior): weight of its normalized cost 1/2 e^T Lambda e against the photometric
+  // cost normalized by residual_sigma^2 (0: no prior).
+  double pose_prior_weight = 0.0;
+  double residual_sigma = 8.0;  // Image noise the photometric residuals are divided by (grey levels).
   double affine_prior = 0.0;        // Weight pulling (a, b) to the initial guess (0: free).
   bool estimate_affine = true;      // Estimate (a, b); false keeps the initial values.
   double max_rmse = 25.0;           // Final RMSE above this (grey levels): lost.
@@ -45,6 +50,8 @@ struct TrackerOptions {
     v("gradient_weight", gradient_weight);
     v("uncertainty_alpha", uncertainty_alpha);
     v("lambda", lambda);
+    v("pose_prior_weight", pose_prior_weight);
+    v("residual_sigma", residual_sigma);
     v("affine_prior", affine_prior);
     v("estimate_affine", estimate_affine);
     v("max_rmse", max_rmse);
@@ -61,6 +68,19 @@ struct TrackPoint {
   float uncertainty = -1.0f;  // The predictor's Sigma at the pixel (< 0: none).
 };
 
+// A Gaussian prior on cur_from_ref: e = Log(cur_from_ref * mean^-1), information in SE3's
+// tangent ([v; w]; 1/m^2, 1/rad^2).
+struct TrackPrior {
+  SE3 cur_from_ref;
+  Mat6 information = Mat6::Zero();
+};
+
+// The prior on the current frame's pose from the previous frame's (last_from_ref with its
+// information, zero where it is exact, e.g. the keyframe itself) and a predicted cur_from_last with
+// its information: Sigma = Sigma_pred + Ad(cur_from_last) Sigma_last Ad(cur_from_last)^T.
+TrackPrior ComposePosePrior(const SE3& last_from_ref, const Mat6& last_information, const SE3& cur_from_last,
+                            const Mat6& predicted_information);
+
 struct TrackResult {
   enum class Status { kOk, kLost, kDiverged };
   Status status = Status::kLost;
@@ -73,6 +93,12 @@ struct TrackResult {
   int iterations = 0;   // Over all levels.
   int hypothesis = -1;  // Which initial guess won.
   int hypotheses_tried = 0;
+  // Information of cur_from_ref at the estimate (finest level, affine marginalized, residuals
+  // divided by residual_sigma; with the prior when one was given): the next frame's prior starts here.
+  Mat6 information = Mat6::Zero();
+  // The same without the prior: what the image alone constrains (its smallest eigenvalue tells a
+  // degenerate view).
+  Mat6 photometric_information = Mat6::Zero();
   std::string reason;  // Why it is not kOk.
 };
 const char* StatusName(TrackResult::Status status);
@@ -87,8 +113,11 @@ class CoarseTracker {
 
   // Aligns `frame` from each hypothesis (cur_from_ref) in turn and keeps the best (lowest RMSE);
   // stops at the first that tracks with an RMSE below `good_enough_rmse` (0: tries them all).
+  // `prior` (may be null) enters with options().pose_prior_weight.
   TrackResult Track(const Frame& frame, const std::vector<SE3>& hypotheses,
-                    const AffineBrightness& affine = AffineBrightness(), double good_enough_rmse = 0.0) const;
+                    const AffineBrightness& affine = AffineBrightness(), double good_enough_rmse = 0.0,
+                    const TrackPrior* prior = nullptr) const;
+  const TrackerOptions& options() const { return options_; }
 
   // Energy and (when given) the 8x8 normal equations at a state, level `level` (tests, benchmarks).
   struct LevelSystem {
@@ -108,7 +137,8 @@ class CoarseTracker {
     float host_intensity;
     float weight;  // Gradient weight of the host pixel.
   };
-  TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels) const;
+  TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
+                    const TrackPrior* prior) const;
 
   TrackerOptions options_;
   std::shared_ptr<const Frame> reference_;

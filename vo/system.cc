@@ -164,6 +164,7 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
     }
   }
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
+  if (job.pose_factor && window_.KeyframeIndex(job.pose_factor->first_id) >= 0) window_.AddPoseFactor(*job.pose_factor);
   const int activated = ActivateCandidates();
   PredictorFrame input;
   input.index = job.source_index;
@@ -445,6 +446,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
   if (stats.index == 0) {
     records_.push_back({timestamp, 0, SE3()});
     keyframe_poses_[0] = SE3();
+    last_was_keyframe_ = true;
+    chain_valid_ = true, chain_ = SE3(), chain_information_.setZero();
     job.keyframe = true;
     stats.keyframe = true;
     stats.status = "first";
@@ -460,19 +463,44 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       velocity = last_cw * (prev.cur_from_ref * KeyframeCamFromWorld(prev.reference_id)).inverse();
     }
     std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
-    if (options_.pose_hypothesis && !last_image_.empty()) {
+    std::optional<PairPrediction> pair;
+    if (UsesPredictedPoses() && !last_image_.empty()) {
       PredictorFrame previous, current;
       previous.index = last_source_index_, previous.timestamp = last_timestamp_, previous.grey = &last_image_;
       current.index = source_index, current.timestamp = timestamp, current.grey = &image;
-      if (const std::optional<PairPrediction> pair = predictor_->PredictPair(previous, current)) {
-        hypotheses.insert(hypotheses.begin(), pair->second_from_first * last_cw * ref_cw.inverse());
-        stats.pose_predicted = true;
-      }
+      pair = predictor_->PredictPair(previous, current);
+    }
+    if (pair && chain_valid_) {
+      const TrackPrior composed = ComposePosePrior(chain_, chain_information_, pair->second_from_first, pair->information);
+      chain_ = composed.cur_from_ref, chain_information_ = composed.information;
+    } else {
+      chain_valid_ = false;
+    }
+    if (pair && options_.pose_hypothesis) {
+      hypotheses.insert(hypotheses.begin(), pair->second_from_first * last_cw * ref_cw.inverse());
+      stats.pose_predicted = true;
     }
     const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
-    // Brightness starts where the previous frame ended when it was tracked against the same keyframe.
-    const AffineBrightness start_affine = last_affine_reference_ == reference_id_ ? last_affine_ : AffineBrightness();
-    const TrackResult r = tracker_.Track(*frame, hypotheses, start_affine, good_enough);
+    // Brightness starts where the previous frame ended when it was tracked against the same keyframe
+    // (the keyframe itself: no change), then the predicted a, b on top (I_cur ~ a I_last + b).
+    const bool last_on_reference = last_was_keyframe_ ? last.reference_id == reference_id_
+                                                      : last_affine_reference_ == reference_id_;
+    AffineBrightness start_affine = last_affine_reference_ == reference_id_ ? last_affine_ : AffineBrightness();
+    if (pair && last_on_reference && pair->a > 0) {
+      const AffineBrightness last_affine = last_was_keyframe_ ? AffineBrightness() : last_affine_;
+      start_affine.a = last_affine.a + std::log(pair->a);
+      start_affine.b = pair->a * last_affine.b + pair->b;
+    }
+    // The deep-pose prior: the previous frame's estimate (exact when it is the reference keyframe)
+    // composed with the predicted motion; none when the previous frame's pose is not known against
+    // this keyframe.
+    std::optional<TrackPrior> prior;
+    if (pair && last_on_reference && options_.tracker.pose_prior_weight > 0) {
+      prior = ComposePosePrior(last_cw * ref_cw.inverse(), last_was_keyframe_ ? Mat6::Zero() : last_information_,
+                               pair->second_from_first, pair->information);
+      stats.pose_prior = true;
+    }
+    const TrackResult r = tracker_.Track(*frame, hypotheses, start_affine, good_enough, prior ? &*prior : nullptr);
     stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now());
     stats.status = StatusName(r.status);
     stats.rmse = r.rmse;
@@ -486,6 +514,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     last_rmse_ = ok ? r.rmse : -1;
     last_affine_ = r.affine;
     last_affine_reference_ = ok ? reference_id_ : -1;
+    last_information_ = r.information;
     const SE3 cur_from_ref = ok ? r.cur_from_ref : hypotheses[0];
     records_.push_back({timestamp, reference_id_, cur_from_ref});
     ++frames_since_keyframe_;
@@ -498,7 +527,16 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     job.cur_from_ref = cur_from_ref;
     job.affine = ok ? r.affine : AffineBrightness();
     job.keyframe = need;
+    last_was_keyframe_ = job.keyframe;
+    if (job.keyframe && chain_valid_ && options_.window.pose_factor_weight > 0) {
+      PoseFactor f;
+      f.first_id = reference_id_, f.second_id = static_cast<int>(stats.index);
+      f.second_from_first = chain_, f.information = chain_information_;
+      job.pose_factor = f;
+      stats.pose_factor = true;
+    }
     if (job.keyframe) {
+      chain_valid_ = true, chain_ = SE3(), chain_information_.setZero();
       stats.keyframe = true;
       frames_since_keyframe_ = 0;
       reference_rmse_ = -1;
@@ -531,7 +569,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
   stats.traced_good = mapping.traced_good;
   stats.traced_outliers = mapping.traced_outliers;
   stats.activated_points = mapping.activated_points;
-  if (options_.pose_hypothesis) {
+  if (UsesPredictedPoses()) {
     last_image_ = image;
     last_source_index_ = source_index;
     last_timestamp_ = timestamp;

@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -111,6 +112,8 @@ struct FrameStats {
   int hypotheses_tried = 0;
   int hypothesis = -1;          // The motion hypothesis tracking started from (0 = the first).
   bool pose_predicted = false;  // The first hypothesis was the predictor's pose (pose_hypothesis).
+  bool pose_prior = false;      // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
+  bool pose_factor = false;     // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
   double keyframe_score = 0.0;
   int active_points = 0;                     // In the window after this frame.
   int immature_points = 0;                   // Candidates of the reference keyframe not dropped.
@@ -172,6 +175,9 @@ class VisualOdometry {
     int reference_id = -1;  // What the tracker tracked against.
     SE3 cur_from_ref;
     AffineBrightness affine;
+    // Keyframes: the predictor's motion from the previous keyframe (frame-to-frame predictions
+    // composed, covariance propagated), for the window's pose factor.
+    std::optional<PoseFactor> pose_factor;
   };
   // What the mapper tells the tracker after a keyframe: the new reference and keyframe poses.
   struct Publication {
@@ -236,6 +242,16 @@ class VisualOdometry {
   double last_rmse_ = -1;           // Tracking RMSE of the previous frame (-1: it did not track).
   AffineBrightness last_affine_;    // The previous frame's brightness relative to ...
   int last_affine_reference_ = -1;  // ... this keyframe (-1: none).
+  Mat6 last_information_ = Mat6::Zero();  // The previous frame's pose information (tracking).
+  // The predicted motion since the newest keyframe (frame-to-frame predictions composed) and its
+  // information (zero: exact); invalid when a frame on the way had no prediction.
+  bool chain_valid_ = false;
+  SE3 chain_;
+  Mat6 chain_information_ = Mat6::Zero();
+  bool UsesPredictedPoses() const {
+    return options_.pose_hypothesis || options_.tracker.pose_prior_weight > 0 || options_.window.pose_factor_weight > 0;
+  }
+  bool last_was_keyframe_ = false;        // The previous frame became a keyframe (exact reference).
   int frames_since_keyframe_ = 0;
 
   // Between the two.

@@ -32,6 +32,8 @@ void WindowOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "virtual_stereo_weight", virtual_stereo_weight, 0.0, 1e6);
   CheckRange(prefix, "depth_prior_weight", depth_prior_weight, 0.0, 1e12);
   CheckRange(prefix, "depth_prior_sigma", depth_prior_sigma, 1e-6, 10.0);
+  CheckRange(prefix, "pose_factor_weight", pose_factor_weight, 0.0, 1e6);
+  CheckRange(prefix, "residual_sigma", residual_sigma, 0.01, 255.0);
   CheckRange(prefix, "gauge_weight", gauge_weight, 0.0, 1e15);
   CheckRange(prefix, "affine_prior_weight", affine_prior_weight, 0.0, 1e15);
   CheckRange(prefix, "min_good_residuals", min_good_residuals, 0, 100);
@@ -283,11 +285,59 @@ Vec8 WindowedBundleAdjustment::PriorDelta(const std::vector<WindowKeyframe>& key
   return KeyframeDelta(keyframes[k], prior_at_[k]);
 }
 
+void WindowedBundleAdjustment::AddPoseFactor(const PoseFactor& factor) {
+  D3VO_CHECK(KeyframeIndex(factor.first_id) >= 0 && KeyframeIndex(factor.second_id) >= 0,
+             "pose factor between keyframes " << factor.first_id << " and " << factor.second_id
+                                              << ": both must be in the window");
+  D3VO_CHECK(factor.first_id != factor.second_id, "pose factor of keyframe " << factor.first_id << " with itself");
+  D3VO_CHECK(factor.information.allFinite(), "pose factor with a non-finite information");
+  pose_factors_.push_back(factor);
+}
+
+double WindowedBundleAdjustment::PoseFactorEnergy() const { return PoseFactorTerm(keyframes_, nullptr); }
+
+double WindowedBundleAdjustment::PoseFactorTerm(const std::vector<WindowKeyframe>& keyframes, SchurSystem* system,
+                                                int only_frame) const {
+  if (!(options_.pose_factor_weight > 0) || pose_factors_.empty()) return 0.0;
+  const double scale = options_.pose_factor_weight * options_.residual_sigma * options_.residual_sigma;
+  const bool fej = options_.first_estimate_jacobians && keyframes.size() == prior_at_.size();
+  double energy = 0.0;
+  for (const PoseFactor& f : pose_factors_) {
+    int first = -1, second = -1;
+    for (int k = 0; k < static_cast<int>(keyframes.size()); ++k) {
+      if (keyframes[k].id == f.first_id) first = k;
+      if (keyframes[k].id == f.second_id) second = k;
+    }
+    if (first < 0 || second < 0) continue;
+    if (only_frame >= 0 && first != only_frame && second != only_frame) continue;
+    const SE3 relative = keyframes[second].cam_from_world * keyframes[first].cam_from_world.inverse();
+    const Vec6 e = (relative * f.second_from_first.inverse()).Log();
+    const Mat6 lambda = scale * f.information;
+    energy += 0.5 * e.dot(lambda * e);
+    if (!system) continue;
+    // e(relative') ~ e + J_l(e)^-1 d(relative), and d(relative) = M_second d(second) + M_first
+    // d(first) as for the photometric pairs (first-estimate points for keyframes in the prior).
+    const WindowKeyframe& lf = fej && InPrior(first) ? prior_at_[first] : keyframes[first];
+    const WindowKeyframe& ls = fej && InPrior(second) ? prior_at_[second] : keyframes[second];
+    Mat8 m_first, m_second;
+    RelativeParameterMaps((ls.cam_from_world * lf.cam_from_world.inverse()).Adjoint(), 0.0, 0.0, &m_first, &m_second);
+    m_first.bottomRows<2>().setZero(), m_second.bottomRows<2>().setZero();
+    const Mat6 j = SE3::LeftJacobian(e).inverse();
+    Mat8 h_rel = Mat8::Zero();
+    Vec8 g_rel = Vec8::Zero();
+    h_rel.topLeftCorner<6, 6>() = j.transpose() * lambda * j;
+    g_rel.head<6>() = j.transpose() * lambda * e;
+    system->AddRelativePairBlock(first, second, m_first, m_second, h_rel, g_rel);
+  }
+  return energy;
+}
+
 double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& keyframes,
                                              const std::vector<double>& idepths, SchurSystem* system,
                                              int only_frame) const {
   double energy = 0.0;
   energy += VirtualStereoTerm(keyframes, idepths, system);
+  energy += PoseFactorTerm(keyframes, system, only_frame);
   // Inverse-depth priors from the predictor.
   int pi = 0;
   for (const WindowPoint& p : points_) {
@@ -599,6 +649,10 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
   prior_g_ = g - h * centre;
   prior_at_ = at;
   if (old_id == gauge_id_) gauge_id_ = -1;  // Its information now lives in the prior.
+  // So does that of the pose factors it was part of.
+  pose_factors_.erase(std::remove_if(pose_factors_.begin(), pose_factors_.end(),
+                                     [&](const PoseFactor& f) { return f.first_id == old_id || f.second_id == old_id; }),
+                      pose_factors_.end());
   return removed;
 }
 

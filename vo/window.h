@@ -46,6 +46,11 @@ struct WindowOptions {
   double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
   double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
   double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
+  // D3VO's deep-pose term E_pose: weight w of the factors between consecutive keyframes
+  // (AddPoseFactor), cost w/2 e^T Lambda e against the photometric energy normalized by
+  // residual_sigma^2 (the tracker's convention); 0: off.
+  double pose_factor_weight = 0.0;
+  double residual_sigma = 8.0;  // Image noise the photometric energy is divided by (grey levels).
   double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
   int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
   // First-estimate Jacobians: the maps from pair-relative to absolute parameters of a keyframe the
@@ -69,6 +74,8 @@ struct WindowOptions {
     v("depth_prior_weight", depth_prior_weight);
     v("depth_prior_sigma", depth_prior_sigma);
     v("gauge_weight", gauge_weight);
+    v("pose_factor_weight", pose_factor_weight);
+    v("residual_sigma", residual_sigma);
     v("affine_prior_weight", affine_prior_weight);
     v("min_good_residuals", min_good_residuals);
     v("first_estimate_jacobians", first_estimate_jacobians);
@@ -101,6 +108,15 @@ struct WindowPoint {
   int valid_pixels = 0;  // Pattern pixels inside the host image.
 };
 
+// A measurement of the relative pose of two keyframes (e.g. the predictor's frame-to-frame poses
+// composed between them): e = Log(T_second T_first^-1 second_from_first^-1), T = cam_from_world,
+// information in SE3's tangent ([v; w]).
+struct PoseFactor {
+  int first_id = -1, second_id = -1;
+  SE3 second_from_first;
+  Mat6 information = Mat6::Zero();
+};
+
 struct WindowSummary {
   double initial_cost = 0.0, final_cost = 0.0;
   int iterations = 0, accepted = 0;
@@ -120,6 +136,13 @@ class WindowedBundleAdjustment {
   // `uncertainty` (optional): its uncertainty map, for the weights when uncertainty_alpha > 0.
   bool AddPoint(int host_id, const Vec2& uv, double idepth, double idepth_prior,
                 const GreyImage* predicted_depth = nullptr, const GreyImage* uncertainty = nullptr);
+
+  // Adds a relative-pose factor between two keyframes of the window (used when pose_factor_weight
+  // > 0); it leaves with the first of them to be marginalized, into the prior.
+  void AddPoseFactor(const PoseFactor& factor);
+  const std::vector<PoseFactor>& pose_factors() const { return pose_factors_; }
+  // The pose-factor part of Energy() (tests, diagnostics).
+  double PoseFactorEnergy() const;
 
   // Gives keyframe `id` its virtual right image (used when virtual_stereo_weight > 0).
   void SetVirtualStereo(int id, std::shared_ptr<const VirtualStereoImage> image);
@@ -184,6 +207,9 @@ class WindowedBundleAdjustment {
                            SchurSystem* system) const;
   // Energy at (keyframes, idepths) over the residual blocks chosen at the current state (tests).
   double EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths) const;
+  // The pose factors (with the normal equations when `system`); only those involving keyframe
+  // `only_frame` when it is >= 0.
+  double PoseFactorTerm(const std::vector<WindowKeyframe>& keyframes, SchurSystem* system, int only_frame = -1) const;
   // Inverse depths of the active points, in order (the optimizer's point parameters).
   std::vector<double> ActiveIdepths() const;
   // Tangent of keyframe k relative to the prior's linearization point.
@@ -192,6 +218,7 @@ class WindowedBundleAdjustment {
   WindowOptions options_;
   std::vector<WindowKeyframe> keyframes_;
   std::vector<WindowPoint> points_;
+  std::vector<PoseFactor> pose_factors_;
   // Marginalization prior over keyframes_ (8 per keyframe), its linearization point (kept for a
   // keyframe from the first prior that involves it until it leaves).
   MatX prior_h_;

@@ -230,6 +230,8 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
     EXPECT_EQ(vo["window"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
     EXPECT_EQ(vo["tracker"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
     EXPECT_EQ(vo["pose_hypothesis"].get<bool>(), m.dp) << m.name;
+    EXPECT_EQ(vo["tracker"]["pose_prior_weight"].get<double>() > 0, m.dp) << m.name;
+    EXPECT_EQ(vo["window"]["pose_factor_weight"].get<double>() > 0, m.dp) << m.name;
   }
   const RunResult changed = RunD3vo("vo " + seq + " --mode full --set vo.window.virtual_stereo_weight=3 --set max_frames=2 "
                                     "--out " + dir.File("mode_changed"));

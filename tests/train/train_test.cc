@@ -241,6 +241,42 @@ TEST(Loss, UncertaintyLossGradientMatchesFiniteDifferences) {
 
 // ---------------------------------------------------------------- networks
 
+TEST(Loss, SecondOrderSmoothnessIsZeroOnPlanesAndMatchesADirectComputation) {
+  const int64_t h = 6, w = 9;
+  // A receding wall: inverse depth affine in the pixel coordinates.
+  at::Tensor plane = at::zeros({1, 1, h, w}, at::kDouble);
+  auto p = plane.accessor<double, 4>();
+  for (int64_t y = 0; y < h; ++y)
+    for (int64_t x = 0; x < w; ++x) p[0][0][y][x] = 0.2 + 0.03 * static_cast<double>(x) + 0.01 * static_cast<double>(y);
+  const at::Tensor flat_image = at::full({1, 3, h, w}, 0.5, at::kDouble);
+  EXPECT_NEAR(EdgeAwareSmoothness2(plane, flat_image).item<double>(), 0.0, 1e-12);
+  EXPECT_GT(EdgeAwareSmoothness(plane, flat_image).item<double>(), 0.05);  // First order penalizes it.
+
+  // Any disparity and image against the formula, pixel by pixel.
+  const at::Tensor d = Rand({1, 1, h, w}, 21) + 0.1, image = Rand({1, 3, h, w}, 22);
+  auto da = d.accessor<double, 4>();
+  auto ia = image.accessor<double, 4>();
+  const double mean = d.mean().item<double>();
+  auto grad = [&](int64_t y0, int64_t x0, int64_t y1, int64_t x1) {
+    double g = 0;
+    for (int c = 0; c < 3; ++c) g += std::abs(ia[0][c][y0][x0] - ia[0][c][y1][x1]) / 3;
+    return g;
+  };
+  double sx = 0, sy = 0;
+  for (int64_t y = 0; y < h; ++y)
+    for (int64_t x = 1; x + 1 < w; ++x) {
+      const double dxx = std::abs(da[0][0][y][x - 1] - 2 * da[0][0][y][x] + da[0][0][y][x + 1]) / mean;
+      sx += dxx * std::exp(-(grad(y, x - 1, y, x) + grad(y, x, y, x + 1)) / 2);
+    }
+  for (int64_t y = 1; y + 1 < h; ++y)
+    for (int64_t x = 0; x < w; ++x) {
+      const double dyy = std::abs(da[0][0][y - 1][x] - 2 * da[0][0][y][x] + da[0][0][y + 1][x]) / mean;
+      sy += dyy * std::exp(-(grad(y - 1, x, y, x) + grad(y, x, y + 1, x)) / 2);
+    }
+  const double expected = sx / static_cast<double>(h * (w - 2)) + sy / static_cast<double>((h - 2) * w);
+  EXPECT_NEAR(EdgeAwareSmoothness2(d, image).item<double>(), expected, 1e-6);
+}
+
 TEST(Networks, OutputShapesAndRanges) {
   at::manual_seed(1);
   DepthNet depth;

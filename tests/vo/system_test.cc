@@ -205,10 +205,12 @@ class TrueDepthAndPose : public Predictor {
     PairPrediction p;
     p.second_from_first = SE3(SO3(), Vec3(error_m_, 0, 0)) * seq_.WorldFromLeft(second.index).inverse() *
                           seq_.WorldFromLeft(first.index);
+    p.information = information;
     ++calls;
     return p;
   }
   int calls = 0;
+  Mat6 information = Mat6::Identity();
 
  private:
   const SyntheticSequence& seq_;
@@ -242,6 +244,39 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
       EXPECT_EQ(predicted_won, 0) << "a pose 5 m off never wins";
       EXPECT_GE(tried, 22);
     }
+  }
+}
+
+// The deep-pose prior in tracking: from the second tracked frame on (the first has no previous
+// estimate to start from other than the keyframe itself, which counts) every frame has it, and
+// with the true relative poses, held tightly (1 mm, 0.01 degrees), the track stays on the truth
+// (within the keyframes' own bundle-adjustment error, 1-2 cm here: the image constrains a frame's
+// pose far more than a millimetre prior does, so the prior changes little on a textured road).
+TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
+  const SyntheticSequence seq(ShortRoad(12), 2);
+  TrueDepthAndPose predictor(seq, 0.0);
+  Vec6 sigma;
+  sigma << Vec3::Constant(0.001), Vec3::Constant(0.0002);
+  predictor.information = sigma.cwiseInverse().cwiseAbs2().asDiagonal();
+  VoOptions vo;
+  vo.window.depth_prior_sigma = 0.01;
+  vo.tracker.pose_prior_weight = 1.0;
+  VisualOdometry system(seq.rig().left(), vo, &predictor);
+  for (size_t i = 0; i < 12; ++i) {
+    const SyntheticFrame f = seq.Render(i, false);
+    const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+    if (i == 0) continue;
+    EXPECT_EQ(s.status, "ok") << i;
+    EXPECT_TRUE(s.pose_prior) << i;
+    EXPECT_FALSE(s.pose_predicted) << "pose_hypothesis is off";
+  }
+  const Trajectory poses = system.Poses();
+  system.Finish();
+  EXPECT_EQ(predictor.calls, 11);
+  const SE3 first_inv = seq.WorldFromLeft(0).inverse();
+  for (size_t i = 0; i < poses.size(); ++i) {
+    const SE3 truth = first_inv * seq.WorldFromLeft(i);
+    EXPECT_LT((poses[i].world_from_cam.translation() - truth.translation()).norm(), 0.025) << i;
   }
 }
 

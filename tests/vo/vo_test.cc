@@ -2,6 +2,9 @@
 // coarse tracker recovering known motion on rendered frames.
 #include <cmath>
 #include <memory>
+#include <random>
+
+#include <Eigen/Eigenvalues>
 
 #include "tests/test_util.h"
 #include "tests/vo/analytic_image.h"
@@ -284,6 +287,79 @@ TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
   // Deterministic: the same bits again.
   const TrackResult again = tracker.Track(*p.cur, {bad, SE3::Exp(perturbation) * truth});
   EXPECT_EQ(again.cur_from_ref.matrix(), r.cur_from_ref.matrix());
+}
+
+// The deep-pose prior of the front end: Sigma = Sigma_pred + Ad(P) Sigma_last Ad(P)^T for
+// cur = P * last, against samples of the composition.
+TEST(CoarseTracker, TheComposedPosePriorPropagatesTheCovariance) {
+  const SE3 last(SO3::Exp(Vec3(0.1, -0.2, 0.05)), Vec3(0.3, -0.1, 2.0));
+  const SE3 motion(SO3::Exp(Vec3(0.02, 0.17, -0.01)), Vec3(0.1, 0.05, 1.0));
+  Vec6 last_sigma, motion_sigma;
+  last_sigma << 0.01, 0.02, 0.015, 0.004, 0.002, 0.003;
+  motion_sigma << 0.03, 0.01, 0.02, 0.002, 0.005, 0.001;
+  const Mat6 last_information = last_sigma.cwiseInverse().cwiseAbs2().asDiagonal();
+  const Mat6 motion_information = motion_sigma.cwiseInverse().cwiseAbs2().asDiagonal();
+  const TrackPrior prior = ComposePosePrior(last, last_information, motion, motion_information);
+  EXPECT_LT((prior.cur_from_ref.matrix() - (motion * last).matrix()).norm(), 1e-12);
+  // An exact previous pose leaves the prediction's information as it is.
+  EXPECT_LT((ComposePosePrior(last, Mat6::Zero(), motion, motion_information).information - motion_information).norm(),
+            1e-6 * motion_information.norm());
+  std::mt19937_64 rng = testing::SeededRng();
+  std::normal_distribution<double> n(0.0, 1.0);
+  const int samples = 40000;
+  Mat6 covariance = Mat6::Zero();
+  const SE3 mean_inverse = prior.cur_from_ref.inverse();
+  for (int i = 0; i < samples; ++i) {
+    Vec6 e1, e2;
+    for (int k = 0; k < 6; ++k) e1(k) = last_sigma(k) * n(rng), e2(k) = motion_sigma(k) * n(rng);
+    const Vec6 e = (SE3::Exp(e2) * motion * SE3::Exp(e1) * last * mean_inverse).Log();
+    covariance += e * e.transpose() / samples;
+  }
+  const Mat6 predicted = prior.information.inverse();
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) {
+      const double scale = std::sqrt(predicted(r, r) * predicted(c, c));
+      EXPECT_NEAR(covariance(r, c), predicted(r, c), 0.05 * scale) << r << "," << c;
+    }
+  }
+}
+
+// The prior pulls the estimate towards its mean as its weight grows, weight 0 changes nothing, and
+// the reported information is the image's plus the prior's.
+TEST(CoarseTracker, APosePriorPullsTowardsItsMeanByItsWeight) {
+  const RenderedPair p = Render("road", 10, 11, 4);
+  const std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  TrackPrior prior;
+  prior.cur_from_ref = SE3(SO3(), Vec3(0.05, 0, 0)) * truth;  // 5 cm to the side.
+  Vec6 sigma;
+  sigma << 0.01, 0.01, 0.01, 0.001, 0.001, 0.001;
+  prior.information = sigma.cwiseInverse().cwiseAbs2().asDiagonal();
+  const auto track = [&](double weight, const TrackPrior* with) {
+    TrackerOptions o;
+    o.pose_prior_weight = weight;
+    CoarseTracker tracker(o);
+    tracker.SetReference(p.ref, points);
+    const TrackResult r = tracker.Track(*p.cur, {SE3()}, AffineBrightness(), 0.0, with);
+    EXPECT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
+    return r;
+  };
+  const TrackResult none = track(0.0, nullptr), zero = track(0.0, &prior);
+  EXPECT_EQ(none.cur_from_ref.matrix(), zero.cur_from_ref.matrix());
+  EXPECT_LT((none.cur_from_ref * truth.inverse()).translation().norm(), 0.01);
+  const auto off_prior = [&](const TrackResult& r) {
+    return (r.cur_from_ref * prior.cur_from_ref.inverse()).translation().norm();
+  };
+  const TrackResult weak = track(1.0, &prior), strong = track(1000.0, &prior);
+  EXPECT_LT(off_prior(weak), off_prior(none));
+  EXPECT_LT(off_prior(strong), off_prior(weak));
+  EXPECT_LT(off_prior(strong), 0.01);
+  // Information: the image's (re-linearized at the estimate) plus the weighted prior's.
+  const Mat6 added = weak.information - weak.photometric_information;
+  EXPECT_LT((added - prior.information).norm(), 0.05 * prior.information.norm());
+  EXPECT_LT((none.information - none.photometric_information).norm(), 1e-9 * none.information.norm());
+  const Eigen::SelfAdjointEigenSolver<Mat6> eig(none.photometric_information);
+  EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
 }
 
 TEST(CoarseTracker, ReportsLossOnAnUnrelatedImage) {
