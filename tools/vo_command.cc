@@ -188,6 +188,7 @@ Json StatsJson(const FrameStats& s) {
               {"timestamp", s.timestamp},
               {"keyframe", s.keyframe},
               {"status", s.status},
+              {"reason", s.reason},
               {"rmse", s.rmse},
               {"residuals", s.residuals},
               {"inlier_ratio", s.inlier_ratio},
@@ -196,6 +197,8 @@ Json StatsJson(const FrameStats& s) {
               {"hypothesis", s.hypothesis},
               {"pose_predicted", s.pose_predicted},
               {"pose_prior", s.pose_prior},
+              {"weakest_sigma", s.weakest_sigma},
+              {"motion_jump", s.motion_jump},
               {"pose_factor", s.pose_factor},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
@@ -308,7 +311,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   };
   InstallInterruptHandler();
   ProgressBar progress("vo", static_cast<long>(last - first));
-  int lost = 0, keyframes = 0;
+  int lost = 0, keyframes = 0, reported_failures = 0;
   double ms_tracking = 0, ms_trace = 0, ms_backend = 0;
   size_t stopped_at = last;
   try {
@@ -339,7 +342,15 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
       line["frame"] = i;  // The dataset's index (the VO counts the frames it was given).
       stats.AppendLine(line.dump() + "\n");
       stream_pose(s.timestamp, last_pose.world_from_cam);
-      lost += s.status == "lost" || s.status == "diverged";
+      const bool failed = s.status == "lost" || s.status == "diverged" || s.status == "degenerate";
+      lost += failed;
+      // Each frame that did not track is said (the first ones; then only counted): it takes the
+      // motion prior's pose and becomes a keyframe with new predicted depth.
+      if (failed && ++reported_failures <= 10) {
+        D3VO_LOG(Warning) << "frame " << i << ": " << s.status << " (" << s.reason
+                          << "); continuing from the motion prior's pose with a new keyframe"
+                          << (reported_failures == 10 ? " (further such frames are only counted)" : "");
+      }
       keyframes += s.keyframe;
       ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_backend += s.ms_backend;
       std::ostringstream status;
@@ -364,11 +375,14 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << (out / "poses.txt").string();
   if (n > 0 && 2 * static_cast<size_t>(lost) > n) {
     D3VO_LOG(Error) << "vo: FAILED: " << lost << " of " << n
-                    << " frames were lost or diverged; the poses are not a usable trajectory (exit code "
+                    << " frames were lost, diverged or degenerate; the poses are not a usable trajectory (exit code "
                     << kExitRunFailed << ")";
     return kExitRunFailed;
   }
-  if (lost > 0) D3VO_LOG(Warning) << "vo: " << lost << " of " << n << " frames were lost or diverged";
+  if (lost > 0) {
+    D3VO_LOG(Warning) << "vo: " << lost << " of " << n
+                      << " frames were lost, diverged or degenerate (frames.jsonl: status, reason)";
+  }
   if (stopped_at < last) {
     std::ostringstream what;
     what << "vo: interrupted before frame " << stopped_at << "; the poses of the " << n + skipped

@@ -1,6 +1,8 @@
 #include "vo/coarse_tracker.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 
 #include <Eigen/Eigenvalues>
@@ -58,6 +60,14 @@ TrackPrior ComposePosePrior(const SE3& last_from_ref, const Mat6& last_informati
   return prior;
 }
 
+double WeakestDirectionSigma(const Mat6& information, double depth) {
+  Vec6 scale;
+  scale << 1, 1, 1, Vec3::Constant(1.0 / std::max(depth, 1e-6));
+  const Mat6 scaled = scale.asDiagonal() * information * scale.asDiagonal();
+  const double smallest = Eigen::SelfAdjointEigenSolver<Mat6>(scaled, Eigen::EigenvaluesOnly).eigenvalues()(0);
+  return smallest > 0 ? 1.0 / std::sqrt(smallest) : std::numeric_limits<double>::infinity();
+}
+
 CoarseTracker::CoarseTracker(const TrackerOptions& options) : options_(options) { options_.Check("tracker"); }
 
 void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const std::vector<TrackPoint>& points) {
@@ -66,6 +76,14 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
   const int levels =
       options_.levels > 0 ? std::min(options_.levels, reference_->num_levels()) : reference_->num_levels();
   levels_.assign(levels, {});
+  std::vector<double> depths;
+  for (const TrackPoint& p : points) {
+    if (p.idepth > 0 && std::isfinite(p.idepth)) depths.push_back(1.0 / p.idepth);
+  }
+  if (!depths.empty()) {
+    std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
+    median_depth_ = depths[depths.size() / 2];
+  }
   for (int l = 0; l < levels; ++l) {
     const PinholeCamera& cam = reference_->camera(l);
     const GradientImage& image = reference_->level(l);
@@ -234,6 +252,7 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
       LevelSystem photometric = current;
       if (with_pose_prior) photometric = Linearize(frame, 0, cur_from_ref, affine, true);
       result.photometric_information = pose_information(photometric.h);
+      result.weakest_sigma = WeakestDirectionSigma(result.photometric_information, median_depth_);
     }
   }
   result.cur_from_ref = cur_from_ref;

@@ -99,9 +99,17 @@ struct TrackResult {
   // The same without the prior: what the image alone constrains (its smallest eigenvalue tells a
   // degenerate view).
   Mat6 photometric_information = Mat6::Zero();
+  // The image's weakest constraint: the standard deviation (metres) along the least constrained
+  // direction of photometric_information, rotations counted as the displacement they cause at the
+  // reference points' median depth. Large on a degenerate view (few or one-sided points).
+  double weakest_sigma = 0.0;
   std::string reason;  // Why it is not kOk.
 };
 const char* StatusName(TrackResult::Status status);
+
+// The standard deviation along the least constrained direction of a pose information matrix
+// ([v; w]), rotations scaled by `depth` (metres) so that both count as displacements.
+double WeakestDirectionSigma(const Mat6& information, double depth);
 
 class CoarseTracker {
  public:
@@ -110,6 +118,7 @@ class CoarseTracker {
   // The keyframe and its points. Points outside the image or with idepth <= 0 are ignored.
   void SetReference(std::shared_ptr<const Frame> reference, const std::vector<TrackPoint>& points);
   const Frame* reference() const { return reference_.get(); }
+  double reference_median_depth() const { return median_depth_; }
 
   // Aligns `frame` from each hypothesis (cur_from_ref) in turn and keeps the best (lowest RMSE);
   // stops at the first that tracks with an RMSE below `good_enough_rmse` (0: tries them all).
@@ -143,6 +152,7 @@ class CoarseTracker {
   TrackerOptions options_;
   std::shared_ptr<const Frame> reference_;
   std::vector<std::vector<LevelPoint>> levels_;  // Per level: pattern pixels of the points.
+  double median_depth_ = 1.0;                     // Of the reference points (metres).
 };
 
 }  // namespace d3vo

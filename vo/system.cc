@@ -1,5 +1,7 @@
 #include "vo/system.h"
 
+#include <sstream>
+
 #include <algorithm>
 #include <cmath>
 #include <tuple>
@@ -34,6 +36,9 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
   CheckOneOf(prefix, "threading", threading, {"single", "split"});
   CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
+  CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
+  CheckRange(prefix, "max_motion_jump", max_motion_jump, 0.0, 1e6);
+  CheckRange(prefix, "min_motion_jump", min_motion_jump, 0.0, 1e6);
   CheckRange(prefix, "max_queued_frames", max_queued_frames, 1, 1000);
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
@@ -504,13 +509,52 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now());
     stats.status = StatusName(r.status);
     stats.rmse = r.rmse;
+    stats.reason = r.reason;
+    stats.weakest_sigma = r.weakest_sigma;
     stats.residuals = r.residuals;
     stats.inlier_ratio = r.inlier_ratio;
     stats.tracker_iterations = r.iterations;
     stats.hypotheses_tried = r.hypotheses_tried;
     stats.hypothesis = r.hypothesis;
     stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
-    const bool ok = r.status == TrackResult::Status::kOk;
+    bool ok = r.status == TrackResult::Status::kOk;
+    // The motion prior: the predicted relative pose, else constant velocity (known once two frames
+    // before this one were tracked).
+    const bool have_velocity = records_.size() >= 2 && last_rmse_ > 0;
+    std::optional<SE3> expected_motion;
+    if (pair) {
+      expected_motion = pair->second_from_first;
+    } else if (have_velocity) {
+      expected_motion = velocity;
+    }
+    if (ok) {
+      const double depth = tracker_.reference_median_depth();
+      const auto displacement = [&](const SE3& m) {
+        return m.translation().norm() + depth * RotationAngle(m.rotation());
+      };
+      std::ostringstream why;
+      if (expected_motion) {
+        const SE3 tracked_motion = r.cur_from_ref * (last_cw * ref_cw.inverse()).inverse();
+        stats.motion_jump = displacement(tracked_motion * expected_motion->inverse());
+        const double limit = options_.max_motion_jump * displacement(*expected_motion) + options_.min_motion_jump;
+        if (options_.max_motion_jump > 0 && stats.motion_jump > limit) {
+          why << "tracked motion " << stats.motion_jump << " m from the motion prior (limit " << limit << " m)";
+        }
+      }
+      if (options_.degenerate_sigma > 0 && r.weakest_sigma > options_.degenerate_sigma) {
+        why << (why.tellp() > 0 ? "; " : "") << "the image constrains the pose to " << r.weakest_sigma
+            << " m along its weakest direction (limit " << options_.degenerate_sigma << " m)";
+      }
+      if (why.tellp() > 0) {
+        ok = false;
+        stats.status = "degenerate";
+        stats.reason = why.str();
+      }
+    }
+    // A frame that did not track takes the motion prior's pose.
+    if (!ok && expected_motion) {
+      hypotheses[0] = *expected_motion * last_cw * ref_cw.inverse();
+    }
     last_rmse_ = ok ? r.rmse : -1;
     last_affine_ = r.affine;
     last_affine_reference_ = ok ? reference_id_ : -1;

@@ -72,6 +72,16 @@ struct VoOptions {
   // D3VO's deep pose in the front end: the predictor's relative pose from the previous frame (PoseNet)
   // is the first motion hypothesis, before constant velocity and no motion (false: DSO's).
   bool pose_hypothesis = false;
+  // Degenerate tracking: a frame whose image constrains its pose along some direction with a
+  // standard deviation above `degenerate_sigma` metres (TrackResult::weakest_sigma; 0: no check),
+  // or whose tracked motion is further from the motion prior (the predictor's relative pose, else
+  // constant velocity) than `max_motion_jump` x the prior's motion + `min_motion_jump` metres
+  // (rotations counted at the reference points' median depth; max_motion_jump 0: no check), is
+  // reported "degenerate" and takes the prior's pose; then, as after a lost frame, a new keyframe
+  // starts from it with new predicted depth.
+  double degenerate_sigma = 0.02;
+  double max_motion_jump = 0.5;
+  double min_motion_jump = 0.05;
   int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
   PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
@@ -89,6 +99,9 @@ struct VoOptions {
     v("threading", threading);
     v("track_against", track_against);
     v("pose_hypothesis", pose_hypothesis);
+    v("degenerate_sigma", degenerate_sigma);
+    v("max_motion_jump", max_motion_jump);
+    v("min_motion_jump", min_motion_jump);
     v("max_queued_frames", max_queued_frames);
     v("selector", selector);
     v("tracker", tracker);
@@ -104,8 +117,11 @@ struct FrameStats {
   size_t source_index = 0;  // The frame's index in its dataset (as given to AddFrame).
   double timestamp = 0.0;
   bool keyframe = false;
-  std::string status;  // ok | lost | diverged | first
+  std::string status;  // ok | lost | diverged | degenerate | first
+  std::string reason;  // Why the status is not ok (empty otherwise).
   double rmse = 0.0;   // Tracking RMSE (grey levels).
+  double weakest_sigma = 0.0;  // The image's weakest pose constraint (TrackResult::weakest_sigma, metres).
+  double motion_jump = 0.0;    // Distance of the tracked motion from the motion prior (metres; see degenerate_sigma).
   int residuals = 0;
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;

@@ -280,6 +280,62 @@ TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
   }
 }
 
+// Degenerate tracking, detected and recovered from: from frame 6 on the images are plain grey
+// but for one small patch (a camera facing a plain wall with one poster), so the points constrain
+// the pose poorly. Those frames are reported "degenerate" with the reason, take the predicted
+// pose, and the trajectory stays on the truth.
+TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
+  const SyntheticSequence seq(ShortRoad(14), 2);
+  struct Run {
+    int degenerate = 0;
+    double last_error = 0;
+  };
+  const auto run = [&](bool detect) {
+    TrueDepthAndPose predictor(seq, 0.0);
+    Vec6 sigma;
+    sigma << Vec3::Constant(0.01), Vec3::Constant(0.001);
+    predictor.information = sigma.cwiseInverse().cwiseAbs2().asDiagonal();
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.01;
+    vo.window.pose_factor_weight = 1.0;
+    if (!detect) vo.degenerate_sigma = 0, vo.max_motion_jump = 0;
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    Run result;
+    for (size_t i = 0; i < 14; ++i) {
+      SyntheticFrame f = seq.Render(i, false);
+      const int w = f.left_grey.width(), h = f.left_grey.height();
+      for (int y = 0; y < h && i >= 6; ++y)
+        for (int x = 0; x < w; ++x) {
+          if (std::abs(x - w / 2) > 20 || std::abs(y - h / 2) > 20) f.left_grey.at(x, y) = 128.0f;
+        }
+      const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+      if (i == 0) continue;
+      if (i < 6 || !detect) {
+        // Without the check the degenerate frames say "ok" too: the silent failure.
+        EXPECT_EQ(s.status, "ok") << i;
+        EXPECT_GT(s.inlier_ratio, 0.9) << i;
+      }
+      if (i >= 6) EXPECT_GT(s.weakest_sigma, vo.degenerate_sigma) << i;
+      if (s.status == "degenerate") {
+        ++result.degenerate;
+        EXPECT_NE(s.reason.find("weakest direction"), std::string::npos) << s.reason;
+      }
+    }
+    const Trajectory poses = system.Poses();
+    system.Finish();
+    const SE3 truth = seq.WorldFromLeft(0).inverse() * seq.WorldFromLeft(13);
+    result.last_error = (poses.back().world_from_cam.translation() - truth.translation()).norm();
+    return result;
+  };
+  const Run with = run(true), without = run(false);
+  std::cout << "degenerate view: last frame " << with.last_error << " m off with the check, " << without.last_error
+            << " m without\n";
+  EXPECT_EQ(with.degenerate, 8);  // Frames 6..13.
+  EXPECT_EQ(without.degenerate, 0);
+  EXPECT_GT(without.last_error, 3.0);
+  EXPECT_LT(with.last_error, 0.25 * without.last_error);
+}
+
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
   const RunResult r = RunOn("road", 500, 320, 160);
   Report("road", r);

@@ -1,6 +1,7 @@
 // The VO's front end: residual Jacobians against an analytic image, pixel selection, and the
 // coarse tracker recovering known motion on rendered frames.
 #include <cmath>
+#include <iostream>
 #include <memory>
 #include <random>
 
@@ -360,6 +361,39 @@ TEST(CoarseTracker, APosePriorPullsTowardsItsMeanByItsWeight) {
   EXPECT_LT((none.information - none.photometric_information).norm(), 1e-9 * none.information.norm());
   const Eigen::SelfAdjointEigenSolver<Mat6> eig(none.photometric_information);
   EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+}
+
+// A degenerate view: the same frame pair tracked with points spread over the image and with the
+// points of one small patch only. The patch's fit can be good (low RMSE, every residual an inlier)
+// while the pose is barely constrained; weakest_sigma says so.
+TEST(CoarseTracker, TheWeakestDirectionTellsADegenerateView) {
+  const RenderedPair p = Render("room", 10, 11, 4);
+  const std::vector<TrackPoint> all = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
+  Vec2 centre = Vec2::Zero();
+  for (const TrackPoint& t : all) centre += t.uv / static_cast<double>(all.size());
+  std::vector<TrackPoint> patch;
+  for (const TrackPoint& t : all) {
+    if ((t.uv - centre).cwiseAbs().maxCoeff() < 30) patch.push_back(t);
+  }
+  ASSERT_GE(patch.size(), 30u);
+  const auto track = [&](const std::vector<TrackPoint>& points) {
+    TrackerOptions o;
+    o.min_residuals = 50;
+    CoarseTracker tracker(o);
+    tracker.SetReference(p.ref, points);
+    const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+    return tracker.Track(*p.cur, {truth});
+  };
+  const TrackResult spread = track(all), local = track(patch);
+  std::cout << "weakest sigma: " << spread.weakest_sigma << " m with " << all.size() << " points, "
+            << local.weakest_sigma << " m with " << patch.size() << " in one patch\n";
+  EXPECT_GT(local.weakest_sigma, 20 * spread.weakest_sigma);
+  EXPECT_LT(spread.weakest_sigma, 0.005);
+  // Scaling: the information of rotations counted at the depth; a diagonal case by hand.
+  Mat6 info = Mat6::Identity() * 1e4;
+  info(4, 4) = 1e2;  // 0.1 rad sigma about y ...
+  EXPECT_NEAR(WeakestDirectionSigma(info, 2.0), 0.2, 1e-9);  // ... is 0.2 m at 2 m.
+  EXPECT_TRUE(std::isinf(WeakestDirectionSigma(Mat6::Zero(), 1.0)));
 }
 
 TEST(CoarseTracker, ReportsLossOnAnUnrelatedImage) {
