@@ -21,6 +21,7 @@ void OracleOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "uncertainty_floor", uncertainty_floor, 0.0, 1e6);
   CheckRange(prefix, "pose_translation_noise", pose_translation_noise, 0.0, 100.0);
   CheckRange(prefix, "pose_rotation_noise", pose_rotation_noise, 0.0, 3.0);
+  CheckRange(prefix, "pose_scale", pose_scale, 0.1, 10.0);
 }
 
 OracleOptions OracleOptions::Preset(const std::string& name) {
@@ -129,7 +130,8 @@ std::optional<PairPrediction> OraclePredictor::PredictPair(const PredictorFrame&
   D3VO_CHECK_AS(DataError, first.index < n && second.index < n,
                 "the oracle has ground truth for " << n << " frames, asked for frames " << first.index << ", "
                                                    << second.index);
-  const SE3 truth = gt_.poses()[second.index].world_from_cam.inverse() * gt_.poses()[first.index].world_from_cam;
+  SE3 truth = gt_.poses()[second.index].world_from_cam.inverse() * gt_.poses()[first.index].world_from_cam;
+  truth.translation() *= options_.pose_scale;
   Rng draws(Hash(options_.seed, first.index * 1000003ull + second.index, 7));
   Vec6 xi;
   for (int k = 0; k < 3; ++k) xi[k] = options_.pose_translation_noise * draws.Normal();

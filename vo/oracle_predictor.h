@@ -31,6 +31,9 @@ struct OracleOptions {
   // true affine brightness of the exposures.
   double pose_translation_noise = 0.0;  // Metres (per axis).
   double pose_rotation_noise = 0.0;     // Radians (per axis).
+  // Scale error of the predicted translations (a network whose poses, like its depth, are a few
+  // percent off the metric scale); 1: none.
+  double pose_scale = 1.0;
   // The right depth shares the left depth's smooth bias (a network predicts both from one image,
   // so their errors are alike); its per-pixel noise and holes are drawn on their own. false: all
   // drawn independently (what virtual stereo would gain from an independent second estimate).
@@ -49,6 +52,7 @@ struct OracleOptions {
     v("uncertainty_floor", uncertainty_floor);
     v("pose_translation_noise", pose_translation_noise);
     v("pose_rotation_noise", pose_rotation_noise);
+    v("pose_scale", pose_scale);
     v("right_shares_bias", right_shares_bias);
     v("seed", seed);
   }

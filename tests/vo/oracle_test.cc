@@ -182,6 +182,14 @@ TEST(Oracle, PairPredictionIsTheTruePoseWithTheConfiguredNoise) {
   }
   EXPECT_NEAR(Std(errors), 0.05, 0.015);
   EXPECT_NEAR(oracle.PredictPair(first, second)->information(0, 0), 1.0 / (0.05 * 0.05), 1e-6);
+  // A scale error of the predicted translations (rotation untouched).
+  OracleOptions scaled;
+  scaled.pose_scale = 1.03;
+  first.index = 2, second.index = 3;
+  OraclePredictor scaled_oracle(*r->gt, 0.54, scaled);
+  const SE3 s = scaled_oracle.PredictPair(first, second)->second_from_first;
+  EXPECT_LT((s.translation() - 1.03 * truth.translation()).norm(), 1e-9);
+  EXPECT_LT(RotationAngle(s.rotation() * truth.rotation().inverse()), 1e-9);
 }
 
 }  // namespace

@@ -2,6 +2,8 @@
 // poses back to the truth, keeps them through marginalization, and is deterministic.
 #include "vo/window.h"
 
+#include <ceres/ceres.h>
+
 #include <cmath>
 #include <iostream>
 #include <memory>
@@ -471,6 +473,227 @@ TEST(VirtualStereo, PointGradientMatchesFiniteDifferences) {
   for (const WindowPoint& p : ba.points()) plain.AddPoint(p.host_id, p.uv, p.idepth, p.idepth_prior);
   const VecX g_plain = plain.Gradient();
   EXPECT_GT((g.tail(points) - g_plain.tail(points)).cwiseAbs().maxCoeff(), 0.05 * largest);
+}
+
+}  // namespace
+}  // namespace d3vo
+
+namespace d3vo {
+namespace {
+
+// An independent reference for the backend: Ceres, with the window's residuals written out as
+// separate cost functions (one per pattern pixel, Huber scaled by the pixel's weight, depth priors,
+// pose factors) and differentiated numerically, must reach the minimum the hand-written
+// Levenberg-Marquardt (analytic Jacobians, Schur complement) reaches from the same start.
+// Keyframe k's pose as the reference parametrizes it: cam_from_world = Exp(delta) * start.
+SE3 Moved(const double* delta, const SE3& start) {
+  Vec6 d;
+  for (int i = 0; i < 6; ++i) d(i) = delta[i];
+  return SE3::Exp(d) * start;
+}
+
+// One pattern pixel of one point in one target keyframe: r = I_t(p_t) - (e^a I_h + b).
+struct PixelCost {
+  const WindowPoint* point;
+  int pixel;
+  const Frame* target;
+  SE3 host_start, target_start;
+  double outside = 0;  // The residual of a pixel that leaves the image (the window's outlier cost).
+  bool operator()(const double* host_delta, const double* target_delta, const double* host_ab,
+                  const double* target_ab, const double* idepth, double* residual) const {
+    const SE3 t_th = Moved(target_delta, target_start) * Moved(host_delta, host_start).inverse();
+    const AffineBrightness rel =
+        AffineBrightness::Relative(host_ab[0], host_ab[1], target_ab[0], target_ab[1]).WithScale();
+    PixelResidual res;
+    if (!EvaluatePixelResidual(target->camera(0), target->level(0), t_th.rotation().matrix(), t_th.translation(),
+                               point->rays[pixel], idepth[0] * point->idepth_ratio[pixel],
+                               point->host_intensity[pixel], rel, false, &res, 2.0)) {
+      residual[0] = outside;
+      return true;
+    }
+    residual[0] = res.r;
+    return true;
+  }
+};
+
+struct DepthPriorCost {
+  double prior, sqrt_weight;
+  bool operator()(const double* idepth, double* residual) const {
+    residual[0] = sqrt_weight * (idepth[0] - prior);
+    return true;
+  }
+};
+
+// e = Log(T_second T_first^-1 Z^-1), whitened by the factor's information (times its weight).
+struct PoseFactorCost {
+  SE3 first_start, second_start, measured_inverse;
+  Mat6 sqrt_information;
+  bool operator()(const double* first_delta, const double* second_delta, double* residual) const {
+    const Vec6 e =
+        (Moved(second_delta, second_start) * Moved(first_delta, first_start).inverse() * measured_inverse).Log();
+    const Vec6 whitened = sqrt_information * e;
+    for (int i = 0; i < 6; ++i) residual[i] = whitened(i);
+    return true;
+  }
+};
+
+TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
+  const Keyframes kfs = RenderKeyframes({0, 2, 4});
+  WindowOptions options;
+  options.iterations = 60;
+  options.min_relative_decrease = 0;
+  options.outlier_threshold = 500, options.outlier_factor = 100, options.outlier_min = 500;  // Every block counts.
+  options.pose_factor_weight = 1.0;
+  WindowedBundleAdjustment ba(options);
+  const int nk = 3;
+  std::vector<SE3> truth;
+  std::vector<const Frame*> frames;
+  for (int i = 0; i < nk; ++i) {
+    truth.push_back(TrueCamFromWorld(kfs, i));
+    frames.push_back(kfs.frames[i].get());
+  }
+  const auto cam_of = [&](int i) -> const PinholeCamera& { return kfs.frames[i]->camera(0); };
+  // Start a little off the true poses (the first holds the gauge), with the true depth.
+  for (int i = 0; i < nk; ++i) {
+    const Vec6 off = (Vec6() << 0.01, -0.008, 0.006, 0.002, 0.0015, -0.001).finished() * (i % 2 ? 1.0 : -1.0);
+    ba.AddKeyframe(kfs.frames[i], kfs.frames[i]->id(), i == 0 ? truth[0] : SE3::Exp(off) * truth[i], 0.0, 0.0);
+  }
+  // Points seen well inside every other keyframe (so that no pattern pixel leaves an image while
+  // the two optimizers move: the window re-decides which pixels count, the reference cannot).
+  for (int i = 0; i < nk; ++i) {
+    PixelSelectorOptions o;
+    o.target_points = 150;
+    for (const SelectedPixel& sp : SelectPixels(*kfs.frames[i], o)) {
+      const float z = kfs.rendered[i].left_depth.at(static_cast<int>(sp.uv.x()), static_cast<int>(sp.uv.y()));
+      if (!(z > 0)) continue;
+      const Vec3 x = cam_of(i).Unproject(sp.uv, z);
+      bool inside = true;
+      for (int t = 0; t < nk && inside; ++t) {
+        Vec2 uv;
+        inside = t == i || (cam_of(t).Project(truth[t] * truth[i].inverse() * x, &uv) && cam_of(t).InImage(uv, 12));
+      }
+      if (inside) ba.AddPoint(kfs.frames[i]->id(), sp.uv, 1.0 / z, 1.0 / z, &kfs.rendered[i].left_depth);
+    }
+  }
+  PoseFactor factor;  // Keyframes 1 and 2, measured 1 cm off, held at 2 cm / 0.3 degrees.
+  factor.first_id = kfs.frames[1]->id(), factor.second_id = kfs.frames[2]->id();
+  factor.second_from_first = SE3(SO3(), Vec3(0.01, 0, 0)) * truth[2] * truth[1].inverse();
+  factor.information = (Vec6() << 2500, 2500, 2500, 4e4, 4e4, 4e4).finished().asDiagonal();
+  ba.AddPoseFactor(factor);
+
+  // The reference problem, from the same start.
+  const std::vector<WindowKeyframe> start = ba.keyframes();
+  const std::vector<WindowPoint> points = ba.points();
+  std::vector<std::array<double, 6>> delta(nk, {0, 0, 0, 0, 0, 0});
+  std::vector<std::array<double, 2>> ab(nk);
+  for (int k = 0; k < nk; ++k) ab[k] = {start[k].a, start[k].b};
+  std::vector<double> idepth(points.size());
+  for (size_t i = 0; i < points.size(); ++i) idepth[i] = points[i].idepth;
+  ceres::Problem problem;
+  int pixels = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const WindowPoint& p = points[i];
+    const int h = ba.KeyframeIndex(p.host_id);
+    for (int t = 0; t < nk; ++t) {
+      if (t == h) continue;
+      // The pixels the window uses at the start: those inside the target, in blocks with at least
+      // half of the pattern inside.
+      const SE3 t_th = start[t].cam_from_world * start[h].cam_from_world.inverse();
+      std::vector<int> inside;
+      for (int j = 0; j < kPatternSize; ++j) {
+        PixelResidual res;
+        if (EvaluatePixelResidual(frames[t]->camera(0), frames[t]->level(0), t_th.rotation().matrix(),
+                                  t_th.translation(), p.rays[j], p.idepth * p.idepth_ratio[j], p.host_intensity[j],
+                                  AffineBrightness::Relative(start[h].a, start[h].b, start[t].a, start[t].b).WithScale(),
+                                  false, &res, 2.0)) {
+          inside.push_back(j);
+        }
+      }
+      if (static_cast<int>(inside.size()) < kPatternSize / 2) continue;
+      for (int j : inside) {
+        auto* cost = new ceres::NumericDiffCostFunction<PixelCost, ceres::CENTRAL, 1, 6, 6, 2, 2, 1>(new PixelCost{
+            &points[i], j, frames[t], start[h].cam_from_world, start[t].cam_from_world, options.outlier_threshold});
+        problem.AddResidualBlock(cost,
+                                 new ceres::ScaledLoss(new ceres::HuberLoss(options.huber), p.weight[j],
+                                                       ceres::TAKE_OWNERSHIP),
+                                 delta[h].data(), delta[t].data(), ab[h].data(), ab[t].data(), &idepth[i]);
+        ++pixels;
+      }
+    }
+    const double sigma = options.depth_prior_sigma * p.idepth_prior;
+    problem.AddResidualBlock(new ceres::NumericDiffCostFunction<DepthPriorCost, ceres::CENTRAL, 1, 1>(
+                                 new DepthPriorCost{p.idepth_prior, std::sqrt(options.depth_prior_weight) / sigma}),
+                             nullptr, &idepth[i]);
+  }
+  const double scale = options.pose_factor_weight * options.residual_sigma * options.residual_sigma;
+  const Mat6 sqrt_information = (scale * factor.information).llt().matrixU();
+  problem.AddResidualBlock(new ceres::NumericDiffCostFunction<PoseFactorCost, ceres::CENTRAL, 6, 6, 6>(
+                               new PoseFactorCost{start[1].cam_from_world, start[2].cam_from_world,
+                                                  factor.second_from_first.inverse(), sqrt_information}),
+                           nullptr, delta[1].data(), delta[2].data());
+  // The gauge: the window holds keyframe 0 with a 1e8 prior, the reference holds it fixed.
+  problem.SetParameterBlockConstant(delta[0].data());
+  problem.SetParameterBlockConstant(ab[0].data());
+  ceres::Solver::Options solver;
+  solver.linear_solver_type = ceres::DENSE_SCHUR;
+  solver.max_num_iterations = 200;
+  solver.function_tolerance = 1e-14, solver.gradient_tolerance = 1e-14, solver.parameter_tolerance = 1e-14;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver, &problem, &summary);
+  ASSERT_TRUE(summary.IsSolutionUsable()) << summary.BriefReport();
+
+  const double start_energy = ba.Energy();
+  EXPECT_NEAR(summary.initial_cost, start_energy, 1e-6 * start_energy) << "the same energy at the start";
+  const WindowSummary ws = ba.Optimize();
+  EXPECT_GT(ws.accepted, 5);
+  const double window_energy = ba.Energy();
+  // The same function at the window's optimum too.
+  const std::vector<std::array<double, 6>> reference_delta = delta;
+  for (int k = 0; k < nk; ++k) {
+    const Vec6 x = (ba.keyframes()[k].cam_from_world * start[k].cam_from_world.inverse()).Log();
+    for (int i = 0; i < 6; ++i) delta[k][i] = x(i);
+    ab[k] = {ba.keyframes()[k].a, ba.keyframes()[k].b};
+  }
+  for (size_t i = 0; i < points.size(); ++i) {
+    ASSERT_EQ(ba.points()[i].state, PointState::kActive);
+    idepth[i] = ba.points()[i].idepth;
+  }
+  double at_window = 0;
+  problem.Evaluate(ceres::Problem::EvaluateOptions(), &at_window, nullptr, nullptr, nullptr);
+  EXPECT_NEAR(at_window, window_energy, 1e-6 * window_energy);
+  // From the start the window gets at least as low as the reference (its analytic Jacobians and
+  // Schur steps, against numeric derivatives: here the reference stops higher).
+  EXPECT_LT(window_energy, 0.5 * start_energy);
+  EXPECT_LE(window_energy, summary.final_cost * (1 + 1e-3));
+  // Where the window stops, the reference (numeric derivatives of the bilinear interpolation)
+  // still finds a little way down: the analytic Jacobians use the images' central-difference
+  // gradients, not the derivative of the interpolant, so near the minimum their steps stop
+  // descending. The two minima agree to that accuracy: energy within a few percent, poses within
+  // a few millimetres and a tenth of a degree; the inverse depths, loosely held by three nearby
+  // keyframes and a 10% prior, within 3% at the median.
+  ceres::Solver::Summary polish;
+  ceres::Solve(solver, &problem, &polish);
+  std::cout << "energy: start " << start_energy << ", window LM " << window_energy << ", Ceres from the start "
+            << summary.final_cost << " (" << summary.iterations.size() << " iterations), Ceres from the window's "
+            << polish.final_cost << " (" << pixels << " pixel residuals)\n";
+  EXPECT_GT(polish.final_cost, 0.9 * window_energy);
+  for (int k = 1; k < nk; ++k) {
+    const SE3 reference = Moved(delta[k].data(), start[k].cam_from_world);
+    const SE3 difference = ba.keyframes()[k].cam_from_world * reference.inverse();
+    std::cout << "keyframe " << k << ": the two minima " << difference.translation().norm() * 1000 << " mm, "
+              << RotationAngle(difference.rotation()) * 180 / M_PI << " degrees apart\n";
+    EXPECT_LT(difference.translation().norm(), 0.004) << "keyframe " << k;
+    EXPECT_LT(RotationAngle(difference.rotation()), 0.1 * M_PI / 180) << "keyframe " << k;
+    EXPECT_NEAR(ba.keyframes()[k].a, ab[k][0], 0.01) << "keyframe " << k;
+  }
+  std::vector<double> change;
+  for (size_t i = 0; i < points.size(); ++i) change.push_back(std::abs(ba.points()[i].idepth / idepth[i] - 1));
+  std::sort(change.begin(), change.end());
+  const double median = change[change.size() / 2], p90 = change[change.size() * 9 / 10];
+  std::cout << "inverse depths: median change " << median << ", 90th percentile " << p90 << "\n";
+  EXPECT_LT(median, 0.05);
+  EXPECT_LT(p90, 0.25);
+  (void)reference_delta;
 }
 
 }  // namespace
