@@ -183,6 +183,14 @@ Trajectory WithSkippedFrames(const Trajectory& poses, const std::vector<size_t>&
   return all;
 }
 
+// The q-quantile (0..1) of the values, nearest rank; 0 for none.
+double Percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  const size_t k = std::min(values.size() - 1, static_cast<size_t>(q * static_cast<double>(values.size())));
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
+  return values[k];
+}
+
 Json StatsJson(const FrameStats& s) {
   return Json{{"frame", s.index},
               {"timestamp", s.timestamp},
@@ -199,6 +207,7 @@ Json StatsJson(const FrameStats& s) {
               {"pose_prior", s.pose_prior},
               {"weakest_sigma", s.weakest_sigma},
               {"motion_jump", s.motion_jump},
+              {"prediction_sigmas", s.prediction_sigmas},
               {"pose_factor", s.pose_factor},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
@@ -313,6 +322,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   ProgressBar progress("vo", static_cast<long>(last - first));
   int lost = 0, keyframes = 0, reported_failures = 0;
   double ms_tracking = 0, ms_trace = 0, ms_backend = 0;
+  std::vector<double> frame_ms;  // Per frame, all stages (what a caller waits for each frame).
   size_t stopped_at = last;
   try {
     for (size_t i = first; i < last; ++i) {
@@ -353,6 +363,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
       }
       keyframes += s.keyframe;
       ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_backend += s.ms_backend;
+      frame_ms.push_back(s.ms_total);
       std::ostringstream status;
       status << std::fixed << std::setprecision(1) << "rmse " << s.rmse << ", " << keyframes << " kf";
       progress.SetStatus(status.str());
@@ -371,7 +382,9 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
                  << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
-                 << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; " << cloud.size() << " points; wrote "
+                 << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; per frame "
+                 << Percentile(frame_ms, 0.5) << " ms median, " << Percentile(frame_ms, 0.95)
+                 << " ms 95th percentile; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
   if (n > 0 && 2 * static_cast<size_t>(lost) > n) {
     D3VO_LOG(Error) << "vo: FAILED: " << lost << " of " << n

@@ -37,6 +37,7 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckOneOf(prefix, "threading", threading, {"single", "split"});
   CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
   CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
+  CheckRange(prefix, "max_prediction_sigmas", max_prediction_sigmas, 0.0, 1e6);
   CheckRange(prefix, "max_motion_jump", max_motion_jump, 0.0, 1e6);
   CheckRange(prefix, "min_motion_jump", min_motion_jump, 0.0, 1e6);
   CheckRange(prefix, "max_queued_frames", max_queued_frames, 1, 1000);
@@ -535,10 +536,20 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       std::ostringstream why;
       if (expected_motion) {
         const SE3 tracked_motion = r.cur_from_ref * (last_cw * ref_cw.inverse()).inverse();
-        stats.motion_jump = displacement(tracked_motion * expected_motion->inverse());
-        const double limit = options_.max_motion_jump * displacement(*expected_motion) + options_.min_motion_jump;
-        if (options_.max_motion_jump > 0 && stats.motion_jump > limit) {
-          why << "tracked motion " << stats.motion_jump << " m from the motion prior (limit " << limit << " m)";
+        const SE3 off = tracked_motion * expected_motion->inverse();
+        stats.motion_jump = displacement(off);
+        if (pair) {
+          const Vec6 e = off.Log();
+          stats.prediction_sigmas = std::sqrt(std::max(0.0, e.dot(pair->information * e)));
+          if (options_.max_prediction_sigmas > 0 && stats.prediction_sigmas > options_.max_prediction_sigmas) {
+            why << "tracked motion " << stats.motion_jump << " m (" << stats.prediction_sigmas
+                << " standard deviations) from the predicted pose (limit " << options_.max_prediction_sigmas << ")";
+          }
+        } else {
+          const double limit = options_.max_motion_jump * displacement(*expected_motion) + options_.min_motion_jump;
+          if (options_.max_motion_jump > 0 && stats.motion_jump > limit) {
+            why << "tracked motion " << stats.motion_jump << " m from constant velocity (limit " << limit << " m)";
+          }
         }
       }
       if (options_.degenerate_sigma > 0 && r.weakest_sigma > options_.degenerate_sigma) {

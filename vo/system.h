@@ -74,12 +74,14 @@ struct VoOptions {
   bool pose_hypothesis = false;
   // Degenerate tracking: a frame whose image constrains its pose along some direction with a
   // standard deviation above `degenerate_sigma` metres (TrackResult::weakest_sigma; 0: no check),
-  // or whose tracked motion is further from the motion prior (the predictor's relative pose, else
-  // constant velocity) than `max_motion_jump` x the prior's motion + `min_motion_jump` metres
-  // (rotations counted at the reference points' median depth; max_motion_jump 0: no check), is
-  // reported "degenerate" and takes the prior's pose; then, as after a lost frame, a new keyframe
-  // starts from it with new predicted depth.
+  // or whose tracked motion is implausible against the motion prior, is reported "degenerate" and
+  // takes the prior's pose; then, as after a lost frame, a new keyframe starts from it with new
+  // predicted depth. Implausible: with the predictor's relative pose, further from it than
+  // `max_prediction_sigmas` standard deviations (Mahalanobis, with the prediction's information);
+  // else (constant velocity) further than `max_motion_jump` x the prior's motion +
+  // `min_motion_jump` metres, rotations counted at the reference points' median depth. 0: no check.
   double degenerate_sigma = 0.02;
+  double max_prediction_sigmas = 10.0;
   double max_motion_jump = 0.5;
   double min_motion_jump = 0.05;
   int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
@@ -100,6 +102,7 @@ struct VoOptions {
     v("track_against", track_against);
     v("pose_hypothesis", pose_hypothesis);
     v("degenerate_sigma", degenerate_sigma);
+    v("max_prediction_sigmas", max_prediction_sigmas);
     v("max_motion_jump", max_motion_jump);
     v("min_motion_jump", min_motion_jump);
     v("max_queued_frames", max_queued_frames);
@@ -122,6 +125,7 @@ struct FrameStats {
   double rmse = 0.0;   // Tracking RMSE (grey levels).
   double weakest_sigma = 0.0;  // The image's weakest pose constraint (TrackResult::weakest_sigma, metres).
   double motion_jump = 0.0;    // Distance of the tracked motion from the motion prior (metres; see degenerate_sigma).
+  double prediction_sigmas = 0.0;  // ... in the predicted pose's standard deviations (Mahalanobis), when predicted.
   int residuals = 0;
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;

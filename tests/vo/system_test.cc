@@ -298,7 +298,7 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
     VoOptions vo;
     vo.window.depth_prior_sigma = 0.01;
     vo.window.pose_factor_weight = 1.0;
-    if (!detect) vo.degenerate_sigma = 0, vo.max_motion_jump = 0;
+    if (!detect) vo.degenerate_sigma = 0, vo.max_motion_jump = 0, vo.max_prediction_sigmas = 0;
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     Run result;
     for (size_t i = 0; i < 14; ++i) {
