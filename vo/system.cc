@@ -521,7 +521,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     bool ok = r.status == TrackResult::Status::kOk;
     // The motion prior: the predicted relative pose, else constant velocity (known once two frames
     // before this one were tracked).
-    const bool have_velocity = records_.size() >= 2 && last_rmse_ > 0;
+    const bool have_velocity = records_.size() >= 2;
     std::optional<SE3> expected_motion;
     if (pair) {
       expected_motion = pair->second_from_first;
@@ -534,23 +534,35 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
         return m.translation().norm() + depth * RotationAngle(m.rotation());
       };
       std::ostringstream why;
-      if (expected_motion) {
-        const SE3 tracked_motion = r.cur_from_ref * (last_cw * ref_cw.inverse()).inverse();
-        const SE3 off = tracked_motion * expected_motion->inverse();
+      // Implausible only when the tracked motion disagrees with every motion prior there is: a
+      // network's pose may be poor where tracking is fine, and constant velocity fails on sharp
+      // turns, but a track that slides away disagrees with both.
+      const SE3 tracked_motion = r.cur_from_ref * (last_cw * ref_cw.inverse()).inverse();
+      bool judged = false, implausible = true;  // Judged by at least one prior, and by all it was.
+      std::ostringstream against;
+      if (pair && options_.max_prediction_sigmas > 0) {
+        const SE3 off = tracked_motion * pair->second_from_first.inverse();
+        const Vec6 e = off.Log();
+        stats.prediction_sigmas = std::sqrt(std::max(0.0, e.dot(pair->information * e)));
         stats.motion_jump = displacement(off);
-        if (pair) {
-          const Vec6 e = off.Log();
-          stats.prediction_sigmas = std::sqrt(std::max(0.0, e.dot(pair->information * e)));
-          if (options_.max_prediction_sigmas > 0 && stats.prediction_sigmas > options_.max_prediction_sigmas) {
-            why << "tracked motion " << stats.motion_jump << " m (" << stats.prediction_sigmas
+        judged = true;
+        implausible = implausible && stats.prediction_sigmas > options_.max_prediction_sigmas;
+        against << stats.motion_jump << " m (" << stats.prediction_sigmas
                 << " standard deviations) from the predicted pose (limit " << options_.max_prediction_sigmas << ")";
-          }
-        } else {
-          const double limit = options_.max_motion_jump * displacement(*expected_motion) + options_.min_motion_jump;
-          if (options_.max_motion_jump > 0 && stats.motion_jump > limit) {
-            why << "tracked motion " << stats.motion_jump << " m from constant velocity (limit " << limit << " m)";
-          }
-        }
+      }
+      if (have_velocity && options_.max_motion_jump > 0) {
+        const double jump = displacement(tracked_motion * velocity.inverse());
+        const double limit = options_.max_motion_jump * displacement(velocity) + options_.min_motion_jump;
+        if (!pair) stats.motion_jump = jump;
+        judged = true;
+        implausible = implausible && jump > limit;
+        against << (against.tellp() > 0 ? " and " : "") << jump << " m from constant velocity (limit " << limit
+                << " m)";
+      }
+      // Constant velocity must be among them (from the third frame on): a poor pose network alone
+      // never marks a frame.
+      if (judged && implausible && have_velocity && options_.max_motion_jump > 0) {
+        why << "tracked motion " << against.str();
       }
       if (options_.degenerate_sigma > 0 && r.weakest_sigma > options_.degenerate_sigma) {
         why << (why.tellp() > 0 ? "; " : "") << "the image constrains the pose to " << r.weakest_sigma

@@ -76,13 +76,18 @@ struct VoOptions {
   // standard deviation above `degenerate_sigma` metres (TrackResult::weakest_sigma; 0: no check),
   // or whose tracked motion is implausible against the motion prior, is reported "degenerate" and
   // takes the prior's pose; then, as after a lost frame, a new keyframe starts from it with new
-  // predicted depth. Implausible: with the predictor's relative pose, further from it than
-  // `max_prediction_sigmas` standard deviations (Mahalanobis, with the prediction's information);
-  // else (constant velocity) further than `max_motion_jump` x the prior's motion +
-  // `min_motion_jump` metres, rotations counted at the reference points' median depth. 0: no check.
+  // predicted depth. Implausible: further from every motion prior there is than its limit: from
+  // the predictor's relative pose, more than `max_prediction_sigmas` of its standard deviations
+  // (Mahalanobis, with the prediction's information); from constant velocity, more than
+  // `max_motion_jump` x its motion + `min_motion_jump` metres (rotations counted at the reference
+  // points' median depth). 0: that prior is not consulted. Constant velocity (known from the
+  // third frame) is always among them: a poor pose network alone never marks a frame.
   double degenerate_sigma = 0.02;
-  double max_prediction_sigmas = 10.0;
-  double max_motion_jump = 0.5;
+  // The motion checks are off by default: on a fresh road drive with a trained model a turn's onset
+  // (rotation counted at 15-20 m) looked like a jump, and the recovery from the poor pose network
+  // then cascaded (199 of 500 frames). Suggested when used: 10 standard deviations, 0.5.
+  double max_prediction_sigmas = 0.0;
+  double max_motion_jump = 0.0;
   double min_motion_jump = 0.05;
   int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
   PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
