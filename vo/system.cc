@@ -519,8 +519,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     stats.hypothesis = r.hypothesis;
     stats.affine_a = r.affine.a, stats.affine_b = r.affine.b;
     bool ok = r.status == TrackResult::Status::kOk;
-    // The motion prior: the predicted relative pose, else constant velocity (known once two frames
-    // before this one were tracked).
+    // The motion prior: the predicted relative pose, else constant velocity (from the last two
+    // poses, from the third frame on).
     const bool have_velocity = records_.size() >= 2;
     std::optional<SE3> expected_motion;
     if (pair) {

@@ -648,7 +648,6 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
   EXPECT_GT(ws.accepted, 5);
   const double window_energy = ba.Energy();
   // The same function at the window's optimum too.
-  const std::vector<std::array<double, 6>> reference_delta = delta;
   for (int k = 0; k < nk; ++k) {
     const Vec6 x = (ba.keyframes()[k].cam_from_world * start[k].cam_from_world.inverse()).Log();
     for (int i = 0; i < 6; ++i) delta[k][i] = x(i);
@@ -693,7 +692,6 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
   std::cout << "inverse depths: median change " << median << ", 90th percentile " << p90 << "\n";
   EXPECT_LT(median, 0.05);
   EXPECT_LT(p90, 0.25);
-  (void)reference_delta;
 }
 
 }  // namespace
