@@ -801,27 +801,22 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       scale_loss = scale_loss + right;
     }
 
-    if (options.smoothness > 0) {
-      const double weight = options.smoothness / std::pow(2.0, s);
+    // Edge-aware smoothness, first and second order, on the scale's own resolution (the images
+    // downsampled once for both).
+    if (options.smoothness > 0 || options.smoothness2 > 0) {
       const int64_t sh = depth.disparity[s].size(2), sw = depth.disparity[s].size(3);
-      at::Tensor smooth = EdgeAwareSmoothness(depth.disparity[s], Downsample(batch.target, sh, sw));
-      if (options.right_depth) {
-        smooth = smooth + EdgeAwareSmoothness(depth.right_disparity[s], Downsample(batch.stereo, sh, sw));
+      const at::Tensor target = Downsample(batch.target, sh, sw);
+      const at::Tensor stereo = options.right_depth ? Downsample(batch.stereo, sh, sw) : at::Tensor();
+      using Term = at::Tensor (*)(const at::Tensor&, const at::Tensor&);
+      for (const auto& [lambda, term] : {std::pair<double, Term>{options.smoothness, &EdgeAwareSmoothness},
+                                         std::pair<double, Term>{options.smoothness2, &EdgeAwareSmoothness2}}) {
+        if (!(lambda > 0)) continue;
+        at::Tensor smooth = term(depth.disparity[s], target);
+        if (options.right_depth) smooth = smooth + term(depth.right_disparity[s], stereo);
+        smooth = (lambda / std::pow(2.0, s)) * smooth;
+        terms.smoothness += smooth.item<double>() / scales;
+        scale_loss = scale_loss + smooth;
       }
-      smooth = weight * smooth;
-      terms.smoothness += smooth.item<double>() / scales;
-      scale_loss = scale_loss + smooth;
-    }
-    if (options.smoothness2 > 0) {
-      const double weight = options.smoothness2 / std::pow(2.0, s);
-      const int64_t sh = depth.disparity[s].size(2), sw = depth.disparity[s].size(3);
-      at::Tensor smooth = EdgeAwareSmoothness2(depth.disparity[s], Downsample(batch.target, sh, sw));
-      if (options.right_depth) {
-        smooth = smooth + EdgeAwareSmoothness2(depth.right_disparity[s], Downsample(batch.stereo, sh, sw));
-      }
-      smooth = weight * smooth;
-      terms.smoothness += smooth.item<double>() / scales;
-      scale_loss = scale_loss + smooth;
     }
     total = total + scale_loss / scales;
   }
