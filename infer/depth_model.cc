@@ -11,6 +11,7 @@
 #include "common/error.h"
 #include "train/model_file.h"
 #include "train/networks.h"
+#include "train/torch_runtime.h"
 #include "train/train_data.h"
 
 namespace d3vo {
@@ -180,6 +181,8 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
   InferenceTiming t;
   t.depth_ms = median(depth_ms);
   t.pose_ms = median(pose_ms);
+  t.depth_gflop = ConvolutionGflop([&] { (void)depth_net->forward(images, scales); });
+  t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });
   return t;
 }
 

@@ -64,6 +64,9 @@ class DepthModel {
 struct InferenceTiming {
   double depth_ms = 0;  // DepthNet.
   double pose_ms = 0;   // PoseNet on `batch` pairs.
+  // Convolution arithmetic of one forward (ConvolutionGflop): counted on at::conv2d calls, so 0 for
+  // kOneDnn (it runs the same convolutions as kFolded through oneDNN directly).
+  double depth_gflop = 0, pose_gflop = 0;
 };
 // How the networks run: as in training (4 scales' heads, batch norm), or prepared for inference
 // (scale 0 only, batch norms folded) in one of InferenceMode's ways (kOneDnn: what DepthModel runs).

@@ -4,7 +4,10 @@
 //   build/infer/infer_bench [--threads N] [--runs N] [--batch B] [--width W --height H] [--profile FILE]
 //
 // Prints the median over the runs. Timings on a shared machine vary; compare runs made one after
-// the other. End-to-end images/s including I/O are what `d3vo infer` prints at its end.
+// the other. Beside them, measured in the same run: the networks' convolution arithmetic, the rate
+// each variant reaches, and this machine's dense matrix-product rate (the ceiling for convolutions
+// here), from which the least time the networks can take on it follows. End-to-end images/s
+// including I/O are what `d3vo infer` prints at its end.
 #include <cstdlib>
 #include <iomanip>
 #include <iostream>
@@ -58,8 +61,11 @@ int main(int argc, char** argv) {
   std::vector<std::pair<int, int>> shapes = {{512, 256}, {416, 128}};
   if (width > 0 && height > 0) shapes = {{width, height}};
   std::cout << "inference, batch " << batch << ", " << threads << " threads, " << d3vo::TorchDescription()
-            << ", median of " << runs << " runs (ms)\n"
-            << "size       DepthNet   PoseNet   speed-up (DepthNet, PoseNet)\n";
+            << ", median of " << runs << " runs (ms)\n";
+  const double machine_gflops = d3vo::MeasureMatmulGflops();
+  std::cout << std::fixed << std::setprecision(0) << "this machine now: a 2048x2048 matrix product at " << machine_gflops
+            << " GFLOP/s (best of 5)\n"
+            << "size       DepthNet   PoseNet   speed-up (DepthNet, PoseNet)  GFLOP/s (DepthNet, PoseNet)\n";
   // The baseline in the same run: the networks as training runs them.
   const std::pair<d3vo::InferenceVariant, const char*> variants[] = {
       {d3vo::InferenceVariant::kAsTrained, "as in training (4 scales, batch norm)"},
@@ -67,14 +73,28 @@ int main(int argc, char** argv) {
       {d3vo::InferenceVariant::kChannelsLast, "the same, channels-last layout"},
       {d3vo::InferenceVariant::kOneDnn, "the same, oneDNN weights packed once (d3vo infer)"}};
   for (const auto& [w, h] : shapes) {
-    d3vo::InferenceTiming base;
+    d3vo::InferenceTiming base, folded;
     for (const auto& [variant, name] : variants) {
-      const d3vo::InferenceTiming t = d3vo::BenchmarkInference(w, h, batch, runs, variant);
+      d3vo::InferenceTiming t = d3vo::BenchmarkInference(w, h, batch, runs, variant);
       if (base.depth_ms == 0) base = t;
+      if (variant == d3vo::InferenceVariant::kFolded) folded = t;
+      if (t.depth_gflop == 0) t.depth_gflop = folded.depth_gflop, t.pose_gflop = folded.pose_gflop;  // oneDNN
       std::cout << std::fixed << std::setprecision(1) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
                 << std::right << std::setw(10) << t.depth_ms << std::setw(10) << t.pose_ms << std::setprecision(2)
                 << std::setw(8) << base.depth_ms / t.depth_ms << "x " << std::setw(5) << base.pose_ms / t.pose_ms
-                << "x  " << name << "\n";
+                << "x" << std::setprecision(0) << std::setw(14) << t.depth_gflop / t.depth_ms * 1e3 << std::setw(9)
+                << t.pose_gflop / t.pose_ms * 1e3 << "  " << name << "\n";
+    }
+    std::cout << std::setprecision(2) << "  convolutions per forward (scale 0 only): DepthNet " << folded.depth_gflop
+              << " GFLOP, PoseNet " << folded.pose_gflop << " GFLOP; at this machine's matrix-product rate at least "
+              << std::setprecision(1) << folded.depth_gflop / machine_gflops * 1e3 << " ms and "
+              << folded.pose_gflop / machine_gflops * 1e3 << " ms\n";
+    if (w == 512 && h == 256 && batch == 1) {
+      // The targets of 55 ms and 7 ms (set where a plain implementation took 80 and 13 ms).
+      std::cout << std::setprecision(0) << "  the targets 55 ms / 7 ms need " << folded.depth_gflop / 0.055
+                << " / " << folded.pose_gflop / 0.007 << " GFLOP/s: " << std::setprecision(2)
+                << folded.depth_gflop / 0.055 / machine_gflops << "x / " << folded.pose_gflop / 0.007 / machine_gflops
+                << "x this machine's matrix-product rate\n";
     }
   }
   return 0;

@@ -4,7 +4,9 @@
 //   build/train/train_bench [--threads N] [--steps N] [--width W --height H --batch B] [--loss PRESET]
 //
 // Prints the median over the steps and the process's peak memory. Timings on a shared machine vary;
-// compare runs made one after the other.
+// compare runs made one after the other. Beside them, measured in the same run: the step's
+// convolution arithmetic and this machine's dense matrix-product rate, from which the least time a
+// step of these networks can take on it follows.
 #include <cstdlib>
 #include <iomanip>
 #include <iostream>
@@ -55,7 +57,10 @@ int main(int argc, char** argv) {
   std::vector<std::pair<int, int>> shapes = {{512, 256}, {416, 128}};
   if (width > 0 && height > 0) shapes = {{width, height}};
   std::cout << "one training step, loss '" << loss << "', batch " << batch << ", " << d3vo::TorchDescription()
-            << ", median of " << steps << " steps (ms)\n"
+            << ", median of " << steps << " steps (ms)\n";
+  const double machine_gflops = d3vo::MeasureMatmulGflops();
+  std::cout << std::fixed << std::setprecision(0) << "this machine now: a 2048x2048 matrix product at " << machine_gflops
+            << " GFLOP/s (best of 5)\n"
             << "size       networks      loss  backward  optimizer     total   peak RSS  speed-up\n";
   // The baselines in the same run: the plain tensor-operation loss (SSIM statistics per source and
   // scale, grid_sample warps), then with the shared target statistics and fused photometric error,
@@ -68,17 +73,29 @@ int main(int argc, char** argv) {
                               {true, false, "+ shared target statistics, fused SSIM"},
                               {true, true, "+ fused warp (default)"}};
   for (const auto& [w, h] : shapes) {
-    double plain = 0;
+    double plain = 0, forward_gflop = 0;
     for (const Variant& v : variants) {
       d3vo::LossOptions options = d3vo::LossOptions::Preset(loss);
       options.shared_target_statistics = v.shared;
       options.fused_warp = v.fused_warp;
       const d3vo::StepTiming t = d3vo::BenchmarkTrainingStep(w, h, batch, steps, options);
       if (plain == 0) plain = t.total_ms;
+      forward_gflop = t.forward_conv_gflop;
       std::cout << std::fixed << std::setprecision(0) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
                 << std::right << std::setw(9) << t.networks_ms << std::setw(10) << t.loss_ms << std::setw(10)
                 << t.backward_ms << std::setw(11) << t.optimizer_ms << std::setw(10) << t.total_ms << std::setw(8)
                 << t.peak_rss_mb << " MB  " << std::setprecision(2) << plain / t.total_ms << "x  " << v.name << "\n";
+    }
+    // The networks' convolutions alone, forward and the two gradients, at this machine's
+    // matrix-product rate: no implementation of these networks steps faster here.
+    const double bound_ms = 3 * forward_gflop / machine_gflops * 1e3;
+    std::cout << std::setprecision(1) << "  convolutions: " << forward_gflop << " GFLOP forward, about "
+              << 2 * forward_gflop << " backward; at this machine's matrix-product rate at least " << std::setprecision(0)
+              << bound_ms << " ms per step\n";
+    if (w == 512 && h == 256 && batch == 4) {
+      std::cout << "  the target of 1.2 s (set where a straightforward implementation took 3.5 s) needs "
+                << 3 * forward_gflop / 1.2 << " GFLOP/s for the convolutions alone: " << std::setprecision(2)
+                << 3 * forward_gflop / 1.2 / machine_gflops << "x this machine's matrix-product rate\n";
     }
   }
   return 0;

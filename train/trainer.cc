@@ -21,6 +21,7 @@
 #include "train/loss.h"
 #include "train/model_file.h"
 #include "train/networks.h"
+#include "train/torch_runtime.h"
 #include "train/train_data.h"
 
 #ifndef D3VO_VERSION
@@ -568,13 +569,15 @@ StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, co
     if (i >= 2) times.push_back({r.ms_networks, r.ms_loss, backward, optimizer, total});
   }
   scoped.reset();
+  StepTiming t;
+  double unused_backward = 0, unused_optimizer = 0;
+  t.forward_conv_gflop = ConvolutionGflop([&] { (void)training.Step(b, &unused_backward, &unused_optimizer); });
   const auto median = [&](int k) {
     std::vector<double> v;
     for (const auto& t : times) v.push_back(t[static_cast<size_t>(k)]);
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
     return v[v.size() / 2];
   };
-  StepTiming t;
   t.networks_ms = median(0), t.loss_ms = median(1), t.backward_ms = median(2), t.optimizer_ms = median(3);
   t.total_ms = median(4);
   struct rusage usage {};

@@ -61,6 +61,9 @@ Json ReadModelMetadata(const std::string& model_path);
 struct StepTiming {
   double networks_ms = 0, loss_ms = 0, backward_ms = 0, optimizer_ms = 0, total_ms = 0;
   double peak_rss_mb = 0;  // Of the whole process, after the steps.
+  // Convolution arithmetic of the step's forward pass (ConvolutionGflop: DepthNet and PoseNet); the
+  // backward pass does about twice as much (the gradients of inputs and of weights).
+  double forward_conv_gflop = 0;
 };
 // `scope`, when given, is called before the measured steps and its result released after them
 // (a profiler, say).

@@ -23,6 +23,7 @@
 #include "train/model_file.h"
 #include "train/networks.h"
 #include "train/train_data.h"
+#include "train/torch_runtime.h"
 #include "train/trainer.h"
 
 namespace d3vo {
@@ -275,6 +276,21 @@ TEST(Loss, SecondOrderSmoothnessIsZeroOnPlanesAndMatchesADirectComputation) {
     }
   const double expected = sx / static_cast<double>(h * (w - 2)) + sy / static_cast<double>((h - 2) * w);
   EXPECT_NEAR(EdgeAwareSmoothness2(d, image).item<double>(), expected, 1e-6);
+}
+
+TEST(Networks, ConvolutionArithmeticIsCountedAsTwiceTheMultiplyAdds) {
+  at::NoGradGuard no_grad;
+  // 8 -> 4 channels, 3x3, stride 2, padding 1 on 16x20: output 8x10; 4 * 8 * 9 * 80 multiply-adds
+  // per image, batch 2; a second, 1x1 convolution adds 2 * 4 * 4 * 80; other operators do not count.
+  const at::Tensor x = at::rand({2, 8, 16, 20}), w = at::rand({4, 8, 3, 3}), b = at::rand({4});
+  const at::Tensor w2 = at::rand({4, 4, 1, 1});
+  const double gflop = d3vo::ConvolutionGflop([&] {
+    const at::Tensor y = at::conv2d(x, w, b, /*stride=*/2, /*padding=*/1);
+    (void)at::relu(at::conv2d(y, w2) + 1.0).sum();
+  });
+  EXPECT_NEAR(gflop * 1e9, 2.0 * 2 * (4 * 8 * 9 * 80 + 4 * 4 * 80), 1e-6);
+  EXPECT_EQ(d3vo::ConvolutionGflop([] {}), 0.0);
+  EXPECT_GT(d3vo::MeasureMatmulGflops(128, 2), 0.0);
 }
 
 TEST(Networks, OutputShapesAndRanges) {
