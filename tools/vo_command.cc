@@ -209,6 +209,7 @@ Json StatsJson(const FrameStats& s) {
               {"motion_jump", s.motion_jump},
               {"prediction_sigmas", s.prediction_sigmas},
               {"pose_factor", s.pose_factor},
+              {"pose_calibrated", s.pose_calibrated},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
               {"immature_points", s.immature_points},

@@ -42,6 +42,35 @@ const char* StatusName(TrackResult::Status status) {
   return "?";
 }
 
+PoseErrorCalibration::PoseErrorCalibration(int window, int min_samples, double max_sigmas)
+    : window_(std::max(1, window)), min_samples_(std::max(1, min_samples)), max_sigmas_(max_sigmas) {}
+
+void PoseErrorCalibration::Add(const Vec6& error) {
+  if (!error.allFinite()) return;
+  Vec6 e = error;
+  if (ready() && max_sigmas_ > 0) {
+    for (int k = 0; k < 6; ++k) {
+      const double limit = max_sigmas_ * std::sqrt(variance_(k));
+      e(k) = std::clamp(e(k), -limit, limit);
+    }
+  }
+  ++samples_;
+  const double alpha = 1.0 / std::min(samples_, window_);
+  variance_ += alpha * (e.cwiseAbs2() - variance_);
+}
+
+Mat6 PoseErrorCalibration::Information(const Mat6& stated) const {
+  if (!ready()) return stated;
+  return variance_.cwiseMax(1e-12).cwiseInverse().asDiagonal();
+}
+
+Vec6 PoseErrorCalibration::ImageOnlyError(const SE3& x, const SE3& mu, const Mat6& total, const Mat6& photometric) {
+  const Vec6 offset = (x * mu.inverse()).Log();
+  const Eigen::LDLT<Mat6> photo(photometric);
+  if (photo.info() != Eigen::Success || !(photometric.diagonal().minCoeff() > 0)) return offset;
+  return photo.solve(total * offset);
+}
+
 TrackPrior ComposePosePrior(const SE3& last_from_ref, const Mat6& last_information, const SE3& cur_from_last,
                             const Mat6& predicted_information) {
   // cur = Exp(e2) P Exp(e1) L = Exp(e2) Exp(Ad(P) e1) P L: to first order e = e2 + Ad(P) e1.

@@ -81,6 +81,36 @@ struct TrackPrior {
 TrackPrior ComposePosePrior(const SE3& last_from_ref, const Mat6& last_information, const SE3& cur_from_last,
                             const Mat6& predicted_information);
 
+// Online calibration of a predictor's relative-pose information. A network's stated information
+// can be far from its real error (a model trained on one drive, run on another); this keeps an
+// exponentially weighted per-axis second moment of the prediction's error as the images alone see
+// it (ImageOnlyError), over frames that tracked well, and gives the information to use instead.
+class PoseErrorCalibration {
+ public:
+  // `window`: the weight of each new sample is 1 / min(samples, window); `min_samples` before the
+  // calibration replaces the stated information; once calibrated, a sample component beyond
+  // `max_sigmas` of its standard deviation counts as that many (outliers do not blow it up).
+  explicit PoseErrorCalibration(int window = 100, int min_samples = 20, double max_sigmas = 5.0);
+  void Add(const Vec6& error);
+  int samples() const { return samples_; }
+  bool ready() const { return samples_ >= min_samples_; }
+  Vec6 sigma() const { return variance_.cwiseSqrt(); }
+  // `stated` until ready(); then diag(1 / variance) (each variance at least 1e-12).
+  Mat6 Information(const Mat6& stated) const;
+  // The prediction's error as the image alone sees it, in the left tangent (SE3::Log order): the
+  // tracked pose x was found with a prior at mean mu (residual Log(x mu^-1)), `total` its
+  // information (photometric + prior), `photometric` the image's alone; to first order the
+  // image-only estimate lies at H_photometric^-1 H_total Log(x mu^-1) from mu. Without a prior
+  // (total == photometric) that is Log(x mu^-1) itself.
+  static Vec6 ImageOnlyError(const SE3& x, const SE3& mu, const Mat6& total, const Mat6& photometric);
+
+ private:
+  int window_, min_samples_;
+  double max_sigmas_;
+  int samples_ = 0;
+  Vec6 variance_ = Vec6::Zero();
+};
+
 struct TrackResult {
   enum class Status { kOk, kLost, kDiverged };
   Status status = Status::kLost;

@@ -16,7 +16,9 @@ void ImmatureOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_rms", outlier_rms, 0.1, 255.0);
   CheckRange(prefix, "min_quality", min_quality, 1.0, 1000.0);
+  CheckRange(prefix, "min_improvement", min_improvement, 0.0, 100.0);
   CheckRange(prefix, "max_pixel_error", max_pixel_error, 0.5, 1000.0);
+  CheckRange(prefix, "max_activation_interval", max_activation_interval, 0.0, 1e6);
   CheckRange(prefix, "gauss_newton_iterations", gauss_newton_iterations, 0, 100);
   CheckRange(prefix, "max_outlier_traces", max_outlier_traces, 1, 1000);
 }
@@ -49,6 +51,14 @@ double ImmaturePoint::FusedIdepth(double prior_sigma) const {
   return (w_trace * idepth() + w_prior * idepth_prior) / (w_trace + w_prior);
 }
 
+bool CanActivate(const ImmaturePoint& p, const ImmatureOptions& options) {
+  if (p.dropped || p.status == TraceStatus::kOutlier) return false;
+  if (!options.activate_only_traced) return true;
+  const bool status_ok = p.status == TraceStatus::kGood || p.status == TraceStatus::kSkipped ||
+                         p.status == TraceStatus::kBadCondition || p.status == TraceStatus::kOutOfBounds;
+  return status_ok && p.last_interval_pixels < options.max_activation_interval && p.quality >= options.min_quality;
+}
+
 bool MakeImmaturePoint(const Frame& host, const Vec2& uv, double idepth_prior, const ImmatureOptions& options,
                        ImmaturePoint* point) {
   if (!(idepth_prior > 0) || !std::isfinite(idepth_prior)) return false;
@@ -70,7 +80,10 @@ bool MakeImmaturePoint(const Frame& host, const Vec2& uv, double idepth_prior, c
 TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage& target, const SE3& target_from_host,
                                const AffineBrightness& affine, const ImmatureOptions& options, ImmaturePoint* point) {
   ImmaturePoint& p = *point;
-  const auto finish = [&](TraceStatus s) { return p.status = s; };
+  const auto finish = [&](TraceStatus s, double interval_pixels) {
+    p.last_interval_pixels = interval_pixels;
+    return p.status = s;
+  };
   // Pixels of the point at inverse depth d: K (R K^-1 [u; 1] + d t), dehomogenized.
   const Mat3 k = camera.K();
   const Mat3 krki = k * target_from_host.rotation().matrix() * k.inverse();
@@ -83,7 +96,7 @@ TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage&
     return true;
   };
   Vec2 far, near;
-  if (!project(p.idepth_min, &far) || !project(p.idepth_max, &near)) return finish(TraceStatus::kOutOfBounds);
+  if (!project(p.idepth_min, &far) || !project(p.idepth_max, &near)) return finish(TraceStatus::kOutOfBounds, 0);
   const double border = kPatternRadius + 2.0;
   const auto inside = [&](const Vec2& q) {
     return q.x() >= border && q.y() >= border && q.x() <= target.width() - 1.0 - border &&
@@ -124,10 +137,10 @@ TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage&
   // A short segment is not searched, but a point that no longer matches there is an outlier.
   if (length < options.min_search) {
     const double e = energy(0.5 * (far + near), nullptr, nullptr);
-    if (e == inf) return finish(TraceStatus::kOutOfBounds);
-    if (outlier(e)) return finish(TraceStatus::kOutlier);
+    if (e == inf) return finish(TraceStatus::kOutOfBounds, 0);
+    if (outlier(e)) return finish(TraceStatus::kOutlier, length);
     p.outlier_traces = 0;
-    return finish(TraceStatus::kSkipped);
+    return finish(TraceStatus::kSkipped, length);
   }
 
   // DSO's error bound along the line: small when the pattern's gradient is along the line.
@@ -137,8 +150,10 @@ TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage&
     along += std::pow(g.dot(dir), 2);
     across += std::pow(g.x() * dir.y() - g.y() * dir.x(), 2);
   }
-  const double pixel_error = along > 0 ? 0.2 + 0.2 * (along + across) / along : 1e9;
-  if (pixel_error > options.max_pixel_error) return finish(TraceStatus::kBadCondition);
+  double pixel_error = along > 0 ? 0.2 + 0.2 * (along + across) / along : inf;
+  // No gain from this trace: the interval it would leave is not clearly shorter than the segment.
+  if (options.min_improvement * pixel_error > length) return finish(TraceStatus::kBadCondition, length);
+  pixel_error = std::min(pixel_error, options.max_pixel_error);
 
   // The searched part of the segment: all of it, or max_search pixels around the estimate.
   double s0 = 0, s1 = length;
@@ -157,7 +172,7 @@ TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage&
     energies[i] = energy(far + (s0 + i) * dir, nullptr, nullptr);
     if (energies[i] < inf && (best < 0 || energies[i] < energies[best])) best = i;
   }
-  if (best < 0) return finish(TraceStatus::kOutOfBounds);
+  if (best < 0) return finish(TraceStatus::kOutOfBounds, 0);
   double second = inf;
   for (int i = 0; i < steps; ++i) {
     if (std::abs(i - best) > 2) second = std::min(second, energies[i]);
@@ -174,9 +189,10 @@ TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage&
     s += step, e_best = e;
     if (std::abs(step) < 1e-3) break;
   }
-  if (outlier(e_best)) return finish(TraceStatus::kOutlier);
+  if (outlier(e_best)) return finish(TraceStatus::kOutlier, length);
   p.outlier_traces = 0;
-  if (second < inf && second < options.min_quality * std::max(e_best, 1e-9)) return finish(TraceStatus::kAmbiguous);
+  p.quality = second < inf ? second / std::max(e_best, 1e-9) : inf;
+  if (p.quality < options.min_quality) return finish(TraceStatus::kAmbiguous, length);
   // The interval of pixel positions s +- pixel_error, back to inverse depth along the line.
   const bool use_x = std::abs(dir.x()) > std::abs(dir.y());
   const auto idepth_at = [&](double along_line) {
@@ -186,11 +202,13 @@ TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage&
   };
   double d0 = idepth_at(s - pixel_error), d1 = idepth_at(s + pixel_error);
   if (d0 > d1) std::swap(d0, d1);
-  if (!std::isfinite(d0) || !std::isfinite(d1) || !(d1 > 0)) return finish(TraceStatus::kBadCondition);
-  p.idepth_min = std::max(d0, 1e-5);
-  p.idepth_max = d1;
+  if (!std::isfinite(d0) || !std::isfinite(d1) || !(d1 > 0)) return finish(TraceStatus::kBadCondition, length);
+  // Never past what was searched: the segment is the old interval.
+  p.idepth_min = std::max({d0, p.idepth_min, 1e-5});
+  p.idepth_max = std::min(d1, p.idepth_max);
+  if (!(p.idepth_max > p.idepth_min)) return finish(TraceStatus::kBadCondition, length);
   ++p.good_traces;
-  return finish(TraceStatus::kGood);
+  return finish(TraceStatus::kGood, 2 * pixel_error);
 }
 
 }  // namespace d3vo

@@ -37,6 +37,9 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckOneOf(prefix, "threading", threading, {"single", "split"});
   CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
   CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
+  CheckRange(prefix, "untracked_hold_weight", untracked_hold_weight, 0.0, 1e15);
+  CheckRange(prefix, "pose_calibration_window", pose_calibration_window, 1, 1000000);
+  CheckRange(prefix, "pose_calibration_min_samples", pose_calibration_min_samples, 1, 1000000);
   CheckRange(prefix, "max_prediction_sigmas", max_prediction_sigmas, 0.0, 1e6);
   CheckRange(prefix, "max_motion_jump", max_motion_jump, 0.0, 1e6);
   CheckRange(prefix, "min_motion_jump", min_motion_jump, 0.0, 1e6);
@@ -58,6 +61,7 @@ VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& opt
     while (levels < 6 && (camera.height() >> levels) >= 24 && (camera.width() >> levels) >= 24) ++levels;
   }
   cameras_ = CameraPyramid(camera, levels);
+  pose_calibration_ = PoseErrorCalibration(options_.pose_calibration_window, options_.pose_calibration_min_samples);
   if (options_.threading == "split") mapper_ = std::thread(&VisualOdometry::MappingLoop, this);
 }
 
@@ -118,7 +122,7 @@ int VisualOdometry::ActivateCandidates() {
   if (candidates_host_ < 0 || window_.KeyframeIndex(candidates_host_) < 0) return 0;
   std::vector<const ImmaturePoint*> usable;
   for (const ImmaturePoint& p : candidates_) {
-    if (!p.dropped && p.status != TraceStatus::kOutlier) usable.push_back(&p);
+    if (CanActivate(p, options_.immature)) usable.push_back(&p);
   }
   // An even share of the usable candidates, starting from the predictor's inverse depth fused with
   // the traced one; the predictor's stays the prior.
@@ -170,6 +174,9 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
     }
   }
   window_.AddKeyframe(frame, id, cam_from_world, a, b);
+  if (!job.tracked && job.reference_id >= 0 && options_.untracked_hold_weight > 0) {
+    window_.HoldKeyframe(id, options_.untracked_hold_weight);
+  }
   if (job.pose_factor && window_.KeyframeIndex(job.pose_factor->first_id) >= 0) window_.AddPoseFactor(*job.pose_factor);
   const int activated = ActivateCandidates();
   PredictorFrame input;
@@ -475,6 +482,10 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       previous.index = last_source_index_, previous.timestamp = last_timestamp_, previous.grey = &last_image_;
       current.index = source_index, current.timestamp = timestamp, current.grey = &image;
       pair = predictor_->PredictPair(previous, current);
+      if (pair && options_.calibrate_pose_information && pose_calibration_.ready()) {
+        pair->information = pose_calibration_.Information(pair->information);
+        stats.pose_calibrated = true;
+      }
     }
     if (pair && chain_valid_) {
       const TrackPrior composed = ComposePosePrior(chain_, chain_information_, pair->second_from_first, pair->information);
@@ -573,6 +584,13 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
         stats.status = "degenerate";
         stats.reason = why.str();
       }
+    }
+    // The prediction's error as this frame's image alone sees it, for the calibration.
+    if (ok && pair && last_on_reference && options_.calibrate_pose_information) {
+      const SE3 mean = prior ? prior->cur_from_ref : pair->second_from_first * last_cw * ref_cw.inverse();
+      pose_calibration_.Add(prior ? PoseErrorCalibration::ImageOnlyError(r.cur_from_ref, mean, r.information,
+                                                                          r.photometric_information)
+                                  : (r.cur_from_ref * mean.inverse()).Log());
     }
     // A frame that did not track takes the motion prior's pose.
     if (!ok && expected_motion) {

@@ -89,6 +89,18 @@ struct VoOptions {
   double max_prediction_sigmas = 0.0;
   double max_motion_jump = 0.0;
   double min_motion_jump = 0.05;
+  // A keyframe made from a frame that did not track (lost or degenerate) keeps the motion prior's
+  // pose in the bundle adjustment: held there by a prior of this weight (per squared tangent unit,
+  // as the gauge's), so its photometric terms cannot slide it where its image leaves it free.
+  // 0: such keyframes are optimized like the others.
+  double untracked_hold_weight = 1e10;
+  // Calibrates the predictor's relative-pose information online (PoseErrorCalibration): after
+  // `pose_calibration_min_samples` frames that tracked well, the Dp priors and factors use the
+  // per-axis variance of the prediction's error as the images alone see it (exponentially
+  // weighted over `pose_calibration_window` frames) instead of the predictor's stated information.
+  bool calibrate_pose_information = false;
+  int pose_calibration_window = 100;
+  int pose_calibration_min_samples = 20;
   int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
   PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
@@ -107,6 +119,10 @@ struct VoOptions {
     v("track_against", track_against);
     v("pose_hypothesis", pose_hypothesis);
     v("degenerate_sigma", degenerate_sigma);
+    v("untracked_hold_weight", untracked_hold_weight);
+    v("calibrate_pose_information", calibrate_pose_information);
+    v("pose_calibration_window", pose_calibration_window);
+    v("pose_calibration_min_samples", pose_calibration_min_samples);
     v("max_prediction_sigmas", max_prediction_sigmas);
     v("max_motion_jump", max_motion_jump);
     v("min_motion_jump", min_motion_jump);
@@ -139,6 +155,7 @@ struct FrameStats {
   bool pose_predicted = false;  // The first hypothesis was the predictor's pose (pose_hypothesis).
   bool pose_prior = false;      // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
   bool pose_factor = false;     // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
+  bool pose_calibrated = false;  // The prediction's information came from the online calibration.
   double keyframe_score = 0.0;
   int active_points = 0;                     // In the window after this frame.
   int immature_points = 0;                   // Candidates of the reference keyframe not dropped.
@@ -273,6 +290,7 @@ class VisualOdometry {
   bool chain_valid_ = false;
   SE3 chain_;
   Mat6 chain_information_ = Mat6::Zero();
+  PoseErrorCalibration pose_calibration_;  // vo.calibrate_pose_information.
   bool UsesPredictedPoses() const {
     return options_.pose_hypothesis || options_.tracker.pose_prior_weight > 0 || options_.window.pose_factor_weight > 0;
   }

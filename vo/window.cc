@@ -55,6 +55,14 @@ int WindowedBundleAdjustment::num_active_points() const {
                                         [](const WindowPoint& p) { return p.state == PointState::kActive; }));
 }
 
+void WindowedBundleAdjustment::HoldKeyframe(int id, double weight) {
+  const int k = KeyframeIndex(id);
+  D3VO_CHECK(k >= 0, "keyframe " << id << " is not in the window");
+  D3VO_CHECK(weight >= 0, "hold weight " << weight);
+  keyframes_[k].hold_weight = weight;
+  keyframes_[k].hold_pose = keyframes_[k].cam_from_world;
+}
+
 void WindowedBundleAdjustment::AddKeyframe(std::shared_ptr<const Frame> frame, int id, const SE3& cam_from_world,
                                            double a, double b) {
   D3VO_CHECK(frame != nullptr, "no frame");
@@ -361,6 +369,15 @@ double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& 
       const Vec8 d = KeyframeDelta(keyframes[k], at);
       energy += 0.5 * options_.gauge_weight * d.squaredNorm();
       if (system) system->AddFrameDiagonalPrior(k, Vec8::Constant(options_.gauge_weight), d);
+    }
+    if (keyframes[k].hold_weight > 0) {
+      WindowKeyframe at = keyframes[k];
+      at.cam_from_world = keyframes[k].hold_pose;
+      const Vec8 d = KeyframeDelta(keyframes[k], at);  // Affine part 0: only the pose is held.
+      Vec8 w = Vec8::Zero();
+      w.head<6>().setConstant(keyframes[k].hold_weight);
+      energy += 0.5 * keyframes[k].hold_weight * d.head<6>().squaredNorm();
+      if (system) system->AddFrameDiagonalPrior(k, w, d);
     }
     if (options_.affine_prior_weight > 0) {
       Vec8 w = Vec8::Zero();

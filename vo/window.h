@@ -89,6 +89,11 @@ struct WindowKeyframe {
   SE3 cam_from_world;
   double a = 0.0, b = 0.0;  // Absolute affine brightness.
   std::shared_ptr<const VirtualStereoImage> virtual_stereo;  // The predicted virtual right image, if any.
+  // A keyframe whose image did not constrain its pose (HoldKeyframe): its pose is held at
+  // hold_pose by a prior of this weight (per squared tangent unit), so that the photometric terms
+  // cannot slide it along the directions its image leaves free. 0: not held.
+  double hold_weight = 0.0;
+  SE3 hold_pose;
 };
 
 enum class PointState { kActive, kOutlier, kMarginalized };
@@ -130,6 +135,10 @@ class WindowedBundleAdjustment {
 
   // Adds a keyframe at the newest end of the window with its initial estimate.
   void AddKeyframe(std::shared_ptr<const Frame> frame, int id, const SE3& cam_from_world, double a, double b);
+  // Holds keyframe `id`'s pose where it is now (WindowKeyframe::hold_weight): for a keyframe made
+  // from a frame that did not track (its pose came from the motion prior). The prior leaves with
+  // the keyframe into the marginalization prior.
+  void HoldKeyframe(int id, double weight);
   // Adds a point hosted in keyframe `host_id` (level-0 pixel, inverse depth, predictor prior).
   // Returns false when the pattern leaves the host image.
   // `predicted_depth` (optional): the predictor's depth map of the host, for the pattern's shape;

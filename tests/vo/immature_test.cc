@@ -71,8 +71,10 @@ TEST(ImmaturePoint, EpipolarSearchNarrowsAWrongIntervalToTheTruth) {
     const SE3 target_from_host = target.world_from_left.inverse() * host.world_from_left;
     for (ImmaturePoint& p : points) {
       if (!p.dropped) {
+        const double width = p.idepth_max - p.idepth_min;
         TraceImmaturePoint(s.cameras[0], target_frame.level(0), target_from_host, RelativeExposure(host, target), o,
                            &p);
+        EXPECT_LE(p.idepth_max - p.idepth_min, width) << "an interval grew: " << TraceStatusName(p.status);
       }
     }
   }
@@ -87,12 +89,56 @@ TEST(ImmaturePoint, EpipolarSearchNarrowsAWrongIntervalToTheTruth) {
     contained += points[i].idepth_min - slack <= truth[i] && truth[i] <= points[i].idepth_max + slack;
   }
   EXPECT_NEAR(Median(before), 0.075, 0.015);
-  EXPECT_GT(traced, static_cast<int>(points.size() * 6 / 10)) << "of " << points.size();
+  // (Points whose error bound along the line is not clearly shorter than the segment keep their
+  // interval: bad condition.)
+  EXPECT_GT(traced, static_cast<int>(points.size() * 55 / 100)) << "of " << points.size();
   // Points near the focus of expansion move little along their lines, so their intervals stay
   // wide: the median error drops three times, not to zero.
   EXPECT_LT(Median(after), Median(before) / 3);
   EXPECT_GT(contained, traced * 8 / 10);
   EXPECT_LT(dropped, static_cast<int>(points.size() / 10)) << "static scene, true poses";
+  // Most of these are well traced and may enter the bundle adjustment under DSO's rule; the rule's
+  // parts each hold.
+  o.activate_only_traced = true;
+  int can = 0;
+  for (const ImmaturePoint& p : points) {
+    if (!CanActivate(p, o)) continue;
+    ++can;
+    EXPECT_LT(p.last_interval_pixels, o.max_activation_interval);
+    EXPECT_GE(p.quality, o.min_quality);
+  }
+  EXPECT_GT(can, static_cast<int>(points.size() / 2)) << "of " << points.size();
+}
+
+TEST(ImmaturePoint, OnlyWellTracedPointsAreActivated) {
+  ImmatureOptions o;
+  o.activate_only_traced = true;  // DSO's rule (the default activates any point not dropped or an outlier).
+  ImmaturePoint p;
+  p.idepth_prior = 0.1, p.idepth_min = 0.09, p.idepth_max = 0.11;
+  EXPECT_FALSE(CanActivate(p, o)) << "untraced";
+  p.status = TraceStatus::kGood, p.quality = 5, p.last_interval_pixels = 3;
+  EXPECT_TRUE(CanActivate(p, o));
+  for (TraceStatus s : {TraceStatus::kSkipped, TraceStatus::kBadCondition, TraceStatus::kOutOfBounds}) {
+    p.status = s;
+    EXPECT_TRUE(CanActivate(p, o)) << TraceStatusName(s);
+  }
+  for (TraceStatus s : {TraceStatus::kUntraced, TraceStatus::kAmbiguous, TraceStatus::kOutlier}) {
+    p.status = s;
+    EXPECT_FALSE(CanActivate(p, o)) << TraceStatusName(s);
+  }
+  p.status = TraceStatus::kGood;
+  p.last_interval_pixels = o.max_activation_interval;
+  EXPECT_FALSE(CanActivate(p, o)) << "interval too wide";
+  p.last_interval_pixels = 3, p.quality = 0.5 * o.min_quality;
+  EXPECT_FALSE(CanActivate(p, o)) << "ambiguous match";
+  p.quality = 5, p.dropped = true;
+  EXPECT_FALSE(CanActivate(p, o)) << "dropped";
+  p.dropped = false;
+  o.activate_only_traced = false;
+  p.status = TraceStatus::kUntraced;
+  EXPECT_TRUE(CanActivate(p, o));
+  p.status = TraceStatus::kOutlier;
+  EXPECT_FALSE(CanActivate(p, o));
 }
 
 TEST(ImmaturePoint, NoMatchOnAnUnrelatedImageDropsThePoint) {
@@ -118,7 +164,8 @@ TEST(ImmaturePoint, NoMatchOnAnUnrelatedImageDropsThePoint) {
     for (int k = 0; k < o.max_outlier_traces; ++k) {
       status = TraceImmaturePoint(s.cameras[0], unrelated.level(0), target_from_host, AffineBrightness(), o, &p);
     }
-    // Off the image or with the gradient along the line, a point cannot be checked.
+    // Off the image, or with an error bound along the line not clearly shorter than the segment
+    // (bad condition), a point cannot be checked.
     checked += status != TraceStatus::kOutOfBounds && status != TraceStatus::kBadCondition;
     outliers += status == TraceStatus::kOutlier;
     dropped += p.dropped;
@@ -127,7 +174,7 @@ TEST(ImmaturePoint, NoMatchOnAnUnrelatedImageDropsThePoint) {
     }
   }
   ASSERT_GT(points, 300);
-  EXPECT_GT(checked, points * 7 / 10);
+  EXPECT_GT(checked, points * 6 / 10);
   EXPECT_GT(outliers, checked * 95 / 100);
   EXPECT_EQ(dropped, outliers);
 }

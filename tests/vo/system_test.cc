@@ -290,7 +290,7 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
     int degenerate = 0;
     double last_error = 0;
   };
-  const auto run = [&](bool detect) {
+  const auto run = [&](bool detect, bool hold = true) {
     TrueDepthAndPose predictor(seq, 0.0);
     Vec6 sigma;
     sigma << Vec3::Constant(0.01), Vec3::Constant(0.001);
@@ -299,6 +299,7 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
     vo.window.depth_prior_sigma = 0.01;
     vo.window.pose_factor_weight = 1.0;
     if (!detect) vo.degenerate_sigma = 0, vo.max_motion_jump = 0, vo.max_prediction_sigmas = 0;
+    if (!hold) vo.untracked_hold_weight = 0;
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     Run result;
     for (size_t i = 0; i < 14; ++i) {
@@ -315,7 +316,9 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
         EXPECT_EQ(s.status, "ok") << i;
         EXPECT_GT(s.inlier_ratio, 0.9) << i;
       }
-      if (i >= 6) EXPECT_GT(s.weakest_sigma, vo.degenerate_sigma) << i;
+      if (i >= 6) {
+        EXPECT_GT(s.weakest_sigma, vo.degenerate_sigma) << i;
+      }
       if (s.status == "degenerate") {
         ++result.degenerate;
         EXPECT_NE(s.reason.find("weakest direction"), std::string::npos) << s.reason;
@@ -327,13 +330,17 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
     result.last_error = (poses.back().world_from_cam.translation() - truth.translation()).norm();
     return result;
   };
-  const Run with = run(true), without = run(false);
-  std::cout << "degenerate view: last frame " << with.last_error << " m off with the check, " << without.last_error
-            << " m without\n";
+  const Run with = run(true), unheld = run(true, false), without = run(false);
+  std::cout << "degenerate view: last frame " << with.last_error << " m off with the check, " << unheld.last_error
+            << " m with it but the degenerate keyframes optimized freely, " << without.last_error << " m without\n";
   EXPECT_EQ(with.degenerate, 8);  // Frames 6..13.
+  EXPECT_EQ(unheld.degenerate, 8);
   EXPECT_EQ(without.degenerate, 0);
   EXPECT_GT(without.last_error, 3.0);
-  EXPECT_LT(with.last_error, 0.25 * without.last_error);
+  // The predicted poses are exact here: held at them, the degenerate keyframes stay on the truth;
+  // optimized freely, their few patch points slide them along the free directions.
+  EXPECT_LT(with.last_error, 0.05);
+  EXPECT_GT(unheld.last_error, 5 * with.last_error);
 }
 
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {

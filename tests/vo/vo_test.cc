@@ -292,6 +292,53 @@ TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
 
 // The deep-pose prior of the front end: Sigma = Sigma_pred + Ad(P) Sigma_last Ad(P)^T for
 // cur = P * last, against samples of the composition.
+// The online calibration of the predictor's pose information: it learns the per-axis spread of
+// errors drawn with a known one, keeps the stated information until it has enough samples, and a
+// wild sample moves it only a bounded amount.
+TEST(PoseErrorCalibration, LearnsThePredictionsErrorSpread) {
+  std::mt19937_64 rng = testing::SeededRng();
+  std::normal_distribution<double> n(0, 1);
+  Vec6 truth;
+  truth << 0.05, 0.02, 0.08, 0.002, 0.004, 0.001;
+  PoseErrorCalibration c(100, 20);
+  const Mat6 stated = Mat6::Identity() * 7.0;
+  for (int i = 0; i < 19; ++i) c.Add(truth.cwiseProduct(Vec6::NullaryExpr([&] { return n(rng); })));
+  EXPECT_FALSE(c.ready());
+  EXPECT_EQ(c.Information(stated), stated);
+  for (int i = 0; i < 2000; ++i) c.Add(truth.cwiseProduct(Vec6::NullaryExpr([&] { return n(rng); })));
+  ASSERT_TRUE(c.ready());
+  for (int k = 0; k < 6; ++k) EXPECT_NEAR(c.sigma()(k), truth(k), 0.25 * truth(k)) << k;
+  const Mat6 info = c.Information(stated);
+  for (int k = 0; k < 6; ++k) EXPECT_NEAR(info(k, k), 1.0 / (c.sigma()(k) * c.sigma()(k)), 1e-9 * info(k, k));
+  EXPECT_NEAR((info - Mat6(info.diagonal().asDiagonal())).norm(), 0.0, 0.0);
+  // A sample 1000 standard deviations off counts as 5: the spread grows by at most sqrt(1 + 24/100).
+  const Vec6 before = c.sigma();
+  c.Add(1000 * truth);
+  for (int k = 0; k < 6; ++k) EXPECT_LT(c.sigma()(k), before(k) * std::sqrt(1.0 + 25.0 / 100.0)) << k;
+  c.Add(Vec6::Constant(std::nan("")));  // Not a sample.
+  EXPECT_EQ(c.samples(), 2020);
+}
+
+// What the image alone says: with a photometric quadratic of minimum x_p and a prior at mu, the
+// joint minimum x lies between them; ImageOnlyError recovers x_p's offset from mu.
+TEST(PoseErrorCalibration, TheImageOnlyErrorUndoesThePriorsPull) {
+  std::mt19937_64 rng = testing::SeededRng();
+  std::normal_distribution<double> n(0, 1);
+  Mat6 a = Mat6::NullaryExpr([&] { return n(rng); });
+  const Mat6 photometric = a * a.transpose() + Mat6::Identity();
+  Mat6 b = Mat6::NullaryExpr([&] { return n(rng); });
+  const Mat6 prior = 0.5 * (b * b.transpose() + Mat6::Identity());
+  const SE3 mu = SE3::Exp((Vec6() << 0.3, -0.1, 1.2, 0.01, 0.02, -0.03).finished());
+  const Vec6 image_offset = (Vec6() << 2e-3, -1e-3, 3e-3, 2e-4, -1e-4, 1e-4).finished();
+  // Joint minimum in the left tangent at mu: (Hp + Hr)^-1 Hp offset.
+  const Vec6 joint = (photometric + prior).ldlt().solve(photometric * image_offset);
+  const SE3 x = SE3::Exp(joint) * mu;
+  const Vec6 e = PoseErrorCalibration::ImageOnlyError(x, mu, photometric + prior, photometric);
+  EXPECT_LT((e - image_offset).norm(), 1e-6 * image_offset.norm() + 1e-9) << e.transpose();
+  // Without a prior it is the offset itself.
+  EXPECT_LT((PoseErrorCalibration::ImageOnlyError(x, mu, photometric, photometric) - joint).norm(), 1e-12);
+}
+
 TEST(CoarseTracker, TheComposedPosePriorPropagatesTheCovariance) {
   const SE3 last(SO3::Exp(Vec3(0.1, -0.2, 0.05)), Vec3(0.3, -0.1, 2.0));
   const SE3 motion(SO3::Exp(Vec3(0.02, 0.17, -0.01)), Vec3(0.1, 0.05, 1.0));

@@ -12,6 +12,7 @@
 #include "tests/vo/analytic_image.h"
 #include "tools/synth/sequence.h"
 #include "vo/pixel_selector.h"
+#include "vo/system.h"
 
 namespace d3vo {
 namespace {
@@ -131,6 +132,47 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
 
 namespace d3vo {
 namespace {
+
+// A held keyframe (one whose frame did not track) stays where it was put, while the same
+// perturbation of a keyframe that is not held is pulled back to the truth; its hold is part of the
+// energy and leaves with it into the marginalization prior.
+TEST(WindowedBundleAdjustment, AHeldKeyframeKeepsItsPose) {
+  const std::vector<size_t> indices = {0, 2, 4, 6};
+  const Keyframes k = RenderKeyframes(indices);
+  for (const bool hold : {false, true}) {
+    WindowOptions options;
+    options.depth_prior_sigma = 0.01;
+    options.iterations = 30;
+    WindowedBundleAdjustment ba(options);
+    const SE3 off = SE3::Exp((Vec6() << 0.02, -0.01, 0.01, 0.002, 0.0, 0.0).finished()) * TrueCamFromWorld(k, 2);
+    for (size_t i = 0; i < indices.size(); ++i) {
+      ba.AddKeyframe(k.frames[i], k.frames[i]->id(), i == 2 ? off : TrueCamFromWorld(k, i), 0.0, 0.0);
+      AddPoints(&ba, k, i, 300);
+    }
+    const double free_energy = ba.Energy();
+    if (hold) {
+      ba.HoldKeyframe(k.frames[2]->id(), VoOptions().untracked_hold_weight);
+      EXPECT_EQ(ba.keyframes()[2].hold_weight, VoOptions().untracked_hold_weight);
+      EXPECT_NEAR(ba.Energy(), free_energy, 1e-9 * free_energy) << "held where it is: no cost yet";
+      const Vec8 step = (Vec8() << 1e-3, 0, 0, 0, 0, 0, 0, 0).finished();
+      EXPECT_GT(ba.EnergyAfter(2, step), free_energy + 0.4 * VoOptions().untracked_hold_weight * 1e-6);
+    }
+    ba.Optimize();
+    const double moved = (ba.keyframes()[2].cam_from_world * off.inverse()).Log().head<3>().norm();
+    const double error = MaxTranslationError(ba, k, {2});
+    if (hold) {
+      EXPECT_LT(moved, 5e-4) << "against more than 15 mm when not held";
+      // Marginalizing it keeps the hold in the prior: the others stay where they are.
+      const double before = MaxTranslationError(ba, k, {0, 1, 3});
+      ba.MarginalizeKeyframe(2);
+      ba.Optimize();
+      EXPECT_LT(MaxTranslationError(ba, k, {0, 1, 3}), before + 0.002);
+    } else {
+      EXPECT_LT(error, 0.004) << "an unheld keyframe is pulled back to the truth";
+      EXPECT_GT(moved, 0.015);
+    }
+  }
+}
 
 TEST(WindowedBundleAdjustment, UncertaintyMapsReplaceTheGradientWeight) {
   const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
