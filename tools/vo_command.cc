@@ -210,6 +210,7 @@ Json StatsJson(const FrameStats& s) {
               {"prediction_sigmas", s.prediction_sigmas},
               {"pose_factor", s.pose_factor},
               {"pose_calibrated", s.pose_calibrated},
+              {"calibrated_translation_sigma", s.calibrated_translation_sigma},
               {"keyframe_score", s.keyframe_score},
               {"active_points", s.active_points},
               {"immature_points", s.immature_points},

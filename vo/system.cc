@@ -485,6 +485,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       if (pair && options_.calibrate_pose_information && pose_calibration_.ready()) {
         pair->information = pose_calibration_.Information(pair->information);
         stats.pose_calibrated = true;
+        stats.calibrated_translation_sigma = pose_calibration_.sigma().head<3>().norm() / std::sqrt(3.0);
       }
     }
     if (pair && chain_valid_) {

@@ -156,6 +156,9 @@ struct FrameStats {
   bool pose_prior = false;      // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
   bool pose_factor = false;     // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
   bool pose_calibrated = false;  // The prediction's information came from the online calibration.
+  // The calibration's current translation error of the prediction (metres, RMS over the axes; 0
+  // until it is ready).
+  double calibrated_translation_sigma = 0.0;
   double keyframe_score = 0.0;
   int active_points = 0;                     // In the window after this frame.
   int immature_points = 0;                   // Candidates of the reference keyframe not dropped.

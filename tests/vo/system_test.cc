@@ -280,6 +280,61 @@ TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
   }
 }
 
+// A predictor whose poses are off by independent noise of 3 cm per axis but which states 0.3 mm
+// (100x too confident): its tracking prior drags every frame towards the noise. The online
+// calibration learns the noise's size from what the images say.
+class NoisyPoses : public Predictor {
+ public:
+  explicit NoisyPoses(const SyntheticSequence& seq) : seq_(seq), rng_(testing::SeededRng()) {}
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    KeyframePrediction p;
+    p.depth = seq_.Render(frame.index, false).left_depth;
+    return p;
+  }
+  std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override {
+    std::normal_distribution<double> n(0, kNoise);
+    PairPrediction p;
+    p.second_from_first = SE3(SO3(), Vec3(n(rng_), n(rng_), n(rng_))) * seq_.WorldFromLeft(second.index).inverse() *
+                          seq_.WorldFromLeft(first.index);
+    Vec6 stated;
+    stated << Vec3::Constant(kNoise / 100), Vec3::Constant(1e-5);
+    p.information = stated.cwiseInverse().cwiseAbs2().asDiagonal();
+    return p;
+  }
+  static constexpr double kNoise = 0.03;
+
+ private:
+  const SyntheticSequence& seq_;
+  std::mt19937_64 rng_;
+};
+
+TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
+  const SyntheticSequence seq(ShortRoad(30), 2);
+  NoisyPoses predictor(seq);
+  VoOptions vo;
+  vo.window.depth_prior_sigma = 0.01;
+  vo.tracker.pose_prior_weight = 1.0;
+  vo.calibrate_pose_information = true;
+  vo.pose_calibration_min_samples = 8;
+  VisualOdometry system(seq.rig().left(), vo, &predictor);
+  int calibrated = 0;
+  double sigma = 0;
+  for (size_t i = 0; i < 30; ++i) {
+    const SyntheticFrame f = seq.Render(i, false);
+    const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+    EXPECT_EQ(s.status, i == 0 ? "first" : "ok") << i;
+    calibrated += s.pose_calibrated;
+    if (s.pose_calibrated) sigma = s.calibrated_translation_sigma;
+  }
+  system.Finish();
+  EXPECT_GT(calibrated, 15);  // From the ninth sample on.
+  // The stated 0.3 mm is replaced by about the true 3 cm: the images, not the over-confident prior
+  // that pulled each frame, set it (the pull is undone: 2.5 cm; with the pull left in, 2.1 cm).
+  std::cout << "noisy over-confident poses: calibrated translation error " << sigma << " m (true "
+            << NoisyPoses::kNoise << ")\n";
+  EXPECT_NEAR(sigma, NoisyPoses::kNoise, 0.2 * NoisyPoses::kNoise);
+}
+
 // Degenerate tracking, detected and recovered from: from frame 6 on the images are plain grey
 // but for one small patch (a camera facing a plain wall with one poster), so the points constrain
 // the pose poorly. Those frames are reported "degenerate" with the reason, take the predicted
