@@ -5,8 +5,8 @@
 // an outlier when nothing on the segment matches its pattern (occlusions, moving objects). A
 // trace whose error bound is not clearly shorter than the segment leaves the interval as it is
 // (DSO's bad condition), so an interval never grows past what was searched. Points leave this
-// state when the next keyframe activates the well-traced ones (CanActivate) into the bundle
-// adjustment.
+// state when the next keyframe activates them into the bundle adjustment (CanActivate: every point
+// not dropped or an outlier, or, as DSO, only the well-traced ones).
 #pragma once
 
 #include <array>
@@ -37,7 +37,7 @@ struct ImmatureOptions {
   // false (the default): every candidate not dropped or an outlier is activated, with the
   // predictor's inverse depth where no trace narrowed it. DSO's rule (true) needs a trace because
   // its candidates have no depth before one; with a predictor's depth it cost accuracy here (lighter
-  // oracle, fresh seeds 21: room ATE 111 mm against 99, dso-mode road t_rel 4.27% against 3.81%;
+  // oracle, fresh seed-21 drives: room ATE 111 mm against 99, dso-mode road t_rel 4.27% against 3.81%;
   // full-mode road 0.50% against 0.55%).
   bool activate_only_traced = false;
   int gauss_newton_iterations = 3;
