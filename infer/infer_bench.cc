@@ -63,8 +63,8 @@ int main(int argc, char** argv) {
   std::cout << "inference, batch " << batch << ", " << threads << " threads, " << d3vo::TorchDescription()
             << ", median of " << runs << " runs (ms)\n";
   const double machine_gflops = d3vo::MeasureMatmulGflops();
-  std::cout << std::fixed << std::setprecision(0) << "this machine now: a 2048x2048 matrix product at " << machine_gflops
-            << " GFLOP/s (best of 5)\n"
+  std::cout << std::fixed << std::setprecision(0) << "this machine now: a 2048x2048 matrix product at "
+            << machine_gflops << " GFLOP/s (best of 5)\n"
             << "size       DepthNet   PoseNet   speed-up (DepthNet, PoseNet)  GFLOP/s (DepthNet, PoseNet)\n";
   // The baseline in the same run: the networks as training runs them.
   const std::pair<d3vo::InferenceVariant, const char*> variants[] = {

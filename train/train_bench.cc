@@ -59,8 +59,8 @@ int main(int argc, char** argv) {
   std::cout << "one training step, loss '" << loss << "', batch " << batch << ", " << d3vo::TorchDescription()
             << ", median of " << steps << " steps (ms)\n";
   const double machine_gflops = d3vo::MeasureMatmulGflops();
-  std::cout << std::fixed << std::setprecision(0) << "this machine now: a 2048x2048 matrix product at " << machine_gflops
-            << " GFLOP/s (best of 5)\n"
+  std::cout << std::fixed << std::setprecision(0) << "this machine now: a 2048x2048 matrix product at "
+            << machine_gflops << " GFLOP/s (best of 5)\n"
             << "size       networks      loss  backward  optimizer     total   peak RSS  speed-up\n";
   // The baselines in the same run: the plain tensor-operation loss (SSIM statistics per source and
   // scale, grid_sample warps), then with the shared target statistics and fused photometric error,
@@ -90,8 +90,8 @@ int main(int argc, char** argv) {
     // matrix-product rate: no implementation of these networks steps faster here.
     const double bound_ms = 3 * forward_gflop / machine_gflops * 1e3;
     std::cout << std::setprecision(1) << "  convolutions: " << forward_gflop << " GFLOP forward, about "
-              << 2 * forward_gflop << " backward; at this machine's matrix-product rate at least " << std::setprecision(0)
-              << bound_ms << " ms per step\n";
+              << 2 * forward_gflop << " backward; at this machine's matrix-product rate at least "
+              << std::setprecision(0) << bound_ms << " ms per step\n";
     if (w == 512 && h == 256 && batch == 4) {
       std::cout << "  the target of 1.2 s (set where a straightforward implementation took 3.5 s) needs "
                 << 3 * forward_gflop / 1.2 << " GFLOP/s for the convolutions alone: " << std::setprecision(2)
