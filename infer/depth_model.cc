@@ -181,8 +181,10 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
   InferenceTiming t;
   t.depth_ms = median(depth_ms);
   t.pose_ms = median(pose_ms);
-  t.depth_gflop = ConvolutionGflop([&] { (void)depth_net->forward(images, scales); });
-  t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });
+  if (variant != InferenceVariant::kOneDnn) {  // Its convolutions bypass conv2d: nothing to count.
+    t.depth_gflop = ConvolutionGflop([&] { (void)depth_net->forward(images, scales); });
+    t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });
+  }
   return t;
 }
 

@@ -78,9 +78,9 @@ int main(int argc, char** argv) {
       d3vo::LossOptions options = d3vo::LossOptions::Preset(loss);
       options.shared_target_statistics = v.shared;
       options.fused_warp = v.fused_warp;
-      const d3vo::StepTiming t = d3vo::BenchmarkTrainingStep(w, h, batch, steps, options);
-      if (plain == 0) plain = t.total_ms;
-      forward_gflop = t.forward_conv_gflop;
+      // The arithmetic is the same for every variant: counted with the first.
+      const d3vo::StepTiming t = d3vo::BenchmarkTrainingStep(w, h, batch, steps, options, {}, plain == 0);
+      if (plain == 0) plain = t.total_ms, forward_gflop = t.forward_conv_gflop;
       std::cout << std::fixed << std::setprecision(0) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
                 << std::right << std::setw(9) << t.networks_ms << std::setw(10) << t.loss_ms << std::setw(10)
                 << t.backward_ms << std::setw(11) << t.optimizer_ms << std::setw(10) << t.total_ms << std::setw(8)

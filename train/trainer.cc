@@ -538,7 +538,7 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
 namespace d3vo {
 
 StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss,
-                                 const std::function<std::shared_ptr<void>()>& scope) {
+                                 const std::function<std::shared_ptr<void>()>& scope, bool count_arithmetic) {
   TrainOptions options;
   options.loss = loss;
   TrainRun run;
@@ -570,8 +570,10 @@ StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, co
   }
   scoped.reset();
   StepTiming t;
-  double unused_backward = 0, unused_optimizer = 0;
-  t.forward_conv_gflop = ConvolutionGflop([&] { (void)training.Step(b, &unused_backward, &unused_optimizer); });
+  if (count_arithmetic) {
+    double unused_backward = 0, unused_optimizer = 0;
+    t.forward_conv_gflop = ConvolutionGflop([&] { (void)training.Step(b, &unused_backward, &unused_optimizer); });
+  }
   const auto median = [&](int k) {
     std::vector<double> v;
     for (const auto& t : times) v.push_back(t[static_cast<size_t>(k)]);

@@ -67,8 +67,11 @@ struct StepTiming {
 };
 // `scope`, when given, is called before the measured steps and its result released after them
 // (a profiler, say).
+// `count_arithmetic`: one more step under ConvolutionGflop fills forward_conv_gflop (the same for
+// every loss variant: count it once).
 StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, const LossOptions& loss,
-                                 const std::function<std::shared_ptr<void>()>& scope = {});
+                                 const std::function<std::shared_ptr<void>()>& scope = {},
+                                 bool count_arithmetic = false);
 
 // Model file format.
 constexpr const char* kModelFormat = "d3vo-model";

@@ -550,14 +550,13 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       // network's pose may be poor where tracking is fine, and constant velocity fails on sharp
       // turns, but a track that slides away disagrees with both.
       const SE3 tracked_motion = r.cur_from_ref * (last_cw * ref_cw.inverse()).inverse();
-      bool judged = false, implausible = true;  // Judged by at least one prior, and by all it was.
+      bool implausible = true;  // By every prior consulted (constant velocity always among them).
       std::ostringstream against;
       if (pair && options_.max_prediction_sigmas > 0) {
         const SE3 off = tracked_motion * pair->second_from_first.inverse();
         const Vec6 e = off.Log();
         stats.prediction_sigmas = std::sqrt(std::max(0.0, e.dot(pair->information * e)));
         stats.motion_jump = displacement(off);
-        judged = true;
         implausible = implausible && stats.prediction_sigmas > options_.max_prediction_sigmas;
         against << stats.motion_jump << " m (" << stats.prediction_sigmas
                 << " standard deviations) from the predicted pose (limit " << options_.max_prediction_sigmas << ")";
@@ -566,14 +565,13 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
         const double jump = displacement(tracked_motion * velocity.inverse());
         const double limit = options_.max_motion_jump * displacement(velocity) + options_.min_motion_jump;
         if (!pair) stats.motion_jump = jump;
-        judged = true;
         implausible = implausible && jump > limit;
         against << (against.tellp() > 0 ? " and " : "") << jump << " m from constant velocity (limit " << limit
                 << " m)";
       }
       // Constant velocity must be among them (from the third frame on): a poor pose network alone
       // never marks a frame.
-      if (judged && implausible && have_velocity && options_.max_motion_jump > 0) {
+      if (implausible && have_velocity && options_.max_motion_jump > 0) {
         why << "tracked motion " << against.str();
       }
       if (options_.degenerate_sigma > 0 && r.weakest_sigma > options_.degenerate_sigma) {
@@ -588,10 +586,10 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     }
     // The prediction's error as this frame's image alone sees it, for the calibration.
     if (ok && pair && last_on_reference && options_.calibrate_pose_information) {
+      // (Without a prior, r.information is the photometric one and this is the plain offset.)
       const SE3 mean = prior ? prior->cur_from_ref : pair->second_from_first * last_cw * ref_cw.inverse();
-      pose_calibration_.Add(prior ? PoseErrorCalibration::ImageOnlyError(r.cur_from_ref, mean, r.information,
-                                                                          r.photometric_information)
-                                  : (r.cur_from_ref * mean.inverse()).Log());
+      pose_calibration_.Add(
+          PoseErrorCalibration::ImageOnlyError(r.cur_from_ref, mean, r.information, r.photometric_information));
     }
     // A frame that did not track takes the motion prior's pose.
     if (!ok && expected_motion) {
