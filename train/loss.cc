@@ -39,7 +39,8 @@ Json LossOptions::Terms() const {
               {"right_depth", right_depth},
               {"smoothness", smoothness > 0},
               {"second_order_smoothness", smoothness2 > 0},
-              {"ab_regularizer", affine && ab_weight > 0}};
+              {"ab_regularizer", affine && ab_weight > 0},
+              {"full_resolution_scales", full_resolution_scales}};
 }
 
 // ---------------------------------------------------------------- parts
@@ -681,84 +682,136 @@ at::Tensor Downsample(const at::Tensor& image, int64_t h, int64_t w) {
 
 }  // namespace
 
+namespace {
+
+// The images of one loss resolution and what depends only on them: at full resolution for every
+// scale (Monodepth2's way), or each scale's own (`full_resolution_scales` false).
+struct ScaleImages {
+  int64_t h = 0, w = 0;
+  at::Tensor target, stereo, intrinsics;
+  at::Tensor all_sources;  // prev, next, stereo stacked by source.
+  at::Tensor valid;        // Target pixels below the over-exposure threshold.
+  at::Tensor right_valid;  // The same for the right image.
+  at::Tensor identity;     // Min error of the unwarped sources (auto-mask).
+  std::optional<TargetStatistics> target_stats, stereo_stats;
+};
+
+// Area average by an integer factor (the factors of the decoder's scales), bilinear otherwise.
+at::Tensor Shrink(const at::Tensor& image, int64_t h, int64_t w) {
+  if (image.size(2) == h && image.size(3) == w) return image;
+  if (image.size(2) % h == 0 && image.size(3) % w == 0 && image.size(2) / h == image.size(3) / w) {
+    const int64_t f = image.size(2) / h;
+    return at::avg_pool2d(image, {f, f});
+  }
+  return Downsample(image, h, w);
+}
+
+// The pinhole intrinsics of an image resized from w x h to sw x sh (pixel centres at integers).
+at::Tensor ScaleIntrinsics(const at::Tensor& k, int64_t h, int64_t w, int64_t sh, int64_t sw) {
+  if (sh == h && sw == w) return k;
+  const double fx = static_cast<double>(sw) / w, fy = static_cast<double>(sh) / h;
+  at::Tensor a = at::zeros({3, 3}, k.options());
+  a[0][0] = fx, a[0][2] = 0.5 * fx - 0.5, a[1][1] = fy, a[1][2] = 0.5 * fy - 0.5, a[2][2] = 1.0;
+  return at::matmul(a, k);
+}
+
+ScaleImages MakeScaleImages(const LossOptions& options, const LossBatch& batch, int64_t h, int64_t w) {
+  ScaleImages s;
+  s.h = h, s.w = w;
+  const int64_t bsize = batch.target.size(0), full_h = batch.target.size(2), full_w = batch.target.size(3);
+  s.target = Shrink(batch.target, h, w);
+  s.stereo = Shrink(batch.stereo, h, w);
+  s.intrinsics = ScaleIntrinsics(batch.intrinsics, full_h, full_w, h, w);
+  const std::vector<at::Tensor> sources = {Shrink(batch.prev, h, w), Shrink(batch.next, h, w), s.stereo};
+  s.all_sources = at::cat(sources, 0);
+  const auto below = [&](const at::Tensor& image) {
+    return options.overexposed < 1.0 ? (std::get<0>(image.max(1, true)) < options.overexposed).to(image.dtype())
+                                     : at::ones({bsize, 1, h, w}, image.options());
+  };
+  s.valid = below(s.target);
+  s.right_valid = below(s.stereo);
+  const double alpha = options.ssim_weight;
+  at::NoGradGuard no_grad;
+  // The target's (and the right image's) SSIM statistics are the same for every source.
+  if (options.shared_target_statistics) {
+    s.target_stats.emplace(s.target);
+    if (options.right_depth) s.stereo_stats.emplace(s.stereo);
+  }
+  // The unwarped sources' errors (auto-mask); a tiny offset lets a warped source win ties.
+  if (options.automask) {
+    const at::Tensor errors = options.shared_target_statistics
+                                  ? FusedPhotometricErrors(s.all_sources, *s.target_stats, alpha)
+                                  : PhotometricError(s.all_sources, s.target.repeat({3, 1, 1, 1}), alpha);
+    s.identity = std::get<0>(errors.view({3, bsize, 1, h, w}).min(0)) + 1e-5;
+  }
+  return s;
+}
+
+}  // namespace
+
 LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const DepthOutput& depth,
                       const SourceMotion& motion) {
   const int64_t bsize = batch.target.size(0), h = batch.target.size(2), w = batch.target.size(3);
-  const std::vector<at::Tensor> sources = {batch.prev, batch.next, batch.stereo};
   const at::Tensor right_from_left = StereoTransform(batch.baseline, +1.0);
   const std::vector<at::Tensor> source_from_target = {motion.prev_from_target, motion.next_from_target,
                                                       right_from_left};
   const double alpha = options.ssim_weight;
-  const at::Tensor valid = options.overexposed < 1.0
-                               ? (std::get<0>(batch.target.max(1, true)) < options.overexposed).to(batch.target.dtype())
-                               : at::ones({bsize, 1, h, w}, batch.target.options());
+  // The sources' motions and brightness maps stacked by source (the fused warp's inputs).
+  const at::Tensor all_transforms = at::cat(source_from_target, 0);
+  at::Tensor all_gain, all_bias, stereo_gain, stereo_bias;
+  if (options.affine) {
+    all_gain = at::cat({motion.a[0].reshape({bsize}), motion.a[1].reshape({bsize}), motion.a[2].reshape({bsize})});
+    all_bias = at::cat({motion.b[0].reshape({bsize}), motion.b[1].reshape({bsize}), motion.b[2].reshape({bsize})});
+    // I^s ~ (I_t - b) / a for the stereo pair's map I_t ~ a I^s + b.
+    stereo_gain = 1.0 / motion.a[2].reshape({bsize});
+    stereo_bias = -motion.b[2].reshape({bsize}) / motion.a[2].reshape({bsize});
+  } else {
+    all_gain = at::ones({3 * bsize}, batch.target.options());
+    all_bias = at::zeros({3 * bsize}, batch.target.options());
+    stereo_gain = at::ones({bsize}, batch.target.options());
+    stereo_bias = at::zeros({bsize}, batch.target.options());
+  }
+  const at::Tensor left_from_right = options.right_depth ? StereoTransform(batch.baseline, -1.0) : at::Tensor();
+  // D^s is the depth of the camera to the target's right: samples whose stereo partner is on the
+  // left (a right-camera target of a split file) do not train it.
+  const at::Tensor right_side = (batch.baseline > 0).to(batch.target.dtype()).view({-1, 1, 1, 1});
 
-  // The target's (and the right image's) SSIM statistics are the same for every source and scale.
-  std::optional<TargetStatistics> target_stats, stereo_stats;
-  if (options.shared_target_statistics) {
-    at::NoGradGuard no_grad;
-    target_stats.emplace(batch.target);
-    if (options.right_depth) stereo_stats.emplace(batch.stereo);
-  }
-  // The unwarped sources' errors (auto-mask), once for all scales; a tiny offset lets a warped
-  // source win ties.
-  at::Tensor identity;
-  if (options.automask) {
-    at::NoGradGuard no_grad;
-    const at::Tensor unwarped = at::cat(sources, 0);
-    const at::Tensor errors = options.shared_target_statistics
-                                  ? FusedPhotometricErrors(unwarped, *target_stats, alpha)
-                                  : PhotometricError(unwarped, batch.target.repeat({3, 1, 1, 1}), alpha);
-    identity = std::get<0>(errors.view({3, bsize, 1, h, w}).min(0)) + 1e-5;
-  }
-  // The fused warp's inputs: the 3 sources, their motions and brightness maps stacked by source.
-  at::Tensor all_sources, all_transforms, all_gain, all_bias, stereo_gain, stereo_bias, left_from_right;
-  if (options.fused_warp) {
-    all_sources = at::cat(sources, 0);
-    all_transforms = at::cat(source_from_target, 0);
-    if (options.affine) {
-      all_gain = at::cat({motion.a[0].reshape({bsize}), motion.a[1].reshape({bsize}), motion.a[2].reshape({bsize})});
-      all_bias = at::cat({motion.b[0].reshape({bsize}), motion.b[1].reshape({bsize}), motion.b[2].reshape({bsize})});
-      // I^s ~ (I_t - b) / a for the stereo pair's map I_t ~ a I^s + b.
-      stereo_gain = 1.0 / motion.a[2].reshape({bsize});
-      stereo_bias = -motion.b[2].reshape({bsize}) / motion.a[2].reshape({bsize});
-    } else {
-      all_gain = at::ones({3 * bsize}, batch.target.options());
-      all_bias = at::zeros({3 * bsize}, batch.target.options());
-      stereo_gain = at::ones({bsize}, batch.target.options());
-      stereo_bias = at::zeros({bsize}, batch.target.options());
-    }
-  }
-  if (options.right_depth) left_from_right = StereoTransform(batch.baseline, -1.0);
+  std::optional<ScaleImages> full;
+  if (options.full_resolution_scales) full.emplace(MakeScaleImages(options, batch, h, w));
   LossTerms terms;
   at::Tensor total = at::zeros({}, batch.target.options());
   const int scales = options.scales;
   for (int s = 0; s < scales; ++s) {
-    const at::Tensor disparity = Upsample(depth.disparity[s], h, w);
-    const at::Tensor left_depth = DisparityToDepth(disparity, options.min_depth, options.max_depth);
+    const int64_t sh = depth.disparity[s].size(2), sw = depth.disparity[s].size(3);
+    std::optional<ScaleImages> own;
+    if (!full) own.emplace(MakeScaleImages(options, batch, sh, sw));
+    const ScaleImages& in = full ? *full : *own;
+    const at::Tensor left_depth =
+        DisparityToDepth(Upsample(depth.disparity[s], in.h, in.w), options.min_depth, options.max_depth);
     // All sources warped in one batch.
     at::Tensor all_warped;
     if (options.fused_warp) {
-      all_warped = WarpSources(all_sources, left_depth, batch.intrinsics, all_transforms, all_gain, all_bias);
+      all_warped = WarpSources(in.all_sources, left_depth, in.intrinsics, all_transforms, all_gain, all_bias);
     } else {
+      const std::vector<at::Tensor> sources = in.all_sources.chunk(3, 0);
       std::vector<at::Tensor> warped;
       for (size_t k = 0; k < sources.size(); ++k) {
-        at::Tensor image = WarpSource(sources[k], left_depth, batch.intrinsics, source_from_target[k]);
+        at::Tensor image = WarpSource(sources[k], left_depth, in.intrinsics, source_from_target[k]);
         if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
         warped.push_back(image);
       }
       all_warped = at::cat(warped, 0);
     }
     const at::Tensor errors = (options.shared_target_statistics
-                                   ? FusedPhotometricErrors(all_warped, *target_stats, alpha)
-                                   : PhotometricError(all_warped, batch.target.repeat({3, 1, 1, 1}), alpha))
-                                  .view({3, bsize, 1, h, w})
+                                   ? FusedPhotometricErrors(all_warped, *in.target_stats, alpha)
+                                   : PhotometricError(all_warped, in.target.repeat({3, 1, 1, 1}), alpha))
+                                  .view({3, bsize, 1, in.h, in.w})
                                   .permute({1, 0, 2, 3, 4})
-                                  .reshape({bsize, 3, h, w});
+                                  .reshape({bsize, 3, in.h, in.w});
     at::Tensor min_error = std::get<0>(errors.min(1, true));
-    at::Tensor mask = valid;
+    at::Tensor mask = in.valid;
     if (options.automask) {
-      const at::Tensor moving = (min_error < identity).to(min_error.dtype());
+      const at::Tensor moving = (min_error < in.identity).to(min_error.dtype());
       mask = mask * moving;
       if (s == 0) terms.automasked = 1.0 - moving.mean().item<double>();
     }
@@ -767,7 +820,7 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     terms.reprojection += reprojection.item<double>() / scales;
     at::Tensor photometric = reprojection;
     if (options.uncertainty) {
-      photometric = UncertaintyLoss(min_error, Upsample(depth.uncertainty[s], h, w), mask);
+      photometric = UncertaintyLoss(min_error, Upsample(depth.uncertainty[s], in.h, in.w), mask);
     }
     terms.photometric += photometric.item<double>() / scales;
     at::Tensor scale_loss = photometric;
@@ -775,27 +828,20 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     if (options.right_depth) {
       // I_t^s synthesized from I_t with the right depth D_t^s.
       const at::Tensor right_depth =
-          DisparityToDepth(Upsample(depth.right_disparity[s], h, w), options.min_depth, options.max_depth);
+          DisparityToDepth(Upsample(depth.right_disparity[s], in.h, in.w), options.min_depth, options.max_depth);
       at::Tensor synthesized;
       if (options.fused_warp) {
-        synthesized =
-            WarpSources(batch.target, right_depth, batch.intrinsics, left_from_right, stereo_gain, stereo_bias);
+        synthesized = WarpSources(in.target, right_depth, in.intrinsics, left_from_right, stereo_gain, stereo_bias);
       } else {
-        synthesized = WarpSource(batch.target, right_depth, batch.intrinsics, left_from_right);
+        synthesized = WarpSource(in.target, right_depth, in.intrinsics, left_from_right);
         // The stereo brightness map is I_t ~ a I^s + b, so I^s ~ (I_t - b) / a.
         if (options.affine)
           synthesized = (synthesized - motion.b[2].view({-1, 1, 1, 1})) / motion.a[2].view({-1, 1, 1, 1});
       }
-      at::Tensor right_valid =
-          options.overexposed < 1.0
-              ? (std::get<0>(batch.stereo.max(1, true)) < options.overexposed).to(batch.stereo.dtype())
-              : at::ones_like(right_depth);
-      // D^s is the depth of the camera to the target's right: samples whose stereo partner is on
-      // the left (a right-camera target of a split file) do not train it.
-      right_valid = right_valid * (batch.baseline > 0).to(right_valid.dtype()).view({-1, 1, 1, 1});
+      const at::Tensor right_valid = in.right_valid * right_side;
       const at::Tensor right_error = options.shared_target_statistics
-                                         ? FusedPhotometricErrors(synthesized, *stereo_stats, alpha)
-                                         : PhotometricError(synthesized, batch.stereo, alpha);
+                                         ? FusedPhotometricErrors(synthesized, *in.stereo_stats, alpha)
+                                         : PhotometricError(synthesized, in.stereo, alpha);
       const at::Tensor right = (right_error * right_valid).sum() / right_valid.sum().clamp_min(1.0);
       terms.right += right.item<double>() / scales;
       scale_loss = scale_loss + right;
@@ -804,9 +850,10 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     // Edge-aware smoothness, first and second order, on the scale's own resolution (the images
     // downsampled once for both).
     if (options.smoothness > 0 || options.smoothness2 > 0) {
-      const int64_t sh = depth.disparity[s].size(2), sw = depth.disparity[s].size(3);
-      const at::Tensor target = Downsample(batch.target, sh, sw);
-      const at::Tensor stereo = options.right_depth ? Downsample(batch.stereo, sh, sw) : at::Tensor();
+      const at::Tensor target = own ? own->target : Downsample(batch.target, sh, sw);
+      const at::Tensor stereo = !options.right_depth ? at::Tensor()
+                                : own                ? own->stereo
+                                                     : Downsample(batch.stereo, sh, sw);
       using Term = at::Tensor (*)(const at::Tensor&, const at::Tensor&);
       for (const auto& [lambda, term] : {std::pair<double, Term>{options.smoothness, &EdgeAwareSmoothness},
                                          std::pair<double, Term>{options.smoothness2, &EdgeAwareSmoothness2}}) {

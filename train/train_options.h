@@ -24,7 +24,11 @@ struct LossOptions {
   double overexposed = 0.99;  // Target pixels with a channel at or above this are masked (>= 1: off).
   double min_depth = 0.1;     // Disparity 1 maps to this depth (metres) ...
   double max_depth = 100.0;   // ... and disparity 0 to this one.
-  int scales = 4;             // Decoder scales in the loss (1..4), each upsampled to full resolution.
+  int scales = 4;             // Decoder scales in the loss (1..4).
+  // Each scale's disparity upsampled to the input size and the loss computed there (Monodepth2's
+  // way); false: each scale's loss at its own resolution, on area-averaged images with the
+  // intrinsics scaled (Monodepth's way; a coarse scale sees disparity errors of several pixels).
+  bool full_resolution_scales = true;
   // The target's SSIM statistics once per batch and the fused photometric error (false: the plain
   // tensor-operation way, per source and scale; the same value).
   bool shared_target_statistics = true;
@@ -46,6 +50,7 @@ struct LossOptions {
     v("min_depth", min_depth);
     v("max_depth", max_depth);
     v("scales", scales);
+    v("full_resolution_scales", full_resolution_scales);
     v("shared_target_statistics", shared_target_statistics);
     v("fused_warp", fused_warp);
   }

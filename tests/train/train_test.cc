@@ -142,6 +142,69 @@ TEST(Loss, StereoWarpOfAFrontoParallelPlaneWithItsTrueDepthMatches) {
   EXPECT_LT((synthesized - right).narrow(3, 2, w - 12).abs().mean().item<double>(), 2e-3);
 }
 
+TEST(Loss, EveryScaleAtItsOwnResolutionMatchesWithTheTrueDepth) {
+  // A textured fronto-parallel plane at z = 8 m seen by the target, by the right camera (0.5 m to
+  // the right) and by two cameras that moved along x and z: the sources are rendered in closed
+  // form, so with the true depth each scale's error is resampling only, at the full resolution
+  // and at each scale's own (area-averaged images, intrinsics scaled), and the wrong depth is not.
+  const double f = 60, cx = 63.5, cy = 31.5, z = 8;
+  const int64_t h = 64, w = 128;
+  const auto texture = [](double x, double y, int c) {
+    return 0.5 + 0.2 * std::sin(0.3 * x + 0.5 * c) * std::cos(0.2 * y) + 0.15 * std::sin(0.1 * x + 0.13 * y + c);
+  };
+  // The source camera at (tx, 0, tz) in the target's frame, same orientation.
+  const auto render = [&](double tx, double tz) {
+    at::Tensor t = at::zeros({1, 3, h, w}, at::kDouble);
+    auto a = t.accessor<double, 4>();
+    for (int c = 0; c < 3; ++c)
+      for (int64_t v = 0; v < h; ++v)
+        for (int64_t u = 0; u < w; ++u) {
+          const double x = (u - cx) / f * (z - tz) + tx, y = (v - cy) / f * (z - tz);
+          a[0][c][v][u] = texture(f * x / z + cx, f * y / z + cy, c);
+        }
+    return t;
+  };
+  const auto moved = [](double tx, double tz) {
+    at::Tensor m = at::eye(4, at::kDouble).unsqueeze(0);
+    m[0][0][3] = -tx, m[0][2][3] = -tz;
+    return m;
+  };
+  LossBatch batch;
+  batch.target = render(0, 0);
+  batch.prev = render(-0.2, -0.6);
+  batch.next = render(0.15, 0.8);
+  batch.stereo = render(0.5, 0);
+  batch.intrinsics = Intrinsics(f, cx, cy);
+  batch.baseline = at::full({1}, 0.5, at::kDouble);
+  SourceMotion motion;
+  motion.prev_from_target = moved(-0.2, -0.6);
+  motion.next_from_target = moved(0.15, 0.8);
+  LossOptions options = LossOptions::Preset("baseline");
+  options.automask = false;
+  options.smoothness = 0;
+  options.scales = 3;
+  options.overexposed = 2;
+  const auto reprojection = [&](double depth_factor, bool full_resolution) {
+    DepthOutput depth;
+    const double d = z * depth_factor;
+    const double disparity = (1 / d - 1 / options.max_depth) / (1 / options.min_depth - 1 / options.max_depth);
+    for (int s = 0; s < options.scales; ++s) {
+      depth.disparity.push_back(at::full({1, 1, h >> s, w >> s}, disparity, at::kDouble));
+    }
+    options.full_resolution_scales = full_resolution;
+    return ComputeLoss(options, batch, depth, motion).reprojection;
+  };
+  for (const bool full_resolution : {true, false}) {
+    SCOPED_TRACE(full_resolution ? "full resolution" : "own resolution");
+    const double right = reprojection(1.0, full_resolution), wrong = reprojection(1.5, full_resolution);
+    EXPECT_LT(right, 2e-3);
+    EXPECT_GT(wrong, 1e-2);
+  }
+  // With one scale both ways are the same computation.
+  options.scales = 1;
+  EXPECT_DOUBLE_EQ(reprojection(1.1, true), reprojection(1.1, false));
+}
+
 TEST(Loss, FusedWarpGivesTheValuesAndGradientsOfTheTensorOperations) {
   // Two targets, three sources each; motions large enough that some samples leave the image (border
   // clipping) and one point behind the source camera (the depth clamp).
