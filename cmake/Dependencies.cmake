@@ -19,6 +19,17 @@ d3vo_require(CLI11 libcli11-dev)
 d3vo_require(Ceres libceres-dev)
 # Debian's libtorch-dev (CPU) or an official libtorch (CPU or CUDA) given by CMAKE_PREFIX_PATH.
 d3vo_require(Torch libtorch-dev)
+# oneDNN, which Debian's libtorch itself runs its CPU convolutions on: PoseNet's inference calls it
+# directly (train/onednn_chain.cc). Its headers and library, without its CMake package (which
+# pulls in OpenCL for GPU builds that are not used here).
+find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
+find_library(DNNL_LIBRARY dnnl)
+if(NOT DNNL_INCLUDE_DIR OR NOT DNNL_LIBRARY)
+  message(FATAL_ERROR
+    "d3vo needs oneDNN (oneapi/dnnl/dnnl.hpp, libdnnl), which was not found.\n"
+    "On Debian 12 install it with:  apt-get install libdnnl-dev\n"
+    "(or run scripts/setup.sh, which installs every missing package).")
+endif()
 # ATen's parallel_for is a header template: with the OpenMP backend it runs on one thread unless the
 # file that calls it is compiled with OpenMP (train/ and infer/ kernels use it).
 d3vo_require(OpenMP g++)

@@ -2,6 +2,7 @@
 add_library(d3vo_train
   loss.cc
   networks.cc
+  onednn_chain.cc
   torch_runtime.cc
   train_data.cc
   trainer.cc
@@ -9,7 +10,8 @@ add_library(d3vo_train
 target_include_directories(d3vo_train PUBLIC ${D3VO_ROOT})
 target_link_libraries(d3vo_train PUBLIC d3vo_common ${TORCH_LIBRARIES} OpenMP::OpenMP_CXX PRIVATE ${OpenCV_LIBS})
 target_compile_definitions(d3vo_train PRIVATE D3VO_VERSION="${PROJECT_VERSION}")
-target_include_directories(d3vo_train SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_include_directories(d3vo_train SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${DNNL_INCLUDE_DIR})
+target_link_libraries(d3vo_train PRIVATE ${DNNL_LIBRARY})
 
 # Speed of one full training step per part (512x256 and 416x128, batch 4): build/train/train_bench
 add_executable(train_bench train_bench.cc)

@@ -14,6 +14,7 @@
 #include <map>
 
 #include "common/error.h"
+#include "train/onednn_chain.h"
 
 namespace d3vo {
 namespace nn = torch::nn;
@@ -309,11 +310,9 @@ PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor&
   torch::Tensor x = at::cat({NormalizeImage(first), NormalizeImage(second)}, 1);
   if (channels_last_) x = x.contiguous(at::MemoryFormat::ChannelsLast);
   torch::Tensor features;
-  if (!packed_.empty()) {
+  if (chain_) {
     D3VO_CHECK(!is_training(), "a PoseNet prepared for inference cannot be trained");
-    torch::Tensor y = x.contiguous().to_mkldnn();
-    for (const PackedConv& conv : packed_) y = at::relu(conv(y));
-    features = y.to_dense().mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
+    features = chain_->Forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
   } else {
     features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);
   }
@@ -332,13 +331,15 @@ void PoseNetImpl::PrepareForInference(InferenceMode mode) {
   eval();
   channels_last_ = mode == InferenceMode::kChannelsLast;
   if (channels_last_) ToChannelsLast(*this);
+  chain_.reset();
   if (mode == InferenceMode::kOneDnn) {
-    packed_.clear();
+    std::vector<OneDnnConvChain::Layer> layers;
     for (size_t k = 0; k < convs_->size(); ++k) {
       if (auto* conv = convs_[k]->as<nn::Conv2d>()) {
-        packed_.emplace_back(conv->weight, conv->bias, 2, conv->weight.size(-1) / 2);
+        layers.push_back({conv->weight, conv->bias, 2, conv->weight.size(-1) / 2});
       }
     }
+    chain_ = std::make_shared<OneDnnConvChain>(std::move(layers));
   }
 }
 

@@ -10,12 +10,15 @@
 #include <torch/nn/modules/conv.h>
 #include <torch/nn/pimpl.h>
 
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "common/image.h"
 
 namespace d3vo {
+
+class OneDnnConvChain;
 
 // How a network prepared for inference runs its convolutions (all with batch norms folded):
 // kFolded as training's tensors (oneDNN reorders inputs and weights at every call), kChannelsLast
@@ -152,7 +155,8 @@ class PoseNetImpl : public torch::nn::Module {
   torch::nn::Sequential convs_{nullptr};
   torch::nn::Conv2d pose_head_{nullptr}, ab_head_{nullptr};
   bool channels_last_ = false;
-  std::vector<PackedConv> packed_;  // The 7 convolutions in kOneDnn mode.
+  // kOneDnn mode: the 7 convolutions with their ReLUs as one oneDNN chain.
+  std::shared_ptr<OneDnnConvChain> chain_;
 };
 TORCH_MODULE(PoseNet);
 

@@ -392,6 +392,43 @@ TEST(Networks, OutputShapesAndRanges) {
   EXPECT_TRUE(depth->encoder()->named_buffers().contains("layer3.1.bn1.running_var"));
 }
 
+TEST(Networks, EveryInferenceModeGivesTheOutputsOfTheNetworkAsTrained) {
+  // The same weights (same seed; batch-norm statistics from a few training-mode passes) as trained
+  // in eval mode, and prepared for inference in each mode: folded, channels-last, oneDNN (PoseNet's
+  // convolutions through oneDNN directly), on two input shapes one after the other.
+  const auto make = [] {
+    at::manual_seed(5);
+    auto nets = std::make_pair(DepthNet(), PoseNet());
+    at::manual_seed(6);
+    for (int i = 0; i < 3; ++i) nets.first->forward(at::rand({2, 3, 64, 96}));
+    nets.first->eval();
+    nets.second->eval();
+    return nets;
+  };
+  at::NoGradGuard no_grad;
+  at::manual_seed(7);
+  const std::vector<std::pair<at::Tensor, at::Tensor>> inputs = {{at::rand({1, 3, 64, 128}), at::rand({1, 3, 64, 128})},
+                                                                 {at::rand({2, 3, 96, 64}), at::rand({2, 3, 96, 64})}};
+  auto reference = make();
+  for (const InferenceMode mode : {InferenceMode::kFolded, InferenceMode::kChannelsLast, InferenceMode::kOneDnn}) {
+    SCOPED_TRACE(static_cast<int>(mode));
+    auto prepared = make();
+    prepared.first->PrepareForInference(mode);
+    prepared.second->PrepareForInference(mode);
+    for (const auto& [first, second] : inputs) {
+      const DepthOutput want = reference.first->forward(first, 1), got = prepared.first->forward(first, 1);
+      EXPECT_LT((got.disparity[0] - want.disparity[0]).abs().max().item<double>(), 1e-5);
+      EXPECT_LT((got.uncertainty[0] - want.uncertainty[0]).abs().max().item<double>(), 1e-5);
+      const PoseOutput pw = reference.second->forward(first, second), pg = prepared.second->forward(first, second);
+      EXPECT_LT((pg.axis_angle - pw.axis_angle).abs().max().item<double>(), 1e-6);
+      EXPECT_LT((pg.translation - pw.translation).abs().max().item<double>(), 1e-6);
+      EXPECT_LT((pg.a - pw.a).abs().max().item<double>(), 1e-5);
+      EXPECT_LT((pg.b - pw.b).abs().max().item<double>(), 1e-5);
+      EXPECT_GT(pw.translation.abs().max().item<double>(), 1e-5);  // Not trivially zero.
+    }
+  }
+}
+
 std::string SystemPythonWithTorchvision() {
   if (std::system("/usr/bin/python3 -c 'import torchvision' > /dev/null 2>&1") == 0) return "/usr/bin/python3";
   return "";

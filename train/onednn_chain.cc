@@ -1,0 +1,126 @@
+#include "train/onednn_chain.h"
+
+#include <oneapi/dnnl/dnnl.hpp>
+
+#include <mutex>
+
+#include "common/error.h"
+
+namespace d3vo {
+
+namespace {
+
+using dnnl::memory;
+using Tag = dnnl::memory::format_tag;
+using Type = dnnl::memory::data_type;
+
+dnnl::engine& Engine() {
+  static dnnl::engine engine(dnnl::engine::kind::cpu, 0);
+  return engine;
+}
+
+}  // namespace
+
+struct OneDnnConvChain::Impl {
+  std::vector<Layer> layers;
+  // Per input shape: the primitives, the packed weights and the activations between layers.
+  int64_t batch = -1, height = -1, width = -1;
+  std::vector<dnnl::convolution_forward> convolutions;
+  std::vector<memory> weights, biases, outputs;
+  memory input;  // The first convolution's input in its own layout.
+  memory::desc output_plain;
+  std::mutex mutex;  // Forward may be called from several threads; the buffers are shared.
+
+  void Prepare(int64_t b, int64_t h, int64_t w) {
+    if (b == batch && h == height && w == width) return;
+    convolutions.clear(), weights.clear(), biases.clear(), outputs.clear();
+    dnnl::stream stream(Engine());
+    int64_t ih = h, iw = w;
+    for (size_t i = 0; i < layers.size(); ++i) {
+      const Layer& l = layers[i];
+      const int64_t out = l.weight.size(0), in = l.weight.size(1), k = l.weight.size(2);
+      const int64_t oh = (ih + 2 * l.padding - k) / l.stride + 1, ow = (iw + 2 * l.padding - k) / l.stride + 1;
+      const memory::desc src({b, in, ih, iw}, Type::f32, Tag::any);
+      const memory::desc wei({out, in, k, k}, Type::f32, Tag::any);
+      const memory::desc bia({out}, Type::f32, Tag::x);
+      const memory::desc dst({b, out, oh, ow}, Type::f32, Tag::any);
+      dnnl::post_ops relu;
+      relu.append_eltwise(1.f, dnnl::algorithm::eltwise_relu, 0.f, 0.f);
+      dnnl::primitive_attr attr;
+      attr.set_post_ops(relu);
+      const dnnl::convolution_forward::desc desc(dnnl::prop_kind::forward_inference,
+                                                 dnnl::algorithm::convolution_direct, src, wei, bia, dst,
+                                                 {l.stride, l.stride}, {l.padding, l.padding}, {l.padding, l.padding});
+      const dnnl::convolution_forward::primitive_desc pd(desc, attr, Engine());
+      memory dense_weight({{out, in, k, k}, Type::f32, Tag::oihw}, Engine(), l.weight.data_ptr<float>());
+      memory packed(pd.weights_desc(), Engine());
+      dnnl::reorder(dense_weight, packed).execute(stream, dense_weight, packed);
+      weights.push_back(packed);
+      biases.emplace_back(bia, Engine(), l.bias.data_ptr<float>());
+      if (i == 0) {
+        input = memory(pd.src_desc(), Engine());
+      } else if (pd.src_desc() != outputs.back().get_desc()) {
+        // The layout this convolution wants differs from the one the previous one wrote: a
+        // reorder between them (rare; oneDNN chains blocked layouts).
+        D3VO_CHECK(false, "oneDNN chose incompatible layouts between convolutions " << i - 1 << " and " << i);
+      }
+      outputs.emplace_back(pd.dst_desc(), Engine());
+      convolutions.emplace_back(pd);
+      ih = oh, iw = ow;
+    }
+    stream.wait();
+    output_plain = memory::desc({b, layers.back().weight.size(0), ih, iw}, Type::f32, Tag::nchw);
+    batch = b, height = h, width = w;
+  }
+};
+
+OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers) : impl_(std::make_unique<Impl>()) {
+  D3VO_CHECK(!layers.empty(), "an empty convolution chain");
+  for (Layer& l : layers) {
+    l.weight = l.weight.detach().to(at::kFloat).contiguous();
+    l.bias = l.bias.defined() ? l.bias.detach().to(at::kFloat).contiguous() : at::zeros({l.weight.size(0)});
+    D3VO_CHECK(l.weight.dim() == 4 && l.weight.size(2) == l.weight.size(3), "square convolution kernels only");
+  }
+  for (size_t i = 1; i < layers.size(); ++i) {
+    D3VO_CHECK(layers[i].weight.size(1) == layers[i - 1].weight.size(0), "convolution " << i << " does not chain");
+  }
+  impl_->layers = std::move(layers);
+}
+
+OneDnnConvChain::~OneDnnConvChain() = default;
+
+bool OneDnnConvChain::Available() {
+  try {
+    (void)Engine();
+    return true;
+  } catch (const dnnl::error&) {
+    return false;
+  }
+}
+
+at::Tensor OneDnnConvChain::Forward(const at::Tensor& x) {
+  D3VO_CHECK(x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat, "a CPU float [B, C, H, W] input");
+  D3VO_CHECK(x.size(1) == impl_->layers.front().weight.size(1), "input channels " << x.size(1));
+  const at::Tensor input = x.contiguous();
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  Impl& m = *impl_;
+  m.Prepare(input.size(0), input.size(2), input.size(3));
+  dnnl::stream stream(Engine());
+  memory user({{input.size(0), input.size(1), input.size(2), input.size(3)}, Type::f32, Tag::nchw}, Engine(),
+              const_cast<float*>(input.data_ptr<float>()));
+  dnnl::reorder(user, m.input).execute(stream, user, m.input);
+  for (size_t i = 0; i < m.convolutions.size(); ++i) {
+    m.convolutions[i].execute(stream, {{DNNL_ARG_SRC, i == 0 ? m.input : m.outputs[i - 1]},
+                                       {DNNL_ARG_WEIGHTS, m.weights[i]},
+                                       {DNNL_ARG_BIAS, m.biases[i]},
+                                       {DNNL_ARG_DST, m.outputs[i]}});
+  }
+  const memory::dims dims = m.output_plain.dims();
+  at::Tensor out = at::empty({dims[0], dims[1], dims[2], dims[3]}, at::kFloat);
+  memory plain(m.output_plain, Engine(), out.data_ptr<float>());
+  dnnl::reorder(m.outputs.back(), plain).execute(stream, m.outputs.back(), plain);
+  stream.wait();
+  return out;
+}
+
+}  // namespace d3vo

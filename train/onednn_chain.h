@@ -1,0 +1,37 @@
+// A chain of convolutions, each followed by ReLU, run directly through oneDNN (the library
+// libtorch's own CPU convolutions use): weights reordered once, ReLU fused into each convolution,
+// the activations kept in the layouts oneDNN chooses between layers, and the primitives made once
+// per input shape. PoseNet at inference runs its 7 convolutions this way (build/infer/infer_bench
+// measures it against the same convolutions through ATen).
+#pragma once
+
+#include <ATen/ATen.h>
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+namespace d3vo {
+
+class OneDnnConvChain {
+ public:
+  struct Layer {
+    at::Tensor weight, bias;  // Dense float [out, in, k, k] and [out].
+    int64_t stride = 1, padding = 0;
+  };
+  explicit OneDnnConvChain(std::vector<Layer> layers);
+  ~OneDnnConvChain();
+  OneDnnConvChain(const OneDnnConvChain&) = delete;
+  OneDnnConvChain& operator=(const OneDnnConvChain&) = delete;
+
+  // x: dense float NCHW [B, in, H, W] on the CPU. Returns the last layer's output, dense NCHW.
+  at::Tensor Forward(const at::Tensor& x);
+  // Whether oneDNN accepted the chain on this machine (else Forward must not be called).
+  static bool Available();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace d3vo
