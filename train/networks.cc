@@ -307,14 +307,16 @@ PoseNetImpl::PoseNetImpl() {
 }
 
 PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor& second) {
-  torch::Tensor x = at::cat({NormalizeImage(first), NormalizeImage(second)}, 1);
-  if (channels_last_) x = x.contiguous(at::MemoryFormat::ChannelsLast);
   torch::Tensor features;
   if (chain_) {
     D3VO_CHECK(!is_training(), "a PoseNet prepared for inference cannot be trained");
-    features = chain_->Forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
+    // NormalizeImage of both images and their concatenation, in the pass that fills the first
+    // convolution's input.
+    features = chain_->Forward({first, second}, kImageMean, kImageStd).mean({2, 3}, /*keepdim=*/true);
   } else {
-    features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);
+    torch::Tensor x = at::cat({NormalizeImage(first), NormalizeImage(second)}, 1);
+    if (channels_last_) x = x.contiguous(at::MemoryFormat::ChannelsLast);
+    features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
   }
   const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;           // [B, 6]
   const torch::Tensor ab = ab_head_(features).flatten(1);                            // [B, 2]

@@ -2,7 +2,11 @@
 
 #include <oneapi/dnnl/dnnl.hpp>
 
+#include <ATen/Parallel.h>
+
+#include <algorithm>
 #include <mutex>
+#include <utility>
 
 #include "common/error.h"
 
@@ -98,17 +102,63 @@ bool OneDnnConvChain::Available() {
   }
 }
 
-at::Tensor OneDnnConvChain::Forward(const at::Tensor& x) {
-  D3VO_CHECK(x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat, "a CPU float [B, C, H, W] input");
-  D3VO_CHECK(x.size(1) == impl_->layers.front().weight.size(1), "input channels " << x.size(1));
-  const at::Tensor input = x.contiguous();
+at::Tensor OneDnnConvChain::Forward(const at::Tensor& x) { return Forward(std::vector<at::Tensor>{x}, 0.0, 1.0); }
+
+at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double mean, double std) {
+  D3VO_CHECK(!parts.empty(), "no input");
+  int64_t channels = 0;
+  for (const at::Tensor& p : parts) {
+    D3VO_CHECK(p.dim() == 4 && p.device().is_cpu() && p.scalar_type() == at::kFloat,
+               "a CPU float [B, C, H, W] input, got " << p.sizes());
+    D3VO_CHECK(p.size(0) == parts[0].size(0) && p.size(2) == parts[0].size(2) && p.size(3) == parts[0].size(3),
+               "inputs of different sizes: " << p.sizes() << " and " << parts[0].sizes());
+    channels += p.size(1);
+  }
+  D3VO_CHECK(channels == impl_->layers.front().weight.size(1), "input channels " << channels);
+  const int64_t b = parts[0].size(0), h = parts[0].size(2), w = parts[0].size(3);
   std::lock_guard<std::mutex> lock(impl_->mutex);
   Impl& m = *impl_;
-  m.Prepare(input.size(0), input.size(2), input.size(3));
+  m.Prepare(b, h, w);
   dnnl::stream stream(Engine());
-  memory user({{input.size(0), input.size(1), input.size(2), input.size(3)}, Type::f32, Tag::nchw}, Engine(),
-              const_cast<float*>(input.data_ptr<float>()));
-  dnnl::reorder(user, m.input).execute(stream, user, m.input);
+  const memory::desc plain({b, channels, h, w}, Type::f32, Tag::nchw);
+  const bool identity = mean == 0.0 && std == 1.0;
+  if (m.input.get_desc() == plain) {
+    // The first convolution reads plain NCHW (small channel counts): the inputs are normalized
+    // and stacked straight into its buffer.
+    float* dst = static_cast<float*>(m.input.get_data_handle());
+    const int64_t plane = h * w;
+    std::vector<at::Tensor> dense;
+    for (const at::Tensor& p : parts) dense.push_back(p.contiguous());
+    std::vector<std::pair<const float*, float*>> planes;  // (source, destination) per channel plane.
+    for (int64_t i = 0; i < b; ++i) {
+      int64_t c0 = 0;
+      for (const at::Tensor& d : dense) {
+        for (int64_t c = 0; c < d.size(1); ++c) {
+          planes.emplace_back(d.data_ptr<float>() + (i * d.size(1) + c) * plane, dst + (i * channels + c0 + c) * plane);
+        }
+        c0 += d.size(1);
+      }
+    }
+    const float fmean = static_cast<float>(mean), fstd = static_cast<float>(std);
+    at::parallel_for(0, static_cast<int64_t>(planes.size()), 1, [&](int64_t begin, int64_t end) {
+      for (int64_t k = begin; k < end; ++k) {
+        const float* src = planes[k].first;
+        float* out = planes[k].second;
+        if (identity) {
+          std::copy(src, src + plane, out);
+        } else {
+          for (int64_t j = 0; j < plane; ++j) out[j] = (src[j] - fmean) / fstd;
+        }
+      }
+    });
+  } else {
+    std::vector<at::Tensor> mapped;
+    for (const at::Tensor& p : parts) mapped.push_back(identity ? p : (p - mean) / std);
+    const at::Tensor input = (mapped.size() == 1 ? mapped[0] : at::cat(mapped, 1)).contiguous();
+    memory user(plain, Engine(), const_cast<float*>(input.data_ptr<float>()));
+    dnnl::reorder(user, m.input).execute(stream, user, m.input);
+    stream.wait();  // `input` is released at the end of this block.
+  }
   for (size_t i = 0; i < m.convolutions.size(); ++i) {
     m.convolutions[i].execute(stream, {{DNNL_ARG_SRC, i == 0 ? m.input : m.outputs[i - 1]},
                                        {DNNL_ARG_WEIGHTS, m.weights[i]},
@@ -117,8 +167,8 @@ at::Tensor OneDnnConvChain::Forward(const at::Tensor& x) {
   }
   const memory::dims dims = m.output_plain.dims();
   at::Tensor out = at::empty({dims[0], dims[1], dims[2], dims[3]}, at::kFloat);
-  memory plain(m.output_plain, Engine(), out.data_ptr<float>());
-  dnnl::reorder(m.outputs.back(), plain).execute(stream, m.outputs.back(), plain);
+  memory result(m.output_plain, Engine(), out.data_ptr<float>());
+  dnnl::reorder(m.outputs.back(), result).execute(stream, m.outputs.back(), result);
   stream.wait();
   return out;
 }

@@ -297,6 +297,19 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
     if (!kept.empty()) file.AppendLine(kept);
     return file;
   };
+  // The training time of the steps kept from before a resume: elapsed_s counts on from it.
+  double elapsed_before = 0;
+  if (run.resume && fs::exists(fs::path(run.out) / "train.jsonl")) {
+    for (const TextLine& line : ReadTextLines((fs::path(run.out) / "train.jsonl").string())) {
+      try {
+        const Json j = Json::parse(line.text);
+        if (j.value("step", 0L) > first_step) break;
+        elapsed_before = j.value("elapsed_s", elapsed_before);
+      } catch (const std::exception&) {
+        break;
+      }
+    }
+  }
   LineFile train_log = open_log("train.jsonl");
   LineFile val_log = open_log("val.jsonl");
 
@@ -352,7 +365,7 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
                 {"backward", ms_backward},
                 {"optimizer", ms_optimizer},
                 {"step", step_s * 1000}}},
-              {"elapsed_s", std::chrono::duration<double>(t2 - start).count()}};
+              {"elapsed_s", elapsed_before + std::chrono::duration<double>(t2 - start).count()}};
     train_log.AppendLine(line.dump() + "\n");
     summary.last_loss = loss;
     std::ostringstream status;

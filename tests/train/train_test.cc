@@ -737,10 +737,17 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   split.stop_at_step = 2;
   EXPECT_EQ(RunTraining(TinyTraining(), split).steps, 2);
   EXPECT_EQ(ReadCheckpointInfo(split.out + "/checkpoint.pt").step, 2);
+  const auto elapsed = [&](size_t line) {
+    return Json::parse(ReadTextLines(split.out + "/train.jsonl").at(line).text)["elapsed_s"].get<double>();
+  };
+  const double before_resume = elapsed(1);
   split.stop_at_step = 0;
   split.resume = true;
   EXPECT_EQ(RunTraining(TinyTraining(), split).steps, 4);
   EXPECT_EQ(ReadTextLines(split.out + "/train.jsonl").size(), 4u);
+  // The training time counts on across the resume.
+  EXPECT_EQ(elapsed(1), before_resume);
+  EXPECT_GT(elapsed(2), before_resume);
 
   const auto wa = CheckpointTensors(straight.out + "/checkpoint.pt");
   const auto wb = CheckpointTensors(split.out + "/checkpoint.pt");
