@@ -31,13 +31,16 @@ struct OneDnnConvChain::Impl {
   int64_t batch = -1, height = -1, width = -1;
   std::vector<dnnl::convolution_forward> convolutions;
   std::vector<memory> weights, biases, outputs;
-  memory input;  // The first convolution's input in its own layout.
+  // Each convolution's input in its own layout: the first one's is filled by Forward; a later one
+  // is the previous output, or a copy of it reordered where oneDNN chose another layout for it.
+  std::vector<memory> inputs;
+  std::vector<bool> reordered;
   memory::desc output_plain;
   std::mutex mutex;  // Forward may be called from several threads; the buffers are shared.
 
   void Prepare(int64_t b, int64_t h, int64_t w) {
     if (b == batch && h == height && w == width) return;
-    convolutions.clear(), weights.clear(), biases.clear(), outputs.clear();
+    convolutions.clear(), weights.clear(), biases.clear(), outputs.clear(), inputs.clear(), reordered.clear();
     dnnl::stream stream(Engine());
     int64_t ih = h, iw = w;
     for (size_t i = 0; i < layers.size(); ++i) {
@@ -61,13 +64,9 @@ struct OneDnnConvChain::Impl {
       dnnl::reorder(dense_weight, packed).execute(stream, dense_weight, packed);
       weights.push_back(packed);
       biases.emplace_back(bia, Engine(), l.bias.data_ptr<float>());
-      if (i == 0) {
-        input = memory(pd.src_desc(), Engine());
-      } else if (pd.src_desc() != outputs.back().get_desc()) {
-        // The layout this convolution wants differs from the one the previous one wrote: a
-        // reorder between them (rare; oneDNN chains blocked layouts).
-        D3VO_CHECK(false, "oneDNN chose incompatible layouts between convolutions " << i - 1 << " and " << i);
-      }
+      const bool own_input = i == 0 || pd.src_desc() != outputs.back().get_desc();
+      inputs.push_back(own_input ? memory(pd.src_desc(), Engine()) : outputs.back());
+      reordered.push_back(i > 0 && own_input);
       outputs.emplace_back(pd.dst_desc(), Engine());
       convolutions.emplace_back(pd);
       ih = oh, iw = ow;
@@ -93,15 +92,6 @@ OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers) : impl_(std::make_un
 
 OneDnnConvChain::~OneDnnConvChain() = default;
 
-bool OneDnnConvChain::Available() {
-  try {
-    (void)Engine();
-    return true;
-  } catch (const dnnl::error&) {
-    return false;
-  }
-}
-
 at::Tensor OneDnnConvChain::Forward(const at::Tensor& x) { return Forward(std::vector<at::Tensor>{x}, 0.0, 1.0); }
 
 at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double mean, double std) {
@@ -122,10 +112,10 @@ at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double
   dnnl::stream stream(Engine());
   const memory::desc plain({b, channels, h, w}, Type::f32, Tag::nchw);
   const bool identity = mean == 0.0 && std == 1.0;
-  if (m.input.get_desc() == plain) {
+  if (m.inputs[0].get_desc() == plain) {
     // The first convolution reads plain NCHW (small channel counts): the inputs are normalized
     // and stacked straight into its buffer.
-    float* dst = static_cast<float*>(m.input.get_data_handle());
+    float* dst = static_cast<float*>(m.inputs[0].get_data_handle());
     const int64_t plane = h * w;
     std::vector<at::Tensor> dense;
     for (const at::Tensor& p : parts) dense.push_back(p.contiguous());
@@ -156,11 +146,12 @@ at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double
     for (const at::Tensor& p : parts) mapped.push_back(identity ? p : (p - mean) / std);
     const at::Tensor input = (mapped.size() == 1 ? mapped[0] : at::cat(mapped, 1)).contiguous();
     memory user(plain, Engine(), const_cast<float*>(input.data_ptr<float>()));
-    dnnl::reorder(user, m.input).execute(stream, user, m.input);
+    dnnl::reorder(user, m.inputs[0]).execute(stream, user, m.inputs[0]);
     stream.wait();  // `input` is released at the end of this block.
   }
   for (size_t i = 0; i < m.convolutions.size(); ++i) {
-    m.convolutions[i].execute(stream, {{DNNL_ARG_SRC, i == 0 ? m.input : m.outputs[i - 1]},
+    if (m.reordered[i]) dnnl::reorder(m.outputs[i - 1], m.inputs[i]).execute(stream, m.outputs[i - 1], m.inputs[i]);
+    m.convolutions[i].execute(stream, {{DNNL_ARG_SRC, m.inputs[i]},
                                        {DNNL_ARG_WEIGHTS, m.weights[i]},
                                        {DNNL_ARG_BIAS, m.biases[i]},
                                        {DNNL_ARG_DST, m.outputs[i]}});

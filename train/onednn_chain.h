@@ -30,8 +30,6 @@ class OneDnnConvChain {
   // (v - mean) / std on the way: one pass that writes the first convolution's input (PoseNet's two
   // images, normalized and stacked).
   at::Tensor Forward(const std::vector<at::Tensor>& parts, double mean, double std);
-  // Whether oneDNN accepted the chain on this machine (else Forward must not be called).
-  static bool Available();
 
  private:
   struct Impl;

@@ -64,20 +64,23 @@ int main(int argc, char** argv) {
             << "size       networks      loss  backward  optimizer     total   peak RSS  speed-up\n";
   // The baselines in the same run: the plain tensor-operation loss (SSIM statistics per source and
   // scale, grid_sample warps), then with the shared target statistics and fused photometric error,
-  // then also with the fused warp (the default).
+  // then also with the fused warp (the default); and the default with each scale's loss at the
+  // scale's own resolution (train.loss.full_resolution_scales=false).
   struct Variant {
-    bool shared, fused_warp;
+    bool shared, fused_warp, full_resolution;
     const char* name;
   };
-  const Variant variants[] = {{false, false, "plain tensor operations"},
-                              {true, false, "+ shared target statistics, fused SSIM"},
-                              {true, true, "+ fused warp (default)"}};
+  const Variant variants[] = {{false, false, true, "plain tensor operations"},
+                              {true, false, true, "+ shared target statistics, fused SSIM"},
+                              {true, true, true, "+ fused warp (default)"},
+                              {true, true, false, "the default, each scale at its own resolution"}};
   for (const auto& [w, h] : shapes) {
     double plain = 0, forward_gflop = 0;
     for (const Variant& v : variants) {
       d3vo::LossOptions options = d3vo::LossOptions::Preset(loss);
       options.shared_target_statistics = v.shared;
       options.fused_warp = v.fused_warp;
+      options.full_resolution_scales = v.full_resolution;
       // The arithmetic is the same for every variant: counted with the first.
       const d3vo::StepTiming t = d3vo::BenchmarkTrainingStep(w, h, batch, steps, options, {}, plain == 0);
       if (plain == 0) plain = t.total_ms, forward_gflop = t.forward_conv_gflop;
