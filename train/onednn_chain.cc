@@ -4,7 +4,6 @@
 
 #include <ATen/Parallel.h>
 
-#include <algorithm>
 #include <mutex>
 #include <utility>
 
@@ -92,8 +91,6 @@ OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers) : impl_(std::make_un
 
 OneDnnConvChain::~OneDnnConvChain() = default;
 
-at::Tensor OneDnnConvChain::Forward(const at::Tensor& x) { return Forward(std::vector<at::Tensor>{x}, 0.0, 1.0); }
-
 at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double mean, double std) {
   D3VO_CHECK(!parts.empty(), "no input");
   int64_t channels = 0;
@@ -111,7 +108,6 @@ at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double
   m.Prepare(b, h, w);
   dnnl::stream stream(Engine());
   const memory::desc plain({b, channels, h, w}, Type::f32, Tag::nchw);
-  const bool identity = mean == 0.0 && std == 1.0;
   if (m.inputs[0].get_desc() == plain) {
     // The first convolution reads plain NCHW (small channel counts): the inputs are normalized
     // and stacked straight into its buffer.
@@ -134,16 +130,12 @@ at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double
       for (int64_t k = begin; k < end; ++k) {
         const float* src = planes[k].first;
         float* out = planes[k].second;
-        if (identity) {
-          std::copy(src, src + plane, out);
-        } else {
-          for (int64_t j = 0; j < plane; ++j) out[j] = (src[j] - fmean) / fstd;
-        }
+        for (int64_t j = 0; j < plane; ++j) out[j] = (src[j] - fmean) / fstd;
       }
     });
   } else {
     std::vector<at::Tensor> mapped;
-    for (const at::Tensor& p : parts) mapped.push_back(identity ? p : (p - mean) / std);
+    for (const at::Tensor& p : parts) mapped.push_back((p - mean) / std);
     const at::Tensor input = (mapped.size() == 1 ? mapped[0] : at::cat(mapped, 1)).contiguous();
     memory user(plain, Engine(), const_cast<float*>(input.data_ptr<float>()));
     dnnl::reorder(user, m.inputs[0]).execute(stream, user, m.inputs[0]);

@@ -24,11 +24,9 @@ class OneDnnConvChain {
   OneDnnConvChain(const OneDnnConvChain&) = delete;
   OneDnnConvChain& operator=(const OneDnnConvChain&) = delete;
 
-  // x: dense float NCHW [B, in, H, W] on the CPU. Returns the last layer's output, dense NCHW.
-  at::Tensor Forward(const at::Tensor& x);
-  // The same for the channel concatenation of `parts` (each [B, C_i, H, W]), every value mapped to
-  // (v - mean) / std on the way: one pass that writes the first convolution's input (PoseNet's two
-  // images, normalized and stacked).
+  // The chain on the channel concatenation of `parts` (each a CPU float [B, C_i, H, W]), every
+  // value mapped to (v - mean) / std on the way: one pass that writes the first convolution's input
+  // (PoseNet's two images, normalized and stacked). Returns the last layer's output, dense NCHW.
   at::Tensor Forward(const std::vector<at::Tensor>& parts, double mean, double std);
 
  private:

@@ -280,14 +280,18 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
   const long drop_at = static_cast<long>(std::llround(options.lr_drop_at * static_cast<double>(total)));
   const Json dataset = DatasetRecord(set);
   // Logs continue after a resume (lines of later steps than the checkpoint are dropped).
-  const auto open_log = [&](const std::string& name) {
+  // `last_kept`, when given, receives the last line kept.
+  const auto open_log = [&](const std::string& name, Json* last_kept) {
     const std::string path = (fs::path(run.out) / name).string();
     std::string kept;
     std::error_code ec;
     if (run.resume && fs::exists(path, ec)) {
       for (const TextLine& line : ReadTextLines(path)) {
         try {
-          if (Json::parse(line.text).value("step", 0L) <= first_step) kept += line.text + "\n";
+          Json j = Json::parse(line.text);
+          if (j.value("step", 0L) > first_step) continue;
+          kept += line.text + "\n";
+          if (last_kept) *last_kept = std::move(j);
         } catch (const std::exception&) {
           break;  // A line cut by a killed process: the rest is dropped.
         }
@@ -297,21 +301,11 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
     if (!kept.empty()) file.AppendLine(kept);
     return file;
   };
-  // The training time of the steps kept from before a resume: elapsed_s counts on from it.
-  double elapsed_before = 0;
-  if (run.resume && fs::exists(fs::path(run.out) / "train.jsonl")) {
-    for (const TextLine& line : ReadTextLines((fs::path(run.out) / "train.jsonl").string())) {
-      try {
-        const Json j = Json::parse(line.text);
-        if (j.value("step", 0L) > first_step) break;
-        elapsed_before = j.value("elapsed_s", elapsed_before);
-      } catch (const std::exception&) {
-        break;
-      }
-    }
-  }
-  LineFile train_log = open_log("train.jsonl");
-  LineFile val_log = open_log("val.jsonl");
+  // elapsed_s counts on from the training time of the last step kept from before a resume.
+  Json last_train_line;
+  LineFile train_log = open_log("train.jsonl", &last_train_line);
+  const double elapsed_before = last_train_line.is_object() ? last_train_line.value("elapsed_s", 0.0) : 0.0;
+  LineFile val_log = open_log("val.jsonl", nullptr);
 
   InstallInterruptHandler();
   TrainSummary summary;
