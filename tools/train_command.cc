@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include "common/error.h"
@@ -67,11 +68,18 @@ void WriteLossCurves(const std::string& out) {
   loss.series.push_back(running);
   PlotSeries validation{"validation (photometric reprojection)", {}, {}, {214, 39, 40}};
   PlotSeries abs_rel{"validation abs_rel (metric)", {}, {}, {44, 160, 44}};
+  // abs_rel is plotted against training time (train.jsonl's elapsed_s at the validated step, which
+  // counts on across --resume): what a user weighs a longer run by.
+  std::map<long, double> minutes_at_step;
+  for (const Json& t : train) {
+    if (t.contains("elapsed_s")) minutes_at_step[t["step"].get<long>()] = t["elapsed_s"].get<double>() / 60.0;
+  }
   for (const Json& v : val) {
     validation.x.push_back(v["step"].get<double>());
     validation.y.push_back(v["reprojection"].get<double>());
-    if (v.contains("depth")) {
-      abs_rel.x.push_back(v["step"].get<double>());
+    const auto at = minutes_at_step.find(v["step"].get<long>());
+    if (v.contains("depth") && at != minutes_at_step.end()) {
+      abs_rel.x.push_back(at->second);
       abs_rel.y.push_back(v["depth"]["abs_rel"].get<double>());
     }
   }
@@ -80,7 +88,7 @@ void WriteLossCurves(const std::string& out) {
   if (!abs_rel.x.empty()) {
     PlotSpec depth;
     depth.title = "Validation depth error against ground truth (metric, no median scaling)";
-    depth.x_label = "step";
+    depth.x_label = "training time (minutes)";
     depth.y_label = "abs_rel";
     depth.series.push_back(abs_rel);
     WritePlot(depth, (fs::path(out) / "loss_curve_abs_rel").string());

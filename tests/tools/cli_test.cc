@@ -482,7 +482,8 @@ TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   ASSERT_EQ(train.exit_code, 0) << train.output;
   EXPECT_NE(train.output.find("train ["), std::string::npos) << train.output;  // Progress bar.
   EXPECT_NE(train.output.find("validation abs_rel"), std::string::npos) << train.output;
-  for (const char* file : {"checkpoint.pt", "train.jsonl", "val.jsonl", "loss_curve.png", "config.json", "run.json"}) {
+  for (const char* file : {"checkpoint.pt", "train.jsonl", "val.jsonl", "loss_curve.png", "loss_curve_abs_rel.png",
+                           "config.json", "run.json"}) {
     EXPECT_TRUE(fs::exists(dir.File(std::string("run/") + file))) << file;
   }
   EXPECT_EQ(CountLinesIn(dir.File("run/train.jsonl")), 2u);
@@ -517,7 +518,6 @@ TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   const RunResult no_data = RunD3vo("train " + dir.File("nothing") + " --out " + dir.File("y"));
   EXPECT_EQ(no_data.exit_code, 3) << no_data.output;
 }
-
 
 // train -> export -> infer -> eval-depth on the synthetic KITTI raw layout: the abs_rel eval-depth
 // reports for the trainer's validation frames is the one the trainer reported (the model is
@@ -618,8 +618,8 @@ TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
   EXPECT_EQ(missing.exit_code, 3) << missing.output;
   EXPECT_NE(missing.output.find("split line 3"), std::string::npos) << missing.output;
   EXPECT_NE(missing.output.find("--skip-missing"), std::string::npos) << missing.output;
-  const RunResult first = RunD3vo(split_args + " --skip-missing --write-gt " + dir.File("gt1") + " --out " +
-                                  dir.File("ev_split"));
+  const RunResult first =
+      RunD3vo(split_args + " --skip-missing --write-gt " + dir.File("gt1") + " --out " + dir.File("ev_split"));
   ASSERT_EQ(first.exit_code, 0) << first.output;
   EXPECT_NE(first.output.find("1 skipped"), std::string::npos) << first.output;
   const Json split_metrics = LoadJsonFile(dir.File("ev_split/metrics.json"));
@@ -675,11 +675,12 @@ TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
 
   // Bad input: clear errors, exit codes as documented.
   EXPECT_EQ(RunD3vo("eval-depth " + drive + " --out " + dir.File("x")).exit_code, 2);  // Nothing to evaluate.
-  const RunResult no_input = RunD3vo("infer --model " + dir.File("m.d3vo") + " " + dir.File("nothing") + " --out " +
-                                     dir.File("y"));
+  const RunResult no_input =
+      RunD3vo("infer --model " + dir.File("m.d3vo") + " " + dir.File("nothing") + " --out " + dir.File("y"));
   EXPECT_EQ(no_input.exit_code, 3) << no_input.output;
   EXPECT_NE(no_input.output.find("nothing"), std::string::npos) << no_input.output;
-  const RunResult no_model = RunD3vo("infer --model " + dir.File("none.d3vo") + " " + drive + " --out " + dir.File("z"));
+  const RunResult no_model =
+      RunD3vo("infer --model " + dir.File("none.d3vo") + " " + drive + " --out " + dir.File("z"));
   EXPECT_EQ(no_model.exit_code, 3) << no_model.output;
   EXPECT_FALSE(fs::exists(dir.File("z")));  // Nothing created before the model loaded.
 }
