@@ -57,6 +57,9 @@ void WriteLossCurves(const std::string& out) {
   loss.x_label = "step";
   loss.y_label = "loss";
   PlotSeries running{"train (photometric reprojection)", {}, {}, {31, 119, 180}};
+  // abs_rel is plotted against training time (train.jsonl's elapsed_s at the validated step, which
+  // counts on across --resume): what a user weighs a longer run by.
+  std::map<long, double> minutes_at_step;
   const size_t window = std::max<size_t>(1, train.size() / 100);
   double sum = 0;
   for (size_t i = 0; i < train.size(); ++i) {
@@ -64,16 +67,13 @@ void WriteLossCurves(const std::string& out) {
     if (i >= window) sum -= train[i - window]["loss"]["reprojection"].get<double>();
     running.x.push_back(train[i]["step"].get<double>());
     running.y.push_back(sum / static_cast<double>(std::min(i + 1, window)));
+    if (train[i].contains("elapsed_s")) {
+      minutes_at_step[train[i]["step"].get<long>()] = train[i]["elapsed_s"].get<double>() / 60.0;
+    }
   }
   loss.series.push_back(running);
   PlotSeries validation{"validation (photometric reprojection)", {}, {}, {214, 39, 40}};
   PlotSeries abs_rel{"validation abs_rel (metric)", {}, {}, {44, 160, 44}};
-  // abs_rel is plotted against training time (train.jsonl's elapsed_s at the validated step, which
-  // counts on across --resume): what a user weighs a longer run by.
-  std::map<long, double> minutes_at_step;
-  for (const Json& t : train) {
-    if (t.contains("elapsed_s")) minutes_at_step[t["step"].get<long>()] = t["elapsed_s"].get<double>() / 60.0;
-  }
   for (const Json& v : val) {
     validation.x.push_back(v["step"].get<double>());
     validation.y.push_back(v["reprojection"].get<double>());
