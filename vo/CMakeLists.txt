@@ -4,6 +4,7 @@ add_library(d3vo_vo STATIC
   schur_system.cc
   system.cc
   window.cc
+  window_terms.cc
   frame.cc
   photometric.cc
   pixel_selector.cc

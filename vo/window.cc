@@ -5,19 +5,9 @@
 
 #include "common/config.h"
 #include "common/error.h"
+#include "vo/window_terms.h"
 
 namespace d3vo {
-namespace {
-
-Vec8 KeyframeDelta(const WindowKeyframe& now, const WindowKeyframe& at) {
-  Vec8 d;
-  d.head<6>() = (now.cam_from_world * at.cam_from_world.inverse()).Log();
-  d(6) = now.a - at.a;
-  d(7) = now.b - at.b;
-  return d;
-}
-
-}  // namespace
 
 void WindowOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "max_keyframes", max_keyframes, 2, 50);
@@ -41,7 +31,22 @@ void WindowOptions::Check(const std::string& prefix) const {
 
 WindowedBundleAdjustment::WindowedBundleAdjustment(const WindowOptions& options) : options_(options) {
   options_.Check("window");
+  // The order of the list is the order the energies are summed in.
+  factors_.push_back(std::make_unique<PhotometricFactor>());
+  factors_.push_back(std::make_unique<VirtualStereoFactor>());
+  auto pose_factors = std::make_unique<PoseFactors>();
+  pose_factors_ = pose_factors.get();
+  factors_.push_back(std::move(pose_factors));
+  factors_.push_back(std::make_unique<DepthPriors>());
+  auto frame_priors = std::make_unique<FramePriors>();
+  frame_priors_ = frame_priors.get();
+  factors_.push_back(std::move(frame_priors));
+  auto prior = std::make_unique<MarginalizationPrior>();
+  prior_ = prior.get();
+  factors_.push_back(std::move(prior));
 }
+
+WindowedBundleAdjustment::~WindowedBundleAdjustment() = default;
 
 int WindowedBundleAdjustment::KeyframeIndex(int id) const {
   for (size_t k = 0; k < keyframes_.size(); ++k) {
@@ -73,18 +78,8 @@ void WindowedBundleAdjustment::AddKeyframe(std::shared_ptr<const Frame> frame, i
   kf.cam_from_world = cam_from_world;
   kf.a = a, kf.b = b;
   keyframes_.push_back(kf);
-  prior_at_.push_back(kf);
-  const int n = kFrameParams * static_cast<int>(keyframes_.size());
-  MatX h = MatX::Zero(n, n);
-  VecX g = VecX::Zero(n);
-  if (prior_h_.size() > 0) {
-    h.topLeftCorner(prior_h_.rows(), prior_h_.cols()) = prior_h_;
-    g.head(prior_g_.size()) = prior_g_;
-  }
-  prior_h_ = h, prior_g_ = g;
-  if (gauge_id_ < 0 && keyframes_.size() == 1) {
-    gauge_id_ = id, gauge_pose_ = cam_from_world, gauge_a_ = a, gauge_b_ = b;
-  }
+  prior_->AddKeyframe(kf);
+  if (keyframes_.size() == 1) frame_priors_->SetGaugeIfNone(kf);
 }
 
 void WindowedBundleAdjustment::SetVirtualStereo(int id, std::shared_ptr<const VirtualStereoImage> image) {
@@ -136,161 +131,54 @@ bool WindowedBundleAdjustment::AddPoint(int host_id, const Vec2& uv, double idep
   return true;
 }
 
-double WindowedBundleAdjustment::Evaluate(const std::vector<WindowKeyframe>& keyframes,
-                                          const std::vector<double>& idepths, SchurSystem* system,
-                                          std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks,
-                                          std::vector<double>* block_rms, std::vector<uint8_t>* decided_masks,
-                                          double* decided_energy) const {
-  // pixel_masks: per active point and keyframe, which pattern pixels take part (0: block unused).
-  // Filled when empty; with a fixed set, a pixel that has left the target costs what an outlier
-  // does, and one that was outside at linearization is ignored, so energies stay comparable.
-  // With a fixed set, `decided_masks` (optional) receives the blocks chosen at this state, and the
-  // normal equations are built over those (the next iteration's linearization in the same pass).
+WindowFactorContext WindowedBundleAdjustment::Context(const std::vector<WindowKeyframe>& keyframes,
+                                                      const std::vector<double>& idepths, PhotometricPass* pass,
+                                                      const std::vector<const WindowPoint*>* points,
+                                                      int only_frame) const {
+  WindowFactorContext c;
+  c.options = &options_;
+  c.keyframes = &keyframes;
+  c.idepths = &idepths;
+  c.photometric = pass;
+  c.only_frame = only_frame;
+  if (points) {
+    c.points = *points;
+  } else {
+    for (const WindowPoint& p : points_) {
+      if (p.state == PointState::kActive) c.points.push_back(&p);
+    }
+  }
+  D3VO_CHECK(c.points.size() == idepths.size(), c.points.size() << " points, " << idepths.size() << " inverse depths");
   const int nk = static_cast<int>(keyframes.size());
-  const bool decide = pixel_masks->empty();
-  std::vector<uint8_t>* decided = decide ? pixel_masks : decided_masks;
-  const std::vector<uint8_t>* fixed = decide ? nullptr : pixel_masks;
-  double fixed_energy = 0.0, new_energy = 0.0;
-  int active = 0;
-  std::vector<int> index_of(points_.size(), -1), host_index(points_.size(), -1);
-  for (size_t i = 0; i < points_.size(); ++i) {
-    if (points_[i].state != PointState::kActive) continue;
-    index_of[i] = active++;
+  c.hosts.reserve(c.points.size());
+  for (const WindowPoint* p : c.points) {
+    int host = -1;
     for (int k = 0; k < nk; ++k) {
-      if (keyframes[k].id == points_[i].host_id) host_index[i] = k;
+      if (keyframes[k].id == p->host_id) host = k;
     }
+    D3VO_CHECK(host >= 0, "host keyframe " << p->host_id << " is not in the window");
+    c.hosts.push_back(host);
   }
-  if (decided) decided->assign(static_cast<size_t>(active) * nk, 0);
-  PixelResidual res[kPatternSize];
-  bool ok[kPatternSize];
-  const size_t pairs = static_cast<size_t>(nk) * nk;
-  std::vector<Mat8> pair_h(system ? pairs : 0, Mat8::Zero()), pair_m_host(system ? pairs : 0),
-      pair_m_target(system ? pairs : 0);
-  std::vector<Vec8> pair_g(system ? pairs : 0, Vec8::Zero());
-  std::vector<char> pair_used(pairs, 0);
-  struct PairGeometry {
-    bool ready = false;
-    SE3 t_th;
-    Mat3 r;
-    AffineBrightness rel;
-  };
-  std::vector<PairGeometry> pair_geometry(pairs);
-  const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
-  // Linearization points of the keyframes in the prior (the state's own elsewhere).
-  std::vector<const WindowKeyframe*> system_at(nk, nullptr);
-  if (system && options_.first_estimate_jacobians && nk == static_cast<int>(prior_at_.size())) {
-    for (int k = 0; k < nk; ++k) {
-      if (InPrior(k)) system_at[k] = &prior_at_[k];
-    }
+  // First-estimate Jacobians: keyframes in the prior are linearized where the prior is.
+  const bool fej = options_.first_estimate_jacobians && nk == prior_->num_keyframes();
+  for (int k = 0; k < nk; ++k) {
+    c.linearize_at.push_back(fej && prior_->Involves(k) ? &prior_->linearization_point(k) : &keyframes[k]);
   }
-  // Target-major order: the lookups of consecutive points fall close together in one target image
-  // (the images of a window do not fit in the cache together).
-  for (int t = 0; t < nk; ++t) {
-    for (size_t i = 0; i < points_.size(); ++i) {
-      const int pi = index_of[i];
-      if (pi < 0) continue;
-      const WindowPoint& p = points_[i];
-      const int h = host_index[i];
-      if (t == h) continue;
-      const WindowKeyframe& host = keyframes[h];
-      const double idepth = idepths[pi];
-      const size_t block = static_cast<size_t>(pi) * nk + t;
-      const uint8_t fixed_mask = fixed ? (*fixed)[block] : 0;
-      if (!decided && fixed_mask == 0) continue;
-      const WindowKeyframe& target = keyframes[t];
-      const size_t pair = static_cast<size_t>(h) * nk + t;
-      PairGeometry& geometry = pair_geometry[pair];
-      if (!geometry.ready) {
-        geometry.t_th = target.cam_from_world * host.cam_from_world.inverse();
-        geometry.r = geometry.t_th.rotation().matrix();
-        geometry.rel = AffineBrightness::Relative(host.a, host.b, target.a, target.b).WithScale();
-        geometry.ready = true;
-      }
-      const SE3& t_th = geometry.t_th;
-      const Mat3& r = geometry.r;
-      const AffineBrightness& rel = geometry.rel;
-      int valid = 0;
-      double squared = 0.0;
-      for (int j = 0; j < kPatternSize; ++j) {
-        ok[j] = EvaluatePixelResidual(target.frame->camera(0), target.frame->level(0), r, t_th.translation(), p.rays[j],
-                                      idepth * p.idepth_ratio[j], p.host_intensity[j], rel, system != nullptr, &res[j],
-                                      2.0);
-        if (ok[j]) ++valid, squared += res[j].r * res[j].r;
-      }
-      uint8_t new_mask = 0;
-      if (decided) {
-        const double rms = valid > 0 ? std::sqrt(squared / valid) : 0.0;
-        const double threshold = block_threshold_ > 0 ? block_threshold_ : options_.outlier_threshold;
-        if (valid < kPatternSize / 2) {
-          // Mostly outside the target: not observed there.
-        } else if (block_rms) {
-          block_rms->push_back(rms);
-        }
-        if (valid >= kPatternSize / 2 && rms > threshold && dropped_blocks) ++*dropped_blocks;
-        if (valid >= kPatternSize / 2 && rms <= threshold) {
-          for (int j = 0; j < kPatternSize; ++j) new_mask |= ok[j] ? (1 << j) : 0;
-        }
-        (*decided)[block] = new_mask;
-      }
-      const auto block_energy = [&](uint8_t mask) {
-        double e = 0.0;
-        for (int j = 0; j < kPatternSize; ++j) {
-          if (mask >> j & 1) e += p.weight[j] * (ok[j] ? HuberCost(res[j].r, options_.huber) : outlier_cost);
-        }
-        return e;
-      };
-      if (fixed) fixed_energy += block_energy(fixed_mask);
-      if (decided) new_energy += block_energy(new_mask);
-      const uint8_t mask = decided ? new_mask : fixed_mask;
-      if (mask == 0) continue;
-      if (used_blocks) ++*used_blocks;
-      if (!system) continue;
-      // Accumulate in the pair's relative parameters; converted to absolute ones once per pair.
-      Mat8 h_rel = Mat8::Zero();
-      Vec8 g_rel = Vec8::Zero(), c_rel = Vec8::Zero();
-      double h_point = 0.0, g_point = 0.0;
-      Eigen::Matrix<double, 8, 1> j;
-      for (int jj = 0; jj < kPatternSize; ++jj) {
-        if (!(mask >> jj & 1) || !ok[jj]) continue;
-        const double w = p.weight[jj] * HuberWeight(res[jj].r, options_.huber);
-        j.head<6>() = res[jj].d_xi.transpose();
-        j(6) = res[jj].d_a;
-        j(7) = res[jj].d_b;
-        const double jd = res[jj].d_idepth * p.idepth_ratio[jj];
-        AddOuterProductUpper<8>(&h_rel, j, w);
-        g_rel += w * res[jj].r * j;
-        c_rel += w * jd * j;
-        h_point += w * jd * jd;
-        g_point += w * jd * res[jj].r;
-      }
-      if (!pair_used[pair]) {
-        pair_used[pair] = 1;
-        const WindowKeyframe& lh = system_at[h] ? *system_at[h] : host;
-        const WindowKeyframe& lt = system_at[t] ? *system_at[t] : target;
-        RelativeParameterMaps((lt.cam_from_world * lh.cam_from_world.inverse()).Adjoint(), lt.a - lh.a, lh.b,
-                              &pair_m_host[pair], &pair_m_target[pair]);
-      }
-      pair_h[pair] += h_rel;
-      pair_g[pair] += g_rel;
-      system->AddPointTerms(pi, h, t, pair_m_host[pair], pair_m_target[pair], c_rel, h_point, g_point);
-    }
-  }
-  if (system) {
-    for (int h = 0; h < nk; ++h) {
-      for (int t = 0; t < nk; ++t) {
-        const size_t pair = static_cast<size_t>(h) * nk + t;
-        if (!pair_used[pair]) continue;
-        const Mat8 full = pair_h[pair].selfadjointView<Eigen::Upper>();
-        system->AddRelativePairBlock(h, t, pair_m_host[pair], pair_m_target[pair], full, pair_g[pair]);
-      }
-    }
-  }
-  if (decided_energy) *decided_energy = new_energy;
-  return decide ? new_energy : fixed_energy;
+  return c;
 }
 
-Vec8 WindowedBundleAdjustment::PriorDelta(const std::vector<WindowKeyframe>& keyframes, int k) const {
-  return KeyframeDelta(keyframes[k], prior_at_[k]);
+double WindowedBundleAdjustment::EvaluateFactors(const WindowFactorContext& c, SchurSystem* system, double* priors,
+                                                 std::vector<double>* per_factor) const {
+  const double photometric = factors_.front()->Evaluate(c, system);
+  if (per_factor) per_factor->assign(1, photometric);
+  double rest = 0.0;
+  for (size_t i = 1; i < factors_.size(); ++i) {
+    const double e = factors_[i]->Evaluate(c, system);
+    rest += e;
+    if (per_factor) per_factor->push_back(e);
+  }
+  if (priors) *priors = rest;
+  return photometric + rest;
 }
 
 void WindowedBundleAdjustment::AddPoseFactor(const PoseFactor& factor) {
@@ -299,149 +187,40 @@ void WindowedBundleAdjustment::AddPoseFactor(const PoseFactor& factor) {
                                               << ": both must be in the window");
   D3VO_CHECK(factor.first_id != factor.second_id, "pose factor of keyframe " << factor.first_id << " with itself");
   D3VO_CHECK(factor.information.allFinite(), "pose factor with a non-finite information");
-  pose_factors_.push_back(factor);
+  pose_factors_->Add(factor);
 }
 
-double WindowedBundleAdjustment::PoseFactorEnergy() const { return PoseFactorTerm(keyframes_, nullptr); }
+const std::vector<PoseFactor>& WindowedBundleAdjustment::pose_factors() const { return pose_factors_->factors(); }
 
-double WindowedBundleAdjustment::PoseFactorTerm(const std::vector<WindowKeyframe>& keyframes, SchurSystem* system,
-                                                int only_frame) const {
-  if (!(options_.pose_factor_weight > 0) || pose_factors_.empty()) return 0.0;
-  const double scale = options_.pose_factor_weight * options_.residual_sigma * options_.residual_sigma;
-  const bool fej = options_.first_estimate_jacobians && keyframes.size() == prior_at_.size();
-  double energy = 0.0;
-  for (const PoseFactor& f : pose_factors_) {
-    int first = -1, second = -1;
-    for (int k = 0; k < static_cast<int>(keyframes.size()); ++k) {
-      if (keyframes[k].id == f.first_id) first = k;
-      if (keyframes[k].id == f.second_id) second = k;
-    }
-    if (first < 0 || second < 0) continue;
-    if (only_frame >= 0 && first != only_frame && second != only_frame) continue;
-    const SE3 relative = keyframes[second].cam_from_world * keyframes[first].cam_from_world.inverse();
-    const Vec6 e = (relative * f.second_from_first.inverse()).Log();
-    const Mat6 lambda = scale * f.information;
-    energy += 0.5 * e.dot(lambda * e);
-    if (!system) continue;
-    // e(relative') ~ e + J_l(e)^-1 d(relative), and d(relative) = M_second d(second) + M_first
-    // d(first) as for the photometric pairs (first-estimate points for keyframes in the prior).
-    const WindowKeyframe& lf = fej && InPrior(first) ? prior_at_[first] : keyframes[first];
-    const WindowKeyframe& ls = fej && InPrior(second) ? prior_at_[second] : keyframes[second];
-    Mat8 m_first, m_second;
-    RelativeParameterMaps((ls.cam_from_world * lf.cam_from_world.inverse()).Adjoint(), 0.0, 0.0, &m_first, &m_second);
-    m_first.bottomRows<2>().setZero(), m_second.bottomRows<2>().setZero();
-    const Mat6 j = SE3::LeftJacobian(e).inverse();
-    Mat8 h_rel = Mat8::Zero();
-    Vec8 g_rel = Vec8::Zero();
-    h_rel.topLeftCorner<6, 6>() = j.transpose() * lambda * j;
-    g_rel.head<6>() = j.transpose() * lambda * e;
-    system->AddRelativePairBlock(first, second, m_first, m_second, h_rel, g_rel);
-  }
-  return energy;
+std::vector<std::pair<std::string, double>> WindowedBundleAdjustment::EnergyTerms() const {
+  const std::vector<double> idepths = ActiveIdepths();
+  std::vector<uint8_t> blocks;
+  PhotometricPass pass;
+  pass.masks = &blocks;
+  pass.block_threshold = block_threshold_;
+  std::vector<double> energies;
+  EvaluateFactors(Context(keyframes_, idepths, &pass), nullptr, nullptr, &energies);
+  std::vector<std::pair<std::string, double>> terms;
+  for (size_t i = 0; i < factors_.size(); ++i) terms.emplace_back(factors_[i]->name(), energies[i]);
+  return terms;
 }
 
-double WindowedBundleAdjustment::PriorEnergy(const std::vector<WindowKeyframe>& keyframes,
-                                             const std::vector<double>& idepths, SchurSystem* system,
-                                             int only_frame) const {
-  double energy = 0.0;
-  energy += VirtualStereoTerm(keyframes, idepths, system);
-  energy += PoseFactorTerm(keyframes, system, only_frame);
-  // Inverse-depth priors from the predictor.
-  int pi = 0;
-  for (const WindowPoint& p : points_) {
-    if (p.state != PointState::kActive) continue;
-    if (options_.depth_prior_weight > 0 && p.idepth_prior > 0) {
-      const double sigma = options_.depth_prior_sigma * p.idepth_prior;
-      const double w = options_.depth_prior_weight / (sigma * sigma);
-      const double r = idepths[pi] - p.idepth_prior;
-      energy += 0.5 * w * r * r;
-      if (system) system->AddPointPrior(pi, r, w);
-    }
-    ++pi;
+double WindowedBundleAdjustment::FactorEnergy(const std::string& name) const {
+  for (const auto& [term, energy] : EnergyTerms()) {
+    if (term == name) return energy;
   }
-  const int nk = static_cast<int>(keyframes.size());
-  for (int k = 0; k < nk; ++k) {
-    if (only_frame >= 0 && k != only_frame) continue;
-    // The gauge: the first keyframe stays where it started.
-    if (keyframes[k].id == gauge_id_ && options_.gauge_weight > 0) {
-      WindowKeyframe at = keyframes[k];
-      at.cam_from_world = gauge_pose_, at.a = gauge_a_, at.b = gauge_b_;
-      const Vec8 d = KeyframeDelta(keyframes[k], at);
-      energy += 0.5 * options_.gauge_weight * d.squaredNorm();
-      if (system) system->AddFrameDiagonalPrior(k, Vec8::Constant(options_.gauge_weight), d);
-    }
-    if (keyframes[k].hold_weight > 0) {
-      WindowKeyframe at = keyframes[k];
-      at.cam_from_world = keyframes[k].hold_pose;
-      const Vec8 d = KeyframeDelta(keyframes[k], at);  // Affine part 0: only the pose is held.
-      Vec8 w = Vec8::Zero();
-      w.head<6>().setConstant(keyframes[k].hold_weight);
-      energy += 0.5 * keyframes[k].hold_weight * d.head<6>().squaredNorm();
-      if (system) system->AddFrameDiagonalPrior(k, w, d);
-    }
-    if (options_.affine_prior_weight > 0) {
-      Vec8 w = Vec8::Zero();
-      w(6) = options_.affine_prior_weight, w(7) = options_.affine_prior_weight * 1e-4;
-      Vec8 d = Vec8::Zero();
-      d(6) = keyframes[k].a, d(7) = keyframes[k].b;
-      energy += 0.5 * (w(6) * d(6) * d(6) + w(7) * d(7) * d(7));
-      if (system) system->AddFrameDiagonalPrior(k, w, d);
-    }
-  }
-  // The marginalization prior: g^T dx + dx^T H dx / 2 around its linearization point.
-  if (prior_h_.size() > 0 && !prior_h_.isZero(0)) {
-    VecX dx(kFrameParams * nk);
-    for (int k = 0; k < nk; ++k) dx.segment<8>(kFrameParams * k) = PriorDelta(keyframes, k);
-    energy += prior_g_.dot(dx) + 0.5 * dx.dot(prior_h_ * dx);
-    if (system) system->AddFramePrior(prior_h_, prior_g_ + prior_h_ * dx);
-  }
-  return energy;
+  D3VO_CHECK(false, "no factor named " << name);
+  return 0.0;
 }
 
-double WindowedBundleAdjustment::VirtualStereoTerm(const std::vector<WindowKeyframe>& keyframes,
-                                                   const std::vector<double>& idepths, SchurSystem* system) const {
-  const double lambda = options_.virtual_stereo_weight;
-  if (!(lambda > 0)) return 0.0;
-  const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
-  double energy = 0.0;
-  int pi = 0;
-  for (const WindowPoint& p : points_) {
-    if (p.state != PointState::kActive) continue;
-    const int point = pi++;
-    const VirtualStereoImage* v = nullptr;
-    for (const WindowKeyframe& kf : keyframes) {
-      if (kf.id == p.host_id) v = kf.virtual_stereo.get();
-    }
-    if (v == nullptr) continue;
-    double h = 0.0, g = 0.0;
-    for (int j = 0; j < kPatternSize; ++j) {
-      const Vec2 q = p.uv + Vec2(kPattern[j][0], kPattern[j][1]);
-      double r = 0.0, jd = 0.0;
-      const double w = lambda * p.weight[j];
-      if (!EvaluateVirtualStereoResidual(*v, q, idepths[point] * p.idepth_ratio[j], p.host_intensity[j], &r,
-                                         system ? &jd : nullptr)) {
-        energy += w * outlier_cost;  // As a photometric pixel that left its target.
-        continue;
-      }
-      energy += w * HuberCost(r, options_.huber);
-      if (!system) continue;
-      jd *= p.idepth_ratio[j];
-      const double wh = w * HuberWeight(r, options_.huber);
-      h += wh * jd * jd;
-      g += wh * jd * r;
-    }
-    if (system) system->AddPointOnly(point, h, g);
-  }
-  return energy;
-}
+double WindowedBundleAdjustment::PoseFactorEnergy() const { return FactorEnergy("pose_factors"); }
 
-double WindowedBundleAdjustment::VirtualStereoEnergy() const {
-  return VirtualStereoTerm(keyframes_, ActiveIdepths(), nullptr);
-}
+double WindowedBundleAdjustment::VirtualStereoEnergy() const { return FactorEnergy("virtual_stereo"); }
 
 double WindowedBundleAdjustment::EnergyAfterPoint(int point, double delta) const {
   std::vector<double> idepths = ActiveIdepths();
-  D3VO_CHECK(point >= 0 && point < static_cast<int>(idepths.size()), "active point " << point << " of " << idepths.size());
+  D3VO_CHECK(point >= 0 && point < static_cast<int>(idepths.size()),
+             "active point " << point << " of " << idepths.size());
   idepths[static_cast<size_t>(point)] += delta;
   return EnergyWithCurrentBlocks(keyframes_, idepths);
 }
@@ -449,7 +228,10 @@ double WindowedBundleAdjustment::EnergyAfterPoint(int point, double delta) const
 double WindowedBundleAdjustment::Energy() const {
   const std::vector<double> idepths = ActiveIdepths();
   std::vector<uint8_t> blocks;
-  return Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes_, idepths, nullptr);
+  PhotometricPass pass;
+  pass.masks = &blocks;
+  pass.block_threshold = block_threshold_;
+  return EvaluateFactors(Context(keyframes_, idepths, &pass), nullptr);
 }
 
 std::vector<double> WindowedBundleAdjustment::ActiveIdepths() const {
@@ -460,13 +242,10 @@ std::vector<double> WindowedBundleAdjustment::ActiveIdepths() const {
   return idepths;
 }
 
-bool WindowedBundleAdjustment::InPrior(int k) const {
-  if (prior_h_.rows() < kFrameParams * (k + 1)) return false;
-  return prior_h_.block<kFrameParams, kFrameParams>(kFrameParams * k, kFrameParams * k).cwiseAbs().maxCoeff() > 0;
-}
+bool WindowedBundleAdjustment::InPrior(int k) const { return prior_->Involves(k); }
 
 const WindowKeyframe& WindowedBundleAdjustment::LinearizationPoint(int k) const {
-  return options_.first_estimate_jacobians && InPrior(k) ? prior_at_[k] : keyframes_[k];
+  return options_.first_estimate_jacobians && InPrior(k) ? prior_->linearization_point(k) : keyframes_[k];
 }
 
 void WindowedBundleAdjustment::MoveKeyframe(int k, const Vec8& delta) {
@@ -480,28 +259,32 @@ void WindowedBundleAdjustment::NormalEquations(MatX* h, VecX* g) const {
   const std::vector<double> idepths = ActiveIdepths();
   SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
-  Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
-  PriorEnergy(keyframes_, idepths, &system);
+  PhotometricPass pass;
+  pass.masks = &blocks;
+  pass.block_threshold = block_threshold_;
+  EvaluateFactors(Context(keyframes_, idepths, &pass), &system);
   system.Dense(h, g);
 }
 
 VecX WindowedBundleAdjustment::Gradient() const {
-  const std::vector<double> idepths = ActiveIdepths();
-  SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
-  std::vector<uint8_t> blocks;
-  Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
-  PriorEnergy(keyframes_, idepths, &system);
   MatX h;
   VecX g;
-  system.Dense(&h, &g);
+  NormalEquations(&h, &g);
   return g;
 }
 
 double WindowedBundleAdjustment::EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes,
                                                          const std::vector<double>& idepths) const {
   std::vector<uint8_t> blocks;
-  Evaluate(keyframes_, ActiveIdepths(), nullptr, &blocks, nullptr, nullptr);  // The blocks of the current state.
-  return Evaluate(keyframes, idepths, nullptr, &blocks, nullptr, nullptr) + PriorEnergy(keyframes, idepths, nullptr);
+  PhotometricPass choose;  // The blocks of the current state.
+  choose.masks = &blocks;
+  choose.block_threshold = block_threshold_;
+  const std::vector<double> current = ActiveIdepths();
+  factors_.front()->Evaluate(Context(keyframes_, current, &choose), nullptr);
+  PhotometricPass pass;
+  pass.masks = &blocks;
+  pass.block_threshold = block_threshold_;
+  return EvaluateFactors(Context(keyframes, idepths, &pass), nullptr);
 }
 
 double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
@@ -524,7 +307,10 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
   {
     block_threshold_ = 0.0;
     std::vector<double> rms;
-    Evaluate(keyframes_, idepths, nullptr, &blocks, nullptr, nullptr, &rms);
+    PhotometricPass pass;
+    pass.masks = &blocks;
+    pass.block_rms = &rms;
+    factors_.front()->Evaluate(Context(keyframes_, idepths, &pass), nullptr);
     blocks.clear();
     if (!rms.empty() && options_.outlier_factor > 0) {
       std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
@@ -534,21 +320,24 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
   }
   // Each candidate is evaluated and, in the same pass, linearized over the blocks chosen at it:
   // accepted, that is the next iteration's system.
+  const auto linearize_here = [&](SchurSystem* system, PhotometricPass* pass) {
+    blocks.clear();
+    pass->masks = &blocks;
+    pass->block_threshold = block_threshold_;
+    return EvaluateFactors(Context(keyframes_, idepths, pass), system);
+  };
   auto system = std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size()));
-  blocks.clear();
-  int used = 0, dropped = 0;
-  double energy = Evaluate(keyframes_, idepths, system.get(), &blocks, &used, &dropped) +
-                  PriorEnergy(keyframes_, idepths, system.get());
+  PhotometricPass first;
+  double energy = linearize_here(system.get(), &first);
   summary.initial_cost = summary.final_cost = energy;
-  summary.residual_blocks = used, summary.dropped_blocks = dropped;
+  summary.residual_blocks = first.used_blocks, summary.dropped_blocks = first.dropped_blocks;
   bool have_system = true;
   for (int it = 0; it < options_.iterations; ++it) {
     ++summary.iterations;
     if (!have_system) {
       system = std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size()));
-      blocks.clear();
-      energy = Evaluate(keyframes_, idepths, system.get(), &blocks, nullptr, nullptr) +
-               PriorEnergy(keyframes_, idepths, system.get());
+      PhotometricPass pass;
+      energy = linearize_here(system.get(), &pass);
     }
     bool accepted = false, converged = false;
     for (int attempt = 0; attempt < 4 && !accepted; ++attempt) {
@@ -573,11 +362,12 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
       const bool linearize = attempt == 0 && it + 1 < options_.iterations;
       auto next_system = linearize ? std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size())) : nullptr;
       std::vector<uint8_t> next_blocks;
-      double next_decided = 0.0;
-      const double photometric = Evaluate(candidate, candidate_idepths, next_system.get(), &blocks, nullptr, nullptr,
-                                          nullptr, &next_blocks, &next_decided);
-      const double prior = PriorEnergy(candidate, candidate_idepths, next_system.get());
-      const double next = photometric + prior;
+      PhotometricPass pass;
+      pass.masks = &blocks;
+      pass.decided_masks = &next_blocks;
+      pass.block_threshold = block_threshold_;
+      double prior = 0.0;
+      const double next = EvaluateFactors(Context(candidate, candidate_idepths, &pass), next_system.get(), &prior);
       if (next < energy) {
         keyframes_ = candidate;
         idepths = candidate_idepths;
@@ -589,7 +379,7 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
         have_system = linearize;
         system = std::move(next_system);
         blocks = std::move(next_blocks);
-        energy = next_decided + prior;
+        energy = pass.decided_energy + prior;
       } else {
         lambda *= 4;
       }
@@ -622,54 +412,38 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
              "keyframe index " << index << " of " << keyframes_.size());
   const int nk = static_cast<int>(keyframes_.size());
   const int old_id = keyframes_[index].id;
-  // The system of what leaves: the points hosted in the keyframe (with their residuals into
-  // every other keyframe and their depth priors) and all priors.
-  std::vector<WindowPoint> kept_points, leaving;
-  for (const WindowPoint& p : points_) {
-    if (p.host_id == old_id && p.state == PointState::kActive) {
-      leaving.push_back(p);
-    } else if (p.host_id != old_id) {
-      kept_points.push_back(p);
-    }
-  }
-  points_ = leaving;
+  // The system of what leaves: the factors of the points hosted in the keyframe (their residuals
+  // into every other keyframe, their depth priors, their virtual stereo terms) and the frame
+  // factors that involve the keyframe, with the previous marginalization prior. The residuals of
+  // other points in the keyframe are dropped; the other factors keep applying as they are.
+  std::vector<const WindowPoint*> leaving;
   std::vector<double> idepths;
-  for (const WindowPoint& p : points_) idepths.push_back(p.idepth);
+  for (const WindowPoint& p : points_) {
+    if (p.host_id == old_id && p.state == PointState::kActive) leaving.push_back(&p), idepths.push_back(p.idepth);
+  }
   SchurSystem system(nk, static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
-  Evaluate(keyframes_, idepths, &system, &blocks, nullptr, nullptr);
-  // Only the priors that involve what leaves (frame priors of the keyframe, the leaving
-  // points' depth priors, the previous marginalization prior); the others keep applying as they are.
-  PriorEnergy(keyframes_, idepths, &system, index);
+  PhotometricPass pass;
+  pass.masks = &blocks;
+  pass.block_threshold = block_threshold_;
+  EvaluateFactors(Context(keyframes_, idepths, &pass, &leaving, index), &system);
   MatX h;
   VecX g;
   system.MarginalizeFrame(index, &h, &g);
-  points_ = kept_points;
   if (marginalized_points) {
-    for (WindowPoint p : leaving) {
-      p.state = PointState::kMarginalized;
-      marginalized_points->push_back(p);
+    for (const WindowPoint* p : leaving) {
+      marginalized_points->push_back(*p);
+      marginalized_points->back().state = PointState::kMarginalized;
     }
   }
-  // The new prior is linearized where the old one was for the keyframes it involved (first
-  // estimates), at the current estimates for the others; g moves to that point exactly.
-  std::vector<WindowKeyframe> at;
-  VecX centre(h.rows());
-  for (int k = 0; k < nk; ++k) {
-    if (k == index) continue;
-    at.push_back(LinearizationPoint(k));
-    centre.segment<8>(kFrameParams * (static_cast<int>(at.size()) - 1)) = KeyframeDelta(keyframes_[k], at.back());
-  }
+  points_.erase(
+      std::remove_if(points_.begin(), points_.end(), [&](const WindowPoint& p) { return p.host_id == old_id; }),
+      points_.end());
+  prior_->Replace(index, keyframes_, h, g, options_.first_estimate_jacobians);
   const WindowKeyframe removed = keyframes_[index];
   keyframes_.erase(keyframes_.begin() + index);
-  prior_h_ = h;
-  prior_g_ = g - h * centre;
-  prior_at_ = at;
-  if (old_id == gauge_id_) gauge_id_ = -1;  // Its information now lives in the prior.
-  // So does that of the pose factors it was part of.
-  pose_factors_.erase(std::remove_if(pose_factors_.begin(), pose_factors_.end(),
-                                     [&](const PoseFactor& f) { return f.first_id == old_id || f.second_id == old_id; }),
-                      pose_factors_.end());
+  // Its information (gauge, pose factors) now lives in the prior.
+  for (const std::unique_ptr<WindowFactor>& f : factors_) f->RemoveKeyframe(old_id);
   return removed;
 }
 

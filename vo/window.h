@@ -4,8 +4,10 @@
 // (SchurSystem), and marginalization of old keyframes (and their points) into a prior.
 //
 // Keyframe parameters: cam_from_world T_k (left increments), a_k, b_k with DSO's model
-// (I_t - b_t) = e^(a_t - a_h) (I_h - b_h). Residuals: every active point against every other
-// keyframe of the window, 8-pixel pattern, Huber and gradient weights (vo/photometric.h).
+// (I_t - b_t) = e^(a_t - a_h) (I_h - b_h). The energy is a list of factors (vo/window_terms.h):
+// photometric blocks (every active point against every other keyframe, 8-pixel pattern, Huber and
+// gradient weights, vo/photometric.h), virtual stereo, pose factors, depth priors, frame priors
+// and the marginalization prior; optimization and marginalization linearize the same list.
 // The prior from marginalization is a fixed quadratic in the tangent coordinates at its
 // linearization point (first estimates), re-centred exactly when the window changes.
 #pragma once
@@ -14,6 +16,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common/lie.h"
@@ -35,7 +38,7 @@ struct WindowOptions {
   // noise and appearance change, like DSO's per-frame energy thresholds), never below outlier_min.
   double outlier_factor = 1.5;
   double outlier_min = 5.0;
-  double gradient_weight = 50.0;     // c of the gradient weight; 0: off.
+  double gradient_weight = 50.0;  // c of the gradient weight; 0: off.
   // > 0: points with the predictor's uncertainty map get alpha^2 / (alpha^2 + Sigma^2) per pattern
   // pixel instead of the gradient weight (D3VO's Du); 0: off.
   double uncertainty_alpha = 0.0;
@@ -43,14 +46,14 @@ struct WindowOptions {
   // keyframe's virtual right image (vo/virtual_stereo.h), weighted and Huber-robust like the
   // photometric residuals; 0: off. Applies to keyframes given a virtual image (SetVirtualStereo).
   double virtual_stereo_weight = 0.0;
-  double depth_prior_weight = 1.0;   // Weight of the predictor's inverse depth per point (0: none).
-  double depth_prior_sigma = 0.1;    // Relative standard deviation of the predicted depth.
-  double gauge_weight = 1e8;         // Prior fixing the first keyframe (pose and affine).
+  double depth_prior_weight = 1.0;  // Weight of the predictor's inverse depth per point (0: none).
+  double depth_prior_sigma = 0.1;   // Relative standard deviation of the predicted depth.
+  double gauge_weight = 1e8;        // Prior fixing the first keyframe (pose and affine).
   // D3VO's deep-pose term E_pose: weight w of the factors between consecutive keyframes
   // (AddPoseFactor), cost w/2 e^T Lambda e against the photometric energy normalized by
   // residual_sigma^2 (the tracker's convention); 0: off.
   double pose_factor_weight = 0.0;
-  double residual_sigma = 8.0;  // Image noise the photometric energy is divided by (grey levels).
+  double residual_sigma = 8.0;       // Image noise the photometric energy is divided by (grey levels).
   double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
   int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
   // First-estimate Jacobians: the maps from pair-relative to absolute parameters of a keyframe the
@@ -87,7 +90,7 @@ struct WindowKeyframe {
   int id = -1;  // Caller's frame id.
   std::shared_ptr<const Frame> frame;
   SE3 cam_from_world;
-  double a = 0.0, b = 0.0;  // Absolute affine brightness.
+  double a = 0.0, b = 0.0;                                   // Absolute affine brightness.
   std::shared_ptr<const VirtualStereoImage> virtual_stereo;  // The predicted virtual right image, if any.
   // A keyframe whose image did not constrain its pose (HoldKeyframe): its pose is held at
   // hold_pose by a prior of this weight (per squared tangent unit), so that the photometric terms
@@ -129,9 +132,19 @@ struct WindowSummary {
   int active_points = 0, new_outliers = 0;
 };
 
+class WindowFactor;
+struct WindowFactorContext;
+struct PhotometricPass;
+class PoseFactors;
+class FramePriors;
+class MarginalizationPrior;
+
 class WindowedBundleAdjustment {
  public:
   explicit WindowedBundleAdjustment(const WindowOptions& options);
+  ~WindowedBundleAdjustment();
+  WindowedBundleAdjustment(const WindowedBundleAdjustment&) = delete;
+  WindowedBundleAdjustment& operator=(const WindowedBundleAdjustment&) = delete;
 
   // Adds a keyframe at the newest end of the window with its initial estimate.
   void AddKeyframe(std::shared_ptr<const Frame> frame, int id, const SE3& cam_from_world, double a, double b);
@@ -149,7 +162,7 @@ class WindowedBundleAdjustment {
   // Adds a relative-pose factor between two keyframes of the window (used when pose_factor_weight
   // > 0); it leaves with the first of them to be marginalized, into the prior.
   void AddPoseFactor(const PoseFactor& factor);
-  const std::vector<PoseFactor>& pose_factors() const { return pose_factors_; }
+  const std::vector<PoseFactor>& pose_factors() const;
   // The pose-factor part of Energy() (tests, diagnostics).
   double PoseFactorEnergy() const;
 
@@ -174,6 +187,8 @@ class WindowedBundleAdjustment {
   int num_active_points() const;
   // Total energy at the current state (photometric + priors).
   double Energy() const;
+  // The energy of each factor at the current state, by name (vo/window_terms.h), in list order.
+  std::vector<std::pair<std::string, double>> EnergyTerms() const;
   // The gradient of Energy() over [keyframe params (8 each); active point inverse depths] from the
   // analytic Jacobians, with the residual blocks chosen at the current state (tests).
   VecX Gradient() const;
@@ -198,45 +213,32 @@ class WindowedBundleAdjustment {
   const WindowKeyframe& LinearizationPoint(int k) const;
 
  private:
-  struct State {
-    std::vector<WindowKeyframe> keyframes;
-    std::vector<double> idepths;
-  };
-  // Photometric energy and (when `system`) the normal equations at a state.
-  double Evaluate(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths, SchurSystem* system,
-                  std::vector<uint8_t>* pixel_masks, int* used_blocks, int* dropped_blocks,
-                  std::vector<double>* block_rms = nullptr, std::vector<uint8_t>* decided_masks = nullptr,
-                  double* decided_energy = nullptr) const;
-  // Priors: depth priors of the active points, per-frame priors (gauge, affine) of every keyframe
-  // or only of keyframe `only_frame`, and the marginalization prior.
-  double PriorEnergy(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
-                     SchurSystem* system, int only_frame = -1) const;
-  // The virtual stereo term of the active points (with the normal equations when `system`).
-  double VirtualStereoTerm(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
-                           SchurSystem* system) const;
+  // The factors' view of a state: `points` (default: the active points, in order) with
+  // `idepths`, frame factors restricted to `only_frame` when >= 0.
+  WindowFactorContext Context(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths,
+                              PhotometricPass* pass, const std::vector<const WindowPoint*>* points = nullptr,
+                              int only_frame = -1) const;
+  // The energy of every factor at the context's state (with the normal equations when `system`):
+  // photometric + the others; `priors` (optional) receives the others' part.
+  double EvaluateFactors(const WindowFactorContext& c, SchurSystem* system, double* priors = nullptr,
+                         std::vector<double>* per_factor = nullptr) const;
   // Energy at (keyframes, idepths) over the residual blocks chosen at the current state (tests).
-  double EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes, const std::vector<double>& idepths) const;
-  // The pose factors (with the normal equations when `system`); only those involving keyframe
-  // `only_frame` when it is >= 0.
-  double PoseFactorTerm(const std::vector<WindowKeyframe>& keyframes, SchurSystem* system, int only_frame = -1) const;
+  double EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes,
+                                 const std::vector<double>& idepths) const;
+  // The energy of the factor named `name` at the current state.
+  double FactorEnergy(const std::string& name) const;
   // Inverse depths of the active points, in order (the optimizer's point parameters).
   std::vector<double> ActiveIdepths() const;
-  // Tangent of keyframe k relative to the prior's linearization point.
-  Vec8 PriorDelta(const std::vector<WindowKeyframe>& keyframes, int k) const;
 
   WindowOptions options_;
   std::vector<WindowKeyframe> keyframes_;
   std::vector<WindowPoint> points_;
-  std::vector<PoseFactor> pose_factors_;
-  // Marginalization prior over keyframes_ (8 per keyframe), its linearization point (kept for a
-  // keyframe from the first prior that involves it until it leaves).
-  MatX prior_h_;
-  VecX prior_g_;
-  std::vector<WindowKeyframe> prior_at_;
+  // The energy's terms, the photometric factor first; the typed pointers point into the list.
+  std::vector<std::unique_ptr<WindowFactor>> factors_;
+  PoseFactors* pose_factors_ = nullptr;
+  FramePriors* frame_priors_ = nullptr;
+  MarginalizationPrior* prior_ = nullptr;
   double block_threshold_ = 0.0;  // Block RMS threshold of the current optimization (0: the cap).
-  int gauge_id_ = -1;             // The first keyframe, held by the gauge prior until it is marginalized.
-  SE3 gauge_pose_;
-  double gauge_a_ = 0.0, gauge_b_ = 0.0;
 };
 
 }  // namespace d3vo

@@ -485,7 +485,8 @@ TEST(VirtualStereo, PointGradientMatchesFiniteDifferences) {
   // on the frames' sinusoids differs by a few percent near their extrema.
   GreyImage gentle(200, 150);
   for (int y = 0; y < 150; ++y) {
-    for (int x = 0; x < 200; ++x) gentle.at(x, y) = static_cast<float>(60 + 0.8 * x + 0.3 * y + 15 * std::sin(0.015 * x));
+    for (int x = 0; x < 200; ++x)
+      gentle.at(x, y) = static_cast<float>(60 + 0.8 * x + 0.3 * y + 15 * std::sin(0.015 * x));
   }
   const Frame gentle_frame(9, 0.0, gentle, CameraPyramid(cam, 1));
   for (int i = 0; i < 2; ++i) {
@@ -517,6 +518,84 @@ TEST(VirtualStereo, PointGradientMatchesFiniteDifferences) {
   EXPECT_GT((g.tail(points) - g_plain.tail(points)).cwiseAbs().maxCoeff(), 0.05 * largest);
 }
 
+// Marginalization linearizes the same list of factors as the optimizer: with every point hosted
+// in the leaving keyframe (photometric blocks into both others, depth priors, virtual stereo) and
+// a pose factor from it, the prior left on the other keyframes is exactly the Schur complement of
+// the full normal equations, eliminating the points and the keyframe.
+TEST(WindowedBundleAdjustment, MarginalizationKeepsEveryFactorOfWhatLeaves) {
+  const PinholeCamera cam(180, 175, 99.5, 74.5, 200, 150);
+  WindowOptions options;
+  options.virtual_stereo_weight = 2.0;
+  options.pose_factor_weight = 1.0;
+  options.outlier_factor = 0.0;  // Every block takes part (no median-based dropping).
+  WindowedBundleAdjustment ba(options);
+  GreyImage right_depth(200, 150);
+  for (int y = 0; y < 150; ++y) {
+    for (int x = 0; x < 200; ++x) right_depth.at(x, y) = static_cast<float>(3.0 + 0.01 * x);
+  }
+  for (int i = 0; i < 3; ++i) {
+    auto frame = std::make_shared<Frame>(i, 0.1 * i, testing::AnalyticImage(200, 150, 0.3 * i), CameraPyramid(cam, 1));
+    const SE3 pose = SE3::Exp((Vec6() << 0.02 * i, -0.01 * i, 0.03 * i, 0.002 * i, -0.001 * i, 0.001 * i).finished());
+    ba.AddKeyframe(frame, i, pose, 0.02 * i, 1.5 * i);
+  }
+  ba.SetVirtualStereo(0, MakeVirtualStereoImage(ba.keyframes()[0].frame->level(0), right_depth, cam.fx(), 0.3));
+  for (int y = 50; y < 100; y += 12)
+    for (int x = 60; x < 140; x += 12) ba.AddPoint(0, Vec2(x, y), 0.25 + 0.001 * x, 0.25 + 0.0005 * y);
+  PoseFactor f;
+  f.first_id = 0, f.second_id = 1;
+  f.second_from_first = SE3::Exp((Vec6() << 0.01, 0, 0.02, 0, 0.001, 0).finished());
+  f.information = Mat6::Identity() * 1e3;
+  ba.AddPoseFactor(f);
+  ba.MoveKeyframe(0, (Vec8() << 1e-3, 0, 0, 0, 1e-4, 0, 0.01, 0.1).finished());  // Off the gauge.
+
+  // Every factor is in the energy, and the energy is their sum.
+  double sum = 0.0;
+  std::vector<std::string> names;
+  for (const auto& [name, energy] : ba.EnergyTerms()) {
+    names.push_back(name);
+    sum += energy;
+    if (name != "marginalization_prior") {
+      EXPECT_GT(energy, 0.0) << name;
+    }
+  }
+  EXPECT_EQ(names, (std::vector<std::string>{"photometric", "virtual_stereo", "pose_factors", "depth_priors",
+                                             "frame_priors", "marginalization_prior"}));
+  EXPECT_NEAR(sum, ba.Energy(), 1e-12 * std::abs(sum));
+
+  MatX h;
+  VecX g;
+  ba.NormalEquations(&h, &g);
+  const int points = ba.num_active_points();
+  ASSERT_EQ(h.rows(), 24 + points);
+  // Eliminate keyframe 0 (rows 0-7) and the points (rows 24-); keep keyframes 1, 2 (rows 8-23).
+  std::vector<int> keep, drop;
+  for (int i = 0; i < h.rows(); ++i) (i >= 8 && i < 24 ? keep : drop).push_back(i);
+  const auto block = [&](const std::vector<int>& rows, const std::vector<int>& cols) {
+    MatX m(rows.size(), cols.size());
+    for (size_t r = 0; r < rows.size(); ++r)
+      for (size_t c = 0; c < cols.size(); ++c) m(r, c) = h(rows[r], cols[c]);
+    return m;
+  };
+  VecX g_keep(keep.size()), g_drop(drop.size());
+  for (size_t i = 0; i < keep.size(); ++i) g_keep(i) = g(keep[i]);
+  for (size_t i = 0; i < drop.size(); ++i) g_drop(i) = g(drop[i]);
+  const MatX h_kd = block(keep, drop);
+  const Eigen::LDLT<MatX> h_dd(block(drop, drop));
+  const MatX expected_h = block(keep, keep) - h_kd * h_dd.solve(h_kd.transpose());
+  const VecX expected_g = g_keep - h_kd * h_dd.solve(g_drop);
+
+  ba.MarginalizeOldest();
+  EXPECT_EQ(ba.num_active_points(), 0);
+  EXPECT_TRUE(ba.pose_factors().empty());
+  MatX after_h;
+  VecX after_g;
+  ba.NormalEquations(&after_h, &after_g);
+  ASSERT_EQ(after_h.rows(), 16);
+  EXPECT_LT((after_h - expected_h).norm(), 1e-6 * expected_h.norm());
+  EXPECT_LT((after_g - expected_g).norm(), 1e-6 * expected_g.norm() + 1e-9);
+  EXPECT_GT(expected_h.norm(), 0.0);
+}
+
 }  // namespace
 }  // namespace d3vo
 
@@ -541,15 +620,15 @@ struct PixelCost {
   const Frame* target;
   SE3 host_start, target_start;
   double outside = 0;  // The residual of a pixel that leaves the image (the window's outlier cost).
-  bool operator()(const double* host_delta, const double* target_delta, const double* host_ab,
-                  const double* target_ab, const double* idepth, double* residual) const {
+  bool operator()(const double* host_delta, const double* target_delta, const double* host_ab, const double* target_ab,
+                  const double* idepth, double* residual) const {
     const SE3 t_th = Moved(target_delta, target_start) * Moved(host_delta, host_start).inverse();
     const AffineBrightness rel =
         AffineBrightness::Relative(host_ab[0], host_ab[1], target_ab[0], target_ab[1]).WithScale();
     PixelResidual res;
     if (!EvaluatePixelResidual(target->camera(0), target->level(0), t_th.rotation().matrix(), t_th.translation(),
-                               point->rays[pixel], idepth[0] * point->idepth_ratio[pixel],
-                               point->host_intensity[pixel], rel, false, &res, 2.0)) {
+                               point->rays[pixel], idepth[0] * point->idepth_ratio[pixel], point->host_intensity[pixel],
+                               rel, false, &res, 2.0)) {
       residual[0] = outside;
       return true;
     }
@@ -644,10 +723,11 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
       std::vector<int> inside;
       for (int j = 0; j < kPatternSize; ++j) {
         PixelResidual res;
-        if (EvaluatePixelResidual(frames[t]->camera(0), frames[t]->level(0), t_th.rotation().matrix(),
-                                  t_th.translation(), p.rays[j], p.idepth * p.idepth_ratio[j], p.host_intensity[j],
-                                  AffineBrightness::Relative(start[h].a, start[h].b, start[t].a, start[t].b).WithScale(),
-                                  false, &res, 2.0)) {
+        if (EvaluatePixelResidual(
+                frames[t]->camera(0), frames[t]->level(0), t_th.rotation().matrix(), t_th.translation(), p.rays[j],
+                p.idepth * p.idepth_ratio[j], p.host_intensity[j],
+                AffineBrightness::Relative(start[h].a, start[h].b, start[t].a, start[t].b).WithScale(), false, &res,
+                2.0)) {
           inside.push_back(j);
         }
       }
@@ -655,10 +735,9 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
       for (int j : inside) {
         auto* cost = new ceres::NumericDiffCostFunction<PixelCost, ceres::CENTRAL, 1, 6, 6, 2, 2, 1>(new PixelCost{
             &points[i], j, frames[t], start[h].cam_from_world, start[t].cam_from_world, options.outlier_threshold});
-        problem.AddResidualBlock(cost,
-                                 new ceres::ScaledLoss(new ceres::HuberLoss(options.huber), p.weight[j],
-                                                       ceres::TAKE_OWNERSHIP),
-                                 delta[h].data(), delta[t].data(), ab[h].data(), ab[t].data(), &idepth[i]);
+        problem.AddResidualBlock(
+            cost, new ceres::ScaledLoss(new ceres::HuberLoss(options.huber), p.weight[j], ceres::TAKE_OWNERSHIP),
+            delta[h].data(), delta[t].data(), ab[h].data(), ab[t].data(), &idepth[i]);
         ++pixels;
       }
     }
@@ -669,10 +748,10 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
   }
   const double scale = options.pose_factor_weight * options.residual_sigma * options.residual_sigma;
   const Mat6 sqrt_information = (scale * factor.information).llt().matrixU();
-  problem.AddResidualBlock(new ceres::NumericDiffCostFunction<PoseFactorCost, ceres::CENTRAL, 6, 6, 6>(
-                               new PoseFactorCost{start[1].cam_from_world, start[2].cam_from_world,
-                                                  factor.second_from_first.inverse(), sqrt_information}),
-                           nullptr, delta[1].data(), delta[2].data());
+  problem.AddResidualBlock(
+      new ceres::NumericDiffCostFunction<PoseFactorCost, ceres::CENTRAL, 6, 6, 6>(new PoseFactorCost{
+          start[1].cam_from_world, start[2].cam_from_world, factor.second_from_first.inverse(), sqrt_information}),
+      nullptr, delta[1].data(), delta[2].data());
   // The gauge: the window holds keyframe 0 with a 1e8 prior, the reference holds it fixed.
   problem.SetParameterBlockConstant(delta[0].data());
   problem.SetParameterBlockConstant(ab[0].data());
