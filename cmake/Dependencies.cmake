@@ -16,7 +16,6 @@ d3vo_require(OpenCV libopencv-dev COMPONENTS core imgproc imgcodecs calib3d)
 d3vo_require(nlohmann_json nlohmann-json3-dev)
 d3vo_require(yaml-cpp libyaml-cpp-dev)
 d3vo_require(CLI11 libcli11-dev)
-d3vo_require(Ceres libceres-dev)
 # Debian's libtorch-dev (CPU) or an official libtorch (CPU or CUDA) given by CMAKE_PREFIX_PATH.
 d3vo_require(Torch libtorch-dev)
 # oneDNN, which Debian's libtorch itself runs its CPU convolutions on: PoseNet's inference calls it
@@ -36,6 +35,8 @@ d3vo_require(OpenMP g++)
 
 if(D3VO_BUILD_TESTS)
   d3vo_require(GTest libgtest-dev)
+  # The reference solver of the bundle adjustment's tests (tests/vo/window_test.cc).
+  d3vo_require(Ceres libceres-dev)
 endif()
 find_package(benchmark QUIET)
 

@@ -39,10 +39,10 @@ add_executable(synth_tests tools/synth_test.cc)
 target_link_libraries(synth_tests PRIVATE d3vo_synth d3vo_test_util GTest::gtest_main)
 gtest_discover_tests(synth_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS synth)
 
-# The VO engine (Ceres, no libtorch), with frames rendered by the synthetic renderer.
+# The VO engine (no libtorch; Ceres as the reference solver), with frames rendered by the synthetic renderer.
 add_executable(vo_tests vo/vo_test.cc vo/schur_test.cc vo/window_test.cc vo/system_test.cc vo/immature_test.cc
   vo/oracle_test.cc)
-target_link_libraries(vo_tests PRIVATE d3vo_vo d3vo_synth d3vo_eval d3vo_test_util GTest::gtest_main)
+target_link_libraries(vo_tests PRIVATE d3vo_vo d3vo_synth d3vo_eval d3vo_test_util Ceres::ceres GTest::gtest_main)
 gtest_discover_tests(vo_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS vo)
 
 # Training: networks, loss, data, trainer, export (one libtorch binary: each starts slowly).

@@ -58,7 +58,7 @@ Command DemoCommand() {
     CommonFlags vo_flags = demo;
     vo_flags.threads_given = false;  // --threads is for the renderer.
     vo_flags.out = demo.out + "/vo";
-    code = RunVo(vo_flags, drive, {"vo.window.depth_prior_sigma=0.01"});
+    code = RunVo(vo_flags, drive, {"vo.window.depth_prior_sigma=0.02"});
     if (code != 0) return code;
     std::cout << "\nd3vo demo, step 3 of 3: evaluate against the ground truth\n";
     const PosePairs pairs = PairByIndex(ReadKittiTrajectory(vo_flags.out + "/poses.txt"),

@@ -1,4 +1,5 @@
-# The direct sparse odometry engine. Uses common and Ceres; never libtorch headers.
+# The direct sparse odometry engine. Uses common; never libtorch headers (Ceres only in its tests,
+# as an independent reference solver).
 add_library(d3vo_vo STATIC
   coarse_tracker.cc
   schur_system.cc
@@ -13,7 +14,7 @@ add_library(d3vo_vo STATIC
   virtual_stereo.cc
 )
 target_include_directories(d3vo_vo PUBLIC ${D3VO_ROOT})
-target_link_libraries(d3vo_vo PUBLIC d3vo_common Ceres::ceres)
+target_link_libraries(d3vo_vo PUBLIC d3vo_common)
 
 # Front-end speed (ms per tracked frame at 512x256 and 640x480, 2000 points): build/vo/vo_bench
 if(benchmark_FOUND)

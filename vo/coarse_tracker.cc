@@ -1,11 +1,10 @@
 #include "vo/coarse_tracker.h"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <map>
-
-#include <Eigen/Eigenvalues>
 
 #include "common/config.h"
 #include "common/error.h"

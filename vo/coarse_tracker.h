@@ -27,17 +27,19 @@ struct TrackerOptions {
   // > 0: points with the predictor's uncertainty Sigma are weighted alpha^2 / (alpha^2 + Sigma^2)
   // instead (D3VO's Du; alpha in Sigma's units); 0: off.
   double uncertainty_alpha = 0.0;
-  double lambda = 0.01;             // Initial Levenberg-Marquardt damping.
+  double lambda = 0.01;  // Initial Levenberg-Marquardt damping.
   // D3VO's deep-pose prior factor (the predictor's pose composed with the previous frame's
   // estimate, TrackPrior): weight of its normalized cost 1/2 e^T Lambda e against the photometric
   // cost normalized by residual_sigma^2 (0: no prior).
   double pose_prior_weight = 0.0;
   double residual_sigma = 8.0;  // Image noise the photometric residuals are divided by (grey levels).
-  double affine_prior = 0.0;        // Weight pulling (a, b) to the initial guess (0: free).
-  bool estimate_affine = true;      // Estimate (a, b); false keeps the initial values.
-  double max_rmse = 25.0;           // Final RMSE above this (grey levels): lost.
-  double min_inlier_ratio = 0.3;    // Share of usable residuals that must be inliers.
-  int min_residuals = 200;          // Fewer usable residuals at the finest level: lost.
+  // Weight pulling (a, b) to the initial guess, in the cost's units (grey levels^2: the tracker's
+  // cost is the window's normalized energy times residual_sigma^2); 0: free.
+  double affine_prior = 0.0;
+  bool estimate_affine = true;    // Estimate (a, b); false keeps the initial values.
+  double max_rmse = 25.0;         // Final RMSE above this (grey levels): lost.
+  double min_inlier_ratio = 0.3;  // Share of usable residuals that must be inliers.
+  int min_residuals = 200;        // Fewer usable residuals at the finest level: lost.
 
   template <class V>
   void VisitFields(V& v) {
@@ -182,7 +184,7 @@ class CoarseTracker {
   TrackerOptions options_;
   std::shared_ptr<const Frame> reference_;
   std::vector<std::vector<LevelPoint>> levels_;  // Per level: pattern pixels of the points.
-  double median_depth_ = 1.0;                     // Of the reference points (metres).
+  double median_depth_ = 1.0;                    // Of the reference points (metres).
 };
 
 }  // namespace d3vo

@@ -127,9 +127,9 @@ KeyframePrediction OraclePredictor::PredictKeyframe(const PredictorFrame& frame)
 
 std::optional<PairPrediction> OraclePredictor::PredictPair(const PredictorFrame& first, const PredictorFrame& second) {
   const size_t n = gt_.NumFrames();
-  D3VO_CHECK_AS(DataError, first.index < n && second.index < n,
-                "the oracle has ground truth for " << n << " frames, asked for frames " << first.index << ", "
-                                                   << second.index);
+  D3VO_CHECK_AS(
+      DataError, first.index < n && second.index < n,
+      "the oracle has ground truth for " << n << " frames, asked for frames " << first.index << ", " << second.index);
   SE3 truth = gt_.poses()[second.index].world_from_cam.inverse() * gt_.poses()[first.index].world_from_cam;
   truth.translation() *= options_.pose_scale;
   Rng draws(Hash(options_.seed, first.index * 1000003ull + second.index, 7));

@@ -15,11 +15,11 @@ namespace d3vo {
 struct OracleOptions {
   // Depth d_true becomes d_true * scale * exp(noise * n(p) + bias * b(p)) * (1 + flagged_error
   // on flagged pixels), n standard normal per pixel, b a smooth field in [-1, 1].
-  double noise = 0.0;           // Per-pixel multiplicative noise (sigma of the log depth).
-  double bias = 0.0;            // Amplitude of a smooth spatial bias of the log depth.
+  double noise = 0.0;            // Per-pixel multiplicative noise (sigma of the log depth).
+  double bias = 0.0;             // Amplitude of a smooth spatial bias of the log depth.
   double bias_wavelength = 0.5;  // Its shortest wavelength, as a share of the image width.
-  double scale = 1.0;           // Global scale error.
-  double holes = 0.0;           // Share of the image without depth, in blobs.
+  double scale = 1.0;            // Global scale error.
+  double holes = 0.0;            // Share of the image without depth, in blobs.
   // Relative depth error on pixels the renderer flags (mirrors: the depth of what they show, so too
   // far; moving objects; highlights), e.g. 0.5.
   double flagged_error = 0.0;
@@ -38,7 +38,7 @@ struct OracleOptions {
   // so their errors are alike); its per-pixel noise and holes are drawn on their own. false: all
   // drawn independently (what virtual stereo would gain from an independent second estimate).
   bool right_shares_bias = true;
-  uint64_t seed = 1;                    // The degradations are a function of (seed, frame index).
+  uint64_t seed = 1;  // The degradations are a function of (seed, frame index).
 
   template <class V>
   void VisitFields(V& v) {

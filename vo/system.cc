@@ -1,9 +1,8 @@
 #include "vo/system.h"
 
-#include <sstream>
-
 #include <algorithm>
 #include <cmath>
+#include <sstream>
 #include <tuple>
 
 #include "common/config.h"
@@ -187,14 +186,16 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   GreyImage depth = std::move(prediction.depth);
   if (depth.empty()) depth = GreyImage(frame->camera(0).width(), frame->camera(0).height(), 0.0f);  // None: inherited.
   GreyImage uncertainty = std::move(prediction.uncertainty);
-  if (!uncertainty.empty()) CheckImageSize(uncertainty, frame->camera(0).width(), frame->camera(0).height(), "predicted uncertainty");
+  if (!uncertainty.empty())
+    CheckImageSize(uncertainty, frame->camera(0).width(), frame->camera(0).height(), "predicted uncertainty");
   CheckImageSize(depth, frame->camera(0).width(), frame->camera(0).height(), "predicted depth");
   if (options_.window.virtual_stereo_weight > 0 && !prediction.right_depth.empty()) {
     D3VO_CHECK_AS(DataError, prediction.baseline > 0,
                   "the predictor gave a right depth without its baseline (needed for virtual stereo)");
-    CheckImageSize(prediction.right_depth, frame->camera(0).width(), frame->camera(0).height(), "predicted right depth");
-    window_.SetVirtualStereo(id, MakeVirtualStereoImage(frame->level(0), prediction.right_depth,
-                                                        frame->camera(0).fx(), prediction.baseline));
+    CheckImageSize(prediction.right_depth, frame->camera(0).width(), frame->camera(0).height(),
+                   "predicted right depth");
+    window_.SetVirtualStereo(id, MakeVirtualStereoImage(frame->level(0), prediction.right_depth, frame->camera(0).fx(),
+                                                        prediction.baseline));
   }
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
@@ -203,8 +204,8 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   for (const SelectedPixel& p : pixels) {
     const float z = depth.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
     if (!(z > 0) || !std::isfinite(z)) continue;
-    const float sigma = uncertainty.empty() ? -1.0f
-                                            : uncertainty.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
+    const float sigma =
+        uncertainty.empty() ? -1.0f : uncertainty.at(static_cast<int>(p.uv.x()), static_cast<int>(p.uv.y()));
     points.push_back({p.uv, 1.0 / z, sigma});
     with_depth.push_back(&p);
   }
@@ -275,7 +276,8 @@ std::vector<TrackPoint> VisualOdometry::WindowReference(const std::vector<TrackP
     for (const auto& [key, t] : by_pixel) {
       const int x0 = key % w, y0 = key / w;
       for (int y = std::max(0, y0 - 2); y <= std::min(h - 1, y0 + 2); ++y) {
-        for (int x = std::max(0, x0 - 2); x <= std::min(w - 1, x0 + 2); ++x) covered[static_cast<size_t>(y) * w + x] = 1;
+        for (int x = std::max(0, x0 - 2); x <= std::min(w - 1, x0 + 2); ++x)
+          covered[static_cast<size_t>(y) * w + x] = 1;
       }
     }
     for (const TrackPoint& t : fill) {
@@ -489,7 +491,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       }
     }
     if (pair && chain_valid_) {
-      const TrackPrior composed = ComposePosePrior(chain_, chain_information_, pair->second_from_first, pair->information);
+      const TrackPrior composed =
+          ComposePosePrior(chain_, chain_information_, pair->second_from_first, pair->information);
       chain_ = composed.cur_from_ref, chain_information_ = composed.information;
     } else {
       chain_valid_ = false;
@@ -501,8 +504,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
     // Brightness starts where the previous frame ended when it was tracked against the same keyframe
     // (the keyframe itself: no change), then the predicted a, b on top (I_cur ~ a I_last + b).
-    const bool last_on_reference = last_was_keyframe_ ? last.reference_id == reference_id_
-                                                      : last_affine_reference_ == reference_id_;
+    const bool last_on_reference =
+        last_was_keyframe_ ? last.reference_id == reference_id_ : last_affine_reference_ == reference_id_;
     AffineBrightness start_affine = last_affine_reference_ == reference_id_ ? last_affine_ : AffineBrightness();
     if (pair && last_on_reference && pair->a > 0) {
       const AffineBrightness last_affine = last_was_keyframe_ ? AffineBrightness() : last_affine_;

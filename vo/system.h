@@ -101,8 +101,8 @@ struct VoOptions {
   bool calibrate_pose_information = false;
   int pose_calibration_window = 100;
   int pose_calibration_min_samples = 20;
-  int max_queued_frames = 8;         // split: tracking waits while this many frames await mapping.
-  PixelSelectorOptions selector;     // Pixels of a keyframe (the tracker uses all of them).
+  int max_queued_frames = 8;      // split: tracking waits while this many frames await mapping.
+  PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
   ImmatureOptions immature;
   WindowOptions window;
@@ -141,9 +141,9 @@ struct FrameStats {
   size_t source_index = 0;  // The frame's index in its dataset (as given to AddFrame).
   double timestamp = 0.0;
   bool keyframe = false;
-  std::string status;  // ok | lost | diverged | degenerate | first
-  std::string reason;  // Why the status is not ok (empty otherwise).
-  double rmse = 0.0;   // Tracking RMSE (grey levels).
+  std::string status;          // ok | lost | diverged | degenerate | first
+  std::string reason;          // Why the status is not ok (empty otherwise).
+  double rmse = 0.0;           // Tracking RMSE (grey levels).
   double weakest_sigma = 0.0;  // The image's weakest pose constraint (TrackResult::weakest_sigma, metres).
   double motion_jump = 0.0;    // Distance of the tracked motion from the motion prior (metres; see degenerate_sigma).
   double prediction_sigmas = 0.0;  // ... in the predicted pose's standard deviations (Mahalanobis), when predicted.
@@ -151,10 +151,10 @@ struct FrameStats {
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;
   int hypotheses_tried = 0;
-  int hypothesis = -1;          // The motion hypothesis tracking started from (0 = the first).
-  bool pose_predicted = false;  // The first hypothesis was the predictor's pose (pose_hypothesis).
-  bool pose_prior = false;      // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
-  bool pose_factor = false;     // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
+  int hypothesis = -1;           // The motion hypothesis tracking started from (0 = the first).
+  bool pose_predicted = false;   // The first hypothesis was the predictor's pose (pose_hypothesis).
+  bool pose_prior = false;       // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
+  bool pose_factor = false;      // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
   bool pose_calibrated = false;  // The prediction's information came from the online calibration.
   // The calibration's current translation error of the prediction (metres, RMS over the axes; 0
   // until it is ready).
@@ -277,16 +277,16 @@ class VisualOdometry {
   // Tracker state.
   CoarseTracker tracker_;
   std::vector<FrameRecord> records_;
-  GreyImage last_image_;           // The previous frame (for the predictor's pair prediction).
+  GreyImage last_image_;  // The previous frame (for the predictor's pair prediction).
   size_t last_source_index_ = 0;
   double last_timestamp_ = 0;
   std::map<int, SE3> keyframe_poses_;  // As last published.
   std::vector<TrackPoint> reference_points_;
   int reference_id_ = -1;
-  double reference_rmse_ = -1;      // First tracking RMSE against the current reference.
-  double last_rmse_ = -1;           // Tracking RMSE of the previous frame (-1: it did not track).
-  AffineBrightness last_affine_;    // The previous frame's brightness relative to ...
-  int last_affine_reference_ = -1;  // ... this keyframe (-1: none).
+  double reference_rmse_ = -1;            // First tracking RMSE against the current reference.
+  double last_rmse_ = -1;                 // Tracking RMSE of the previous frame (-1: it did not track).
+  AffineBrightness last_affine_;          // The previous frame's brightness relative to ...
+  int last_affine_reference_ = -1;        // ... this keyframe (-1: none).
   Mat6 last_information_ = Mat6::Zero();  // The previous frame's pose information (tracking).
   // The predicted motion since the newest keyframe (frame-to-frame predictions composed) and its
   // information (zero: exact); invalid when a frame on the way had no prediction.
@@ -297,7 +297,7 @@ class VisualOdometry {
   bool UsesPredictedPoses() const {
     return options_.pose_hypothesis || options_.tracker.pose_prior_weight > 0 || options_.window.pose_factor_weight > 0;
   }
-  bool last_was_keyframe_ = false;        // The previous frame became a keyframe (exact reference).
+  bool last_was_keyframe_ = false;  // The previous frame became a keyframe (exact reference).
   int frames_since_keyframe_ = 0;
 
   // Between the two.

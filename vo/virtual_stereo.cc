@@ -7,12 +7,14 @@
 
 namespace d3vo {
 
-std::shared_ptr<const VirtualStereoImage> MakeVirtualStereoImage(const GradientImage& left, const GreyImage& right_depth,
-                                                                 double fx, double baseline) {
+std::shared_ptr<const VirtualStereoImage> MakeVirtualStereoImage(const GradientImage& left,
+                                                                 const GreyImage& right_depth, double fx,
+                                                                 double baseline) {
   D3VO_CHECK_AS(DataError, right_depth.width() == left.width() && right_depth.height() == left.height(),
-                "the predicted right depth is " << right_depth.width() << "x" << right_depth.height()
-                                                << ", the image " << left.width() << "x" << left.height());
-  D3VO_CHECK_AS(DataError, fx > 0 && baseline > 0, "virtual stereo needs fx > 0 and a baseline > 0 (" << baseline << ")");
+                "the predicted right depth is " << right_depth.width() << "x" << right_depth.height() << ", the image "
+                                                << left.width() << "x" << left.height());
+  D3VO_CHECK_AS(DataError, fx > 0 && baseline > 0,
+                "virtual stereo needs fx > 0 and a baseline > 0 (" << baseline << ")");
   const int w = left.width(), h = left.height();
   const float nan = std::numeric_limits<float>::quiet_NaN();
   GreyImage intensity(w, h, nan);

@@ -17,16 +17,17 @@
 namespace d3vo {
 
 struct VirtualStereoImage {
-  GradientImage image;        // (I^dagger, d/dx, d/dy); NaN where the right depth is unknown.
-  double fx_baseline = 0.0;   // f_x b, pixels x metres.
+  GradientImage image;       // (I^dagger, d/dx, d/dy); NaN where the right depth is unknown.
+  double fx_baseline = 0.0;  // f_x b, pixels x metres.
 };
 
 // The virtual right image of a keyframe from its level-0 image (intensity + gradients), the
 // predicted right-image depth (metric z, 0 = unknown; the image's size), f_x and the baseline.
 // Pixels whose source lies outside the left image or whose depth is unknown are NaN, and so is
 // every gradient that would use them.
-std::shared_ptr<const VirtualStereoImage> MakeVirtualStereoImage(const GradientImage& left, const GreyImage& right_depth,
-                                                                 double fx, double baseline);
+std::shared_ptr<const VirtualStereoImage> MakeVirtualStereoImage(const GradientImage& left,
+                                                                 const GreyImage& right_depth, double fx,
+                                                                 double baseline);
 
 // One pattern pixel's residual: the host pixel at `uv` (level 0) with inverse depth `idepth` and
 // intensity `host_intensity`. Returns false where the virtual pixel is outside the image or NaN.

@@ -46,14 +46,19 @@ struct WindowOptions {
   // keyframe's virtual right image (vo/virtual_stereo.h), weighted and Huber-robust like the
   // photometric residuals; 0: off. Applies to keyframes given a virtual image (SetVirtualStereo).
   double virtual_stereo_weight = 0.0;
+  // The energy is normalized: residuals in grey levels are divided by residual_sigma (the image
+  // noise), and each prior below weighs its residual by its true standard deviation.
+  double residual_sigma = 8.0;      // Image noise sigma_I of the photometric residuals (grey levels).
   double depth_prior_weight = 1.0;  // Weight of the predictor's inverse depth per point (0: none).
-  double depth_prior_sigma = 0.1;   // Relative standard deviation of the predicted depth.
-  double gauge_weight = 1e8;        // Prior fixing the first keyframe (pose and affine).
+  // Relative standard deviation of the predicted depth. The default is looser than a network's
+  // error (10-20%) because the photometric residuals, correlated, overstate their information:
+  // measured best with a trained model and with a network-like oracle (README, "the depth
+  // prior's sigma").
+  double depth_prior_sigma = 0.8;
+  double gauge_weight = 1e8;  // Prior fixing the first keyframe (pose and affine), per squared unit.
   // D3VO's deep-pose term E_pose: weight w of the factors between consecutive keyframes
-  // (AddPoseFactor), cost w/2 e^T Lambda e against the photometric energy normalized by
-  // residual_sigma^2 (the tracker's convention); 0: off.
+  // (AddPoseFactor), cost w/2 e^T Lambda e with Lambda the measurement's information; 0: off.
   double pose_factor_weight = 0.0;
-  double residual_sigma = 8.0;       // Image noise the photometric energy is divided by (grey levels).
   double affine_prior_weight = 0.0;  // Prior pulling each keyframe's a (and b / 100) towards 0; 0: free.
   int min_good_residuals = 1;        // A point needs this many good frame blocks to stay active.
   // First-estimate Jacobians: the maps from pair-relative to absolute parameters of a keyframe the

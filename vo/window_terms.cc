@@ -78,8 +78,8 @@ double BlockEnergy(const WindowPoint& p, const BlockResiduals& b, uint8_t mask, 
 
 // Adds a block's normal equations: its frame part to the pair's accumulation, its point part and
 // point-frame coupling to the system.
-void LinearizeBlock(const WindowPoint& p, const BlockResiduals& b, uint8_t mask, double huber, int point, int host,
-                    int target, PairCache* pair, SchurSystem* system) {
+void LinearizeBlock(const WindowPoint& p, const BlockResiduals& b, uint8_t mask, double huber, double inv_variance,
+                    int point, int host, int target, PairCache* pair, SchurSystem* system) {
   Mat8 h_rel = Mat8::Zero();
   Vec8 g_rel = Vec8::Zero(), c_rel = Vec8::Zero();
   double h_point = 0.0, g_point = 0.0;
@@ -87,7 +87,7 @@ void LinearizeBlock(const WindowPoint& p, const BlockResiduals& b, uint8_t mask,
   for (int jj = 0; jj < kPatternSize; ++jj) {
     if (!(mask >> jj & 1) || !b.ok[jj]) continue;
     const PixelResidual& res = b.pixel[jj];
-    const double w = p.weight[jj] * HuberWeight(res.r, huber);
+    const double w = inv_variance * p.weight[jj] * HuberWeight(res.r, huber);
     j.head<6>() = res.d_xi.transpose();
     j(6) = res.d_a;
     j(7) = res.d_b;
@@ -118,6 +118,7 @@ double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* sy
   if (decided) decided->assign(static_cast<size_t>(np) * nk, 0);
   const double threshold = pass->block_threshold > 0 ? pass->block_threshold : options.outlier_threshold;
   const double outlier_cost = HuberCost(options.outlier_threshold, options.huber);
+  const double inv_variance = 1.0 / (options.residual_sigma * options.residual_sigma);
   std::vector<PairCache> pairs(static_cast<size_t>(nk) * nk);
   double fixed_energy = 0.0, decided_energy = 0.0;
   BlockResiduals b;
@@ -156,7 +157,7 @@ double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* sy
         RelativeParameterMaps((lt.cam_from_world * lh.cam_from_world.inverse()).Adjoint(), lt.a - lh.a, lh.b,
                               &pair.m_host, &pair.m_target);
       }
-      LinearizeBlock(p, b, mask, options.huber, i, h, t, &pair, system);
+      LinearizeBlock(p, b, mask, options.huber, inv_variance, i, h, t, &pair, system);
     }
   }
   if (system) {
@@ -169,8 +170,8 @@ double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* sy
       }
     }
   }
-  pass->decided_energy = decided_energy;
-  return decide ? decided_energy : fixed_energy;
+  pass->decided_energy = inv_variance * decided_energy;
+  return inv_variance * (decide ? decided_energy : fixed_energy);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -178,7 +179,7 @@ double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* sy
 
 double VirtualStereoFactor::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
   const WindowOptions& options = *c.options;
-  const double lambda = options.virtual_stereo_weight;
+  const double lambda = options.virtual_stereo_weight / (options.residual_sigma * options.residual_sigma);
   if (!(lambda > 0)) return 0.0;
   const double outlier_cost = HuberCost(options.outlier_threshold, options.huber);
   double energy = 0.0;
@@ -232,7 +233,7 @@ double PoseFactors::Evaluate(const WindowFactorContext& c, SchurSystem* system) 
   const WindowOptions& options = *c.options;
   if (!(options.pose_factor_weight > 0) || factors_.empty()) return 0.0;
   const std::vector<WindowKeyframe>& keyframes = *c.keyframes;
-  const double scale = options.pose_factor_weight * options.residual_sigma * options.residual_sigma;
+  const double scale = options.pose_factor_weight;
   double energy = 0.0;
   for (const PoseFactor& f : factors_) {
     int first = -1, second = -1;

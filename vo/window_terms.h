@@ -9,6 +9,11 @@
 // adds its linearization there. The same call serves the optimizer (all points, all keyframes)
 // and marginalization (the points the leaving keyframe hosts and the frame factors that involve
 // it), so every term is kept through marginalization the same way.
+//
+// The energy is normalized (docs/photometric_residual.md, "Units"): photometric and virtual stereo residuals
+// are divided by the image noise sigma_I (WindowOptions::residual_sigma), so that each prior's
+// weight is its true information: the depth prior 1 / (sigma_d d)^2, a pose factor its
+// measurement's information.
 #pragma once
 
 #include <cstdint>

@@ -1,7 +1,5 @@
 // The degraded ground-truth predictor: each degradation has the size its option asks for, the
 // uncertainty is large exactly where the depth is wrong, and the draws depend on (seed, frame) only.
-#include "vo/oracle_predictor.h"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +10,7 @@
 #include "tests/test_util.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
+#include "vo/oracle_predictor.h"
 
 namespace d3vo {
 namespace {

@@ -57,7 +57,7 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
   const SyntheticSequence seq(o, 2);
   TrueDepth predictor;
   VoOptions vo;
-  vo.window.depth_prior_sigma = 0.01;  // The predictor is exact.
+  vo.window.depth_prior_sigma = 0.02;  // The predictor is exact.
   vo.threading = threading;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   CountingObserver observer;
@@ -135,7 +135,7 @@ TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
   const SyntheticSequence seq(ShortRoad(25), 2);
   IndexCheckingDepth predictor;
   VoOptions vo;
-  vo.window.depth_prior_sigma = 0.01;
+  vo.window.depth_prior_sigma = 0.02;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   for (size_t i = 5; i < 25; ++i) {
     if (i == 11) continue;
@@ -156,7 +156,7 @@ TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
   const SyntheticSequence seq(ShortRoad(24), 2);
   TrueDepth predictor;
   VoOptions vo;
-  vo.window.depth_prior_sigma = 0.01;
+  vo.window.depth_prior_sigma = 0.02;
   vo.track_against = "window";
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   GreyImage keyframe_depth;
@@ -203,8 +203,8 @@ class TrueDepthAndPose : public Predictor {
   }
   std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override {
     PairPrediction p;
-    p.second_from_first = SE3(SO3(), Vec3(error_m_, 0, 0)) * seq_.WorldFromLeft(second.index).inverse() *
-                          seq_.WorldFromLeft(first.index);
+    p.second_from_first =
+        SE3(SO3(), Vec3(error_m_, 0, 0)) * seq_.WorldFromLeft(second.index).inverse() * seq_.WorldFromLeft(first.index);
     p.information = information;
     ++calls;
     return p;
@@ -222,7 +222,7 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
   for (const double error : {0.0, 5.0}) {
     TrueDepthAndPose predictor(seq, error);
     VoOptions vo;
-    vo.window.depth_prior_sigma = 0.01;
+    vo.window.depth_prior_sigma = 0.02;
     vo.pose_hypothesis = true;  // Hypotheses tried in turn until one tracks well enough (the default).
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     int predicted_won = 0, tried = 0;
@@ -259,7 +259,7 @@ TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
   sigma << Vec3::Constant(0.001), Vec3::Constant(0.0002);
   predictor.information = sigma.cwiseInverse().cwiseAbs2().asDiagonal();
   VoOptions vo;
-  vo.window.depth_prior_sigma = 0.01;
+  vo.window.depth_prior_sigma = 0.02;
   vo.tracker.pose_prior_weight = 1.0;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   for (size_t i = 0; i < 12; ++i) {
@@ -312,7 +312,7 @@ TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
   const SyntheticSequence seq(ShortRoad(30), 2);
   NoisyPoses predictor(seq);
   VoOptions vo;
-  vo.window.depth_prior_sigma = 0.01;
+  vo.window.depth_prior_sigma = 0.02;
   vo.tracker.pose_prior_weight = 1.0;
   vo.calibrate_pose_information = true;
   vo.pose_calibration_min_samples = 8;
@@ -330,8 +330,8 @@ TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
   EXPECT_GT(calibrated, 15);  // From the ninth sample on.
   // The stated 0.3 mm is replaced by about the true 3 cm: the images, not the over-confident prior
   // that pulled each frame, set it (the pull is undone: 2.5 cm; with the pull left in, 2.1 cm).
-  std::cout << "noisy over-confident poses: calibrated translation error " << sigma << " m (true "
-            << NoisyPoses::kNoise << ")\n";
+  std::cout << "noisy over-confident poses: calibrated translation error " << sigma << " m (true " << NoisyPoses::kNoise
+            << ")\n";
   EXPECT_NEAR(sigma, NoisyPoses::kNoise, 0.2 * NoisyPoses::kNoise);
 }
 
@@ -351,7 +351,7 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
     sigma << Vec3::Constant(0.01), Vec3::Constant(0.001);
     predictor.information = sigma.cwiseInverse().cwiseAbs2().asDiagonal();
     VoOptions vo;
-    vo.window.depth_prior_sigma = 0.01;
+    vo.window.depth_prior_sigma = 0.02;
     vo.window.pose_factor_weight = 1.0;
     if (!detect) vo.degenerate_sigma = 0, vo.max_motion_jump = 0, vo.max_prediction_sigmas = 0;
     if (!hold) vo.untracked_hold_weight = 0;

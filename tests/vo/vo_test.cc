@@ -1,11 +1,10 @@
 // The VO's front end: residual Jacobians against an analytic image, pixel selection, and the
 // coarse tracker recovering known motion on rendered frames.
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <iostream>
 #include <memory>
 #include <random>
-
-#include <Eigen/Eigenvalues>
 
 #include "tests/test_util.h"
 #include "tests/vo/analytic_image.h"
@@ -438,7 +437,7 @@ TEST(CoarseTracker, TheWeakestDirectionTellsADegenerateView) {
   EXPECT_LT(spread.weakest_sigma, 0.005);
   // Scaling: the information of rotations counted at the depth; a diagonal case by hand.
   Mat6 info = Mat6::Identity() * 1e4;
-  info(4, 4) = 1e2;  // 0.1 rad sigma about y ...
+  info(4, 4) = 1e2;                                          // 0.1 rad sigma about y ...
   EXPECT_NEAR(WeakestDirectionSigma(info, 2.0), 0.2, 1e-9);  // ... is 0.2 m at 2 m.
   EXPECT_TRUE(std::isinf(WeakestDirectionSigma(Mat6::Zero(), 1.0)));
 }

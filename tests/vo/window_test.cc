@@ -71,7 +71,7 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
   const std::vector<size_t> indices = {0, 2, 4, 6, 8, 10};
   const Keyframes k = RenderKeyframes(indices);
   WindowOptions options;
-  options.depth_prior_sigma = 0.01;  // The predictor is the renderer's exact depth.
+  options.depth_prior_sigma = 0.02;  // The predictor is the renderer's exact depth.
   options.max_keyframes = 5;
   options.iterations = 30;
   WindowedBundleAdjustment ba(options);
@@ -141,7 +141,7 @@ TEST(WindowedBundleAdjustment, AHeldKeyframeKeepsItsPose) {
   const Keyframes k = RenderKeyframes(indices);
   for (const bool hold : {false, true}) {
     WindowOptions options;
-    options.depth_prior_sigma = 0.01;
+    options.depth_prior_sigma = 0.02;
     options.iterations = 30;
     WindowedBundleAdjustment ba(options);
     const SE3 off = SE3::Exp((Vec6() << 0.02, -0.01, 0.01, 0.002, 0.0, 0.0).finished()) * TrueCamFromWorld(k, 2);
@@ -270,7 +270,8 @@ TEST(WindowedBundleAdjustment, PoseFactorsMatchFiniteDifferences) {
     // a and b are not touched.
     EXPECT_EQ(h.block(8 * kf + 6, 0, 2, h.cols()).cwiseAbs().maxCoeff(), 0.0);
   }
-  // The weight scales it; residual_sigma^2 converts it into the photometric energy's units.
+  // The weight scales it; the image noise does not (the energy is normalized: the information is
+  // the measurement's own).
   WindowOptions doubled = options;
   doubled.pose_factor_weight = 2.0;
   doubled.residual_sigma = 4.0;
@@ -280,7 +281,7 @@ TEST(WindowedBundleAdjustment, PoseFactorsMatchFiniteDifferences) {
     ba2.AddKeyframe(frame, i, poses[i], 0.0, 0.0);
   }
   for (const PoseFactor& f : ba.pose_factors()) ba2.AddPoseFactor(f);
-  EXPECT_NEAR(ba2.PoseFactorEnergy(), ba.PoseFactorEnergy() * 2.0 * 16.0 / 64.0, 1e-9 * ba.PoseFactorEnergy());
+  EXPECT_NEAR(ba2.PoseFactorEnergy(), ba.PoseFactorEnergy() * 2.0, 1e-9 * ba.PoseFactorEnergy());
   // A factor needs both keyframes in the window.
   PoseFactor stray;
   stray.first_id = 1, stray.second_id = 9;
@@ -332,7 +333,7 @@ double UnobservableCurvature(bool first_estimate_jacobians, bool pose_factors = 
   WindowOptions options;
   options.pose_factor_weight = pose_factors ? 1.0 : 0.0;
   options.gauge_weight = 0;  // Nothing fixes the world: the prior must not either.
-  options.depth_prior_sigma = 0.01;
+  options.depth_prior_sigma = 0.02;
   options.first_estimate_jacobians = first_estimate_jacobians;
   WindowedBundleAdjustment ba(options);
   for (size_t i = 0; i < 5; ++i) {
@@ -603,7 +604,7 @@ namespace d3vo {
 namespace {
 
 // An independent reference for the backend: Ceres, with the window's residuals written out as
-// separate cost functions (one per pattern pixel, Huber scaled by the pixel's weight, depth priors,
+// separate cost functions (one per pattern pixel, Huber scaled by its weight / sigma_I^2, depth priors,
 // pose factors) and differentiated numerically, must reach the minimum the hand-written
 // Levenberg-Marquardt (analytic Jacobians, Schur complement) reaches from the same start.
 // Keyframe k's pose as the reference parametrizes it: cam_from_world = Exp(delta) * start.
@@ -735,9 +736,11 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
       for (int j : inside) {
         auto* cost = new ceres::NumericDiffCostFunction<PixelCost, ceres::CENTRAL, 1, 6, 6, 2, 2, 1>(new PixelCost{
             &points[i], j, frames[t], start[h].cam_from_world, start[t].cam_from_world, options.outlier_threshold});
-        problem.AddResidualBlock(
-            cost, new ceres::ScaledLoss(new ceres::HuberLoss(options.huber), p.weight[j], ceres::TAKE_OWNERSHIP),
-            delta[h].data(), delta[t].data(), ab[h].data(), ab[t].data(), &idepth[i]);
+        problem.AddResidualBlock(cost,
+                                 new ceres::ScaledLoss(new ceres::HuberLoss(options.huber),
+                                                       p.weight[j] / (options.residual_sigma * options.residual_sigma),
+                                                       ceres::TAKE_OWNERSHIP),
+                                 delta[h].data(), delta[t].data(), ab[h].data(), ab[t].data(), &idepth[i]);
         ++pixels;
       }
     }
@@ -746,7 +749,7 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
                                  new DepthPriorCost{p.idepth_prior, std::sqrt(options.depth_prior_weight) / sigma}),
                              nullptr, &idepth[i]);
   }
-  const double scale = options.pose_factor_weight * options.residual_sigma * options.residual_sigma;
+  const double scale = options.pose_factor_weight;
   const Mat6 sqrt_information = (scale * factor.information).llt().matrixU();
   problem.AddResidualBlock(
       new ceres::NumericDiffCostFunction<PoseFactorCost, ceres::CENTRAL, 6, 6, 6>(new PoseFactorCost{
@@ -782,7 +785,8 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
   problem.Evaluate(ceres::Problem::EvaluateOptions(), &at_window, nullptr, nullptr, nullptr);
   EXPECT_NEAR(at_window, window_energy, 1e-6 * window_energy);
   // From the start the window gets at least as low as the reference (its analytic Jacobians and
-  // Schur steps, against numeric derivatives: here the reference stops higher).
+  // Schur steps, against numeric derivatives: here the reference stops higher). With a depth
+  // prior of 10% instead of the default 80% the window stops 0.6% above it (next paragraph).
   EXPECT_LT(window_energy, 0.5 * start_energy);
   EXPECT_LE(window_energy, summary.final_cost * (1 + 1e-3));
   // Where the window stops, the reference (numeric derivatives of the bilinear interpolation)
@@ -790,7 +794,7 @@ TEST(CeresReference, ReachesTheMinimumOfTheWindowsOwnOptimizer) {
   // gradients, not the derivative of the interpolant, so near the minimum their steps stop
   // descending. The two minima agree to that accuracy: energy within a few percent, poses within
   // a few millimetres and a tenth of a degree; the inverse depths, loosely held by three nearby
-  // keyframes and a 10% prior, within 3% at the median.
+  // keyframes and an 80% prior, within 3% at the median.
   ceres::Solver::Summary polish;
   ceres::Solve(solver, &problem, &polish);
   std::cout << "energy: start " << start_energy << ", window LM " << window_energy << ", Ceres from the start "
