@@ -1,0 +1,110 @@
+#!/usr/bin/env bash
+# VO speed and accuracy on the sequences of the VO speed table (README, "VO speed"): renders them
+# once (kept under OUT/data), runs `d3vo vo` single-threaded with the exact depth on each, evaluates
+# against the ground truth and prints one table: CPU ms per frame of the whole process (user + sys),
+# the engine's own tracking and backend ms per frame, keyframes, ATE (SE3) and t_rel.
+#
+#   scripts/vo_speed.sh [--frames N] [--out DIR] [--set KEY=VALUE ...] [--compare 'KEY=VALUE ...']
+#
+# --set changes the configuration measured; --compare runs a second configuration (its --set
+# overrides on top of the first's) on the same frames in the same run, and the table gives the
+# ratio of their CPU times (absolute times on a shared machine vary by tens of percent between runs).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+frames=500
+out=runs/vo_speed
+sets=()
+compare=""
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --frames) frames="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --set) sets+=("--set" "$2"); shift 2 ;;
+    --compare) compare="$2"; shift 2 ;;
+    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "vo_speed.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+  esac
+done
+[[ "$frames" =~ ^[0-9]+$ && "$frames" -ge 10 ]] || { echo "vo_speed.sh: --frames needs a number >= 10" >&2; exit 2; }
+
+scripts/setup.sh >/dev/null
+d3vo=build/tools/d3vo
+mkdir -p "$out/data"
+
+# name | synth arguments | dataset folder below the render | ground truth below the render
+sequences=(
+  "road_none_2|--layout kitti-odometry --phenomena none --seed 2|sequences/00|sequences/00/ground_truth/poses_left.txt"
+  "road_mild_2|--layout kitti-odometry --phenomena mild --seed 2|sequences/00|sequences/00/ground_truth/poses_left.txt"
+  "road_mild_7|--layout kitti-odometry --phenomena mild --seed 7|sequences/00|sequences/00/ground_truth/poses_left.txt"
+  "room_none_2|--scene room --layout euroc --phenomena none --seed 2|.|mav0/ground_truth/poses_left.txt"
+  "room_mild_2|--scene room --layout euroc --phenomena mild --seed 2|.|mav0/ground_truth/poses_left.txt"
+  "room_mild_7|--scene room --layout euroc --phenomena mild --seed 7|.|mav0/ground_truth/poses_left.txt"
+)
+
+configs=("base")
+[[ -n "$compare" ]] && configs+=("compare")
+
+for entry in "${sequences[@]}"; do
+  IFS='|' read -r name synth_args dataset gt <<<"$entry"
+  data="$out/data/${name}_$frames"
+  if [[ ! -f "$data/manifest.json" ]]; then
+    echo "rendering $name ($frames frames)" >&2
+    # shellcheck disable=SC2086
+    "$d3vo" synth $synth_args --frames "$frames" --out "$data" --force >"$out/data/$name.synth.log" 2>&1 ||
+      { echo "vo_speed.sh: rendering $name failed, see $out/data/$name.synth.log" >&2; exit 1; }
+  fi
+  for config in "${configs[@]}"; do
+    run="$out/$config/$name"
+    mkdir -p "$out/$config"
+    args=("${sets[@]}")
+    if [[ "$config" == compare ]]; then
+      for kv in $compare; do args+=("--set" "$kv"); done
+    fi
+    echo "vo $name ($config)" >&2
+    TIMEFORMAT='%U %S'
+    { time "$d3vo" vo "$data/$dataset" --set depth=ground-truth --config configs/vo_exact_depth.json \
+        "${args[@]}" --out "$run" --force >"$run.log" 2>&1; } 2>"$run.cpu" ||
+      { echo "vo_speed.sh: vo on $name ($config) failed, see $run.log" >&2; exit 1; }
+    "$d3vo" eval-odom --est "$run/poses.txt" --gt "$data/$gt" --out "$run.eval" --force >/dev/null 2>&1 ||
+      { echo "vo_speed.sh: eval-odom on $name ($config) failed" >&2; exit 1; }
+  done
+done
+
+python3 - "$out" "$frames" "${configs[@]}" <<'EOF'
+import json, os, re, sys
+out, frames, configs = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+names = ["road_none_2", "road_mild_2", "road_mild_7", "room_none_2", "room_mild_2", "room_mild_7"]
+
+def row(config, name):
+    base = os.path.join(out, config, name)
+    user, system = (float(x) for x in open(base + ".cpu").read().split()[-2:])
+    last = [l for l in open(base + ".log").read().splitlines() if " frames, " in l and "keyframes" in l][-1]
+    keyframes = int(re.search(r"(\d+) keyframes", last).group(1))
+    stages = re.search(r"([\d.]+) ms/frame tracking, ([\d.]+) epipolar search, ([\d.]+) ms/frame backend", last)
+    lost = int(re.search(r"(\d+) lost", last).group(1))
+    m = json.load(open(os.path.join(base + ".eval", "metrics.json")))["sequences"][0]
+    t_rel = m["kitti"]["t_rel_percent"] if m.get("kitti") else None
+    return dict(cpu=1000.0 * (user + system) / frames, tracking=float(stages.group(1)), trace=float(stages.group(2)),
+                backend=float(stages.group(3)), keyframes=keyframes, lost=lost, ate=m["ate_m"]["se3"]["rmse"],
+                t_rel=t_rel)
+
+def ate(r):
+    return "%.2f m" % r["ate"] if r["ate"] >= 0.1 else "%.1f mm" % (1000 * r["ate"])
+
+header = "| sequence | CPU ms/frame | tracking + trace + backend ms/frame | keyframes | ATE (SE3) | t_rel | lost |"
+if len(configs) > 1:
+    header += " compare: CPU ms/frame (ratio) | keyframes | ATE | t_rel |"
+print(header)
+print("|" + "---|" * (header.count("|") - 1))
+for name in names:
+    r = row(configs[0], name)
+    t = "%.2f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
+    line = "| %s | %.1f | %.1f + %.1f + %.1f | %d / %d | %s | %s | %d |" % (
+        name, r["cpu"], r["tracking"], r["trace"], r["backend"], r["keyframes"], frames, ate(r), t, r["lost"])
+    if len(configs) > 1:
+        c = row(configs[1], name)
+        tc = "%.2f%%" % c["t_rel"] if c["t_rel"] is not None else "-"
+        line += " %.1f (%.2fx) | %d | %s | %s |" % (c["cpu"], c["cpu"] / r["cpu"], c["keyframes"], ate(c), tc)
+    print(line)
+EOF
