@@ -100,7 +100,7 @@ const WindowSetup& GetWindow(int width, int height) {
 // every keyframe but the first 1 cm / 0.1 degree off.
 std::unique_ptr<WindowedBundleAdjustment> MakeWindow(const WindowSetup& s) {
   WindowOptions options;
-  options.depth_prior_sigma = 0.01;
+  options.depth_prior_sigma = 0.02;  // The exact-depth preset (configs/vo_exact_depth.json).
   auto ba = std::make_unique<WindowedBundleAdjustment>(options);
   PixelSelectorOptions po;
   po.target_points = 600;
