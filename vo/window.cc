@@ -195,9 +195,7 @@ const std::vector<PoseFactor>& WindowedBundleAdjustment::pose_factors() const { 
 std::vector<std::pair<std::string, double>> WindowedBundleAdjustment::EnergyTerms() const {
   const std::vector<double> idepths = ActiveIdepths();
   std::vector<uint8_t> blocks;
-  PhotometricPass pass;
-  pass.masks = &blocks;
-  pass.block_threshold = block_threshold_;
+  PhotometricPass pass = Pass(&blocks);
   std::vector<double> energies;
   EvaluateFactors(Context(keyframes_, idepths, &pass), nullptr, nullptr, &energies);
   std::vector<std::pair<std::string, double>> terms;
@@ -206,11 +204,22 @@ std::vector<std::pair<std::string, double>> WindowedBundleAdjustment::EnergyTerm
 }
 
 double WindowedBundleAdjustment::FactorEnergy(const std::string& name) const {
-  for (const auto& [term, energy] : EnergyTerms()) {
-    if (term == name) return energy;
+  for (const std::unique_ptr<WindowFactor>& f : factors_) {
+    if (f->name() != name) continue;
+    const std::vector<double> idepths = ActiveIdepths();
+    std::vector<uint8_t> blocks;
+    PhotometricPass pass = Pass(&blocks);
+    return f->Evaluate(Context(keyframes_, idepths, &pass), nullptr);
   }
   D3VO_CHECK(false, "no factor named " << name);
   return 0.0;
+}
+
+PhotometricPass WindowedBundleAdjustment::Pass(std::vector<uint8_t>* masks) const {
+  PhotometricPass pass;
+  pass.masks = masks;
+  pass.block_threshold = block_threshold_;
+  return pass;
 }
 
 double WindowedBundleAdjustment::PoseFactorEnergy() const { return FactorEnergy("pose_factors"); }
@@ -228,9 +237,7 @@ double WindowedBundleAdjustment::EnergyAfterPoint(int point, double delta) const
 double WindowedBundleAdjustment::Energy() const {
   const std::vector<double> idepths = ActiveIdepths();
   std::vector<uint8_t> blocks;
-  PhotometricPass pass;
-  pass.masks = &blocks;
-  pass.block_threshold = block_threshold_;
+  PhotometricPass pass = Pass(&blocks);
   return EvaluateFactors(Context(keyframes_, idepths, &pass), nullptr);
 }
 
@@ -259,9 +266,7 @@ void WindowedBundleAdjustment::NormalEquations(MatX* h, VecX* g) const {
   const std::vector<double> idepths = ActiveIdepths();
   SchurSystem system(static_cast<int>(keyframes_.size()), static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
-  PhotometricPass pass;
-  pass.masks = &blocks;
-  pass.block_threshold = block_threshold_;
+  PhotometricPass pass = Pass(&blocks);
   EvaluateFactors(Context(keyframes_, idepths, &pass), &system);
   system.Dense(h, g);
 }
@@ -276,14 +281,10 @@ VecX WindowedBundleAdjustment::Gradient() const {
 double WindowedBundleAdjustment::EnergyWithCurrentBlocks(const std::vector<WindowKeyframe>& keyframes,
                                                          const std::vector<double>& idepths) const {
   std::vector<uint8_t> blocks;
-  PhotometricPass choose;  // The blocks of the current state.
-  choose.masks = &blocks;
-  choose.block_threshold = block_threshold_;
+  PhotometricPass choose = Pass(&blocks);  // The blocks of the current state.
   const std::vector<double> current = ActiveIdepths();
   factors_.front()->Evaluate(Context(keyframes_, current, &choose), nullptr);
-  PhotometricPass pass;
-  pass.masks = &blocks;
-  pass.block_threshold = block_threshold_;
+  PhotometricPass pass = Pass(&blocks);
   return EvaluateFactors(Context(keyframes, idepths, &pass), nullptr);
 }
 
@@ -307,8 +308,7 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
   {
     block_threshold_ = 0.0;
     std::vector<double> rms;
-    PhotometricPass pass;
-    pass.masks = &blocks;
+    PhotometricPass pass = Pass(&blocks);  // block_threshold_ 0: the cap.
     pass.block_rms = &rms;
     factors_.front()->Evaluate(Context(keyframes_, idepths, &pass), nullptr);
     blocks.clear();
@@ -322,8 +322,7 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
   // accepted, that is the next iteration's system.
   const auto linearize_here = [&](SchurSystem* system, PhotometricPass* pass) {
     blocks.clear();
-    pass->masks = &blocks;
-    pass->block_threshold = block_threshold_;
+    *pass = Pass(&blocks);
     return EvaluateFactors(Context(keyframes_, idepths, pass), system);
   };
   auto system = std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size()));
@@ -362,10 +361,8 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
       const bool linearize = attempt == 0 && it + 1 < options_.iterations;
       auto next_system = linearize ? std::make_unique<SchurSystem>(nk, static_cast<int>(idepths.size())) : nullptr;
       std::vector<uint8_t> next_blocks;
-      PhotometricPass pass;
-      pass.masks = &blocks;
+      PhotometricPass pass = Pass(&blocks);
       pass.decided_masks = &next_blocks;
-      pass.block_threshold = block_threshold_;
       double prior = 0.0;
       const double next = EvaluateFactors(Context(candidate, candidate_idepths, &pass), next_system.get(), &prior);
       if (next < energy) {
@@ -423,9 +420,7 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
   }
   SchurSystem system(nk, static_cast<int>(idepths.size()));
   std::vector<uint8_t> blocks;
-  PhotometricPass pass;
-  pass.masks = &blocks;
-  pass.block_threshold = block_threshold_;
+  PhotometricPass pass = Pass(&blocks);
   EvaluateFactors(Context(keyframes_, idepths, &pass, &leaving, index), &system);
   MatX h;
   VecX g;

@@ -232,6 +232,9 @@ class WindowedBundleAdjustment {
                                  const std::vector<double>& idepths) const;
   // The energy of the factor named `name` at the current state.
   double FactorEnergy(const std::string& name) const;
+  // A photometric pass over `masks` (empty: chosen at the state evaluated) with this
+  // optimization's block threshold.
+  PhotometricPass Pass(std::vector<uint8_t>* masks) const;
   // Inverse depths of the active points, in order (the optimizer's point parameters).
   std::vector<double> ActiveIdepths() const;
 
