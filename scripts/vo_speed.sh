@@ -5,10 +5,13 @@
 # the engine's own tracking and backend ms per frame, keyframes, ATE (SE3) and t_rel.
 #
 #   scripts/vo_speed.sh [--frames N] [--out DIR] [--set KEY=VALUE ...] [--compare 'KEY=VALUE ...']
+#                       [--baseline D3VO_BINARY]
 #
 # --set changes the configuration measured; --compare runs a second configuration (its --set
-# overrides on top of the first's) on the same frames in the same run, and the table gives the
-# ratio of their CPU times (absolute times on a shared machine vary by tens of percent between runs).
+# overrides on top of the first's) on the same frames in the same run; --baseline runs another
+# build of d3vo (e.g. an earlier revision built in a git worktree) on them, without the --set
+# overrides. The table gives the ratio of each one's CPU time to the first's (absolute times on a
+# shared machine vary by tens of percent between runs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,13 +19,15 @@ frames=500
 out=runs/vo_speed
 sets=()
 compare=""
+baseline=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --frames) frames="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --set) sets+=("--set" "$2"); shift 2 ;;
     --compare) compare="$2"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --baseline) baseline="$2"; shift 2 ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "vo_speed.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -44,6 +49,10 @@ sequences=(
 
 configs=("base")
 [[ -n "$compare" ]] && configs+=("compare")
+if [[ -n "$baseline" ]]; then
+  [[ -x "$baseline" ]] || { echo "vo_speed.sh: --baseline '$baseline' is not an executable d3vo" >&2; exit 2; }
+  configs+=("baseline")
+fi
 
 for entry in "${sequences[@]}"; do
   IFS='|' read -r name synth_args dataset gt <<<"$entry"
@@ -58,12 +67,17 @@ for entry in "${sequences[@]}"; do
     run="$out/$config/$name"
     mkdir -p "$out/$config"
     args=("${sets[@]}")
+    bin="$d3vo"
+    if [[ "$config" == baseline ]]; then
+      bin="$baseline"
+      args=()
+    fi
     if [[ "$config" == compare ]]; then
       for kv in $compare; do args+=("--set" "$kv"); done
     fi
     echo "vo $name ($config)" >&2
     TIMEFORMAT='%U %S'
-    { time "$d3vo" vo "$data/$dataset" --set depth=ground-truth --config configs/vo_exact_depth.json \
+    { time "$bin" vo "$data/$dataset" --set depth=ground-truth --config configs/vo_exact_depth.json \
         "${args[@]}" --out "$run" --force >"$run.log" 2>&1; } 2>"$run.cpu" ||
       { echo "vo_speed.sh: vo on $name ($config) failed, see $run.log" >&2; exit 1; }
     "$d3vo" eval-odom --est "$run/poses.txt" --gt "$data/$gt" --out "$run.eval" --force >/dev/null 2>&1 ||
@@ -93,8 +107,8 @@ def ate(r):
     return "%.2f m" % r["ate"] if r["ate"] >= 0.1 else "%.1f mm" % (1000 * r["ate"])
 
 header = "| sequence | CPU ms/frame | tracking + trace + backend ms/frame | keyframes | ATE (SE3) | t_rel | lost |"
-if len(configs) > 1:
-    header += " compare: CPU ms/frame (ratio) | keyframes | ATE | t_rel |"
+for other in configs[1:]:
+    header += " %s: CPU ms/frame (ratio to this one's) | keyframes | ATE | t_rel |" % other
 print(header)
 print("|" + "---|" * (header.count("|") - 1))
 for name in names:
@@ -102,8 +116,8 @@ for name in names:
     t = "%.2f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
     line = "| %s | %.1f | %.1f + %.1f + %.1f | %d / %d | %s | %s | %d |" % (
         name, r["cpu"], r["tracking"], r["trace"], r["backend"], r["keyframes"], frames, ate(r), t, r["lost"])
-    if len(configs) > 1:
-        c = row(configs[1], name)
+    for other in configs[1:]:
+        c = row(other, name)
         tc = "%.2f%%" % c["t_rel"] if c["t_rel"] is not None else "-"
         line += " %.1f (%.2fx) | %d | %s | %s |" % (c["cpu"], c["cpu"] / r["cpu"], c["keyframes"], ate(c), tc)
     print(line)

@@ -8,6 +8,7 @@
 
 #include "common/config.h"
 #include "common/error.h"
+#include "vo/normal_accumulator.h"
 
 namespace d3vo {
 
@@ -103,7 +104,7 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
   reference_ = std::move(reference);
   const int levels =
       options_.levels > 0 ? std::min(options_.levels, reference_->num_levels()) : reference_->num_levels();
-  levels_.assign(levels, {});
+  arrays_.assign(levels, {});
   std::vector<double> depths;
   for (const TrackPoint& p : points) {
     if (p.idepth > 0 && std::isfinite(p.idepth)) depths.push_back(1.0 / p.idepth);
@@ -134,26 +135,49 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
       cell.count += 1;
       if (p.uncertainty >= 0) cell.sigma += p.uncertainty, cell.with_sigma += 1;
     }
-    for (const auto& [key, cell] : cells) {
-      const int n = cell.count;
-      const Vec2 uv = cell.uv / n;
-      const double idepth = cell.idepth / n;
-      const bool deep_weight = options_.uncertainty_alpha > 0 && cell.with_sigma > 0;
-      const double deep = deep_weight ? UncertaintyWeight(cell.sigma / cell.with_sigma, options_.uncertainty_alpha) : 0;
-      for (const auto& offset : kPattern) {
-        const double x = uv.x() + offset[0], y = uv.y() + offset[1];
-        Vec3f sample;
-        if (!SampleIntensityAndGradient(image, x, y, &sample)) continue;
-        LevelPoint lp;
-        lp.ray = cam.Ray(Vec2(x, y));
-        lp.idepth = idepth;
-        lp.host_intensity = sample[0];
-        lp.weight = deep_weight ? static_cast<float>(deep)
-                    : options_.gradient_weight > 0
-                        ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
-                        : 1.0f;
-        levels_[l].push_back(lp);
+    LevelArrays& a = arrays_[l];
+    const auto add = [&](double x, double y, double idepth, bool deep_weight, double deep) {
+      Vec3f sample;
+      if (!SampleIntensityAndGradient(image, x, y, &sample)) return;
+      // The ray scaled to z = 1 (and the inverse depth with it): Y = R ray + d t keeps its direction.
+      const Vec3 ray = cam.Ray(Vec2(x, y));
+      a.ray_x.push_back(static_cast<float>(ray.x() / ray.z()));
+      a.ray_y.push_back(static_cast<float>(ray.y() / ray.z()));
+      a.idepth.push_back(static_cast<float>(idepth / ray.z()));
+      a.host_intensity.push_back(sample[0]);
+      a.weight.push_back(deep_weight ? static_cast<float>(deep)
+                         : options_.gradient_weight > 0
+                             ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
+                             : 1.0f);
+    };
+    if (l == 0 || !options_.merge_coarse_pixels) {
+      for (const auto& [key, cell] : cells) {
+        const int n = cell.count;
+        const Vec2 uv = cell.uv / n;
+        const bool deep_weight = options_.uncertainty_alpha > 0 && cell.with_sigma > 0;
+        const double deep =
+            deep_weight ? UncertaintyWeight(cell.sigma / cell.with_sigma, options_.uncertainty_alpha) : 0;
+        for (const auto& offset : kPattern)
+          add(uv.x() + offset[0], uv.y() + offset[1], cell.idepth / n, deep_weight, deep);
       }
+      continue;
+    }
+    // Coarser levels: the patterns of neighbouring cells overlap (at the coarsest, each pixel
+    // would be counted several times over): each pixel the patterns cover is sampled once, with
+    // the mean inverse depth (and uncertainty) of the cells whose pattern covers it.
+    std::map<std::pair<int, int>, Cell> pixels;
+    for (const auto& [key, cell] : cells) {
+      for (const auto& offset : kPattern) {
+        Cell& px = pixels[{key.first + offset[0], key.second + offset[1]}];
+        px.idepth += cell.idepth / cell.count;
+        px.count += 1;
+        if (cell.with_sigma > 0) px.sigma += cell.sigma / cell.with_sigma, px.with_sigma += 1;
+      }
+    }
+    for (const auto& [key, px] : pixels) {
+      const bool deep_weight = options_.uncertainty_alpha > 0 && px.with_sigma > 0;
+      const double deep = deep_weight ? UncertaintyWeight(px.sigma / px.with_sigma, options_.uncertainty_alpha) : 0;
+      add(key.first, key.second, px.idepth / px.count, deep_weight, deep);
     }
   }
 }
@@ -163,33 +187,72 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
   LevelSystem s;
   const PinholeCamera& cam = frame.camera(level);
   const GradientImage& image = frame.level(level);
-  const Mat3 r = cur_from_ref.rotation().matrix();
-  const Vec3& t = cur_from_ref.translation();
-  const AffineBrightness ab = affine.WithScale();  // e^a once, not per residual.
-  Eigen::Matrix<double, 1, 8> j;
-  for (const LevelPoint& p : levels_[level]) {
-    PixelResidual res;
-    if (!EvaluatePixelResidual(cam, image, r, t, p.ray, p.idepth, p.host_intensity, ab, with_system, &res, 2.0)) {
-      continue;
+  const LevelArrays& a = arrays_[level];
+  // Single precision: the geometry is well inside float's range and precision (pixel positions to
+  // 1e-4 px), and the sums are flushed into double.
+  const Eigen::Matrix3f r = cur_from_ref.rotation().matrix().cast<float>();
+  const Eigen::Vector3f t = cur_from_ref.translation().cast<float>();
+  const float fx = static_cast<float>(cam.fx()), fy = static_cast<float>(cam.fy());
+  const float cx = static_cast<float>(cam.cx()), cy = static_cast<float>(cam.cy());
+  const float max_u = static_cast<float>(image.width() - 3), max_v = static_cast<float>(image.height() - 3);
+  const float scale = static_cast<float>(std::exp(affine.a)), offset = static_cast<float>(affine.b);
+  const float huber = static_cast<float>(options_.huber), outlier = static_cast<float>(options_.outlier_threshold);
+  const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
+  const bool affine_on = options_.estimate_affine;
+  NormalAccumulator8 acc;
+  const size_t n = a.ray_x.size();
+  for (size_t i = 0; i < n; ++i) {
+    const float rx = a.ray_x[i], ry = a.ray_y[i], d = a.idepth[i];
+    // Y = R ray + d t: the target point scaled by d.
+    const float y0 = r(0, 0) * rx + r(0, 1) * ry + r(0, 2) + d * t(0);
+    const float y1 = r(1, 0) * rx + r(1, 1) * ry + r(1, 2) + d * t(1);
+    const float y2 = r(2, 0) * rx + r(2, 1) * ry + r(2, 2) + d * t(2);
+    if (!(y2 > 1e-9f)) continue;
+    const float inv_z = 1.0f / y2;
+    const float u = fx * y0 * inv_z + cx, v = fy * y1 * inv_z + cy;
+    if (!(u >= 2.0f && v >= 2.0f && u <= max_u && v <= max_v)) continue;
+    const int iu = static_cast<int>(u), iv = static_cast<int>(v);
+    const float tx = u - static_cast<float>(iu), ty = v - static_cast<float>(iv);
+    const float* p0 = image.row(iv) + 3 * iu;
+    const float* p1 = p0 + 3 * image.width();
+    float sample[3];
+    for (int c = 0; c < 3; ++c) {
+      const float top = p0[c] + tx * (p0[3 + c] - p0[c]);
+      const float bottom = p1[c] + tx * (p1[3 + c] - p1[c]);
+      sample[c] = top + ty * (bottom - top);
     }
+    const float res = sample[0] - (scale * a.host_intensity[i] + offset);
     ++s.residuals;
-    const double abs_r = std::abs(res.r);
-    if (abs_r > options_.outlier_threshold) {
-      s.cost += p.weight * HuberCost(options_.outlier_threshold, options_.huber);
+    const float abs_r = std::abs(res);
+    const float weight = a.weight[i];
+    if (abs_r > outlier) {
+      s.cost += weight * outlier_cost;
       continue;
     }
     ++s.inliers;
-    s.cost += p.weight * HuberCost(res.r, options_.huber);
-    s.squared_sum += res.r * res.r;
+    s.cost += weight * (abs_r <= huber ? 0.5 * res * res : huber * (abs_r - 0.5 * huber));
+    s.squared_sum += static_cast<double>(res) * res;
     if (!with_system) continue;
-    const double w = p.weight * HuberWeight(res.r, options_.huber);
-    j.head<6>() = res.d_xi;
-    j(6) = options_.estimate_affine ? res.d_a : 0.0;
-    j(7) = options_.estimate_affine ? res.d_b : 0.0;
-    AddOuterProductUpper<8>(&s.h, j.transpose(), w);
-    s.g += w * res.r * j.transpose();
+    // dr/dY = grad I dp/dY; J = [d dr/dY, Y x dr/dY, dr/da, dr/db] (vo/photometric.h).
+    const float dx = sample[1] * fx * inv_z, dy = sample[2] * fy * inv_z;
+    const float dz = -(dx * y0 + dy * y1) * inv_z;
+    const float j[8] = {d * dx,
+                        d * dy,
+                        d * dz,
+                        y1 * dz - y2 * dy,
+                        y2 * dx - y0 * dz,
+                        y0 * dy - y1 * dx,
+                        affine_on ? -scale * a.host_intensity[i] : 0.0f,
+                        affine_on ? -1.0f : 0.0f};
+    const float w = weight * (abs_r <= huber ? 1.0f : huber / abs_r);
+    acc.Add(w, j);
+    const double wr = static_cast<double>(w) * res;
+    for (int c = 0; c < 8; ++c) s.g(c) += wr * j[c];
   }
-  if (with_system) s.h = s.h.selfadjointView<Eigen::Upper>();
+  if (with_system) {
+    acc.AddUpperTo(s.h.data());
+    s.h = s.h.selfadjointView<Eigen::Upper>();
+  }
   return s;
 }
 
@@ -314,7 +377,7 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
                 "frame " << frame.id() << " is " << frame.camera(0).width() << "x" << frame.camera(0).height()
                          << " but the keyframe is " << reference_->camera(0).width() << "x"
                          << reference_->camera(0).height());
-  const int levels = std::min<int>(static_cast<int>(levels_.size()), frame.num_levels());
+  const int levels = std::min<int>(static_cast<int>(arrays_.size()), frame.num_levels());
   TrackResult best;
   best.rmse = 1e300;
   int tried = 0;

@@ -1,7 +1,8 @@
 // Front-end tracking: direct image alignment of a frame against the newest keyframe, over the
 // image pyramid from coarse to fine, estimating cur_from_ref (SE(3)) and the relative affine
 // brightness (a, b) by Levenberg-Marquardt on Huber-weighted photometric residuals (DSO's
-// 8-pixel pattern around each reference point, all with the point's inverse depth).
+// 8-pixel pattern around each reference point, all with the point's inverse depth; above the
+// finest level each pixel the patterns cover once), evaluated in single precision.
 #pragma once
 
 #include <memory>
@@ -28,6 +29,10 @@ struct TrackerOptions {
   // instead (D3VO's Du; alpha in Sigma's units); 0: off.
   double uncertainty_alpha = 0.0;
   double lambda = 0.01;  // Initial Levenberg-Marquardt damping.
+  // At the levels above the finest, the points' patterns overlap (at the coarsest several times
+  // over each pixel): sample each pixel they cover once, with the mean inverse depth of the points
+  // covering it (DSO's coarse depth maps). false: every point keeps its 8 pattern pixels there.
+  bool merge_coarse_pixels = true;
   // D3VO's deep-pose prior factor (the predictor's pose composed with the previous frame's
   // estimate, TrackPrior): weight of its normalized cost 1/2 e^T Lambda e against the photometric
   // cost normalized by residual_sigma^2 (0: no prior).
@@ -52,6 +57,7 @@ struct TrackerOptions {
     v("gradient_weight", gradient_weight);
     v("uncertainty_alpha", uncertainty_alpha);
     v("lambda", lambda);
+    v("merge_coarse_pixels", merge_coarse_pixels);
     v("pose_prior_weight", pose_prior_weight);
     v("residual_sigma", residual_sigma);
     v("affine_prior", affine_prior);
@@ -172,19 +178,19 @@ class CoarseTracker {
                         bool with_system) const;
 
  private:
-  struct LevelPoint {
-    Vec3 ray;  // K_l^-1 [u + delta; 1].
-    double idepth;
-    float host_intensity;
-    float weight;  // Gradient weight of the host pixel.
-  };
   TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
                     const TrackPrior* prior) const;
 
+  // The pattern pixels of a level: ray K_l^-1 [u + delta; 1] scaled to z = 1 with the inverse depth
+  // scaled alike, host intensity, weight (float: the hot loop of Linearize).
+  struct LevelArrays {
+    std::vector<float> ray_x, ray_y, idepth, host_intensity, weight;
+  };
+
   TrackerOptions options_;
   std::shared_ptr<const Frame> reference_;
-  std::vector<std::vector<LevelPoint>> levels_;  // Per level: pattern pixels of the points.
-  double median_depth_ = 1.0;                    // Of the reference points (metres).
+  std::vector<LevelArrays> arrays_;  // Per level: the pattern pixels of the points.
+  double median_depth_ = 1.0;        // Of the reference points (metres).
 };
 
 }  // namespace d3vo

@@ -19,6 +19,7 @@ double Milliseconds(std::chrono::steady_clock::time_point a, std::chrono::steady
 }  // namespace
 
 void KeyframePolicyOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "global_weight", global_weight, 0.0, 100.0);
   CheckRange(prefix, "flow_translation_weight", flow_translation_weight, 0.0, 100.0);
   CheckRange(prefix, "flow_weight", flow_weight, 0.0, 100.0);
   CheckRange(prefix, "exposure_weight", exposure_weight, 0.0, 1000.0);
@@ -425,23 +426,36 @@ SE3 VisualOdometry::KeyframeCamFromWorld(int id) const {
 }
 
 double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBrightness& affine) const {
+  // DSO's flow indicators: over the reference points that land inside the current image, the RMS
+  // pixel shift of the translation alone and of the full motion, each taken with +t and -t (so
+  // that forward and backward motion count alike). Points that left the image do not count.
   const PinholeCamera& cam = cameras_[0];
+  const double max_u = cam.width() - 3.0, max_v = cam.height() - 3.0;
+  const Mat3 rotation = cur_from_ref.rotation().matrix();
+  const Vec3 t = cur_from_ref.translation();
   double sum_t = 0, sum_full = 0;
   int n = 0;
+  const auto shift = [&](const Vec3& x, const Vec2& from) {
+    Vec2 uv;
+    return cam.Project(x, &uv) ? (uv - from).squaredNorm() : -1.0;
+  };
   for (size_t i = 0; i < reference_points_.size(); i += 8) {
     const TrackPoint& p = reference_points_[i];
     const Vec3 x = cam.Unproject(p.uv, 1.0 / p.idepth);
-    Vec2 full, translated;
-    if (!cam.Project(cur_from_ref * x, &full) || !cam.Project(x + cur_from_ref.translation(), &translated)) continue;
-    sum_full += (full - p.uv).squaredNorm();
-    sum_t += (translated - p.uv).squaredNorm();
-    ++n;
+    const Vec3 rx = rotation * x;
+    Vec2 uv;
+    if (!cam.Project(rx + t, &uv) || !(uv.x() > 2.0 && uv.y() > 2.0 && uv.x() < max_u && uv.y() < max_v)) continue;
+    const double s[4] = {(uv - p.uv).squaredNorm(), shift(rx - t, p.uv), shift(x + t, p.uv), shift(x - t, p.uv)};
+    if (s[1] < 0 || s[2] < 0 || s[3] < 0) continue;  // Behind the camera with the mirrored motion.
+    sum_full += s[0] + s[1];
+    sum_t += s[2] + s[3];
+    n += 2;
   }
   if (n == 0) return 1e9;
   const double scale = (640.0 + 480.0) / (cam.width() + cam.height());
   const KeyframePolicyOptions& o = options_.keyframes;
-  return o.flow_translation_weight * scale * std::sqrt(sum_t / n) + o.flow_weight * scale * std::sqrt(sum_full / n) +
-         o.exposure_weight * std::abs(affine.a);
+  return o.global_weight * (o.flow_translation_weight * scale * std::sqrt(sum_t / n) +
+                            o.flow_weight * scale * std::sqrt(sum_full / n) + o.exposure_weight * std::abs(affine.a));
 }
 
 FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, size_t source_index) {
@@ -501,7 +515,11 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       hypotheses.insert(hypotheses.begin(), pair->second_from_first * last_cw * ref_cw.inverse());
       stats.pose_predicted = true;
     }
-    const double good_enough = last_rmse_ > 0 ? options_.hypothesis_rmse_ratio * last_rmse_ : 0.0;
+    // Good enough: within the ratio of the previous frame's RMSE and of the latest first RMSE on a
+    // keyframe (frames far from their keyframe track with larger residuals, and a wrong motion
+    // hypothesis must not pass against those).
+    const double rmse_bound = first_rmse_ > 0 && last_rmse_ > 0 ? std::min(last_rmse_, first_rmse_) : last_rmse_;
+    const double good_enough = rmse_bound > 0 ? options_.hypothesis_rmse_ratio * rmse_bound : 0.0;
     // Brightness starts where the previous frame ended when it was tracked against the same keyframe
     // (the keyframe itself: no change), then the predicted a, b on top (I_cur ~ a I_last + b).
     const bool last_on_reference =
@@ -606,7 +624,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     records_.push_back({timestamp, reference_id_, cur_from_ref});
     ++frames_since_keyframe_;
     stats.keyframe_score = KeyframeScore(cur_from_ref, r.affine);
-    if (ok && reference_rmse_ < 0) reference_rmse_ = r.rmse;
+    if (ok && reference_rmse_ < 0) reference_rmse_ = first_rmse_ = r.rmse;
     const bool need = !ok || stats.keyframe_score > 1.0 || frames_since_keyframe_ >= options_.keyframes.max_interval ||
                       (reference_rmse_ > 0 && r.rmse > options_.keyframes.residual_growth * reference_rmse_);
     job.tracked = ok;

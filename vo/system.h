@@ -31,6 +31,10 @@
 namespace d3vo {
 
 struct KeyframePolicyOptions {
+  // DSO's criterion: a new keyframe when global_weight x (the weighted flow and exposure change
+  // below) exceeds 1. DSO's weight is 1; 0.5 measured better here with fewer keyframes (README,
+  // "VO speed": exact depth, road and room, and a network-like oracle).
+  double global_weight = 0.5;
   double flow_translation_weight = 0.04;  // x (640 + 480) / (w + h): RMS flow (translation only) share.
   double flow_weight = 0.02;              // x (640 + 480) / (w + h): RMS flow (full motion) share.
   double exposure_weight = 2.0;           // x |a| (relative log gain to the keyframe).
@@ -39,6 +43,7 @@ struct KeyframePolicyOptions {
 
   template <class V>
   void VisitFields(V& v) {
+    v("global_weight", global_weight);
     v("flow_translation_weight", flow_translation_weight);
     v("flow_weight", flow_weight);
     v("exposure_weight", exposure_weight);
@@ -284,6 +289,7 @@ class VisualOdometry {
   std::vector<TrackPoint> reference_points_;
   int reference_id_ = -1;
   double reference_rmse_ = -1;            // First tracking RMSE against the current reference.
+  double first_rmse_ = -1;                // The latest such first RMSE (kept across keyframes).
   double last_rmse_ = -1;                 // Tracking RMSE of the previous frame (-1: it did not track).
   AffineBrightness last_affine_;          // The previous frame's brightness relative to ...
   int last_affine_reference_ = -1;        // ... this keyframe (-1: none).

@@ -238,7 +238,9 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
     system.Finish();
     EXPECT_EQ(predictor.calls, 11);
     if (error == 0.0) {
-      EXPECT_EQ(predicted_won, 11) << "the true pose is good enough at once";
+      // The first tracked frame tries all three and keeps the lowest RMSE: from the true pose and
+      // from the keyframe's they converge to the same pose, and either may win by a hair.
+      EXPECT_GE(predicted_won, 10) << "the true pose is good enough at once";
       EXPECT_LE(tried, 11 + 2);  // The first tracked frame has no RMSE to compare with: it tries all 3.
     } else {
       EXPECT_EQ(predicted_won, 0) << "a pose 5 m off never wins";

@@ -11,6 +11,7 @@
 #include "tools/synth/sequence.h"
 #include "vo/coarse_tracker.h"
 #include "vo/frame.h"
+#include "vo/normal_accumulator.h"
 #include "vo/photometric.h"
 #include "vo/pixel_selector.h"
 
@@ -241,6 +242,57 @@ void ExpectTracks(const std::string& scene, size_t ref, size_t cur, double max_t
   const CoarseTracker::LevelSystem at_result = tracker.Linearize(*p.cur, 0, r.cur_from_ref, r.affine, false);
   EXPECT_LE(at_result.cost / at_result.residuals, 1.001 * at_truth.cost / at_truth.residuals) << scene;
   EXPECT_LT(r.rmse, 12.0) << scene;
+}
+
+// The single-precision accumulation of the 8x8 normal matrix agrees with a plain double sum
+// over many residuals (several flushes, a count that is not a multiple of four).
+TEST(NormalAccumulator8, MatchesADoubleSum) {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> n(0.0f, 1.0f);
+  NormalAccumulator8 acc;
+  Eigen::Matrix<double, 8, 8> truth = Eigen::Matrix<double, 8, 8>::Zero();
+  for (int i = 0; i < 5003; ++i) {
+    float j[8];
+    for (float& v : j) v = n(rng) * 100.0f;
+    const float w = std::abs(n(rng));
+    acc.Add(w, j);
+    for (int c = 0; c < 8; ++c) {
+      for (int r = 0; r < 8; ++r) truth(r, c) += static_cast<double>(w) * j[r] * j[c];
+    }
+  }
+  Eigen::Matrix<double, 8, 8> h = Eigen::Matrix<double, 8, 8>::Zero();
+  acc.AddUpperTo(h.data());
+  for (int c = 0; c < 8; ++c) {
+    for (int r = 0; r <= c; ++r) EXPECT_NEAR(h(r, c), truth(r, c), 1e-5 * truth.cwiseAbs().maxCoeff()) << r << "," << c;
+    for (int r = c + 1; r < 8; ++r) EXPECT_EQ(h(r, c), 0.0);  // Upper triangle only.
+  }
+  // It starts over.
+  Eigen::Matrix<double, 8, 8> again = Eigen::Matrix<double, 8, 8>::Zero();
+  acc.AddUpperTo(again.data());
+  EXPECT_EQ(again.cwiseAbs().maxCoeff(), 0.0);
+}
+
+// Above the finest level each pixel the patterns cover is sampled once (DSO's coarse depth maps):
+// at the coarsest level there are no more residuals than pixels, where 8 per point would count
+// each pixel several times; the finest level keeps every point's pattern.
+TEST(CoarseTracker, CoarseLevelsSampleEachCoveredPixelOnce) {
+  const RenderedPair p = Render("road", 10, 11, 4);
+  const std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
+  const int coarsest = p.ref->num_levels() - 1;
+  const int pixels = p.ref->level(coarsest).width() * p.ref->level(coarsest).height();
+  TrackerOptions merged, unmerged;
+  unmerged.merge_coarse_pixels = false;
+  CoarseTracker a(merged), b(unmerged);
+  a.SetReference(p.ref, points);
+  b.SetReference(p.ref, points);
+  const auto count = [&](const CoarseTracker& t, int level) {
+    return t.Linearize(*p.ref, level, SE3(), AffineBrightness(), false).residuals;
+  };
+  EXPECT_LE(count(a, coarsest), pixels);
+  EXPECT_GT(count(b, coarsest), pixels) << "the test needs overlapping patterns";
+  EXPECT_EQ(count(a, 0), count(b, 0));
+  // At the reference itself (no motion) every sampled pixel matches exactly.
+  EXPECT_NEAR(a.Linearize(*p.ref, coarsest, SE3(), AffineBrightness(), false).cost, 0.0, 1e-6);
 }
 
 TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks("road", 10, 11, 0.01, 0.05); }
