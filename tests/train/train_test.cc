@@ -616,7 +616,10 @@ TEST(Loss, TheFusedLossHasTheValueAndGradientsOfThePlainOne) {
   };
   double fused_total = 0, plain_total = 0;
   const at::Tensor fused = run(true, &fused_total), plain = run(false, &plain_total);
-  EXPECT_NEAR(fused_total, plain_total, 2e-5);  // Float rounding of a total made of cancelling terms.
+  // Float rounding of a total made of cancelling terms, summed in other orders (the hand-written
+  // kernels, and ATen's / oneDNN's paths, which depend on the CPU's vector width): measured 1.2e-4
+  // of the total on an AVX-512 machine, under 7e-5 on others.
+  EXPECT_NEAR(fused_total, plain_total, 2.5e-4 * std::abs(plain_total));
   const double relative = ((fused - plain).norm() / plain.norm()).item<double>();
   EXPECT_LT(relative, 1e-3);
   // PoseNet's gradient alone (the transforms' and a, b's backward), which is much smaller.
