@@ -60,7 +60,7 @@ struct VoOptions {
   // the keyframe; the next keyframe activates points_per_keyframe of those not found outliers.
   double candidates_factor = 2.0;
   // Motion hypotheses are tried in turn until one tracks with an RMSE within this x the previous
-  // frame's (as DSO); 0: all are tried and the best kept.
+  // frame's (as DSO) and the latest first RMSE on a keyframe; 0: all are tried and the best kept.
   double hypothesis_rmse_ratio = 1.5;
   // Which keyframe leaves a full window: oldest, or distance (DSO's rules: a keyframe with under 5%
   // of its points visible in the newest or a large exposure change, else the highest distance
