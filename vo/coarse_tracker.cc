@@ -196,7 +196,7 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
   const float cx = static_cast<float>(cam.cx()), cy = static_cast<float>(cam.cy());
   const float max_u = static_cast<float>(image.width() - 3), max_v = static_cast<float>(image.height() - 3);
   const float scale = static_cast<float>(std::exp(affine.a)), offset = static_cast<float>(affine.b);
-  const float huber = static_cast<float>(options_.huber), outlier = static_cast<float>(options_.outlier_threshold);
+  const float outlier = static_cast<float>(options_.outlier_threshold);
   const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
   const bool affine_on = options_.estimate_affine;
   NormalAccumulator8 acc;
@@ -211,16 +211,8 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
     const float inv_z = 1.0f / y2;
     const float u = fx * y0 * inv_z + cx, v = fy * y1 * inv_z + cy;
     if (!(u >= 2.0f && v >= 2.0f && u <= max_u && v <= max_v)) continue;
-    const int iu = static_cast<int>(u), iv = static_cast<int>(v);
-    const float tx = u - static_cast<float>(iu), ty = v - static_cast<float>(iv);
-    const float* p0 = image.row(iv) + 3 * iu;
-    const float* p1 = p0 + 3 * image.width();
-    float sample[3];
-    for (int c = 0; c < 3; ++c) {
-      const float top = p0[c] + tx * (p0[3 + c] - p0[c]);
-      const float bottom = p1[c] + tx * (p1[3 + c] - p1[c]);
-      sample[c] = top + ty * (bottom - top);
-    }
+    Vec3f sample;
+    if (!SampleIntensityAndGradient(image, u, v, &sample)) continue;
     const float res = sample[0] - (scale * a.host_intensity[i] + offset);
     ++s.residuals;
     const float abs_r = std::abs(res);
@@ -230,7 +222,7 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
       continue;
     }
     ++s.inliers;
-    s.cost += weight * (abs_r <= huber ? 0.5 * res * res : huber * (abs_r - 0.5 * huber));
+    s.cost += weight * HuberCost(res, options_.huber);
     s.squared_sum += static_cast<double>(res) * res;
     if (!with_system) continue;
     // dr/dY = grad I dp/dY; J = [d dr/dY, Y x dr/dY, dr/da, dr/db] (vo/photometric.h).
@@ -244,7 +236,7 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
                         y0 * dy - y1 * dx,
                         affine_on ? -scale * a.host_intensity[i] : 0.0f,
                         affine_on ? -1.0f : 0.0f};
-    const float w = weight * (abs_r <= huber ? 1.0f : huber / abs_r);
+    const float w = weight * static_cast<float>(HuberWeight(res, options_.huber));
     acc.Add(w, j);
     const double wr = static_cast<double>(w) * res;
     for (int c = 0; c < 8; ++c) s.g(c) += wr * j[c];

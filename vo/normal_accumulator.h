@@ -1,9 +1,8 @@
 // The 8x8 Gauss-Newton matrix sum of w j j^T over many residuals (j: 8 parameters, pose and
-// affine brightness): the hot loop of tracking and of the window's photometric blocks. Residuals
-// are gathered four at a time and accumulated in single precision, one SIMD lane each (Eigen's
-// packet types), and the lanes are flushed into double every few hundred residuals so that long
-// sums keep their precision. The gradient, which cancels near the optimum, is left to the caller
-// in double.
+// affine brightness): the hot loop of tracking (CoarseTracker::Linearize). Residuals are
+// gathered four at a time and accumulated in single precision, one SIMD lane each (Eigen's packet
+// types), and the lanes are flushed into double every few hundred residuals so that long sums keep
+// their precision. The gradient, which cancels near the optimum, is left to the caller in double.
 #pragma once
 
 #include <Eigen/Core>
@@ -22,7 +21,6 @@ class NormalAccumulator8 {
     for (int c = 0; c < 8; ++c) j_[c][lane] = j[c];
     if ((++count_ & 3) == 0) Block();
   }
-  bool empty() const { return count_ == 0; }
 
   // Adds the upper triangle of the sum so far to `h` (column-major: h[c * 8 + r], r <= c) and
   // starts over.

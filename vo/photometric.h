@@ -51,8 +51,8 @@ inline double GradientWeight(double gx, double gy, double c) { return c * c / (c
 inline double UncertaintyWeight(double sigma, double alpha) { return alpha * alpha / (alpha * alpha + sigma * sigma); }
 
 // h += w j j^T on the upper triangle of h (column-major: each column's upper part is contiguous,
-// so the inner loop vectorizes); the hot loop of tracking and bundle adjustment, where Eigen's
-// rankUpdate costs a call per residual.
+// so the inner loop vectorizes); the hot loop of bundle adjustment, where Eigen's rankUpdate
+// costs a call per residual (tracking uses NormalAccumulator8, vo/normal_accumulator.h).
 template <int N>
 inline void AddOuterProductUpper(Eigen::Matrix<double, N, N>* h, const Eigen::Matrix<double, N, 1>& j, double w) {
   double* data = h->data();
