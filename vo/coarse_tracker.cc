@@ -165,19 +165,32 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
     // Coarser levels: the patterns of neighbouring cells overlap (at the coarsest, each pixel
     // would be counted several times over): each pixel the patterns cover is sampled once, with
     // the mean inverse depth (and uncertainty) of the cells whose pattern covers it.
-    std::map<std::pair<int, int>, Cell> pixels;
+    // A dense grid of the level (column-major, so that the pixels come out in the cells' order,
+    // x then y); pixels outside the image cannot be sampled and are left out.
+    const int w = image.width(), h = image.height();
+    struct Covered {
+      double idepth = 0.0, sigma = 0.0;
+      int count = 0, with_sigma = 0;
+    };
+    std::vector<Covered> grid(static_cast<size_t>(w) * h);
+    std::vector<int> covered;
     for (const auto& [key, cell] : cells) {
       for (const auto& offset : kPattern) {
-        Cell& px = pixels[{key.first + offset[0], key.second + offset[1]}];
+        const int x = key.first + offset[0], y = key.second + offset[1];
+        if (x < 0 || y < 0 || x >= w || y >= h) continue;
+        Covered& px = grid[static_cast<size_t>(x) * h + y];
+        if (px.count == 0) covered.push_back(x * h + y);
         px.idepth += cell.idepth / cell.count;
         px.count += 1;
         if (cell.with_sigma > 0) px.sigma += cell.sigma / cell.with_sigma, px.with_sigma += 1;
       }
     }
-    for (const auto& [key, px] : pixels) {
+    std::sort(covered.begin(), covered.end());
+    for (const int index : covered) {
+      const Covered& px = grid[static_cast<size_t>(index)];
       const bool deep_weight = options_.uncertainty_alpha > 0 && px.with_sigma > 0;
       const double deep = deep_weight ? UncertaintyWeight(px.sigma / px.with_sigma, options_.uncertainty_alpha) : 0;
-      add(key.first, key.second, px.idepth / px.count, deep_weight, deep);
+      add(index / h, index % h, px.idepth / px.count, deep_weight, deep);
     }
   }
 }
