@@ -314,19 +314,21 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
       // Accept when the cost per usable residual falls (the set of usable residuals may change).
       const double cost_now = current.cost / std::max(current.residuals, 1);
       const double cost_next = next.cost / std::max(next.residuals, 1);
+      const double min_step = options_.min_step * static_cast<double>(1 << level);
+      const bool tiny_step = step.head<6>().norm() < min_step && std::abs(step(6)) < 10 * min_step &&
+                             std::abs(step(7)) < 1000 * min_step;
       if (next.residuals > 8 && cost_next < cost_now) {
         cur_from_ref = candidate;
         affine = candidate_affine;
         current = next;
         lambda = std::max(lambda * 0.5, 1e-6);
-        const double level_scale = static_cast<double>(1 << level);
-        const double min_step = options_.min_step * level_scale;
-        const bool tiny_step = step.head<6>().norm() < min_step && std::abs(step(6)) < 10 * min_step &&
-                               std::abs(step(7)) < 1000 * min_step;
         if (tiny_step || cost_now - cost_next < options_.min_relative_decrease * cost_now) break;
       } else {
+        // As DSO: a rejected step that is already tiny ends the level too (at the minimum, raising
+        // the damping only shrinks the step further; before, about 12 more rejections followed
+        // until lambda passed 1e5).
         lambda *= 4.0;
-        if (lambda > 1e5) break;
+        if (tiny_step || lambda > 1e5) break;
       }
     }
     result.level_rmse[level] = current.inliers > 0 ? std::sqrt(current.squared_sum / current.inliers) : 1e9;

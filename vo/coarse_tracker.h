@@ -19,8 +19,8 @@ struct TrackerOptions {
   int levels = 0;                                          // Pyramid levels used (0: all the frames have).
   std::vector<int> max_iterations = {10, 20, 50, 50, 50};  // Per level, finest first (as DSO).
   double min_relative_decrease = 1e-3;                     // Stop a level when an accepted step lowers the cost less.
-  // ... or when it moves the pose less than this (metres / radians; x 2^level at coarser levels,
-  // x 10 for a, x 1000 for b).
+  // ... or when a step, accepted or not, moves the pose less than this (metres / radians; x 2^level
+  // at coarser levels, x 10 for a, x 1000 for b).
   double min_step = 5e-4;
   double huber = 9.0;               // Huber threshold, grey levels.
   double outlier_threshold = 60.0;  // Residuals above this are outliers (no weight, capped cost).
