@@ -2,11 +2,14 @@
 # VO speed and accuracy on the sequences of the VO speed table (README, "VO speed"): renders them
 # once (kept under OUT/data), runs `d3vo vo` single-threaded with the exact depth on each, evaluates
 # against the ground truth and prints one table: CPU ms per frame of the whole process (user + sys),
-# the engine's own tracking and backend ms per frame, keyframes, ATE (SE3) and t_rel.
+# the engine's own stage times per frame (tracking, epipolar trace, keyframe prediction, backend),
+# keyframes, ATE (SE3) and t_rel.
 #
-#   scripts/vo_speed.sh [--frames N] [--out DIR] [--set KEY=VALUE ...] [--compare 'KEY=VALUE ...']
-#                       [--baseline D3VO_BINARY]
+#   scripts/vo_speed.sh [--frames N] [--out DIR] [--depth exact|stereo] [--set KEY=VALUE ...]
+#                       [--compare 'KEY=VALUE ...'] [--baseline D3VO_BINARY]
 #
+# --depth stereo: the depth of semi-global stereo matching (configs/vo_stereo.json) instead of the
+# renderer's exact depth (configs/vo_exact_depth.json); the matching is the prediction stage.
 # --set changes the configuration measured; --compare runs a second configuration (its --set
 # overrides on top of the first's) on the same frames in the same run; --baseline runs another
 # build of d3vo (e.g. an earlier revision built in a git worktree) on them, without the --set
@@ -20,6 +23,7 @@ out=runs/vo_speed
 sets=()
 compare=""
 baseline=""
+depth=exact
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --frames) frames="$2"; shift 2 ;;
@@ -27,11 +31,17 @@ while [[ $# -gt 0 ]]; do
     --set) sets+=("--set" "$2"); shift 2 ;;
     --compare) compare="$2"; shift 2 ;;
     --baseline) baseline="$2"; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --depth) depth="$2"; shift 2 ;;
+    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "vo_speed.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
 [[ "$frames" =~ ^[0-9]+$ && "$frames" -ge 10 ]] || { echo "vo_speed.sh: --frames needs a number >= 10" >&2; exit 2; }
+case "$depth" in
+  exact) depth_args=(--set depth=ground-truth --config configs/vo_exact_depth.json) ;;
+  stereo) depth_args=(--config configs/vo_stereo.json) ;;
+  *) echo "vo_speed.sh: --depth is exact or stereo, not '$depth'" >&2; exit 2 ;;
+esac
 
 scripts/setup.sh >/dev/null
 d3vo=build/tools/d3vo
@@ -77,7 +87,7 @@ for entry in "${sequences[@]}"; do
     fi
     echo "vo $name ($config)" >&2
     TIMEFORMAT='%U %S'
-    { time "$bin" vo "$data/$dataset" --set depth=ground-truth --config configs/vo_exact_depth.json \
+    { time "$bin" vo "$data/$dataset" "${depth_args[@]}" \
         "${args[@]}" --out "$run" --force >"$run.log" 2>&1; } 2>"$run.cpu" ||
       { echo "vo_speed.sh: vo on $name ($config) failed, see $run.log" >&2; exit 1; }
     "$d3vo" eval-odom --est "$run/poses.txt" --gt "$data/$gt" --out "$run.eval" --force >/dev/null 2>&1 ||
@@ -95,18 +105,21 @@ def row(config, name):
     user, system = (float(x) for x in open(base + ".cpu").read().split()[-2:])
     last = [l for l in open(base + ".log").read().splitlines() if " frames, " in l and "keyframes" in l][-1]
     keyframes = int(re.search(r"(\d+) keyframes", last).group(1))
-    stages = re.search(r"([\d.]+) ms/frame tracking, ([\d.]+) epipolar search, ([\d.]+) ms/frame backend", last)
+    stages = re.search(r"([\d.]+) ms/frame tracking, ([\d.]+) epipolar search, "
+                       r"(?:([\d.]+) keyframe prediction \(depth\), )?([\d.]+) ms/frame backend", last)
     lost = int(re.search(r"(\d+) lost", last).group(1))
     m = json.load(open(os.path.join(base + ".eval", "metrics.json")))["sequences"][0]
     t_rel = m["kitti"]["t_rel_percent"] if m.get("kitti") else None
+    # (Builds before the prediction stage counted it in the backend's time.)
     return dict(cpu=1000.0 * (user + system) / frames, tracking=float(stages.group(1)), trace=float(stages.group(2)),
-                backend=float(stages.group(3)), keyframes=keyframes, lost=lost, ate=m["ate_m"]["se3"]["rmse"],
+                predict=float(stages.group(3) or 0), backend=float(stages.group(4)), keyframes=keyframes, lost=lost, ate=m["ate_m"]["se3"]["rmse"],
                 t_rel=t_rel)
 
 def ate(r):
     return "%.2f m" % r["ate"] if r["ate"] >= 0.1 else "%.1f mm" % (1000 * r["ate"])
 
-header = "| sequence | CPU ms/frame | tracking + trace + backend ms/frame | keyframes | ATE (SE3) | t_rel | lost |"
+header = ("| sequence | CPU ms/frame | tracking + trace + prediction + backend ms/frame | keyframes | ATE (SE3) | t_rel "
+          "| lost |")
 for other in configs[1:]:
     header += " %s: CPU ms/frame (ratio to this one's) | keyframes | ATE | t_rel |" % other
 print(header)
@@ -114,8 +127,9 @@ print("|" + "---|" * (header.count("|") - 1))
 for name in names:
     r = row(configs[0], name)
     t = "%.2f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
-    line = "| %s | %.1f | %.1f + %.1f + %.1f | %d / %d | %s | %s | %d |" % (
-        name, r["cpu"], r["tracking"], r["trace"], r["backend"], r["keyframes"], frames, ate(r), t, r["lost"])
+    line = "| %s | %.1f | %.1f + %.1f + %.1f + %.1f | %d / %d | %s | %s | %d |" % (
+        name, r["cpu"], r["tracking"], r["trace"], r["predict"], r["backend"], r["keyframes"], frames, ate(r), t,
+        r["lost"])
     for other in configs[1:]:
         c = row(other, name)
         tc = "%.2f%%" % c["t_rel"] if c["t_rel"] is not None else "-"

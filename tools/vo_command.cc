@@ -221,6 +221,7 @@ Json StatsJson(const FrameStats& s) {
               {"affine_b", s.affine_b},
               {"ms_tracking", s.ms_tracking},
               {"ms_trace", s.ms_trace},
+              {"ms_predict", s.ms_predict},
               {"ms_backend", s.ms_backend},
               {"ms_total", s.ms_total}};
 }
@@ -323,7 +324,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   InstallInterruptHandler();
   ProgressBar progress("vo", static_cast<long>(last - first));
   int lost = 0, keyframes = 0, reported_failures = 0;
-  double ms_tracking = 0, ms_trace = 0, ms_backend = 0;
+  double ms_tracking = 0, ms_trace = 0, ms_predict = 0, ms_backend = 0;
   std::vector<double> frame_ms;  // Per frame, all stages (what a caller waits for each frame).
   size_t stopped_at = last;
   try {
@@ -364,7 +365,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                           << (reported_failures == 10 ? " (further such frames are only counted)" : "");
       }
       keyframes += s.keyframe;
-      ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_backend += s.ms_backend;
+      ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_predict += s.ms_predict, ms_backend += s.ms_backend;
       frame_ms.push_back(s.ms_total);
       std::ostringstream status;
       status << std::fixed << std::setprecision(1) << "rmse " << s.rmse << ", " << keyframes << " kf";
@@ -384,6 +385,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
                  << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
+                 << ms_predict / std::max<size_t>(n, 1) << " keyframe prediction (depth), "
                  << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; per frame "
                  << Percentile(frame_ms, 0.5) << " ms median, " << Percentile(frame_ms, 0.95)
                  << " ms 95th percentile; " << cloud.size() << " points; wrote "

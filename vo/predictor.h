@@ -38,6 +38,9 @@ struct PairPrediction {
   Mat6 information = Mat6::Identity();
 };
 
+// With the VO's threading "split" the calls come from several threads and may overlap (keyframe
+// predictions on threads of their own, pair predictions on the tracker's): implementations must
+// allow that (the ones here keep no state between calls).
 class Predictor {
  public:
   virtual ~Predictor() = default;

@@ -159,7 +159,17 @@ std::pair<int, int> VisualOdometry::TraceCandidates(const MappingJob& job) {
   return counts;
 }
 
-int VisualOdometry::MakeKeyframe(const MappingJob& job) {
+std::pair<KeyframePrediction, double> VisualOdometry::PredictKeyframe(const Frame& frame, size_t source_index) const {
+  const auto start = std::chrono::steady_clock::now();
+  PredictorFrame input;
+  input.index = source_index;
+  input.timestamp = frame.timestamp();
+  input.grey = &frame.image();
+  KeyframePrediction prediction = predictor_->PredictKeyframe(input);
+  return {std::move(prediction), Milliseconds(start, std::chrono::steady_clock::now())};
+}
+
+int VisualOdometry::MakeKeyframe(const MappingJob& job, double* ms_predict, double* ms_waited) {
   const std::shared_ptr<Frame>& frame = job.frame;
   const int id = static_cast<int>(job.index);
   // The pose and brightness from tracking, on the reference's latest estimate.
@@ -179,11 +189,12 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job) {
   }
   if (job.pose_factor && window_.KeyframeIndex(job.pose_factor->first_id) >= 0) window_.AddPoseFactor(*job.pose_factor);
   const int activated = ActivateCandidates();
-  PredictorFrame input;
-  input.index = job.source_index;
-  input.timestamp = frame->timestamp();
-  input.grey = &frame->image();
-  KeyframePrediction prediction = predictor_->PredictKeyframe(input);
+  const auto wait_start = std::chrono::steady_clock::now();
+  std::pair<KeyframePrediction, double> timed =
+      job.prediction.valid() ? job.prediction.get() : PredictKeyframe(*frame, job.source_index);
+  *ms_waited = Milliseconds(wait_start, std::chrono::steady_clock::now());
+  *ms_predict = timed.second;
+  KeyframePrediction prediction = std::move(timed.first);
   GreyImage depth = std::move(prediction.depth);
   if (depth.empty()) depth = GreyImage(frame->camera(0).width(), frame->camera(0).height(), 0.0f);  // None: inherited.
   GreyImage uncertainty = std::move(prediction.uncertainty);
@@ -314,8 +325,9 @@ void VisualOdometry::RunJob(const MappingJob& job) {
   const auto traced = std::chrono::steady_clock::now();
   stats.ms_trace = Milliseconds(start, traced);
   if (job.keyframe) {
-    stats.activated_points = MakeKeyframe(job);
-    stats.ms_backend = Milliseconds(traced, std::chrono::steady_clock::now());
+    double waited = 0.0;
+    stats.activated_points = MakeKeyframe(job, &stats.ms_predict, &waited);
+    stats.ms_backend = Milliseconds(traced, std::chrono::steady_clock::now()) - waited;
   }
   stats.active_points = window_.num_active_points();
   stats.immature_points = static_cast<int>(
@@ -326,6 +338,7 @@ void VisualOdometry::RunJob(const MappingJob& job) {
   mapping_stats_.traced_outliers += stats.traced_outliers;
   mapping_stats_.activated_points += stats.activated_points;
   mapping_stats_.ms_trace += stats.ms_trace;
+  mapping_stats_.ms_predict += stats.ms_predict;
   mapping_stats_.ms_backend += stats.ms_backend;
   mapping_stats_.active_points = stats.active_points;
   mapping_stats_.immature_points = stats.immature_points;
@@ -372,6 +385,15 @@ void VisualOdometry::Submit(MappingJob job) {
   if (!mapper_.joinable()) {
     RunJob(job);
     return;
+  }
+  // The keyframe's prediction does not need the window: start it now, beside whatever the mapper
+  // has still to finish (the previous keyframe's optimization, queued traces), so that the mapper
+  // rarely waits for it and the tracker, waiting for the new reference, waits less. (Predictors
+  // are called from several threads: vo/predictor.h.)
+  if (job.keyframe) {
+    job.prediction = std::async(std::launch::async, [this, frame = job.frame, index = job.source_index] {
+                       return PredictKeyframe(*frame, index);
+                     }).share();
   }
   std::unique_lock<std::mutex> lock(mutex_);
   // Tracking may run ahead of the mapping by a few frames, not more.
@@ -665,9 +687,10 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     std::lock_guard<std::mutex> lock(mutex_);
     mapping = mapping_stats_;
     mapping_stats_.traced_good = mapping_stats_.traced_outliers = mapping_stats_.activated_points = 0;
-    mapping_stats_.ms_trace = mapping_stats_.ms_backend = 0.0;
+    mapping_stats_.ms_trace = mapping_stats_.ms_predict = mapping_stats_.ms_backend = 0.0;
   }
   stats.ms_trace = mapping.ms_trace;
+  stats.ms_predict = mapping.ms_predict;
   stats.ms_backend = mapping.ms_backend;
   stats.active_points = mapping.active_points;
   stats.immature_points = mapping.immature_points;

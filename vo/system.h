@@ -12,6 +12,7 @@
 #include <condition_variable>
 #include <deque>
 #include <exception>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -172,7 +173,10 @@ struct FrameStats {
   // With threading "split", the mapping fields (traces, activation, active points, backend time)
   // describe the latest keyframe the mapper has finished, not necessarily this frame.
   double affine_a = 0.0, affine_b = 0.0;  // Relative to the reference keyframe.
-  double ms_tracking = 0.0, ms_trace = 0.0, ms_backend = 0.0, ms_total = 0.0;
+  // ms_predict: keyframes: the predictor's keyframe prediction (depth, ...: the network, the
+  // stereo matching), reported apart from the backend; with threading "split" it runs on its own
+  // thread from the moment the tracker decides the keyframe, beside the mapper's unfinished work.
+  double ms_tracking = 0.0, ms_trace = 0.0, ms_predict = 0.0, ms_backend = 0.0, ms_total = 0.0;
 };
 
 // Receives read-only snapshots after every frame. With threading "split",
@@ -228,6 +232,9 @@ class VisualOdometry {
     // Keyframes: the predictor's motion from the previous keyframe (frame-to-frame predictions
     // composed, covariance propagated), for the window's pose factor.
     std::optional<PoseFactor> pose_factor;
+    // Keyframes with threading "split": the prediction, started when the keyframe was decided
+    // (invalid: the mapper asks the predictor itself).
+    std::shared_future<std::pair<KeyframePrediction, double>> prediction;  // And its milliseconds.
   };
   // What the mapper tells the tracker after a keyframe: the new reference and keyframe poses.
   struct Publication {
@@ -239,12 +246,16 @@ class VisualOdometry {
   // What the last mapping job did.
   struct MappingStats {
     int active_points = 0, immature_points = 0, activated_points = 0, traced_good = 0, traced_outliers = 0;
-    double ms_trace = 0.0, ms_backend = 0.0;
+    double ms_trace = 0.0, ms_predict = 0.0, ms_backend = 0.0;
   };
 
   // Mapper side (the mapping thread with "split").
   void RunJob(const MappingJob& job);
-  int MakeKeyframe(const MappingJob& job);  // Returns how many candidates it activated.
+  // Returns how many candidates it activated. `ms_predict`: the keyframe prediction's own time;
+  // `ms_waited`: how long the mapper spent on it (the whole call, or waiting for one started
+  // early), which the backend's time leaves out.
+  int MakeKeyframe(const MappingJob& job, double* ms_predict, double* ms_waited);
+  std::pair<KeyframePrediction, double> PredictKeyframe(const Frame& frame, size_t source_index) const;
   // Returns the good and outlier traces.
   std::pair<int, int> TraceCandidates(const MappingJob& job);
   int ActivateCandidates();

@@ -6,6 +6,9 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <set>
+#include <thread>
 
 #include "tests/test_util.h"
 #include "tools/odometry_metrics.h"
@@ -148,6 +151,92 @@ TEST(VisualOdometry, ThePredictorIsAskedForTheDatasetsFrameIndex) {
   ASSERT_GE(predictor.requested.size(), 2u);
   EXPECT_EQ(predictor.requested.front(), 5u);
   EXPECT_GT(predictor.requested.back(), 11u);
+}
+
+// A slow predictor (as DepthNet or stereo matching are): the exact depth after a fixed delay; notes
+// the threads it is called on.
+class SlowTrueDepth : public Predictor {
+ public:
+  explicit SlowTrueDepth(int delay_ms) : delay_ms_(delay_ms) {}
+  void Add(size_t index, const GreyImage& depth) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    depths_[index] = depth;
+  }
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms_));
+    std::lock_guard<std::mutex> lock(mutex_);
+    threads.insert(std::this_thread::get_id());
+    KeyframePrediction p;
+    p.depth = depths_.at(frame.index);
+    return p;
+  }
+  std::set<std::thread::id> threads;
+
+ private:
+  int delay_ms_;
+  std::mutex mutex_;
+  std::map<size_t, GreyImage> depths_;
+};
+
+// Notes the threads the keyframes are marginalized on (the mapper's).
+class MapperThreads : public VoObserver {
+ public:
+  void OnFrame(const FrameStats&, const SE3&) override {}
+  void OnKeyframeMarginalized(const WindowKeyframe&, const std::vector<WindowPoint>&) override {
+    std::lock_guard<std::mutex> lock(mutex);
+    threads.insert(std::this_thread::get_id());
+  }
+  std::mutex mutex;
+  std::set<std::thread::id> threads;
+};
+
+// The keyframe prediction is its own stage: its time is reported as ms_predict, not in the
+// backend's; with threading "split" it runs on a thread of its own (started when the tracker
+// decides the keyframe), not on the mapper's.
+TEST(VisualOdometry, TheKeyframePredictionIsAStageOfItsOwn) {
+  const SyntheticSequence seq(ShortRoad(16), 2);
+  for (const std::string threading : {"single", "split"}) {
+    SCOPED_TRACE(threading);
+    const int delay_ms = 100;
+    SlowTrueDepth predictor(delay_ms);
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.02;
+    vo.threading = threading;
+    vo.window.max_keyframes = 3;  // Keyframes are marginalized (on the mapper's thread) during the run.
+    MapperThreads mapper;
+    double predict = 0, backend = 0;
+    int keyframes = 0;
+    {
+      VisualOdometry system(seq.rig().left(), vo, &predictor);
+      system.AddObserver(&mapper);
+      for (size_t i = 0; i < 16; ++i) {
+        const SyntheticFrame f = seq.Render(i, false);
+        predictor.Add(i, f.left_depth);
+        const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+        EXPECT_EQ(s.status == "lost", false) << i;
+        keyframes += s.keyframe;
+        predict += s.ms_predict, backend += s.ms_backend;
+        // Single: the frame's own mapping work, so exactly the keyframes have a prediction.
+        if (threading == "single") EXPECT_EQ(s.keyframe, s.ms_predict >= delay_ms) << i;
+      }
+      system.Finish();
+    }
+    ASSERT_GE(keyframes, 3);
+    // Split: a frame reports what the mapper has finished by then (the last keyframe's work may
+    // come after the last frame).
+    EXPECT_GE(predict, delay_ms * (keyframes - 1));
+    EXPECT_LT(backend, predict) << "the backend's time leaves the prediction out";
+    const std::thread::id caller = std::this_thread::get_id();
+    ASSERT_EQ(mapper.threads.size(), threading == "single" ? 1u : 2u);  // Split: the mapper's and Finish's.
+    for (const std::thread::id& t : predictor.threads) {
+      if (threading == "single") {
+        EXPECT_EQ(t, caller);
+      } else {
+        EXPECT_NE(t, caller);
+        EXPECT_EQ(mapper.threads.count(t), 0u) << "the prediction ran on the mapping thread";
+      }
+    }
+  }
 }
 
 // track_against = window: after a keyframe the tracker's reference is the window's optimized points
