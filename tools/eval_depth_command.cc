@@ -304,7 +304,7 @@ FrameList DatasetFrames(const std::string& path, const EvalDepthOptions& o, bool
 // A depth map file NAME.pfm or NAME.png (KITTI 16-bit) in `dir` or `dir/depth`; "" when none.
 std::string FindMap(const std::string& dir, const std::string& name) {
   std::error_code ec;
-  for (const fs::path folder : {fs::path(dir), fs::path(dir) / "depth"}) {
+  for (const fs::path& folder : {fs::path(dir), fs::path(dir) / "depth"}) {
     for (const char* ext : {".pfm", ".png"}) {
       const fs::path p = folder / (name + ext);
       if (fs::is_regular_file(p, ec)) return p.string();
@@ -383,7 +383,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     D3VO_CHECK_AS(ConfigError, !e.gt.empty() && !e.pred.empty(),
                   "d3vo eval-depth needs DATA (a dataset folder, or a KITTI raw root with --split), or --gt DIR with "
                   "--pred DIR");
-    for (const std::string& ext : {".pfm", ".png"}) {
+    for (const char* ext : {".pfm", ".png"}) {
       for (const std::string& file : ListFiles(e.gt, ext)) {
         const std::string name = fs::path(file).stem().string();
         if (std::any_of(list.frames.begin(), list.frames.end(), [&](const EvalFrame& f) { return f.name == name; }))

@@ -438,6 +438,7 @@ void VisualOdometry::AdoptPublication() {
     reference_points_ = std::move(p->points);
     if (p->reference_id != reference_id_) reference_rmse_ = -1;
     reference_id_ = p->reference_id;
+    if (reference_id_ >= pending_keyframe_) pending_keyframe_ = -1;
   }
 }
 
@@ -647,8 +648,12 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     ++frames_since_keyframe_;
     stats.keyframe_score = KeyframeScore(cur_from_ref, r.affine);
     if (ok && reference_rmse_ < 0) reference_rmse_ = first_rmse_ = r.rmse;
-    const bool need = !ok || stats.keyframe_score > 1.0 || frames_since_keyframe_ >= options_.keyframes.max_interval ||
-                      (reference_rmse_ > 0 && r.rmse > options_.keyframes.residual_growth * reference_rmse_);
+    // While a keyframe awaits publication (split, not waiting for it) the criteria would measure
+    // against the previous reference: only a frame that did not track makes another.
+    const bool pending = pending_keyframe_ >= 0;
+    const bool need =
+        !ok || (!pending && (stats.keyframe_score > 1.0 || frames_since_keyframe_ >= options_.keyframes.max_interval ||
+                             (reference_rmse_ > 0 && r.rmse > options_.keyframes.residual_growth * reference_rmse_)));
     job.tracked = ok;
     job.reference_id = reference_id_;
     job.cur_from_ref = cur_from_ref;
@@ -673,10 +678,14 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     const bool keyframe = job.keyframe;
     Submit(std::move(job));
     // The next frame is tracked against this keyframe: wait until the mapper has published it (its
-    // depth and points; the optimization runs on in the background).
-    if (keyframe) {
+    // depth and points; the optimization runs on in the background). Split without waiting: the
+    // next frames track against the previous reference until then (not after a failed frame: that
+    // reference did not hold).
+    const bool wait = keyframe && (!mapper_.joinable() || options_.wait_for_keyframe || !ok);
+    if (wait) {
       WaitForReference(static_cast<int>(stats.index));
     } else {
+      if (keyframe) pending_keyframe_ = static_cast<int>(stats.index);
       RethrowMappingError();
       AdoptPublication();
     }

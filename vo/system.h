@@ -70,6 +70,12 @@ struct VoOptions {
   // 3.3 cm instead of 1.2 cm per frame): oldest stays the default.
   std::string marginalize = "oldest";
   std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
+  // split: a frame that becomes a keyframe waits until the mapper has published it as the new
+  // reference (its prediction and points), so the next frame tracks against it. false: DSO's way:
+  // the tracker goes on against the previous reference until the new one is published (no frame
+  // waits for the keyframe's prediction or the backend; no further keyframe is decided meanwhile,
+  // but for a frame that does not track).
+  bool wait_for_keyframe = true;
   // What the tracker's reference depth is: "prediction" (the predictor's depth of the newest
   // keyframe's pixels), "window" (DSO's: the window's bundle-adjusted points projected into the
   // newest keyframe, republished after every optimization) or "both" (the window's points, and the
@@ -122,6 +128,7 @@ struct VoOptions {
     v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
     v("marginalize", marginalize);
     v("threading", threading);
+    v("wait_for_keyframe", wait_for_keyframe);
     v("track_against", track_against);
     v("pose_hypothesis", pose_hypothesis);
     v("degenerate_sigma", degenerate_sigma);
@@ -315,6 +322,7 @@ class VisualOdometry {
     return options_.pose_hypothesis || options_.tracker.pose_prior_weight > 0 || options_.window.pose_factor_weight > 0;
   }
   bool last_was_keyframe_ = false;  // The previous frame became a keyframe (exact reference).
+  int pending_keyframe_ = -1;       // split, wait_for_keyframe false: decided, not yet the reference.
   int frames_since_keyframe_ = 0;
 
   // Between the two.

@@ -51,7 +51,7 @@ class CountingObserver : public VoObserver {
 };
 
 RunResult RunOn(const std::string& scene, int frames, int width, int height, const std::string& phenomena = "none",
-                const std::string& threading = "single") {
+                const std::string& threading = "single", bool wait_for_keyframe = true) {
   SynthOptions o;
   o.scene = scene;
   o.frames = frames;
@@ -62,6 +62,7 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
   VoOptions vo;
   vo.window.depth_prior_sigma = 0.02;  // The predictor is exact.
   vo.threading = threading;
+  vo.wait_for_keyframe = wait_for_keyframe;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   CountingObserver observer;
   system.AddObserver(&observer);
@@ -217,7 +218,9 @@ TEST(VisualOdometry, TheKeyframePredictionIsAStageOfItsOwn) {
         keyframes += s.keyframe;
         predict += s.ms_predict, backend += s.ms_backend;
         // Single: the frame's own mapping work, so exactly the keyframes have a prediction.
-        if (threading == "single") EXPECT_EQ(s.keyframe, s.ms_predict >= delay_ms) << i;
+        if (threading == "single") {
+          EXPECT_EQ(s.keyframe, s.ms_predict >= delay_ms) << i;
+        }
       }
       system.Finish();
     }
@@ -520,11 +523,47 @@ TEST(VisualOdometry, TracksThroughThePhenomena) {
 TEST(VisualOdometry, SplitThreadsTrackAsWell) {
   const RunResult single = RunOn("room", 150, 240, 160, "none", "single");
   const RunResult split = RunOn("room", 150, 240, 160, "none", "split");
+  const RunResult no_wait = RunOn("room", 150, 240, 160, "none", "split", false);
   Report("room (single thread)", single);
   Report("room (tracking and mapping threads)", split);
-  EXPECT_EQ(split.lost, 0);
-  EXPECT_LT(split.ate_rmse, 0.005 * split.length);
-  EXPECT_LT(split.ate_rmse, 2 * single.ate_rmse + 0.001);
+  Report("room (tracking and mapping threads, not waiting for keyframes)", no_wait);
+  for (const RunResult* r : {&split, &no_wait}) {
+    EXPECT_EQ(r->lost, 0);
+    EXPECT_LT(r->ate_rmse, 0.005 * r->length);
+    EXPECT_LT(r->ate_rmse, 2 * single.ate_rmse + 0.001);
+  }
+}
+
+// Split, wait_for_keyframe false: a frame that becomes a keyframe does not wait for its prediction
+// (the tracker goes on against the previous reference); with the default it does.
+TEST(VisualOdometry, WithoutWaitingAKeyframeFrameReturnsBeforeItsPrediction) {
+  const SyntheticSequence seq(ShortRoad(20), 2);
+  for (const bool wait : {true, false}) {
+    SCOPED_TRACE(wait ? "waiting" : "not waiting");
+    const int delay_ms = 300;
+    SlowTrueDepth predictor(delay_ms);
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.02;
+    vo.threading = "split";
+    vo.wait_for_keyframe = wait;
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    int checked = 0;
+    for (size_t i = 0; i < 20 && checked < 2; ++i) {
+      const SyntheticFrame f = seq.Render(i, false);
+      predictor.Add(i, f.left_depth);
+      const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+      EXPECT_EQ(s.status == "lost", false) << i;
+      if (i == 0 || !s.keyframe) continue;
+      ++checked;
+      if (wait) {
+        EXPECT_GE(s.ms_total, delay_ms) << "keyframe " << i << " did not wait for its reference";
+      } else {
+        EXPECT_LT(s.ms_total, delay_ms) << "keyframe " << i << " waited for its prediction";
+      }
+    }
+    EXPECT_EQ(checked, 2);
+    system.Finish();
+  }
 }
 
 // A predictor failing in the mapping thread: the error reaches the caller, the poses so far stay.
