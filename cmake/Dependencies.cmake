@@ -29,6 +29,15 @@ if(NOT DNNL_INCLUDE_DIR OR NOT DNNL_LIBRARY)
     "On Debian 12 install it with:  apt-get install libdnnl-dev\n"
     "(or run scripts/setup.sh, which installs every missing package).")
 endif()
+# libdeflate: the fast PNG decoder's inflate (common/png_decode.cc).
+find_path(DEFLATE_INCLUDE_DIR libdeflate.h)
+find_library(DEFLATE_LIBRARY deflate)
+if(NOT DEFLATE_INCLUDE_DIR OR NOT DEFLATE_LIBRARY)
+  message(FATAL_ERROR
+    "d3vo needs libdeflate (libdeflate.h, libdeflate.so), which was not found.\n"
+    "On Debian 12 install it with:  apt-get install libdeflate-dev\n"
+    "(or run scripts/setup.sh, which installs every missing package).")
+endif()
 # ATen's parallel_for is a header template: with the OpenMP backend it runs on one thread unless the
 # file that calls it is compiled with OpenMP (train/ and infer/ kernels use it).
 d3vo_require(OpenMP g++)

@@ -14,10 +14,11 @@ add_library(d3vo_common
   interrupt.cc
   lie.cc
   logging.cc
+  png_decode.cc
   trajectory.cc
 )
 target_include_directories(d3vo_common PUBLIC ${D3VO_ROOT})
 target_link_libraries(d3vo_common
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
-  PRIVATE ${OpenCV_LIBS} ${D3VO_YAML_TARGET})
-target_include_directories(d3vo_common SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  PRIVATE ${OpenCV_LIBS} ${D3VO_YAML_TARGET} ${DEFLATE_LIBRARY})
+target_include_directories(d3vo_common SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${DEFLATE_INCLUDE_DIR})

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "common/png_decode.h"
+
 namespace d3vo {
 namespace fs = std::filesystem;
 namespace {
@@ -34,6 +36,13 @@ cv::Mat ReadMat(const std::string& path) {
     D3VO_CHECK_AS(DataError, width > 0 && height > 0 && width * height <= kMaxImagePixels,
                   "image file " << path << ": its PNG header claims " << width << "x" << height << " pixels (at most "
                                 << kMaxImagePixels << " are read)");
+  }
+  // The usual dataset PNGs (non-interlaced 8/16-bit grey, RGB, RGBA) by the fast decoder; the
+  // rest, and anything it finds damaged, by OpenCV's (which says what is wrong).
+  DecodedPng png;
+  if (DecodePngFast(bytes.data(), bytes.size(), &png)) {
+    const int depth = png.bit_depth == 16 ? CV_16U : CV_8U;
+    return cv::Mat(png.height, png.width, CV_MAKETYPE(depth, png.channels), png.pixels.data()).clone();
   }
   cv::Mat mat;
   try {

@@ -17,9 +17,12 @@ add_executable(common_tests
   common/kitti_depth_test.cc
   common/lie_test.cc
   common/logging_test.cc
+  common/png_decode_test.cc
   common/trajectory_test.cc
 )
-target_link_libraries(common_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main ${D3VO_YAML_TARGET})
+target_link_libraries(common_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main ${D3VO_YAML_TARGET}
+  ${OpenCV_LIBS} ${DEFLATE_LIBRARY})
+target_include_directories(common_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${DEFLATE_INCLUDE_DIR})
 gtest_discover_tests(common_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS common)
 
 # The d3vo binary end to end: exit codes and messages on good and bad input.

@@ -19,5 +19,6 @@ target_link_libraries(d3vo_vo PUBLIC d3vo_common)
 # Front-end speed (ms per tracked frame at 512x256 and 640x480, 2000 points): build/vo/vo_bench
 if(benchmark_FOUND)
   add_executable(vo_bench vo_bench.cc)
-  target_link_libraries(vo_bench PRIVATE d3vo_vo d3vo_synth benchmark::benchmark)
+  target_link_libraries(vo_bench PRIVATE d3vo_vo d3vo_synth benchmark::benchmark ${OpenCV_LIBS})
+  target_include_directories(vo_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 endif()

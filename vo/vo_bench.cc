@@ -1,12 +1,18 @@
 // Front-end speed, one thread: coarse tracking of a frame against a keyframe with 2000 points
-// (8-pixel pattern each), coarse to fine, at 512x256 and 640x480; and pixel selection.
+// (8-pixel pattern each), coarse to fine, at 512x256 and 640x480; the backend; pixel selection; and
+// decoding a camera frame's PNG.
 //
 //   build/vo/vo_bench
 #include <benchmark/benchmark.h>
 
+#include <filesystem>
+#include <fstream>
 #include <memory>
+#include <opencv2/imgcodecs.hpp>
 
+#include "common/image_io.h"
 #include "common/malloc_tuning.h"
+#include "common/png_decode.h"
 #include "tools/synth/sequence.h"
 #include "vo/coarse_tracker.h"
 #include "vo/pixel_selector.h"
@@ -185,6 +191,37 @@ void BM_Frame640x480(benchmark::State& state) {
               {s.ref->camera(0), s.ref->camera(1), s.ref->camera(2), s.ref->camera(3), s.ref->camera(4)}));
 }
 BENCHMARK(BM_Frame640x480)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
+// Reading a camera frame: a rendered 752x480 room frame as the renderer writes it (8-bit grey PNG),
+// decoded by the fast decoder (what ReadGrey uses) and by OpenCV's libpng (the baseline).
+const std::vector<uint8_t>& RoomFramePng() {
+  static std::vector<uint8_t> bytes;
+  if (!bytes.empty()) return bytes;
+  SynthOptions o;
+  o.scene = "room";
+  o.frames = 3;
+  o.width = 752, o.height = 480;
+  const SyntheticSequence seq(o, 2);
+  const std::string path = (std::filesystem::temp_directory_path() / "d3vo_vo_bench_frame.png").string();
+  WriteGrey(path, seq.Render(1, false).left_grey);
+  std::ifstream in(path, std::ios::binary);
+  bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  std::filesystem::remove(path);
+  return bytes;
+}
+
+void BM_DecodePng752x480(benchmark::State& state) {
+  const std::vector<uint8_t>& bytes = RoomFramePng();
+  DecodedPng png;
+  for (auto _ : state) benchmark::DoNotOptimize(DecodePngFast(bytes.data(), bytes.size(), &png));
+}
+BENCHMARK(BM_DecodePng752x480)->Unit(benchmark::kMillisecond)->MinTime(1.0);
+
+void BM_DecodePngLibpng752x480(benchmark::State& state) {
+  const std::vector<uint8_t>& bytes = RoomFramePng();
+  for (auto _ : state) benchmark::DoNotOptimize(cv::imdecode(bytes, cv::IMREAD_UNCHANGED));
+}
+BENCHMARK(BM_DecodePngLibpng752x480)->Unit(benchmark::kMillisecond)->MinTime(1.0);
 
 }  // namespace
 }  // namespace d3vo

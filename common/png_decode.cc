@@ -1,0 +1,146 @@
+#include "common/png_decode.h"
+
+#include <libdeflate.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+
+namespace d3vo {
+namespace {
+
+uint32_t BigEndian32(const uint8_t* p) {
+  return (uint32_t{p[0]} << 24) | (uint32_t{p[1]} << 16) | (uint32_t{p[2]} << 8) | uint32_t{p[3]};
+}
+
+// The PNG specification's Paeth predictor of a pixel byte from its left (a), upper (b) and upper
+// left (c) neighbours, written so that it compiles to conditional moves.
+inline uint8_t Paeth(int a, int b, int c) {
+  const int pa = std::abs(b - c), pb = std::abs(a - c), pc = std::abs(a + b - 2 * c);
+  const int ab = pb < pa ? b : a;
+  const int pab = pb < pa ? pb : pa;
+  return static_cast<uint8_t>(pc < pab ? c : ab);
+}
+
+// Undoes one row's filter: `raw` (its filter bytes after the type byte) into `row`, with `prior`
+// the previous row already unfiltered (zeros for the first). Returns false for an unknown type.
+bool Unfilter(uint8_t type, const uint8_t* raw, const uint8_t* prior, uint8_t* row, size_t n, size_t bpp) {
+  switch (type) {
+    case 0:
+      std::memcpy(row, raw, n);
+      return true;
+    case 1:
+      for (size_t i = 0; i < bpp && i < n; ++i) row[i] = raw[i];
+      for (size_t i = bpp; i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + row[i - bpp]);
+      return true;
+    case 2:
+      for (size_t i = 0; i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + prior[i]);
+      return true;
+    case 3:
+      for (size_t i = 0; i < bpp && i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + (prior[i] >> 1));
+      for (size_t i = bpp; i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + ((row[i - bpp] + prior[i]) >> 1));
+      return true;
+    case 4:
+      for (size_t i = 0; i < bpp && i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + prior[i]);  // a = c = 0.
+      for (size_t i = bpp; i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + Paeth(row[i - bpp], prior[i], prior[i - bpp]));
+      return true;
+    default:
+      return false;
+  }
+}
+
+struct FreeDecompressor {
+  void operator()(libdeflate_decompressor* d) const { libdeflate_free_decompressor(d); }
+};
+
+}  // namespace
+
+bool DecodePngFast(const uint8_t* bytes, size_t size, DecodedPng* out) {
+  static const uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (size < 8 + 25 || !std::equal(kSignature, kSignature + 8, bytes)) return false;
+  // The chunks: IHDR first, the IDAT data gathered, up to IEND; every CRC checked.
+  std::vector<uint8_t> compressed;
+  uint32_t width = 0, height = 0;
+  int bit_depth = 0, colour_type = -1;
+  bool ended = false;
+  size_t at = 8;
+  for (bool first = true; at + 12 <= size; first = false) {
+    const uint32_t length = BigEndian32(bytes + at);
+    if (length > size - at - 12) return false;  // Truncated.
+    const uint8_t* type = bytes + at + 4;
+    const uint8_t* data = type + 4;
+    if (libdeflate_crc32(0, type, length + 4) != BigEndian32(data + length)) return false;
+    if (first) {
+      if (std::memcmp(type, "IHDR", 4) != 0 || length != 13) return false;
+      width = BigEndian32(data), height = BigEndian32(data + 4);
+      bit_depth = data[8], colour_type = data[9];
+      // Compression and filter method 0 are the only ones defined; interlacing is left to others.
+      if (data[10] != 0 || data[11] != 0 || data[12] != 0) return false;
+    } else if (std::memcmp(type, "IDAT", 4) == 0) {
+      compressed.insert(compressed.end(), data, data + length);
+    } else if (std::memcmp(type, "IEND", 4) == 0) {
+      ended = true;
+      break;
+    } else if (std::memcmp(type, "PLTE", 4) == 0) {
+      return false;
+    }
+    at += 12 + size_t{length};
+  }
+  if (!ended || compressed.empty() || width == 0 || height == 0) return false;
+  int channels = 0;
+  switch (colour_type) {
+    case 0: channels = 1; break;  // Grey.
+    case 2: channels = 3; break;  // RGB.
+    case 6: channels = 4; break;  // RGBA.
+    default: return false;        // Palette, grey + alpha.
+  }
+  if (bit_depth != 8 && bit_depth != 16) return false;
+  const size_t bpp = static_cast<size_t>(channels) * static_cast<size_t>(bit_depth / 8);
+  const uint64_t row_bytes = uint64_t{width} * bpp;
+  const uint64_t raw_bytes = uint64_t{height} * (row_bytes + 1);
+  if (raw_bytes > (uint64_t{1} << 34)) return false;  // (Callers check the size before; this bounds it.)
+
+  thread_local std::unique_ptr<libdeflate_decompressor, FreeDecompressor> decompressor(
+      libdeflate_alloc_decompressor());
+  if (!decompressor) return false;
+  std::vector<uint8_t> raw(static_cast<size_t>(raw_bytes));
+  size_t inflated = 0;
+  if (libdeflate_zlib_decompress(decompressor.get(), compressed.data(), compressed.size(), raw.data(), raw.size(),
+                                 &inflated) != LIBDEFLATE_SUCCESS ||
+      inflated != raw.size()) {
+    return false;
+  }
+
+  out->width = static_cast<int>(width), out->height = static_cast<int>(height);
+  out->channels = channels, out->bit_depth = bit_depth;
+  const size_t n = static_cast<size_t>(row_bytes);
+  out->pixels.assign(static_cast<size_t>(height) * n, 0);
+  const std::vector<uint8_t> zeros(n, 0);
+  for (size_t y = 0; y < height; ++y) {
+    const uint8_t* line = raw.data() + y * (n + 1);
+    uint8_t* row = out->pixels.data() + y * n;
+    const uint8_t* prior = y > 0 ? row - n : zeros.data();
+    if (!Unfilter(line[0], line + 1, prior, row, n, bpp)) return false;
+  }
+  // OpenCV's conventions: native-order 16-bit samples (PNG stores them big-endian), B and R swapped.
+  uint8_t* p = out->pixels.data();
+  const size_t samples = out->pixels.size() / static_cast<size_t>(bit_depth / 8);
+#if __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+  if (bit_depth == 16) {
+    for (size_t i = 0; i < samples; ++i) std::swap(p[2 * i], p[2 * i + 1]);
+  }
+#else
+  (void)samples;
+#endif
+  if (channels >= 3) {
+    const size_t sample = static_cast<size_t>(bit_depth / 8);
+    for (size_t i = 0; i < static_cast<size_t>(width) * height; ++i) {
+      uint8_t* px = p + i * bpp;
+      for (size_t k = 0; k < sample; ++k) std::swap(px[k], px[2 * sample + k]);
+    }
+  }
+  return true;
+}
+
+}  // namespace d3vo
