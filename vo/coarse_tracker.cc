@@ -16,6 +16,11 @@ void TrackerOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "levels", levels, 0, 12);
   CheckOption(!max_iterations.empty(), prefix, "max_iterations", "[]", "one count per level (finest first)");
   for (int n : max_iterations) CheckOption(n >= 0, prefix, "max_iterations", Json(n).dump(), "non-negative counts");
+  CheckOption(!coarse_pattern_pixels.empty(), prefix, "coarse_pattern_pixels", "[]",
+              "one count per level above the finest (8, 5 or 1)");
+  for (int n : coarse_pattern_pixels) {
+    CheckOption(n == 8 || n == 5 || n == 1, prefix, "coarse_pattern_pixels", Json(n).dump(), "8, 5 or 1");
+  }
   CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
   CheckRange(prefix, "min_step", min_step, 0.0, 1.0);
   CheckRange(prefix, "huber", huber, 0.1, 255.0);
@@ -135,6 +140,16 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
       cell.count += 1;
       if (p.uncertainty >= 0) cell.sigma += p.uncertainty, cell.with_sigma += 1;
     }
+    // The pattern pixels this level samples (vo/photometric.h's order; 4 is the centre).
+    std::vector<int> pattern;
+    const int wanted =
+        l == 0 ? kPatternSize
+               : options_.coarse_pattern_pixels[std::min<size_t>(l - 1, options_.coarse_pattern_pixels.size() - 1)];
+    for (int k = 0; k < kPatternSize; ++k) {
+      const int dx = kPattern[k][0], dy = kPattern[k][1];
+      const bool centre = dx == 0 && dy == 0, cross = std::abs(dx) + std::abs(dy) == 2 && (dx == 0 || dy == 0);
+      if (wanted == kPatternSize || centre || (wanted == 5 && cross)) pattern.push_back(k);
+    }
     LevelArrays& a = arrays_[l];
     const auto add = [&](double x, double y, double idepth, bool deep_weight, double deep) {
       Vec3f sample;
@@ -157,8 +172,7 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
         const bool deep_weight = options_.uncertainty_alpha > 0 && cell.with_sigma > 0;
         const double deep =
             deep_weight ? UncertaintyWeight(cell.sigma / cell.with_sigma, options_.uncertainty_alpha) : 0;
-        for (const auto& offset : kPattern)
-          add(uv.x() + offset[0], uv.y() + offset[1], cell.idepth / n, deep_weight, deep);
+        for (const int k : pattern) add(uv.x() + kPattern[k][0], uv.y() + kPattern[k][1], cell.idepth / n, deep_weight, deep);
       }
       continue;
     }
@@ -175,8 +189,8 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
     std::vector<Covered> grid(static_cast<size_t>(w) * h);
     std::vector<int> covered;
     for (const auto& [key, cell] : cells) {
-      for (const auto& offset : kPattern) {
-        const int x = key.first + offset[0], y = key.second + offset[1];
+      for (const int k : pattern) {
+        const int x = key.first + kPattern[k][0], y = key.second + kPattern[k][1];
         if (x < 0 || y < 0 || x >= w || y >= h) continue;
         Covered& px = grid[static_cast<size_t>(x) * h + y];
         if (px.count == 0) covered.push_back(x * h + y);

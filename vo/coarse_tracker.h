@@ -33,6 +33,15 @@ struct TrackerOptions {
   // over each pixel): sample each pixel they cover once, with the mean inverse depth of the points
   // covering it (DSO's coarse depth maps). false: every point keeps its 8 pattern pixels there.
   bool merge_coarse_pixels = true;
+  // How many pixels of each point's pattern the levels above the finest use, level 1 first (the
+  // last repeats): 8 (the whole pattern), 5 (the centre and the four at distance 2) or 1 (the
+  // centre: DSO's coarse tracking). The finest level always uses the whole pattern, as the window
+  // does. Measured: 5 keeps 8's convergence basin from rest (road 2.7 m, room 13 cm) and its
+  // accuracy on the six VO speed sequences (exact depth: ATE equal or lower on each) at 2-5% less
+  // CPU; the centre alone at level 2 and above (0.6-0.7x the tracking time) loses the basin's outer
+  // part (road 2.7 m, room 11-13 cm no longer found), and with it a test's wrong motion hypothesis
+  // once won the first frame.
+  std::vector<int> coarse_pattern_pixels = {5};
   // D3VO's deep-pose prior factor (the predictor's pose composed with the previous frame's
   // estimate, TrackPrior): weight of its normalized cost 1/2 e^T Lambda e against the photometric
   // cost normalized by residual_sigma^2 (0: no prior).
@@ -58,6 +67,7 @@ struct TrackerOptions {
     v("uncertainty_alpha", uncertainty_alpha);
     v("lambda", lambda);
     v("merge_coarse_pixels", merge_coarse_pixels);
+    v("coarse_pattern_pixels", coarse_pattern_pixels);
     v("pose_prior_weight", pose_prior_weight);
     v("residual_sigma", residual_sigma);
     v("affine_prior", affine_prior);

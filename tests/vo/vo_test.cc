@@ -3,9 +3,11 @@
 #include <Eigen/Eigenvalues>
 #include <cmath>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <random>
 
+#include "common/error.h"
 #include "tests/test_util.h"
 #include "tests/vo/analytic_image.h"
 #include "tools/synth/sequence.h"
@@ -281,6 +283,7 @@ TEST(CoarseTracker, CoarseLevelsSampleEachCoveredPixelOnce) {
   const int coarsest = p.ref->num_levels() - 1;
   const int pixels = p.ref->level(coarsest).width() * p.ref->level(coarsest).height();
   TrackerOptions merged, unmerged;
+  merged.coarse_pattern_pixels = unmerged.coarse_pattern_pixels = {8};
   unmerged.merge_coarse_pixels = false;
   CoarseTracker a(merged), b(unmerged);
   a.SetReference(p.ref, points);
@@ -293,6 +296,62 @@ TEST(CoarseTracker, CoarseLevelsSampleEachCoveredPixelOnce) {
   EXPECT_EQ(count(a, 0), count(b, 0));
   // At the reference itself (no motion) every sampled pixel matches exactly.
   EXPECT_NEAR(a.Linearize(*p.ref, coarsest, SE3(), AffineBrightness(), false).cost, 0.0, 1e-6);
+}
+
+// coarse_pattern_pixels: each point samples 8, 5 or 1 pixels of its pattern at the levels above the
+// finest (unmerged, the counts are exactly in that ratio but for pixels that fall off the image);
+// the finest level keeps the whole pattern whatever it says.
+TEST(CoarseTracker, CoarseLevelsSampleTheConfiguredPartOfThePattern) {
+  const RenderedPair p = Render("road", 10, 11, 4);
+  const std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
+  std::map<int, std::vector<int>> counts;  // Pixels per point -> residuals per level.
+  for (const int n : {8, 5, 1}) {
+    TrackerOptions o;
+    o.merge_coarse_pixels = false;
+    o.coarse_pattern_pixels = {n};
+    CoarseTracker t(o);
+    t.SetReference(p.ref, points);
+    for (int level = 0; level < p.ref->num_levels(); ++level) {
+      counts[n].push_back(t.Linearize(*p.ref, level, SE3(), AffineBrightness(), false).residuals);
+    }
+  }
+  EXPECT_EQ(counts[5][0], counts[8][0]);
+  EXPECT_EQ(counts[1][0], counts[8][0]);
+  for (int level = 1; level < p.ref->num_levels(); ++level) {
+    SCOPED_TRACE(level);
+    EXPECT_NEAR(counts[5][level], counts[8][level] * 5.0 / 8.0, 0.03 * counts[8][level]);
+    EXPECT_NEAR(counts[1][level], counts[8][level] / 8.0, 0.03 * counts[8][level]);
+  }
+  // One count per level, the last repeating: {5, 1} is 5 at level 1 and 1 above.
+  TrackerOptions o;
+  o.merge_coarse_pixels = false;
+  o.coarse_pattern_pixels = {5, 1};
+  CoarseTracker t(o);
+  t.SetReference(p.ref, points);
+  EXPECT_EQ(t.Linearize(*p.ref, 1, SE3(), AffineBrightness(), false).residuals, counts[5][1]);
+  EXPECT_EQ(t.Linearize(*p.ref, 2, SE3(), AffineBrightness(), false).residuals, counts[1][2]);
+  o.coarse_pattern_pixels = {3};
+  EXPECT_THROW(o.Check("tracker"), ConfigError);
+}
+
+// The default coarse pattern (5 pixels) keeps the whole pattern's convergence basin: from rest it
+// finds a road motion of 2.7 m and a room motion of 13 cm, as 8 pixels do. (With the centre alone
+// at level 2 and above, measured: the basin ends below 2.7 m on the road and at 11 cm in the room.)
+TEST(CoarseTracker, TheDefaultCoarsePatternKeepsTheConvergenceBasin) {
+  for (const auto& [scene, cur] : {std::pair<std::string, size_t>{"road", 13}, {"room", 18}}) {
+    const RenderedPair p = Render(scene, 10, cur, 4);
+    const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+    for (const std::vector<int>& pattern : {std::vector<int>{8}, TrackerOptions().coarse_pattern_pixels}) {
+      TrackerOptions o;
+      o.coarse_pattern_pixels = pattern;
+      CoarseTracker tracker(o);
+      tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
+      const TrackResult r = tracker.Track(*p.cur, {SE3()});
+      ASSERT_EQ(r.status, TrackResult::Status::kOk) << scene << ": " << r.reason;
+      EXPECT_LT((r.cur_from_ref * truth.inverse()).translation().norm(), 0.05 * truth.translation().norm())
+          << scene << ", " << pattern.front() << " pixels, moved " << truth.translation().norm() << " m";
+    }
+  }
 }
 
 TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks("road", 10, 11, 0.01, 0.05); }
