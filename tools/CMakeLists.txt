@@ -10,6 +10,7 @@ target_include_directories(d3vo_eval SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_eval PUBLIC d3vo_common PRIVATE ${OpenCV_LIBS})
 
 add_library(d3vo_tools STATIC
+  colour_maps.cc
   command.cc
   commands.cc
   depth_maps.cc
@@ -26,5 +27,27 @@ target_compile_definitions(d3vo_tools PRIVATE D3VO_VERSION="${PROJECT_VERSION}")
 target_include_directories(d3vo_tools SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_tools PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_infer d3vo_train d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
 
+# `d3vo` without libtorch (it starts 4x faster); the commands that need libtorch run in d3vo-torch,
+# built beside it, which `d3vo` hands their command lines to (torch_binary.h).
+add_library(d3vo_tools_lite STATIC
+  colour_maps.cc
+  command.cc
+  commands.cc
+  eval_odom_command.cc
+  info_command.cc
+  synth_command.cc
+  torch_binary.cc
+  vo_command.cc
+)
+target_include_directories(d3vo_tools_lite PUBLIC ${D3VO_ROOT})
+target_compile_definitions(d3vo_tools_lite PRIVATE D3VO_LITE=1 D3VO_VERSION="${PROJECT_VERSION}")
+target_include_directories(d3vo_tools_lite SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(d3vo_tools_lite PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
+
+add_executable(d3vo-torch main.cc)
+target_link_libraries(d3vo-torch PRIVATE d3vo_tools d3vo_train)
+
 add_executable(d3vo main.cc)
-target_link_libraries(d3vo PRIVATE d3vo_tools d3vo_train)
+target_compile_definitions(d3vo PRIVATE D3VO_LITE=1)
+target_link_libraries(d3vo PRIVATE d3vo_tools_lite)
+add_dependencies(d3vo d3vo-torch)

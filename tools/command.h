@@ -42,6 +42,13 @@ struct Command {
   std::function<int(const CommonFlags&)> run;
 };
 
+// The commands that need libtorch run in the d3vo-torch binary (tools/torch_binary.h); `d3vo`
+// itself lists them with these summaries.
+inline constexpr char kTrainSummary[] = "Train DepthNet and PoseNet on stereo video";
+inline constexpr char kExportSummary[] = "Export a checkpoint as a model file";
+inline constexpr char kInferSummary[] = "Predict depth and uncertainty maps for images";
+inline constexpr char kEvalDepthSummary[] = "Evaluate predicted depth against ground truth";
+
 // A CLI11 check: the flag's value is a finite number in [min, max] (CLI::Range lets NaN through).
 CLI::Validator FiniteNumber(double min, double max);
 

@@ -8,6 +8,7 @@
 #include "common/trajectory.h"
 #include "tools/command.h"
 #include "tools/odometry_metrics.h"
+#include "tools/torch_binary.h"
 
 namespace d3vo {
 namespace {
@@ -83,6 +84,23 @@ Command DemoCommand() {
 }
 
 }  // namespace
+
+#ifdef D3VO_LITE
+// The libtorch commands, as this binary lists them: main hands their command lines to d3vo-torch
+// before parsing (tools/torch_binary.h); should one get here, it goes there too.
+Command InTorchBinary(const std::string& name, const std::string& summary) {
+  Command command;
+  command.name = name;
+  command.summary = summary;
+  command.add_flags = [](CLI::App* app) { app->allow_extras(); };
+  command.run = [](const CommonFlags&) -> int { RunInTorchBinary(); };
+  return command;
+}
+Command TrainCommand() { return InTorchBinary("train", kTrainSummary); }
+Command ExportCommand() { return InTorchBinary("export", kExportSummary); }
+Command InferCommand() { return InTorchBinary("infer", kInferSummary); }
+Command EvalDepthCommand() { return InTorchBinary("eval-depth", kEvalDepthSummary); }
+#endif
 
 std::vector<Command> AllCommands() {
   return {

@@ -658,7 +658,7 @@ Command EvalDepthCommand() {
   auto f = std::make_shared<EvalDepthFlags>();
   Command command;
   command.name = "eval-depth";
-  command.summary = "Evaluate predicted depth against ground truth";
+  command.summary = kEvalDepthSummary;
   command.add_flags = [f](CLI::App* app) {
     app->add_option("data", f->data, "KITTI raw root (with --split) or a dataset folder");
     app->add_option("--split", f->split, "Split file (e.g. splits/eigen/test_files.txt): velodyne ground truth");

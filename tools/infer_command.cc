@@ -154,7 +154,7 @@ Command InferCommand() {
   auto f = std::make_shared<InferFlags>();
   Command command;
   command.name = "infer";
-  command.summary = "Predict depth and uncertainty maps for images";
+  command.summary = kInferSummary;
   command.add_flags = [f](CLI::App* app) {
     app->add_option("input", f->input, "An image, a folder of images, or a dataset folder")->required();
     app->add_option("--model", f->model, "Model file (d3vo export)")->required();

@@ -10,7 +10,11 @@
 #include "common/logging.h"
 #include "common/malloc_tuning.h"
 #include "tools/command.h"
+#ifdef D3VO_LITE
+#include "tools/torch_binary.h"
+#else
 #include "train/torch_runtime.h"
+#endif
 
 namespace {
 
@@ -29,6 +33,21 @@ std::string CommandList(const std::vector<d3vo::Command>& commands) {
 }  // namespace
 
 int main(int argc, char** argv) {
+#ifdef D3VO_LITE
+  // What needs libtorch runs in d3vo-torch (tools/torch_binary.h), before anything else happens here.
+  d3vo::RememberCommandLine(argc, argv);
+  if (d3vo::NeedsTorch(argc, argv)) {
+    try {
+      d3vo::RunInTorchBinary();
+    } catch (const d3vo::NotImplementedError& e) {
+      std::cerr << "d3vo " << argv[1] << ": " << e.what() << "\n";
+      return kExitNotBuilt;
+    } catch (const std::exception& e) {
+      std::cerr << "d3vo " << argv[1] << ": " << e.what() << "\n";
+      return kExitInternal;
+    }
+  }
+#endif
   d3vo::KeepLargeAllocationsMapped();
 
   const std::vector<d3vo::Command> commands = d3vo::AllCommands();
@@ -86,8 +105,10 @@ int main(int argc, char** argv) {
   flags.threads_given = subcommands[chosen]->get_option("--threads")->count() > 0;
   if (flags.verbose) d3vo::SetLogLevel(d3vo::LogLevel::kDebug);
   try {
+#ifndef D3VO_LITE
     d3vo::ConfigureTorchThreads(flags.threads);
     d3vo::RequireDevice(flags.device);
+#endif
     return command.run(flags);
   } catch (const d3vo::InterruptedError& e) {
     std::cerr << "d3vo " << command.name << ": " << d3vo::WithoutLocation(e) << "\n";

@@ -167,7 +167,7 @@ Command TrainCommand() {
   auto train = std::make_shared<TrainFlags>();
   Command command;
   command.name = "train";
-  command.summary = "Train DepthNet and PoseNet on stereo video";
+  command.summary = kTrainSummary;
   command.add_flags = [train](CLI::App* app) {
     app->add_option("data", train->data, "Dataset folder (KITTI raw / odometry, EuRoC, d3vo synth output)");
     app->add_option("--loss", train->loss, "Loss preset: baseline | ab | uncer | full (default: full)")
@@ -182,7 +182,7 @@ Command ExportCommand() {
   auto checkpoint = std::make_shared<std::string>();
   Command command;
   command.name = "export";
-  command.summary = "Export a checkpoint as a model file";
+  command.summary = kExportSummary;
   command.add_flags = [checkpoint](CLI::App* app) {
     app->add_option("checkpoint", *checkpoint, "A training run folder or its checkpoint.pt")->required();
   };

@@ -18,8 +18,11 @@
 #include "common/lie.h"
 #include "common/logging.h"
 #include "common/trajectory.h"
+#ifndef D3VO_LITE
 #include "infer/depth_model.h"
+#endif
 #include "tools/command.h"
+#include "tools/torch_binary.h"
 #include "vo/oracle_predictor.h"
 #include "vo/system.h"
 
@@ -261,11 +264,17 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
   std::string depth = options.depth;
   if (depth == "auto") depth = !options.model.empty() ? "model" : gt ? "ground-truth" : "stereo";
+#ifndef D3VO_LITE
   std::unique_ptr<DepthModel> model;
+#endif
   if (depth == "model") {
+#ifdef D3VO_LITE
+    RunInTorchBinary();  // The network runs in the libtorch binary: the same command line there.
+#else
     D3VO_CHECK_AS(ConfigError, !options.model.empty(), "depth = model needs --model MODEL.d3vo");
     model = std::make_unique<DepthModel>(options.model, flags.device);
     predictor = std::make_unique<ModelPredictor>(*model, data->Rig().left().fx());
+#endif
   } else if (depth == "oracle") {
     D3VO_CHECK_AS(DataError, gt.has_value(),
                   data->root() << " has no synthetic ground_truth/ folder: the oracle is built from it");

@@ -184,6 +184,36 @@ TEST(Cli, CudaOnACpuBuildIsAClearError) {
   EXPECT_NE(result.output.find("--device cuda"), std::string::npos) << result.output;
 }
 
+// `d3vo` starts without libtorch; what needs it runs in d3vo-torch beside it, on the same command
+// line, whether the model comes as --model or only in a --config file.
+TEST(Cli, TheLibtorchCommandsRunInD3voTorch) {
+  const fs::path binary(D3VO_BINARY);
+  ASSERT_TRUE(fs::exists(binary.parent_path() / "d3vo-torch"));
+  FILE* ldd = popen(("ldd " + binary.string() + " 2>&1").c_str(), "r");
+  ASSERT_NE(ldd, nullptr);
+  std::string libraries;
+  std::array<char, 4096> buffer;
+  while (fgets(buffer.data(), buffer.size(), ldd)) libraries += buffer.data();
+  pclose(ldd);
+  EXPECT_NE(libraries.find("libopencv_core"), std::string::npos) << libraries;  // ldd did run.
+  EXPECT_EQ(libraries.find("libtorch"), std::string::npos) << "d3vo links libtorch:\n" << libraries;
+  // Each libtorch command answers with its own help (d3vo-torch's).
+  for (const std::string command : {"train", "export", "infer", "eval-depth"}) {
+    const RunResult help = RunD3vo(command + " --help");
+    EXPECT_EQ(help.exit_code, 0) << command << ": " << help.output;
+    EXPECT_NE(help.output.find("Usage: d3vo " + command), std::string::npos) << help.output;
+  }
+  D3VO_REQUIRE_SAMPLE_DATA();
+  const testing::TempDir dir;
+  dir.Write("model.json", "{\"model\": \"" + dir.path() + "/missing.d3vo\"}");
+  for (const std::string how : {"--model " + dir.path() + "/missing.d3vo", "--config " + dir.path() + "/model.json"}) {
+    const RunResult vo = RunD3vo("vo " + KittiSample() + " " + how + " --out " + dir.path() + "/vo");
+    EXPECT_EQ(vo.exit_code, 3) << how << ": " << vo.output;
+    EXPECT_NE(vo.output.find("missing.d3vo does not exist"), std::string::npos) << vo.output;
+    EXPECT_FALSE(fs::exists(dir.path() + "/vo/poses.txt"));
+  }
+}
+
 // A 1 km KITTI-format drive and an estimate with 1% scale error.
 void WriteDrive(const testing::TempDir& dir, const std::string& est_name, const std::string& gt_name, double scale) {
   std::string gt, est;
