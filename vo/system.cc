@@ -662,7 +662,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     last_was_keyframe_ = job.keyframe;
     if (job.keyframe && chain_valid_ && options_.window.pose_factor_weight > 0) {
       PoseFactor f;
-      f.first_id = reference_id_, f.second_id = static_cast<int>(stats.index);
+      // The chain starts at the latest keyframe decided (not yet the reference while pending).
+      f.first_id = pending ? pending_keyframe_ : reference_id_, f.second_id = static_cast<int>(stats.index);
       f.second_from_first = chain_, f.information = chain_information_;
       job.pose_factor = f;
       stats.pose_factor = true;
