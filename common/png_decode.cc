@@ -15,12 +15,15 @@ uint32_t BigEndian32(const uint8_t* p) {
 }
 
 // The PNG specification's Paeth predictor of a pixel byte from its left (a), upper (b) and upper
-// left (c) neighbours, written so that it compiles to conditional moves.
+// left (c) neighbours: a if pa <= pb and pa <= pc, else b if pb <= pc, else c. Selected with masks,
+// not branches: on camera images the choice is close to random, and with one byte per pixel every
+// byte waits for the one before it, so a mispredicted branch stalls the whole row.
 inline uint8_t Paeth(int a, int b, int c) {
   const int pa = std::abs(b - c), pb = std::abs(a - c), pc = std::abs(a + b - 2 * c);
-  const int ab = pb < pa ? b : a;
-  const int pab = pb < pa ? pb : pa;
-  return static_cast<uint8_t>(pc < pab ? c : ab);
+  const int not_a = -static_cast<int>((pb < pa) | (pc < pa));
+  const int use_c = -static_cast<int>(pc < pb);
+  const int bc = (b & ~use_c) | (c & use_c);
+  return static_cast<uint8_t>((a & ~not_a) | (bc & not_a));
 }
 
 // Undoes one row's filter: `raw` (its filter bytes after the type byte) into `row`, with `prior`
