@@ -182,6 +182,29 @@ std::vector<TrackPoint> PointsWithTrueDepth(const Frame& frame, const GreyImage&
   return points;
 }
 
+// A frame's levels hold the image and exactly ComputeGradients' gradients, borders included (one
+// pass of its own computes them), also for one-pixel-wide and one-row images.
+TEST(Frame, LevelsHoldTheImageAndComputeGradientsValues) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> grey(0.0f, 255.0f);
+  for (const auto& [w, h] : {std::pair<int, int>{37, 23}, {1, 9}, {9, 1}}) {
+    GreyImage image(w, h);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) image.at(x, y) = grey(rng);
+    const Frame frame(0, 0.0, image, {PinholeCamera(20, 20, w / 2.0, h / 2.0, w, h)});
+    GreyImage gx, gy;
+    ComputeGradients(image, &gx, &gy);
+    const GradientImage& level = frame.level(0);
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        ASSERT_EQ(level.at(x, y, 0), image.at(x, y)) << w << "x" << h << " at " << x << "," << y;
+        ASSERT_EQ(level.at(x, y, 1), gx.at(x, y)) << w << "x" << h << " at " << x << "," << y;
+        ASSERT_EQ(level.at(x, y, 2), gy.at(x, y)) << w << "x" << h << " at " << x << "," << y;
+      }
+    }
+  }
+}
+
 TEST(PixelSelector, ReachesTheTargetAndSpreadsOverTheImage) {
   const RenderedPair p = Render("road", 0, 1, 4);
   PixelSelectorOptions o;
