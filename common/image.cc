@@ -50,18 +50,37 @@ bool SampleBilinear(const GreyImage& image, double x, double y, float* value, Ve
   return true;
 }
 
-void ComputeGradients(const GreyImage& image, GreyImage* gx, GreyImage* gy) {
-  const int w = image.width();
-  const int h = image.height();
-  *gx = GreyImage(w, h);
-  *gy = GreyImage(w, h);
+Image<3> WithGradients(const GreyImage& image) {
+  const int w = image.width(), h = image.height();
+  Image<3> out(w, h);
   for (int y = 0; y < h; ++y) {
     const int ym = std::max(y - 1, 0), yp = std::min(y + 1, h - 1);
-    for (int x = 0; x < w; ++x) {
-      const int xm = std::max(x - 1, 0), xp = std::min(x + 1, w - 1);
-      gx->at(x, y) = (xp > xm) ? (image.at(xp, y) - image.at(xm, y)) / (xp - xm) : 0.0f;
-      gy->at(x, y) = (yp > ym) ? (image.at(x, yp) - image.at(x, ym)) / (yp - ym) : 0.0f;
+    // x 0.5 halves exactly as a division by 2 would; no division per pixel.
+    const float inv_dy = yp - ym == 2 ? 0.5f : yp > ym ? 1.0f : 0.0f;
+    const float *r = image.row(y), *rm = image.row(ym), *rp = image.row(yp);
+    float* o = out.row(y);
+    const auto put = [&](int x, float gx) {
+      o[3 * x] = r[x];
+      o[3 * x + 1] = gx;
+      o[3 * x + 2] = (rp[x] - rm[x]) * inv_dy;
+    };
+    if (w == 1) {
+      put(0, 0.0f);
+      continue;
     }
+    put(0, r[1] - r[0]);
+    for (int x = 1; x + 1 < w; ++x) put(x, (r[x + 1] - r[x - 1]) * 0.5f);
+    put(w - 1, r[w - 1] - r[w - 2]);
+  }
+  return out;
+}
+
+void ComputeGradients(const GreyImage& image, GreyImage* gx, GreyImage* gy) {
+  const Image<3> all = WithGradients(image);
+  *gx = GreyImage(image.width(), image.height());
+  *gy = GreyImage(image.width(), image.height());
+  for (int y = 0; y < image.height(); ++y) {
+    for (int x = 0; x < image.width(); ++x) gx->at(x, y) = all.at(x, y, 1), gy->at(x, y) = all.at(x, y, 2);
   }
 }
 

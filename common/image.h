@@ -58,6 +58,9 @@ bool SampleBilinear(const GreyImage& image, double x, double y, float* value, Ve
 
 // Central-difference gradients (one-sided at the border): gx(x,y) = (I(x+1,y) - I(x-1,y)) / 2.
 void ComputeGradients(const GreyImage& image, GreyImage* gx, GreyImage* gy);
+// The same gradients interleaved with the image, (I, dI/dx, dI/dy) per pixel, in one pass (the VO's
+// pyramid levels).
+Image<3> WithGradients(const GreyImage& image);
 
 // Luminance (ITU-R BT.601: 0.299 R + 0.587 G + 0.114 B), scaled by `scale`.
 GreyImage RgbToGrey(const RgbImage& rgb, float scale = 1.0f);

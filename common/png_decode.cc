@@ -46,7 +46,8 @@ bool Unfilter(uint8_t type, const uint8_t* raw, const uint8_t* prior, uint8_t* r
       return true;
     case 4:
       for (size_t i = 0; i < bpp && i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + prior[i]);  // a = c = 0.
-      for (size_t i = bpp; i < n; ++i) row[i] = static_cast<uint8_t>(raw[i] + Paeth(row[i - bpp], prior[i], prior[i - bpp]));
+      for (size_t i = bpp; i < n; ++i)
+        row[i] = static_cast<uint8_t>(raw[i] + Paeth(row[i - bpp], prior[i], prior[i - bpp]));
       return true;
     default:
       return false;
@@ -91,21 +92,16 @@ bool DecodePngFast(const uint8_t* bytes, size_t size, DecodedPng* out) {
     at += 12 + size_t{length};
   }
   if (!ended || compressed.empty() || width == 0 || height == 0) return false;
-  int channels = 0;
-  switch (colour_type) {
-    case 0: channels = 1; break;  // Grey.
-    case 2: channels = 3; break;  // RGB.
-    case 6: channels = 4; break;  // RGBA.
-    default: return false;        // Palette, grey + alpha.
-  }
+  // Grey, RGB, RGBA; not palette (3) or grey + alpha (4).
+  const int channels = colour_type == 0 ? 1 : colour_type == 2 ? 3 : colour_type == 6 ? 4 : 0;
+  if (channels == 0) return false;
   if (bit_depth != 8 && bit_depth != 16) return false;
   const size_t bpp = static_cast<size_t>(channels) * static_cast<size_t>(bit_depth / 8);
   const uint64_t row_bytes = uint64_t{width} * bpp;
   const uint64_t raw_bytes = uint64_t{height} * (row_bytes + 1);
   if (raw_bytes > (uint64_t{1} << 34)) return false;  // (Callers check the size before; this bounds it.)
 
-  thread_local std::unique_ptr<libdeflate_decompressor, FreeDecompressor> decompressor(
-      libdeflate_alloc_decompressor());
+  thread_local std::unique_ptr<libdeflate_decompressor, FreeDecompressor> decompressor(libdeflate_alloc_decompressor());
   if (!decompressor) return false;
   std::vector<uint8_t> raw(static_cast<size_t>(raw_bytes));
   size_t inflated = 0;

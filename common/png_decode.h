@@ -14,8 +14,8 @@ namespace d3vo {
 // `channels` interleaved samples, colour as B, G, R (A), 16-bit samples in native byte order.
 struct DecodedPng {
   int width = 0, height = 0;
-  int channels = 0;    // 1 (grey), 3 (BGR) or 4 (BGRA).
-  int bit_depth = 0;   // 8 or 16.
+  int channels = 0;             // 1 (grey), 3 (BGR) or 4 (BGRA).
+  int bit_depth = 0;            // 8 or 16.
   std::vector<uint8_t> pixels;  // height rows of width * channels * bit_depth / 8 bytes.
 };
 

@@ -32,10 +32,6 @@ bool NeedsTorch(int argc, char** argv) {
     const std::string a = argv[i];
     const std::string next = i + 1 < argc ? argv[i + 1] : "";
     if (a == "--model" || a.rfind("--model=", 0) == 0) return true;
-    // --set model=... or --set depth=model (the vo command's own options).
-    if (a == "--set" && (next.rfind("model=", 0) == 0 || next == "depth=model" || next == "depth=\"model\"")) {
-      return true;
-    }
     if (a == "--device" && !next.empty() && next != "cpu") return true;
     if (a.rfind("--device=", 0) == 0 && a != "--device=cpu") return true;
   }

@@ -10,9 +10,9 @@ namespace d3vo {
 // Keeps the command line for RunInTorchBinary (main calls it first).
 void RememberCommandLine(int argc, char** argv);
 
-// Whether the command line asks for what only d3vo-torch has (a command that needs libtorch, a
-// model for vo, a --device other than cpu). A model named only in a --config file is found later,
-// by the command (vo_command.cc), which then calls RunInTorchBinary itself.
+// Whether the command line asks for what only d3vo-torch has (a command that needs libtorch,
+// --model, a --device other than cpu). A model that only the resolved options name (--config,
+// --set) is found by the vo command itself (vo_command.cc), which then calls RunInTorchBinary.
 bool NeedsTorch(int argc, char** argv);
 
 // Replaces this process with d3vo-torch (the file beside this executable), same arguments. Throws

@@ -172,7 +172,9 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
         const bool deep_weight = options_.uncertainty_alpha > 0 && cell.with_sigma > 0;
         const double deep =
             deep_weight ? UncertaintyWeight(cell.sigma / cell.with_sigma, options_.uncertainty_alpha) : 0;
-        for (const int k : pattern) add(uv.x() + kPattern[k][0], uv.y() + kPattern[k][1], cell.idepth / n, deep_weight, deep);
+        for (const int k : pattern) {
+          add(uv.x() + kPattern[k][0], uv.y() + kPattern[k][1], cell.idepth / n, deep_weight, deep);
+        }
       }
       continue;
     }

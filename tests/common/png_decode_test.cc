@@ -45,8 +45,8 @@ cv::Mat TestImage(int type, int width, int height, uint32_t seed) {
 
 std::vector<uint8_t> Encode(const cv::Mat& m, int compression, int strategy) {
   std::vector<uint8_t> bytes;
-  EXPECT_TRUE(cv::imencode(".png", m, bytes, {cv::IMWRITE_PNG_COMPRESSION, compression, cv::IMWRITE_PNG_STRATEGY,
-                                              strategy}));
+  EXPECT_TRUE(
+      cv::imencode(".png", m, bytes, {cv::IMWRITE_PNG_COMPRESSION, compression, cv::IMWRITE_PNG_STRATEGY, strategy}));
   return bytes;
 }
 

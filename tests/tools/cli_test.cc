@@ -206,7 +206,7 @@ TEST(Cli, TheLibtorchCommandsRunInD3voTorch) {
   D3VO_REQUIRE_SAMPLE_DATA();
   const testing::TempDir dir;
   dir.Write("model.json", "{\"model\": \"" + dir.path() + "/missing.d3vo\"}");
-  for (const std::string how : {"--model " + dir.path() + "/missing.d3vo", "--config " + dir.path() + "/model.json"}) {
+  for (const std::string& how : {"--model " + dir.path() + "/missing.d3vo", "--config " + dir.path() + "/model.json"}) {
     const RunResult vo = RunD3vo("vo " + KittiSample() + " " + how + " --out " + dir.path() + "/vo");
     EXPECT_EQ(vo.exit_code, 3) << how << ": " << vo.output;
     EXPECT_NE(vo.output.find("missing.d3vo does not exist"), std::string::npos) << vo.output;
