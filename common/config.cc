@@ -144,4 +144,11 @@ void CheckOneOf(const std::string& prefix, const char* key, const std::string& v
   CheckOption(ok, prefix, key, "'" + value + "'", "one of " + list);
 }
 
+void CheckModelInputSize(const std::string& prefix, const char* key, const std::vector<int>& size) {
+  const bool ok = size.empty() || (size.size() == 2 && size[0] > 0 && size[1] > 0 && size[0] % 32 == 0 &&
+                                   size[1] % 32 == 0 && size[0] <= 8192 && size[1] <= 8192);
+  CheckOption(ok, prefix, key, Json(size).dump(),
+              "[] (the model's own size) or [width, height], positive multiples of 32 up to 8192");
+}
+
 }  // namespace d3vo

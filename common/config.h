@@ -218,5 +218,7 @@ void CheckRange(const std::string& prefix, const char* key, T value, T min, T ma
 }
 void CheckOneOf(const std::string& prefix, const char* key, const std::string& value,
                 const std::vector<std::string>& allowed);
+// A network input size: empty (the model's own) or [width, height], positive multiples of 32.
+void CheckModelInputSize(const std::string& prefix, const char* key, const std::vector<int>& size);
 
 }  // namespace d3vo

@@ -31,6 +31,7 @@ DepthModel::DepthModel(const std::string& path, const std::string& device) : sta
   State& s = *state_;
   s.path = path;
   s.model = LoadModel(path, device);
+  s.device = at::Device(device == "cuda" ? at::kCUDA : at::kCPU);
   if (s.device.is_cpu()) {  // oneDNN is a CPU library; on CUDA the folded networks run as they are.
     s.model.depth_net->PrepareForInference(kInferenceMode);
     s.model.pose_net->PrepareForInference(kInferenceMode);
@@ -38,7 +39,6 @@ DepthModel::DepthModel(const std::string& path, const std::string& device) : sta
     s.model.depth_net->PrepareForInference(InferenceMode::kFolded);
     s.model.pose_net->PrepareForInference(InferenceMode::kFolded);
   }
-  s.device = at::Device(device == "cuda" ? at::kCUDA : at::kCPU);
   const Json& m = s.model.metadata;
   try {
     s.width = m.at("input_size").at(0).get<int>();
@@ -67,6 +67,13 @@ const Json& DepthModel::metadata() const { return state_->model.metadata; }
 const std::string& DepthModel::path() const { return state_->path; }
 int DepthModel::input_width() const { return state_->width; }
 int DepthModel::input_height() const { return state_->height; }
+void DepthModel::SetInputSize(int width, int height) {
+  D3VO_CHECK_AS(ConfigError, width > 0 && height > 0 && width % 32 == 0 && height % 32 == 0,
+                state_->path << ": the networks' input size " << width << "x" << height
+                             << " is not a positive multiple of 32 in both directions");
+  state_->width = width, state_->height = height;
+}
+
 double DepthModel::baseline() const { return state_->baseline; }
 double DepthModel::training_focal() const { return state_->focal; }
 

@@ -34,8 +34,13 @@ class DepthModel {
 
   const Json& metadata() const;
   const std::string& path() const;
-  int input_width() const;   // The networks' input size (the training size).
+  int input_width() const;   // The networks' input size (the training size unless SetInputSize).
   int input_height() const;
+  // Runs the networks at width x height (positive multiples of 32) instead of the training size
+  // (both are fully convolutional). The depths stay focal-scaled against the training camera as
+  // Predict says, now with fx in pixels of the new input size: an input larger than the training
+  // size shows every object larger, which the network reads as nearer. Throws ConfigError.
+  void SetInputSize(int width, int height);
   double baseline() const;   // Metres, of the training rig.
   // fx of the training camera in pixels of the networks' input size (0 when the file lacks it).
   double training_focal() const;

@@ -105,7 +105,7 @@ def row(config, name):
     user, system = (float(x) for x in open(base + ".cpu").read().split()[-2:])
     last = [l for l in open(base + ".log").read().splitlines() if " frames, " in l and "keyframes" in l][-1]
     keyframes = int(re.search(r"(\d+) keyframes", last).group(1))
-    stages = re.search(r"([\d.]+) ms/frame tracking, ([\d.]+) epipolar search, "
+    stages = re.search(r"([\d.]+) ms/frame tracking, (?:[\d.]+ pose prediction, )?([\d.]+) epipolar search, "
                        r"(?:([\d.]+) keyframe prediction \(depth\), )?([\d.]+) ms/frame backend", last)
     lost = int(re.search(r"(\d+) lost", last).group(1))
     m = json.load(open(os.path.join(base + ".eval", "metrics.json")))["sequences"][0]

@@ -44,6 +44,7 @@ struct EvalDepthOptions {
   // Where the ground truth built from velodyne scans is kept between runs: "auto" =
   // $XDG_CACHE_HOME/d3vo or ~/.cache/d3vo; "" = no cache.
   std::string cache_dir = "auto";
+  std::vector<int> input_size;  // As `d3vo infer`'s: the networks' [width, height]; empty: the model's.
 
   template <class V>
   void VisitFields(V& v) {
@@ -56,8 +57,10 @@ struct EvalDepthOptions {
     v("loader_threads", loader_threads);
     v("focal_scaling", focal_scaling);
     v("cache_dir", cache_dir);
+    v("input_size", input_size);
   }
   void Check(const std::string& prefix) const {
+    CheckModelInputSize(prefix, "input_size", input_size);
     CheckRange(prefix, "min_depth", min_depth, 0.0, 1e6);
     CheckRange(prefix, "max_depth", max_depth, min_depth, 1e7);
     CheckRange(prefix, "worst_frames", worst_frames, 0, 1000);
@@ -554,7 +557,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   InstallInterruptHandler();
   std::string prediction_source;
   if (!e.model.empty()) {
-    const DepthModel model(e.model, flags.device);
+    DepthModel model(e.model, flags.device);
+    if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
     prediction_source = "model " + e.model;
     std::vector<DepthInput> inputs;
     for (const EvalFrame& f : frames) inputs.push_back(*f.image);

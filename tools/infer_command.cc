@@ -30,6 +30,8 @@ struct InferOptions {
   bool focal_scaling = true;
   double fx = 0;  // fx (pixels) of plain image inputs; 0: unknown (no scaling).
   int png_compression = 1;
+  // The networks' input size [width, height] (multiples of 32); empty: the model's training size.
+  std::vector<int> input_size;
 
   template <class V>
   void VisitFields(V& v) {
@@ -41,8 +43,10 @@ struct InferOptions {
     v("focal_scaling", focal_scaling);
     v("fx", fx);
     v("png_compression", png_compression);
+    v("input_size", input_size);
   }
   void Check(const std::string& prefix) const {
+    CheckModelInputSize(prefix, "input_size", input_size);
     CheckRange(prefix, "batch", batch, 1, 256);
     CheckRange(prefix, "loader_threads", loader_threads, 1, 64);
     CheckRange(prefix, "fx", fx, 0.0, 1e7);
@@ -88,7 +92,8 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
       if (input.fx == 0) input.fx = o.fx;
     }
   }
-  const DepthModel model(infer_flags.model, flags.device);
+  DepthModel model(infer_flags.model, flags.device);
+  if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
   PrepareOutputFolder(flags);
   WriteResolvedConfig(flags, "infer", OptionsToJson(options));
   const fs::path out(flags.out);

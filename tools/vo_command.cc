@@ -3,11 +3,13 @@
 // (`--depth ground-truth`) or stereo matching of the right image (`--depth stereo`, OpenCV SGBM).
 // Writes poses (KITTI and TUM), per-frame statistics (JSONL), keyframe points (PLY).
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <limits>
+#include <thread>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
@@ -36,10 +38,15 @@ struct VoCommandOptions {
   // ground-truth | oracle (the ground truth degraded as `oracle` says) | stereo.
   std::string depth = "auto";
   std::string model;                  // Model file (d3vo export) for depth = model.
+  std::vector<int> model_input_size;  // The networks' [width, height]; empty: the model's training size.
   OracleOptions oracle;               // For depth = oracle (vo/oracle_predictor.h).
   std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                // First frame to process.
   int max_frames = 0;                 // 0: all.
+  // 0: frames as fast as the VO takes them; r > 0: each frame is handed over no earlier than its
+  // timestamp (from the first frame's) divided by r, as a live camera would deliver it (1: its own
+  // rate), and its latency from that moment is reported.
+  double playback_rate = 0;
   VoOptions vo;
 
   template <class V>
@@ -47,19 +54,23 @@ struct VoCommandOptions {
     v("layout", layout);
     v("depth", depth);
     v("model", model);
+    v("model_input_size", model_input_size);
     v("oracle", oracle);
     v("on_bad_frame", on_bad_frame);
     v("first_frame", first_frame);
     v("max_frames", max_frames);
+    v("playback_rate", playback_rate);
     v("vo", vo);
   }
   void Check(const std::string& prefix) const {
     CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
     CheckOneOf(prefix, "depth", depth, {"auto", "model", "ground-truth", "oracle", "stereo"});
+    CheckModelInputSize(prefix, "model_input_size", model_input_size);
     oracle.Check(prefix.empty() ? "oracle" : prefix + ".oracle");
     CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
     CheckRange(prefix, "first_frame", first_frame, 0, 1 << 30);
     CheckRange(prefix, "max_frames", max_frames, 0, 1 << 30);
+    CheckRange(prefix, "playback_rate", playback_rate, 0.0, 1e6);
     vo.Check(prefix.empty() ? "vo" : prefix + ".vo");
   }
 };
@@ -223,6 +234,7 @@ Json StatsJson(const FrameStats& s) {
               {"affine_a", s.affine_a},
               {"affine_b", s.affine_b},
               {"ms_tracking", s.ms_tracking},
+              {"ms_pose", s.ms_pose},
               {"ms_trace", s.ms_trace},
               {"ms_predict", s.ms_predict},
               {"ms_backend", s.ms_backend},
@@ -273,6 +285,9 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
 #else
     D3VO_CHECK_AS(ConfigError, !options.model.empty(), "depth = model needs --model MODEL.d3vo");
     model = std::make_unique<DepthModel>(options.model, flags.device);
+    if (!options.model_input_size.empty()) {
+      model->SetInputSize(options.model_input_size[0], options.model_input_size[1]);
+    }
     predictor = std::make_unique<ModelPredictor>(*model, data->Rig().left().fx());
 #endif
   } else if (depth == "oracle") {
@@ -333,14 +348,25 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   InstallInterruptHandler();
   ProgressBar progress("vo", static_cast<long>(last - first));
   int lost = 0, keyframes = 0, reported_failures = 0;
-  double ms_tracking = 0, ms_trace = 0, ms_predict = 0, ms_backend = 0;
+  double ms_tracking = 0, ms_pose = 0, ms_trace = 0, ms_predict = 0, ms_backend = 0;
   std::vector<double> frame_ms;  // Per frame, all stages (what a caller waits for each frame).
+  // playback_rate > 0: per frame, from the moment it is due (its timestamp) to its pose.
+  std::vector<double> latency_ms;
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point playback_start = Clock::now();
+  const double first_timestamp = data->Timestamp(first);
   size_t stopped_at = last;
   try {
     for (size_t i = first; i < last; ++i) {
       if (PendingInterrupt() != 0) {
         stopped_at = i;
         break;
+      }
+      Clock::time_point due = Clock::now();
+      if (options.playback_rate > 0) {
+        const double seconds = std::max(0.0, (data->Timestamp(i) - first_timestamp) / options.playback_rate);
+        due = playback_start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+        std::this_thread::sleep_until(due);  // Returns at once when the VO is behind.
       }
       GreyImage image;
       try {
@@ -362,6 +388,10 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
       processed.push_back(i);
       Json line = StatsJson(s);
       line["frame"] = i;  // The dataset's index (the VO counts the frames it was given).
+      if (options.playback_rate > 0) {
+        latency_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - due).count());
+        line["ms_latency"] = latency_ms.back();  // Due -> pose: reading the image, waiting, AddFrame.
+      }
       stats.AppendLine(line.dump() + "\n");
       stream_pose(s.timestamp, last_pose.world_from_cam);
       const bool failed = s.status == "lost" || s.status == "diverged" || s.status == "degenerate";
@@ -374,7 +404,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                           << (reported_failures == 10 ? " (further such frames are only counted)" : "");
       }
       keyframes += s.keyframe;
-      ms_tracking += s.ms_tracking, ms_trace += s.ms_trace, ms_predict += s.ms_predict, ms_backend += s.ms_backend;
+      ms_tracking += s.ms_tracking, ms_pose += s.ms_pose, ms_trace += s.ms_trace, ms_predict += s.ms_predict, ms_backend += s.ms_backend;
       frame_ms.push_back(s.ms_total);
       std::ostringstream status;
       status << std::fixed << std::setprecision(1) << "rmse " << s.rmse << ", " << keyframes << " kf";
@@ -393,12 +423,21 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   const size_t n = processed.size();
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
-                 << " ms/frame tracking, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
+                 << " ms/frame tracking, " << ms_pose / std::max<size_t>(n, 1) << " pose prediction, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
                  << ms_predict / std::max<size_t>(n, 1) << " keyframe prediction (depth), "
                  << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; per frame "
                  << Percentile(frame_ms, 0.5) << " ms median, " << Percentile(frame_ms, 0.95)
                  << " ms 95th percentile; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
+  if (options.playback_rate > 0 && !latency_ms.empty()) {
+    // A live camera's view: from the moment each frame was due to its pose.
+    const double span = n > 1 ? data->Timestamp(processed.back()) - data->Timestamp(processed.front()) : 0.0;
+    D3VO_LOG(Info) << "vo: played back at " << options.playback_rate << "x the camera's rate ("
+                   << std::fixed << std::setprecision(1) << (n > 1 ? 1000.0 * span / options.playback_rate / (n - 1) : 0.0)
+                   << " ms between frames): latency " << Percentile(latency_ms, 0.5) << " ms median, "
+                   << Percentile(latency_ms, 0.95) << " ms 95th percentile, "
+                   << *std::max_element(latency_ms.begin(), latency_ms.end()) << " ms at most";
+  }
   if (n > 0 && 2 * static_cast<size_t>(lost) > n) {
     D3VO_LOG(Error) << "vo: FAILED: " << lost << " of " << n
                     << " frames were lost, diverged or degenerate; the poses are not a usable trajectory (exit code "

@@ -520,7 +520,9 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       PredictorFrame previous, current;
       previous.index = last_source_index_, previous.timestamp = last_timestamp_, previous.grey = &last_image_;
       current.index = source_index, current.timestamp = timestamp, current.grey = &image;
+      const auto pose_start = std::chrono::steady_clock::now();
       pair = predictor_->PredictPair(previous, current);
+      stats.ms_pose = Milliseconds(pose_start, std::chrono::steady_clock::now());
       if (pair && options_.calibrate_pose_information && pose_calibration_.ready()) {
         pair->information = pose_calibration_.Information(pair->information);
         stats.pose_calibrated = true;
@@ -563,7 +565,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       stats.pose_prior = true;
     }
     const TrackResult r = tracker_.Track(*frame, hypotheses, start_affine, good_enough, prior ? &*prior : nullptr);
-    stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now());
+    stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now()) - stats.ms_pose;
     stats.status = StatusName(r.status);
     stats.rmse = r.rmse;
     stats.reason = r.reason;

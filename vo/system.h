@@ -183,7 +183,9 @@ struct FrameStats {
   // ms_predict: keyframes: the predictor's keyframe prediction (depth, ...: the network, the
   // stereo matching), reported apart from the backend; with threading "split" it runs on its own
   // thread from the moment the tracker decides the keyframe, beside the mapper's unfinished work.
-  double ms_tracking = 0.0, ms_trace = 0.0, ms_predict = 0.0, ms_backend = 0.0, ms_total = 0.0;
+  // ms_pose: the predictor's frame-pair prediction (PoseNet) when the mode uses predicted poses,
+  // reported apart from ms_tracking (which is the rest of the tracker's time).
+  double ms_tracking = 0.0, ms_pose = 0.0, ms_trace = 0.0, ms_predict = 0.0, ms_backend = 0.0, ms_total = 0.0;
 };
 
 // Receives read-only snapshots after every frame. With threading "split",

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -125,6 +126,18 @@ TEST(Cli, ConfigErrorsNameTheKey) {
   result = RunD3vo("info " + KittiSample() + " --set layout=tum");
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("'layout' = 'tum' must be one of"), std::string::npos) << result.output;
+
+  // The networks' input size: two multiples of 32 (checked before anything loads a model).
+  result = RunD3vo("vo " + KittiSample() + " --set model_input_size=[100,64] --out " + dir.File("vo"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'model_input_size' = [100,64] must be"), std::string::npos) << result.output;
+  result = RunD3vo("infer " + KittiSample() + " --model m.d3vo --set infer.input_size=[640] --out " + dir.File("i"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'infer.input_size' = [640] must be"), std::string::npos) << result.output;
+  result = RunD3vo("vo " + KittiSample() + " --set playback_rate=-1 --out " + dir.File("vo"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'playback_rate' = -1.0 must be"), std::string::npos) << result.output;
+  EXPECT_FALSE(fs::exists(dir.File("vo")));
 
   result = RunD3vo("train --set scene.name=road");
   EXPECT_EQ(result.exit_code, 2) << "config is checked before 'not built yet'";
@@ -402,6 +415,21 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   // Deterministic: the same poses again.
   ASSERT_EQ(RunD3vo("vo " + dir.File("data/sequences/00") + " --out " + dir.File("vo2")).exit_code, 0);
   EXPECT_EQ(ReadTextFile(dir.File("vo/poses.txt")), ReadTextFile(dir.File("vo2/poses.txt")));
+  // Played back as a live camera delivers frames (10 Hz, here at 4x): no frame before it is due
+  // (11 intervals of 25 ms), each frame's latency reported, the same poses.
+  const auto start = std::chrono::steady_clock::now();
+  const RunResult live =
+      RunD3vo("vo " + dir.File("data/sequences/00") + " --set playback_rate=4 --out " + dir.File("vo_live"));
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_EQ(live.exit_code, 0) << live.output;
+  EXPECT_GE(seconds, 11 * 0.025);
+  EXPECT_NE(live.output.find("played back at 4x the camera's rate (25.0 ms between frames): latency"),
+            std::string::npos)
+      << live.output;
+  for (const TextLine& line : ReadTextLines(dir.File("vo_live/frames.jsonl"))) {
+    EXPECT_GE(Json::parse(line.text).at("ms_latency").get<double>(), 0.0) << line.text;
+  }
+  EXPECT_EQ(ReadTextFile(dir.File("vo/poses.txt")), ReadTextFile(dir.File("vo_live/poses.txt")));
   // The folder above the sequence works too; with two sequences there it names them.
   const RunResult root = RunD3vo("info " + dir.File("data"));
   EXPECT_EQ(root.exit_code, 0) << root.output;

@@ -883,5 +883,60 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   EXPECT_THROW_WITH(DepthModel(dir.File("missing.d3vo")), IoError, "missing.d3vo");
 }
 
+// SetInputSize runs the networks at another size: the network's own map at that size, depth scaled
+// by the larger apparent focal length, maps still at the image's size; bad sizes are refused.
+TEST(Inference, TheNetworksRunAtAnotherInputSize) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  TrainRun run;
+  run.data = drive, run.out = dir.File("run"), run.seed = 4;
+  CreateDirectories(run.out);
+  run.stop_at_step = 1;
+  RunTraining(TinyTraining(), run);
+  const std::string path = dir.File("model.d3vo");
+  ExportModel(run.out, path);
+  DepthModel model(path);
+  const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
+  const double fx = data->Rig().left().fx();
+  const RgbImage frame = data->ReadRgb(2, Side::kLeft);  // 192x96, the training camera.
+  const DepthMaps native = model.Predict({&frame}, {fx}).front();
+  EXPECT_THROW_WITH(model.SetInputSize(100, 64), ConfigError, "100x64");
+  EXPECT_THROW_WITH(model.SetInputSize(0, 64), ConfigError, "multiple of 32");
+  EXPECT_EQ(model.input_width(), 128);  // Unchanged by a refused size.
+  model.SetInputSize(256, 128);
+  EXPECT_EQ(model.input_width(), 256);
+  EXPECT_EQ(model.input_height(), 128);
+  EXPECT_NEAR(model.training_focal(), fx * 128 / 192, 1e-9);  // The training camera's, as before.
+  const DepthMaps scaled = model.Predict({&frame}, {fx}).front();
+  const DepthMaps raw = model.Predict({&frame}).front();
+  EXPECT_EQ(scaled.depth.width(), 192);
+  EXPECT_EQ(scaled.uncertainty.height(), 96);
+  EXPECT_NEAR(scaled.focal_scale, 2.0, 1e-12);
+  // At exactly the new input size the unscaled depth is the network's map at that size.
+  const RgbImage input = ResizeToNetwork(frame, 256, 128);
+  const DepthMaps direct = model.Predict({&input}).front();
+  LoadedModel loaded = LoadModel(path);
+  at::NoGradGuard no_grad;
+  const GreyImage reference = MapToImage(
+      DisparityToDepth(loaded.depth_net->forward(ImagesToTensor({&input}, at::kCPU)).disparity[0], 0.1, 100.0), 0);
+  double largest = 0, scale_error = 0, changed = 0;
+  for (int y = 0; y < 128; ++y) {
+    for (int x = 0; x < 256; ++x) {
+      largest = std::max(largest, std::abs(double(direct.depth.at(x, y)) - reference.at(x, y)) / reference.at(x, y));
+    }
+  }
+  for (int y = 0; y < 96; ++y) {
+    for (int x = 0; x < 192; ++x) {
+      scale_error = std::max(scale_error, std::abs(scaled.depth.at(x, y) - 2.0 * raw.depth.at(x, y)) / double(raw.depth.at(x, y)));
+      changed = std::max(changed, std::abs(double(raw.depth.at(x, y)) - native.depth.at(x, y)) / native.depth.at(x, y));
+    }
+  }
+  EXPECT_LT(largest, 1e-4);
+  EXPECT_LT(scale_error, 1e-4);
+  EXPECT_GT(changed, 1e-3);  // Another input size, another map.
+  const PairPrediction pair = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
+  EXPECT_TRUE(pair.second_from_first.translation().allFinite());
+}
+
 }  // namespace
 }  // namespace d3vo
