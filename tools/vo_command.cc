@@ -264,7 +264,7 @@ std::vector<std::string> VoModeOverrides(const std::string& mode) {
 
 int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets,
           const std::string& mode) {
-  RefuseUnusedFlags(flags, "vo", true, false);
+  RefuseUnusedFlags(flags, "vo", true, true);  // --threads: checked below, once the depth source is known.
   // The mode's values first, so that --set changes any of them; then what the caller adds.
   std::vector<std::string> sets = VoModeOverrides(mode);
   sets.insert(sets.end(), flags.sets.begin(), flags.sets.end());
@@ -276,6 +276,9 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
   std::string depth = options.depth;
   if (depth == "auto") depth = !options.model.empty() ? "model" : gt ? "ground-truth" : "stereo";
+  D3VO_CHECK_AS(ConfigError, depth == "model" || !flags.threads_given,
+                "--threads has no effect on `d3vo vo` without a model (it sets the networks' threads; "
+                "vo.threading splits the VO itself)");
 #ifndef D3VO_LITE
   std::unique_ptr<DepthModel> model;
 #endif

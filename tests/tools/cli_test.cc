@@ -137,6 +137,11 @@ TEST(Cli, ConfigErrorsNameTheKey) {
   result = RunD3vo("vo " + KittiSample() + " --set playback_rate=-1 --out " + dir.File("vo"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("'playback_rate' = -1.0 must be"), std::string::npos) << result.output;
+  // --threads sets the networks' threads: without a model it does nothing, and is refused.
+  result = RunD3vo("vo " + KittiSample() + " --threads 2 --out " + dir.File("vo"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("--threads has no effect on `d3vo vo` without a model"), std::string::npos)
+      << result.output;
   EXPECT_FALSE(fs::exists(dir.File("vo")));
 
   result = RunD3vo("train --set scene.name=road");
