@@ -71,6 +71,9 @@ void DepthModel::SetInputSize(int width, int height) {
   D3VO_CHECK_AS(ConfigError, width > 0 && height > 0 && width % 32 == 0 && height % 32 == 0,
                 state_->path << ": the networks' input size " << width << "x" << height
                              << " is not a positive multiple of 32 in both directions");
+  // fx of the training camera in pixels of the new input: the training camera's depth as the
+  // network gives it at this size (scaling it by the size ratio measured worse, see the header).
+  state_->focal *= static_cast<double>(width) / state_->width;
   state_->width = width, state_->height = height;
 }
 

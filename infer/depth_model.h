@@ -37,9 +37,11 @@ class DepthModel {
   int input_width() const;   // The networks' input size (the training size unless SetInputSize).
   int input_height() const;
   // Runs the networks at width x height (positive multiples of 32) instead of the training size
-  // (both are fully convolutional). The depths stay focal-scaled against the training camera as
-  // Predict says, now with fx in pixels of the new input size: an input larger than the training
-  // size shows every object larger, which the network reads as nearer. Throws ConfigError.
+  // (both are fully convolutional); training_focal() is then the training camera's fx in pixels of
+  // the new size, so the training camera's depth is the network's map as it comes. (Scaling it by
+  // the size ratio, as if the network read the larger objects as nearer, measured worse: a road
+  // model trained at 416x128 and run at 640x192 had abs_rel 0.57 scaled, 0.29 unscaled, 0.16 at its
+  // own size. A network is only as good as at the size it was trained at.) Throws ConfigError.
   void SetInputSize(int width, int height);
   double baseline() const;   // Metres, of the training rig.
   // fx of the training camera in pixels of the networks' input size (0 when the file lacks it).

@@ -883,8 +883,9 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   EXPECT_THROW_WITH(DepthModel(dir.File("missing.d3vo")), IoError, "missing.d3vo");
 }
 
-// SetInputSize runs the networks at another size: the network's own map at that size, depth scaled
-// by the larger apparent focal length, maps still at the image's size; bad sizes are refused.
+// SetInputSize runs the networks at another size: the network's own map at that size (the training
+// camera unscaled, another camera scaled against it at the new size), maps still at the image's
+// size; bad sizes are refused.
 TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   testing::TempDir dir;
   const std::string drive = RenderDrive(dir, 6);
@@ -906,8 +907,9 @@ TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   model.SetInputSize(256, 128);
   EXPECT_EQ(model.input_width(), 256);
   EXPECT_EQ(model.input_height(), 128);
-  EXPECT_NEAR(model.training_focal(), fx * 128 / 192, 1e-9);  // The training camera's, as before.
-  const DepthMaps scaled = model.Predict({&frame}, {fx}).front();
+  EXPECT_NEAR(model.training_focal(), fx * 256 / 192, 1e-9);  // The training camera at the new size.
+  EXPECT_EQ(model.Predict({&frame}, {fx}).front().focal_scale, 1.0);
+  const DepthMaps scaled = model.Predict({&frame}, {2 * fx}).front();
   const DepthMaps raw = model.Predict({&frame}).front();
   EXPECT_EQ(scaled.depth.width(), 192);
   EXPECT_EQ(scaled.uncertainty.height(), 96);
