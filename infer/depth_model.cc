@@ -145,6 +145,7 @@ PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& se
   diagonal << Vec3::Constant(1.0 / (translation_sigma * translation_sigma)),
       Vec3::Constant(1.0 / (rotation_sigma * rotation_sigma));
   p.information = diagonal.asDiagonal();
+  p.nominal_information = true;  // A fixed model, not the network's own uncertainty.
   return p;
 }
 

@@ -254,11 +254,13 @@ std::vector<std::string> VoModeOverrides(const std::string& mode) {
                 "--mode '" << mode << "': expected one of " << list);
   const bool dd = mode != "dso", dp = mode == "dd+dp" || mode == "full", du = mode == "dd+du" || mode == "full";
   // The weights each term gets when on (measured on rendered drives: README, "D3VO's terms").
+  // The predicted pose as the first tracking hypothesis stays off in every mode: with a trained
+  // PoseNet it made the tracker start, and stay, on the network's poor translation (README).
   constexpr double kVirtualStereoWeight = 1.0, kUncertaintyAlpha = 0.1, kPosePriorWeight = 1.0;
   return {Override("vo.window.virtual_stereo_weight", dd ? kVirtualStereoWeight : 0.0),
           Override("vo.window.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
           Override("vo.tracker.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
-          Override("vo.pose_hypothesis", dp), Override("vo.tracker.pose_prior_weight", dp ? kPosePriorWeight : 0.0),
+          Override("vo.pose_hypothesis", false), Override("vo.tracker.pose_prior_weight", dp ? kPosePriorWeight : 0.0),
           Override("vo.window.pose_factor_weight", dp ? kPosePriorWeight : 0.0)};
 }
 

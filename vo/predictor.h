@@ -36,6 +36,9 @@ struct PairPrediction {
   // Information (inverse covariance) of the pose error in SE3's tangent (Vec6 as SE3::Log orders
   // it); the predictor documents how it is modelled.
   Mat6 information = Mat6::Identity();
+  // True when `information` is a fixed guess rather than the prediction's own uncertainty (a
+  // network's pose has no covariance): the VO then learns it online (vo.calibrate_pose_information).
+  bool nominal_information = false;
 };
 
 // With the VO's threading "split" the calls come from several threads and may overlap (keyframe

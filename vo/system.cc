@@ -38,6 +38,7 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
   CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
   CheckRange(prefix, "untracked_hold_weight", untracked_hold_weight, 0.0, 1e15);
+  CheckOneOf(prefix, "calibrate_pose_information", calibrate_pose_information, {"auto", "on", "off"});
   CheckRange(prefix, "pose_calibration_window", pose_calibration_window, 1, 1000000);
   CheckRange(prefix, "pose_calibration_min_samples", pose_calibration_min_samples, 1, 1000000);
   CheckRange(prefix, "max_prediction_sigmas", max_prediction_sigmas, 0.0, 1e6);
@@ -516,6 +517,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     }
     std::vector<SE3> hypotheses = {velocity * last_cw * ref_cw.inverse(), last_cw * ref_cw.inverse()};
     std::optional<PairPrediction> pair;
+    bool calibrate = false;  // The prediction's information is learned online (calibrate_pose_information).
     if (UsesPredictedPoses() && !last_image_.empty()) {
       PredictorFrame previous, current;
       previous.index = last_source_index_, previous.timestamp = last_timestamp_, previous.grey = &last_image_;
@@ -523,7 +525,9 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       const auto pose_start = std::chrono::steady_clock::now();
       pair = predictor_->PredictPair(previous, current);
       stats.ms_pose = Milliseconds(pose_start, std::chrono::steady_clock::now());
-      if (pair && options_.calibrate_pose_information && pose_calibration_.ready()) {
+      calibrate = pair && (options_.calibrate_pose_information == "on" ||
+                           (options_.calibrate_pose_information == "auto" && pair->nominal_information));
+      if (calibrate && pose_calibration_.ready()) {
         pair->information = pose_calibration_.Information(pair->information);
         stats.pose_calibrated = true;
         stats.calibrated_translation_sigma = pose_calibration_.sigma().head<3>().norm() / std::sqrt(3.0);
@@ -631,7 +635,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       }
     }
     // The prediction's error as this frame's image alone sees it, for the calibration.
-    if (ok && pair && last_on_reference && options_.calibrate_pose_information) {
+    if (ok && calibrate && last_on_reference) {
       // (Without a prior, r.information is the photometric one and this is the plain offset.)
       const SE3 mean = prior ? prior->cur_from_ref : pair->second_from_first * last_cw * ref_cw.inverse();
       pose_calibration_.Add(

@@ -110,7 +110,9 @@ struct VoOptions {
   // `pose_calibration_min_samples` frames that tracked well, the Dp priors and factors use the
   // per-axis variance of the prediction's error as the images alone see it (exponentially
   // weighted over `pose_calibration_window` frames) instead of the predictor's stated information.
-  bool calibrate_pose_information = false;
+  // "auto": only predictions whose information is nominal (PairPrediction::nominal_information:
+  // the model's PoseNet); "on": every prediction; "off": none.
+  std::string calibrate_pose_information = "auto";
   int pose_calibration_window = 100;
   int pose_calibration_min_samples = 20;
   int max_queued_frames = 8;      // split: tracking waits while this many frames await mapping.

@@ -214,7 +214,8 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
   ASSERT_EQ(seeded.exit_code, 0) << seeded.output;
   EXPECT_EQ(LoadJsonFile(dir.File("seeded/config.json"))["vo"]["selector"]["seed"], 7);
   EXPECT_EQ(RunD3vo("vo " + seq + " --threads 2 --out " + dir.File("threads")).exit_code, 2);
-  // Each --mode switches exactly its terms (virtual stereo, uncertainty weights, predicted pose);
+  // Each --mode switches exactly its terms (virtual stereo, uncertainty weights, predicted pose
+  // priors and factors);
   // --set after it still changes a value; an unknown mode is a usage error naming it.
   struct Mode {
     const char* name;
@@ -229,7 +230,8 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
     EXPECT_EQ(vo["window"]["virtual_stereo_weight"].get<double>() > 0, m.vs) << m.name;
     EXPECT_EQ(vo["window"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
     EXPECT_EQ(vo["tracker"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
-    EXPECT_EQ(vo["pose_hypothesis"].get<bool>(), m.dp) << m.name;
+    EXPECT_FALSE(vo["pose_hypothesis"].get<bool>()) << m.name;  // Measured worse with a trained PoseNet.
+    EXPECT_EQ(vo["calibrate_pose_information"], "auto") << m.name;
     EXPECT_EQ(vo["tracker"]["pose_prior_weight"].get<double>() > 0, m.dp) << m.name;
     EXPECT_EQ(vo["window"]["pose_factor_weight"].get<double>() > 0, m.dp) << m.name;
   }

@@ -379,7 +379,7 @@ TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
 // calibration learns the noise's size from what the images say.
 class NoisyPoses : public Predictor {
  public:
-  explicit NoisyPoses(const SyntheticSequence& seq) : seq_(seq), rng_(testing::SeededRng()) {}
+  NoisyPoses(const SyntheticSequence& seq, bool nominal) : seq_(seq), rng_(testing::SeededRng()), nominal_(nominal) {}
   KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
     KeyframePrediction p;
     p.depth = seq_.Render(frame.index, false).left_depth;
@@ -393,6 +393,7 @@ class NoisyPoses : public Predictor {
     Vec6 stated;
     stated << Vec3::Constant(kNoise / 100), Vec3::Constant(1e-5);
     p.information = stated.cwiseInverse().cwiseAbs2().asDiagonal();
+    p.nominal_information = nominal_;
     return p;
   }
   static constexpr double kNoise = 0.03;
@@ -400,33 +401,49 @@ class NoisyPoses : public Predictor {
  private:
   const SyntheticSequence& seq_;
   std::mt19937_64 rng_;
+  bool nominal_;
 };
 
+// "on" calibrates any prediction, "auto" (the default) only one whose information is nominal (a
+// network's fixed guess), "off" none.
 TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
   const SyntheticSequence seq(ShortRoad(30), 2);
-  NoisyPoses predictor(seq);
-  VoOptions vo;
-  vo.window.depth_prior_sigma = 0.02;
-  vo.tracker.pose_prior_weight = 1.0;
-  vo.calibrate_pose_information = true;
-  vo.pose_calibration_min_samples = 8;
-  VisualOdometry system(seq.rig().left(), vo, &predictor);
-  int calibrated = 0;
-  double sigma = 0;
-  for (size_t i = 0; i < 30; ++i) {
-    const SyntheticFrame f = seq.Render(i, false);
-    const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
-    EXPECT_EQ(s.status, i == 0 ? "first" : "ok") << i;
-    calibrated += s.pose_calibrated;
-    if (s.pose_calibrated) sigma = s.calibrated_translation_sigma;
+  struct Case {
+    std::string setting;
+    bool nominal;
+    bool calibrates;
+  };
+  for (const Case& c : {Case{"on", false, true}, Case{"auto", true, true}, Case{"auto", false, false},
+                        Case{"off", true, false}}) {
+    SCOPED_TRACE(c.setting + (c.nominal ? ", nominal information" : ", stated information"));
+    NoisyPoses predictor(seq, c.nominal);
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.02;
+    vo.tracker.pose_prior_weight = 1.0;
+    vo.calibrate_pose_information = c.setting;
+    vo.pose_calibration_min_samples = 8;
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    int calibrated = 0;
+    double sigma = 0;
+    for (size_t i = 0; i < 30; ++i) {
+      const SyntheticFrame f = seq.Render(i, false);
+      const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+      if (c.calibrates) EXPECT_EQ(s.status, i == 0 ? "first" : "ok") << i;
+      calibrated += s.pose_calibrated;
+      if (s.pose_calibrated) sigma = s.calibrated_translation_sigma;
+    }
+    system.Finish();
+    if (!c.calibrates) {
+      EXPECT_EQ(calibrated, 0);
+      continue;
+    }
+    EXPECT_GT(calibrated, 15);  // From the ninth sample on.
+    // The stated 0.3 mm is replaced by about the true 3 cm: the images, not the over-confident prior
+    // that pulled each frame, set it (the pull is undone: 2.5 cm; with the pull left in, 2.1 cm).
+    std::cout << "noisy over-confident poses: calibrated translation error " << sigma << " m (true "
+              << NoisyPoses::kNoise << ")\n";
+    EXPECT_NEAR(sigma, NoisyPoses::kNoise, 0.2 * NoisyPoses::kNoise);
   }
-  system.Finish();
-  EXPECT_GT(calibrated, 15);  // From the ninth sample on.
-  // The stated 0.3 mm is replaced by about the true 3 cm: the images, not the over-confident prior
-  // that pulled each frame, set it (the pull is undone: 2.5 cm; with the pull left in, 2.1 cm).
-  std::cout << "noisy over-confident poses: calibrated translation error " << sigma << " m (true " << NoisyPoses::kNoise
-            << ")\n";
-  EXPECT_NEAR(sigma, NoisyPoses::kNoise, 0.2 * NoisyPoses::kNoise);
 }
 
 // Degenerate tracking, detected and recovered from: from frame 6 on the images are plain grey
