@@ -409,7 +409,8 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                           << (reported_failures == 10 ? " (further such frames are only counted)" : "");
       }
       keyframes += s.keyframe;
-      ms_tracking += s.ms_tracking, ms_pose += s.ms_pose, ms_trace += s.ms_trace, ms_predict += s.ms_predict, ms_backend += s.ms_backend;
+      ms_tracking += s.ms_tracking, ms_pose += s.ms_pose, ms_trace += s.ms_trace;
+      ms_predict += s.ms_predict, ms_backend += s.ms_backend;
       frame_ms.push_back(s.ms_total);
       std::ostringstream status;
       status << std::fixed << std::setprecision(1) << "rmse " << s.rmse << ", " << keyframes << " kf";
@@ -428,7 +429,8 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   const size_t n = processed.size();
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
-                 << " ms/frame tracking, " << ms_pose / std::max<size_t>(n, 1) << " pose prediction, " << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
+                 << " ms/frame tracking, " << ms_pose / std::max<size_t>(n, 1) << " pose prediction, "
+                 << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
                  << ms_predict / std::max<size_t>(n, 1) << " keyframe prediction (depth), "
                  << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; per frame "
                  << Percentile(frame_ms, 0.5) << " ms median, " << Percentile(frame_ms, 0.95)
@@ -437,8 +439,9 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   if (options.playback_rate > 0 && !latency_ms.empty()) {
     // A live camera's view: from the moment each frame was due to its pose.
     const double span = n > 1 ? data->Timestamp(processed.back()) - data->Timestamp(processed.front()) : 0.0;
-    D3VO_LOG(Info) << "vo: played back at " << options.playback_rate << "x the camera's rate ("
-                   << std::fixed << std::setprecision(1) << (n > 1 ? 1000.0 * span / options.playback_rate / (n - 1) : 0.0)
+    const double interval_ms = n > 1 ? 1000.0 * span / options.playback_rate / (n - 1) : 0.0;
+    D3VO_LOG(Info) << "vo: played back at " << options.playback_rate << "x the camera's rate (" << std::fixed
+                   << std::setprecision(1) << interval_ms
                    << " ms between frames): latency " << Percentile(latency_ms, 0.5) << " ms median, "
                    << Percentile(latency_ms, 0.95) << " ms 95th percentile, "
                    << *std::max_element(latency_ms.begin(), latency_ms.end()) << " ms at most";

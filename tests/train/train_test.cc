@@ -929,7 +929,8 @@ TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   }
   for (int y = 0; y < 96; ++y) {
     for (int x = 0; x < 192; ++x) {
-      scale_error = std::max(scale_error, std::abs(scaled.depth.at(x, y) - 2.0 * raw.depth.at(x, y)) / double(raw.depth.at(x, y)));
+      const double raw_depth = raw.depth.at(x, y);
+      scale_error = std::max(scale_error, std::abs(scaled.depth.at(x, y) - 2.0 * raw_depth) / raw_depth);
       changed = std::max(changed, std::abs(double(raw.depth.at(x, y)) - native.depth.at(x, y)) / native.depth.at(x, y));
     }
   }
