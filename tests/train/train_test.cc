@@ -791,18 +791,43 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
 }
 
 
-// The run-time side of a model file: maps of every input size, the focal scaling, PoseNet's pair,
-// and the VO's predictor.
-TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
-  testing::TempDir dir;
-  const std::string drive = RenderDrive(dir, 6);
+// A model file from one training step of TinyTraining on `drive` (inference needs only its shape).
+std::string TinyModel(const testing::TempDir& dir, const std::string& drive, uint64_t seed) {
   TrainRun run;
-  run.data = drive, run.out = dir.File("run"), run.seed = 3;
+  run.data = drive, run.out = dir.File("run"), run.seed = seed;
   CreateDirectories(run.out);
   run.stop_at_step = 1;
   RunTraining(TinyTraining(), run);
   const std::string path = dir.File("model.d3vo");
   ExportModel(run.out, path);
+  return path;
+}
+
+// The depth of the network as trained (DisparityToDepth of scale 0) for an input of its size.
+GreyImage NetworkDepth(LoadedModel& loaded, const RgbImage& input) {
+  at::NoGradGuard no_grad;
+  return MapToImage(
+      DisparityToDepth(loaded.depth_net->forward(ImagesToTensor({&input}, at::kCPU)).disparity[0], 0.1, 100.0), 0);
+}
+
+// max |a - k b| / b over the pixels of two maps of one size.
+double LargestRelativeDifference(const GreyImage& a, const GreyImage& b, double k = 1.0) {
+  double largest = 0;
+  for (int y = 0; y < a.height(); ++y) {
+    for (int x = 0; x < a.width(); ++x) {
+      const double bx = b.at(x, y);
+      largest = std::max(largest, std::abs(a.at(x, y) - k * bx) / bx);
+    }
+  }
+  return largest;
+}
+
+// The run-time side of a model file: maps of every input size, the focal scaling, PoseNet's pair,
+// and the VO's predictor.
+TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  const std::string path = TinyModel(dir, drive, 3);
   const DepthModel model(path);
   EXPECT_EQ(model.input_width(), 128);
   EXPECT_EQ(model.input_height(), 64);
@@ -843,16 +868,8 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   const DepthMaps direct = model.Predict({&input}).front();
   LoadedModel loaded = LoadModel(path);
   at::NoGradGuard no_grad;
-  const at::Tensor expected =
-      DisparityToDepth(loaded.depth_net->forward(ImagesToTensor({&input}, at::kCPU)).disparity[0], 0.1, 100.0);
   // Prepared for inference (batch norms folded, oneDNN's layout) it is the same map to float rounding.
-  const GreyImage reference = MapToImage(expected, 0);
-  double largest = 0;
-  for (int y = 0; y < 64; ++y) {
-    for (int x = 0; x < 128; ++x) {
-      largest = std::max(largest, std::abs(double(direct.depth.at(x, y)) - reference.at(x, y)) / reference.at(x, y));
-    }
-  }
+  const double largest = LargestRelativeDifference(direct.depth, NetworkDepth(loaded, input));
   EXPECT_LT(largest, 1e-4);
   EXPECT_GT(largest, 0.0);  // Not the same computation.
   // PoseNet prepared likewise gives the pose of the network as trained.
@@ -889,13 +906,7 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
 TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   testing::TempDir dir;
   const std::string drive = RenderDrive(dir, 6);
-  TrainRun run;
-  run.data = drive, run.out = dir.File("run"), run.seed = 4;
-  CreateDirectories(run.out);
-  run.stop_at_step = 1;
-  RunTraining(TinyTraining(), run);
-  const std::string path = dir.File("model.d3vo");
-  ExportModel(run.out, path);
+  const std::string path = TinyModel(dir, drive, 4);
   DepthModel model(path);
   const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
   const double fx = data->Rig().left().fx();
@@ -918,22 +929,9 @@ TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   const RgbImage input = ResizeToNetwork(frame, 256, 128);
   const DepthMaps direct = model.Predict({&input}).front();
   LoadedModel loaded = LoadModel(path);
-  at::NoGradGuard no_grad;
-  const GreyImage reference = MapToImage(
-      DisparityToDepth(loaded.depth_net->forward(ImagesToTensor({&input}, at::kCPU)).disparity[0], 0.1, 100.0), 0);
-  double largest = 0, scale_error = 0, changed = 0;
-  for (int y = 0; y < 128; ++y) {
-    for (int x = 0; x < 256; ++x) {
-      largest = std::max(largest, std::abs(double(direct.depth.at(x, y)) - reference.at(x, y)) / reference.at(x, y));
-    }
-  }
-  for (int y = 0; y < 96; ++y) {
-    for (int x = 0; x < 192; ++x) {
-      const double raw_depth = raw.depth.at(x, y);
-      scale_error = std::max(scale_error, std::abs(scaled.depth.at(x, y) - 2.0 * raw_depth) / raw_depth);
-      changed = std::max(changed, std::abs(double(raw.depth.at(x, y)) - native.depth.at(x, y)) / native.depth.at(x, y));
-    }
-  }
+  const double largest = LargestRelativeDifference(direct.depth, NetworkDepth(loaded, input));
+  const double scale_error = LargestRelativeDifference(scaled.depth, raw.depth, 2.0);
+  const double changed = LargestRelativeDifference(raw.depth, native.depth);
   EXPECT_LT(largest, 1e-4);
   EXPECT_LT(scale_error, 1e-4);
   EXPECT_GT(changed, 1e-3);  // Another input size, another map.
