@@ -230,7 +230,23 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
   const bool affine_on = options_.estimate_affine;
   NormalAccumulator8 acc;
   const size_t n = a.ray_x.size();
+  // The two image rows a residual's bilinear lookup reads are requested a few residuals ahead
+  // where the image is larger than the cache.
+  const bool prefetch = static_cast<size_t>(image.width()) * image.height() * 12 > (size_t{1} << 19);
+  constexpr size_t kAhead = 16;
   for (size_t i = 0; i < n; ++i) {
+    if (prefetch && i + kAhead < n) {
+      const size_t k = i + kAhead;
+      const float z0 = r(0, 0) * a.ray_x[k] + r(0, 1) * a.ray_y[k] + r(0, 2) + a.idepth[k] * t(0);
+      const float z1 = r(1, 0) * a.ray_x[k] + r(1, 1) * a.ray_y[k] + r(1, 2) + a.idepth[k] * t(1);
+      const float z2 = r(2, 0) * a.ray_x[k] + r(2, 1) * a.ray_y[k] + r(2, 2) + a.idepth[k] * t(2);
+      const float pu = fx * z0 / z2 + cx, pv = fy * z1 / z2 + cy;
+      if (z2 > 1e-9f && pu >= 2.0f && pv >= 2.0f && pu <= max_u && pv <= max_v) {
+        const float* row = image.row(static_cast<int>(pv)) + 3 * static_cast<int>(pu);
+        __builtin_prefetch(row);
+        __builtin_prefetch(row + 3 * image.width());
+      }
+    }
     const float rx = a.ray_x[i], ry = a.ray_y[i], d = a.idepth[i];
     // Y = R ray + d t: the target point scaled by d.
     const float y0 = r(0, 0) * rx + r(0, 1) * ry + r(0, 2) + d * t(0);

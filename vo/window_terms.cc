@@ -122,24 +122,50 @@ double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* sy
   std::vector<PairCache> pairs(static_cast<size_t>(nk) * nk);
   double fixed_energy = 0.0, decided_energy = 0.0;
   BlockResiduals b;
+  auto pair_of = [&](int h, int t) -> PairCache& {
+    PairCache& pair = pairs[static_cast<size_t>(h) * nk + t];
+    if (!pair.ready) {
+      pair.target_from_host = keyframes[t].cam_from_world * keyframes[h].cam_from_world.inverse();
+      pair.rotation = pair.target_from_host.rotation().matrix();
+      pair.affine =
+          AffineBrightness::Relative(keyframes[h].a, keyframes[h].b, keyframes[t].a, keyframes[t].b).WithScale();
+      pair.ready = true;
+    }
+    return pair;
+  };
   // Target-major order: the lookups of consecutive points fall close together in one target image
   // (the images of a window do not fit in the cache together).
   for (int t = 0; t < nk; ++t) {
+    const GradientImage& image = keyframes[t].frame->level(0);
+    const PinholeCamera& camera = keyframes[t].frame->camera(0);
+    // The target pixels a block reads (its pattern's bilinear footprint) are requested a few
+    // blocks ahead: the points' projections hop across an image larger than the cache.
+    auto prefetch = [&](int k) {
+      if (k >= np || c.hosts[k] == t) return;
+      if (!decided && (*fixed)[static_cast<size_t>(k) * nk + t] == 0) return;  // Not evaluated.
+      const PairCache& pair = pair_of(c.hosts[k], t);
+      const Vec3 y = pair.rotation * c.points[k]->rays[4] + (*c.idepths)[k] * pair.target_from_host.translation();
+      if (!(y.z() > 1e-9)) return;
+      const double pu = camera.fx() * y.x() / y.z() + camera.cx(), pv = camera.fy() * y.y() / y.z() + camera.cy();
+      if (!(pu >= 3 && pv >= 3 && pu < image.width() - 4 && pv < image.height() - 4)) return;
+      const int u = static_cast<int>(pu), v = static_cast<int>(pv);
+      for (int dy = -2; dy <= 3; ++dy) {
+        const float* row = image.row(v + dy) + 3 * (u - 2);
+        __builtin_prefetch(row);
+        __builtin_prefetch(row + 17);
+      }
+    };
+    constexpr int kAhead = 6;
+    for (int k = 0; k < kAhead; ++k) prefetch(k);
     for (int i = 0; i < np; ++i) {
+      prefetch(i + kAhead);
       const int h = c.hosts[i];
       if (t == h) continue;
       const size_t block = static_cast<size_t>(i) * nk + t;
       const uint8_t fixed_mask = fixed ? (*fixed)[block] : 0;
       if (!decided && fixed_mask == 0) continue;
       const WindowPoint& p = *c.points[i];
-      PairCache& pair = pairs[static_cast<size_t>(h) * nk + t];
-      if (!pair.ready) {
-        pair.target_from_host = keyframes[t].cam_from_world * keyframes[h].cam_from_world.inverse();
-        pair.rotation = pair.target_from_host.rotation().matrix();
-        pair.affine =
-            AffineBrightness::Relative(keyframes[h].a, keyframes[h].b, keyframes[t].a, keyframes[t].b).WithScale();
-        pair.ready = true;
-      }
+      PairCache& pair = pair_of(h, t);
       b.valid = 0, b.squared = 0.0;
       EvaluateBlock(p, (*c.idepths)[i], keyframes[t], pair, system != nullptr, &b);
       uint8_t new_mask = 0;
