@@ -174,6 +174,22 @@ TEST(PngDecode, UndoesEachOfTheFiveRowFilters) {
   }
 }
 
+// Grey Paeth rows are decoded several at a time: runs of every length, broken by other filters,
+// at widths down to one pixel.
+TEST(PngDecode, UndoesRunsOfPaethRowsAtAnyWidth) {
+  std::mt19937 rng(9);
+  const std::vector<int> types = {4, 4, 4, 4, 4, 1, 4, 4, 3, 4, 4, 4, 4, 4, 4, 4, 4, 0, 4, 4, 4};
+  for (const int w : {1, 2, 3, 5, 37}) {
+    const int h = static_cast<int>(types.size());
+    std::vector<uint8_t> pixels(static_cast<size_t>(w) * h);
+    for (uint8_t& p : pixels) p = static_cast<uint8_t>(rng() % 256);
+    const std::vector<uint8_t> file = PngWriter::Write(w, h, 0, 8, 0, Filter(pixels, w, 1, types));
+    DecodedPng png;
+    ASSERT_TRUE(DecodePngFast(file.data(), file.size(), &png)) << "width " << w;
+    EXPECT_EQ(png.pixels, pixels) << "width " << w;
+  }
+}
+
 TEST(PngDecode, RefusesWhatItDoesNotHandleAndDamagedFiles) {
   const int w = 16, h = 8;
   const std::vector<uint8_t> grey(static_cast<size_t>(w * h), 100);
