@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "common/config.h"
 #include "common/error.h"
@@ -26,8 +27,7 @@ std::vector<float> Thresholds(const GradientImage& image, const std::vector<floa
           values.push_back(magnitude[static_cast<size_t>(y) * w + x]);
         }
       }
-      std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
-      median[static_cast<size_t>(ry) * nx + rx] = values[values.size() / 2];
+      median[static_cast<size_t>(ry) * nx + rx] = KthSmallest(values, values.size() / 2);
     }
   }
   std::vector<float> smoothed(median.size());
@@ -60,7 +60,9 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
                                            int block) {
   const int w = image.width(), h = image.height();
   std::vector<SelectedPixel> out;
-  std::vector<char> taken(static_cast<size_t>(w) * h, 0);
+  // Which blocks of the finest size hold a pick: the coarser blocks nest them exactly.
+  const int cells_x = (w + block - 1) / block, cells_y = (h + block - 1) / block;
+  std::vector<char> taken(static_cast<size_t>(cells_x) * cells_y, 0);
   // Try the finest block size, then blocks of 2 and 4 times the size with lower thresholds.
   for (int level = 0; level < 3; ++level) {
     const int size = block << level;
@@ -69,6 +71,15 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
       for (int bx = 0; bx * size < w; ++bx) {
         // Skip blocks that already hold a finer-level pick.
         bool has = false;
+        for (int cy = by << level; cy < std::min((by + 1) << level, cells_y) && !has; ++cy) {
+          for (int cx = bx << level; cx < std::min((bx + 1) << level, cells_x); ++cx) {
+            if (taken[static_cast<size_t>(cy) * cells_x + cx]) {
+              has = true;
+              break;
+            }
+          }
+        }
+        if (has) continue;
         int best_x = -1, best_y = -1;
         float best = 0;
         const uint64_t hash =
@@ -78,7 +89,6 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
         for (int y = std::max(by * size, o.border); y < std::min((by + 1) * size, h - o.border); ++y) {
           for (int x = std::max(bx * size, o.border); x < std::min((bx + 1) * size, w - o.border); ++x) {
             const size_t i = static_cast<size_t>(y) * w + x;
-            if (taken[i]) has = true;
             const float magnitude = magnitudes[i];
             if (magnitude < thresholds[i] * factor) continue;
             const float gx = image.at(x, y, 1), gy = image.at(x, y, 2);
@@ -87,8 +97,8 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
             if (along > best) best = along, best_x = x, best_y = y;
           }
         }
-        if (has || best_x < 0) continue;
-        taken[static_cast<size_t>(best_y) * w + best_x] = 1;
+        if (best_x < 0) continue;
+        taken[static_cast<size_t>(best_y / block) * cells_x + best_x / block] = 1;
         SelectedPixel p;
         p.uv = Vec2(best_x, best_y);
         p.block_level = level;
@@ -101,6 +111,47 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
 }
 
 }  // namespace
+
+float KthSmallest(const std::vector<float>& values, size_t k) {
+  D3VO_CHECK(k < values.size(), "KthSmallest: k = " << k << " of " << values.size() << " values");
+  // Keys whose unsigned order is the floats' order: negative floats with all bits flipped,
+  // non-negative ones with the sign bit set.
+  thread_local std::vector<uint32_t> keys;
+  keys.resize(values.size());
+  std::memcpy(keys.data(), values.data(), values.size() * sizeof(float));
+  for (uint32_t& key : keys) key = (key >> 31) ? ~key : (key | 0x80000000u);
+  // From the top byte down: count the candidates per byte value, keep the bin holding the k-th.
+  size_t n = keys.size();
+  uint32_t found = 0;
+  for (int shift = 24; shift >= 0; shift -= 8) {
+    // Four interleaved counts (runs of equal values would otherwise wait on one counter) and a
+    // branch-free filter (keeping a candidate is a coin flip).
+    uint32_t counts[4][256] = {};
+    size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+      for (int c = 0; c < 4; ++c) ++counts[c][(keys[i + c] >> shift) & 255];
+    }
+    for (; i < n; ++i) ++counts[0][(keys[i] >> shift) & 255];
+    uint32_t bin = 0;
+    for (;; ++bin) {
+      const size_t in_bin = size_t{counts[0][bin]} + counts[1][bin] + counts[2][bin] + counts[3][bin];
+      if (k < in_bin) break;
+      k -= in_bin;
+    }
+    found |= bin << shift;
+    size_t kept = 0;
+    for (size_t j = 0; j < n; ++j) {
+      const uint32_t key = keys[j];
+      keys[kept] = key;
+      kept += ((key >> shift) & 255) == bin;
+    }
+    n = kept;
+  }
+  const uint32_t bits = (found >> 31) ? (found & 0x7fffffffu) : ~found;
+  float out;
+  std::memcpy(&out, &bits, sizeof(out));
+  return out;
+}
 
 void PixelSelectorOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "target_points", target_points, 10, 1000000);
