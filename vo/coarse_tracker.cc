@@ -3,12 +3,12 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <map>
 
 #include "common/config.h"
 #include "common/error.h"
-#include "vo/normal_accumulator.h"
 
 namespace d3vo {
 
@@ -211,84 +211,177 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
   }
 }
 
+namespace {
+
+// Four residuals at a time in SSE registers (GCC / Clang vector extensions; casts between these
+// types reinterpret the bits, comparisons give all-ones lanes).
+using F4 = float __attribute__((vector_size(16)));
+using I4 = int32_t __attribute__((vector_size(16)));
+using D2 = double __attribute__((vector_size(16)));
+
+inline F4 Load4(const float* p) {
+  F4 v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+inline F4 Where(I4 mask, F4 yes, F4 no) { return (F4)(((I4)yes & mask) | ((I4)no & ~mask)); }
+inline D2 Where(I4 mask, int lane, D2 yes, D2 no) {  // Lanes `lane`, `lane` + 1 of a float mask.
+  const int64_t m0 = mask[lane], m1 = mask[lane + 1];
+  using L2 = int64_t __attribute__((vector_size(16)));
+  const L2 m = {m0, m1};
+  return (D2)(((L2)yes & m) | ((L2)no & ~m));
+}
+inline D2 Low(F4 v) { return D2{v[0], v[1]}; }
+inline D2 High(F4 v) { return D2{v[2], v[3]}; }
+inline D2 Abs(D2 v) { return D2{std::abs(v[0]), std::abs(v[1])}; }
+
+}  // namespace
+
 CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int level, const SE3& cur_from_ref,
                                                     const AffineBrightness& affine, bool with_system) const {
   LevelSystem s;
   const PinholeCamera& cam = frame.camera(level);
   const GradientImage& image = frame.level(level);
   const LevelArrays& a = arrays_[level];
-  // Single precision: the geometry is well inside float's range and precision (pixel positions to
-  // 1e-4 px), and the sums are flushed into double.
-  const Eigen::Matrix3f r = cur_from_ref.rotation().matrix().cast<float>();
-  const Eigen::Vector3f t = cur_from_ref.translation().cast<float>();
+  // Single precision for the geometry and the normal matrix (pixel positions to 1e-4 px; the
+  // matrix's lane sums flushed into double every 512 residuals); the gradient, which cancels near
+  // the optimum, and the costs in double.
+  const Eigen::Matrix3f rm = cur_from_ref.rotation().matrix().cast<float>();
+  const Eigen::Vector3f tv = cur_from_ref.translation().cast<float>();
+  const F4 r00 = F4{} + rm(0, 0), r01 = F4{} + rm(0, 1), r02 = F4{} + rm(0, 2);
+  const F4 r10 = F4{} + rm(1, 0), r11 = F4{} + rm(1, 1), r12 = F4{} + rm(1, 2);
+  const F4 r20 = F4{} + rm(2, 0), r21 = F4{} + rm(2, 1), r22 = F4{} + rm(2, 2);
+  const F4 t0 = F4{} + tv(0), t1 = F4{} + tv(1), t2 = F4{} + tv(2);
   const float fx = static_cast<float>(cam.fx()), fy = static_cast<float>(cam.fy());
   const float cx = static_cast<float>(cam.cx()), cy = static_cast<float>(cam.cy());
   const float max_u = static_cast<float>(image.width() - 3), max_v = static_cast<float>(image.height() - 3);
   const float scale = static_cast<float>(std::exp(affine.a)), offset = static_cast<float>(affine.b);
   const float outlier = static_cast<float>(options_.outlier_threshold);
-  const double outlier_cost = HuberCost(options_.outlier_threshold, options_.huber);
+  const double huber = options_.huber;
+  const double outlier_cost = HuberCost(options_.outlier_threshold, huber);
   const bool affine_on = options_.estimate_affine;
-  NormalAccumulator8 acc;
+  const int stride = 3 * image.width();
   const size_t n = a.ray_x.size();
-  // The two image rows a residual's bilinear lookup reads are requested a few residuals ahead
-  // where the image is larger than the cache.
+  // Where Y = R ray + d t (the target point scaled by d) lands, and which lanes can be sampled.
+  const auto project = [&](const float* rx_p, const float* ry_p, const float* d_p, I4 lanes, F4* y0, F4* y1, F4* y2,
+                           F4* inv_z, F4* u, F4* v) {
+    const F4 rx = Load4(rx_p), ry = Load4(ry_p), d = Load4(d_p);
+    *y0 = r00 * rx + r01 * ry + r02 + d * t0;
+    *y1 = r10 * rx + r11 * ry + r12 + d * t1;
+    *y2 = r20 * rx + r21 * ry + r22 + d * t2;
+    const I4 in_front = *y2 > 1e-9f;
+    *inv_z = 1.0f / Where(in_front, *y2, F4{} + 1.0f);
+    *u = fx * *y0 * *inv_z + cx, *v = fy * *y1 * *inv_z + cy;
+    return lanes & in_front & (*u >= 2.0f) & (*v >= 2.0f) & (*u <= max_u) & (*v <= max_v);
+  };
+  // The last partial group of four, padded (its extra lanes masked off).
+  float tail[5][4] = {};
+  const size_t full = n & ~size_t{3};
+  for (size_t k = full; k < n; ++k) {
+    tail[0][k - full] = a.ray_x[k], tail[1][k - full] = a.ray_y[k], tail[2][k - full] = a.idepth[k];
+    tail[3][k - full] = a.host_intensity[k], tail[4][k - full] = a.weight[k];
+  }
+  const auto column = [&](int which, const std::vector<float>& v, size_t i) {
+    return i < full ? v.data() + i : tail[which];
+  };
+  // The image rows a group's bilinear lookups read are requested a few groups ahead where the
+  // image is larger than the cache.
   const bool prefetch = static_cast<size_t>(image.width()) * image.height() * 12 > (size_t{1} << 19);
   constexpr size_t kAhead = 16;
-  for (size_t i = 0; i < n; ++i) {
-    if (prefetch && i + kAhead < n) {
+  F4 h[36] = {};  // Upper triangle, column by column.
+  double h_sum[36] = {};
+  D2 g[8][2] = {}, cost = {}, squared = {};
+  int blocks = 0;
+  const auto flush = [&]() {
+    for (int k = 0; k < 36; ++k) {
+      h_sum[k] += static_cast<double>(h[k][0] + h[k][1] + h[k][2] + h[k][3]);
+      h[k] = F4{};
+    }
+    blocks = 0;
+  };
+  for (size_t i = 0; i < n; i += 4) {
+    if (prefetch && i + kAhead + 4 <= full) {
       const size_t k = i + kAhead;
-      const float z0 = r(0, 0) * a.ray_x[k] + r(0, 1) * a.ray_y[k] + r(0, 2) + a.idepth[k] * t(0);
-      const float z1 = r(1, 0) * a.ray_x[k] + r(1, 1) * a.ray_y[k] + r(1, 2) + a.idepth[k] * t(1);
-      const float z2 = r(2, 0) * a.ray_x[k] + r(2, 1) * a.ray_y[k] + r(2, 2) + a.idepth[k] * t(2);
-      const float pu = fx * z0 / z2 + cx, pv = fy * z1 / z2 + cy;
-      if (z2 > 1e-9f && pu >= 2.0f && pv >= 2.0f && pu <= max_u && pv <= max_v) {
-        const float* row = image.row(static_cast<int>(pv)) + 3 * static_cast<int>(pu);
+      F4 y0, y1, y2, inv_z, u, v;
+      const I4 ok = project(&a.ray_x[k], &a.ray_y[k], &a.idepth[k], I4{} - 1, &y0, &y1, &y2, &inv_z, &u, &v);
+      for (int l = 0; l < 4; ++l) {
+        if (!ok[l]) continue;
+        const float* row = image.row(static_cast<int>(v[l])) + 3 * static_cast<int>(u[l]);
         __builtin_prefetch(row);
-        __builtin_prefetch(row + 3 * image.width());
+        __builtin_prefetch(row + stride);
       }
     }
-    const float rx = a.ray_x[i], ry = a.ray_y[i], d = a.idepth[i];
-    // Y = R ray + d t: the target point scaled by d.
-    const float y0 = r(0, 0) * rx + r(0, 1) * ry + r(0, 2) + d * t(0);
-    const float y1 = r(1, 0) * rx + r(1, 1) * ry + r(1, 2) + d * t(1);
-    const float y2 = r(2, 0) * rx + r(2, 1) * ry + r(2, 2) + d * t(2);
-    if (!(y2 > 1e-9f)) continue;
-    const float inv_z = 1.0f / y2;
-    const float u = fx * y0 * inv_z + cx, v = fy * y1 * inv_z + cy;
-    if (!(u >= 2.0f && v >= 2.0f && u <= max_u && v <= max_v)) continue;
-    Vec3f sample;
-    if (!SampleIntensityAndGradient(image, u, v, &sample)) continue;
-    const float res = sample[0] - (scale * a.host_intensity[i] + offset);
-    ++s.residuals;
-    const float abs_r = std::abs(res);
-    const float weight = a.weight[i];
-    if (abs_r > outlier) {
-      s.cost += weight * outlier_cost;
-      continue;
+    const I4 lanes = i < full ? I4{} - 1 : I4{0, 1, 2, 3} < static_cast<int32_t>(n - full);
+    F4 y0, y1, y2, inv_z, u, v;
+    const I4 ok = project(column(0, a.ray_x, i), column(1, a.ray_y, i), column(2, a.idepth, i), lanes, &y0, &y1, &y2,
+                          &inv_z, &u, &v);
+    if (!(ok[0] | ok[1] | ok[2] | ok[3])) continue;
+    // Bilinear intensity and gradient (vo/frame.h's SampleIntensityAndGradient, lane by lane).
+    F4 intensity = {}, gx = {}, gy = {};
+    for (int l = 0; l < 4; ++l) {
+      if (!ok[l]) continue;
+      const int ix = static_cast<int>(u[l]), iy = static_cast<int>(v[l]);
+      const float tx = u[l] - static_cast<float>(ix), ty = v[l] - static_cast<float>(iy);
+      const float* p0 = image.row(iy) + 3 * ix;
+      const float* p1 = p0 + stride;
+      float out[3];
+      for (int c = 0; c < 3; ++c) {
+        const float top = p0[c] + tx * (p0[3 + c] - p0[c]);
+        const float bottom = p1[c] + tx * (p1[3 + c] - p1[c]);
+        out[c] = top + ty * (bottom - top);
+      }
+      intensity[l] = out[0], gx[l] = out[1], gy[l] = out[2];
     }
-    ++s.inliers;
-    s.cost += weight * HuberCost(res, options_.huber);
-    s.squared_sum += static_cast<double>(res) * res;
+    const F4 host = Load4(column(3, a.host_intensity, i)), weight = Load4(column(4, a.weight, i));
+    const F4 res = intensity - (scale * host + offset);
+    const F4 abs_r = Where(res < 0.0f, -res, res);
+    const I4 inlier = ok & (abs_r <= outlier);
+    for (int l = 0; l < 4; ++l) s.residuals -= ok[l], s.inliers -= inlier[l];
+    // Costs in double: Huber inside, the capped outlier cost outside.
+    for (int half = 0; half < 2; ++half) {
+      const D2 r = half == 0 ? Low(res) : High(res);
+      const D2 w = half == 0 ? Low(weight) : High(weight);
+      const D2 ar = Abs(r);
+      const D2 inside = 0.5 * r * r, outside = huber * (ar - 0.5 * huber);
+      const D2 huber_cost = D2{ar[0] <= huber ? inside[0] : outside[0], ar[1] <= huber ? inside[1] : outside[1]};
+      const D2 lane_cost = w * Where(inlier, 2 * half, huber_cost, D2{} + outlier_cost);
+      cost += Where(ok, 2 * half, lane_cost, D2{});
+      squared += Where(inlier, 2 * half, r * r, D2{});
+    }
     if (!with_system) continue;
     // dr/dY = grad I dp/dY; J = [d dr/dY, Y x dr/dY, dr/da, dr/db] (vo/photometric.h).
-    const float dx = sample[1] * fx * inv_z, dy = sample[2] * fy * inv_z;
-    const float dz = -(dx * y0 + dy * y1) * inv_z;
-    const float j[8] = {d * dx,
-                        d * dy,
-                        d * dz,
-                        y1 * dz - y2 * dy,
-                        y2 * dx - y0 * dz,
-                        y0 * dy - y1 * dx,
-                        affine_on ? -scale * a.host_intensity[i] : 0.0f,
-                        affine_on ? -1.0f : 0.0f};
-    const float w = weight * static_cast<float>(HuberWeight(res, options_.huber));
-    acc.Add(w, j);
-    const double wr = static_cast<double>(w) * res;
-    for (int c = 0; c < 8; ++c) s.g(c) += wr * j[c];
+    const F4 d = Load4(column(2, a.idepth, i));
+    const F4 dx = gx * fx * inv_z, dy = gy * fy * inv_z;
+    const F4 dz = -(dx * y0 + dy * y1) * inv_z;
+    const F4 j[8] = {d * dx,
+                     d * dy,
+                     d * dz,
+                     y1 * dz - y2 * dy,
+                     y2 * dx - y0 * dz,
+                     y0 * dy - y1 * dx,
+                     affine_on ? -scale * host : F4{},
+                     affine_on ? F4{} - 1.0f : F4{}};
+    // Huber weight, and nothing for the lanes that are not inliers.
+    const F4 hw = Where(abs_r <= static_cast<float>(huber), F4{} + 1.0f,
+                        F4{static_cast<float>(huber / abs_r[0]), static_cast<float>(huber / abs_r[1]),
+                           static_cast<float>(huber / abs_r[2]), static_cast<float>(huber / abs_r[3])});
+    const F4 w = Where(inlier, weight * hw, F4{});
+    for (int c = 0, k = 0; c < 8; ++c) {
+      const F4 wc = w * j[c];
+      for (int r = 0; r <= c; ++r, ++k) h[k] += wc * j[r];
+    }
+    const D2 wr[2] = {Low(w) * Low(res), High(w) * High(res)};
+    for (int c = 0; c < 8; ++c) g[c][0] += wr[0] * Low(j[c]), g[c][1] += wr[1] * High(j[c]);
+    if (++blocks == 128) flush();
   }
+  s.cost = cost[0] + cost[1];
+  s.squared_sum = squared[0] + squared[1];
   if (with_system) {
-    acc.AddUpperTo(s.h.data());
-    s.h = s.h.selfadjointView<Eigen::Upper>();
+    flush();
+    for (int c = 0, k = 0; c < 8; ++c) {
+      for (int r = 0; r <= c; ++r, ++k) s.h(r, c) = s.h(c, r) = h_sum[k];
+      s.g(c) = g[c][0][0] + g[c][0][1] + g[c][1][0] + g[c][1][1];
+    }
   }
   return s;
 }

@@ -52,7 +52,7 @@ inline double UncertaintyWeight(double sigma, double alpha) { return alpha * alp
 
 // h += w j j^T on the upper triangle of h (column-major: each column's upper part is contiguous,
 // so the inner loop vectorizes); the hot loop of bundle adjustment, where Eigen's rankUpdate
-// costs a call per residual (tracking uses NormalAccumulator8, vo/normal_accumulator.h).
+// costs a call per residual (tracking accumulates four residuals at a time, vo/coarse_tracker.cc).
 template <int N>
 inline void AddOuterProductUpper(Eigen::Matrix<double, N, N>* h, const Eigen::Matrix<double, N, 1>& j, double w) {
   double* data = h->data();

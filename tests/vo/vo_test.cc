@@ -14,7 +14,6 @@
 #include "tools/synth/sequence.h"
 #include "vo/coarse_tracker.h"
 #include "vo/frame.h"
-#include "vo/normal_accumulator.h"
 #include "vo/photometric.h"
 #include "vo/pixel_selector.h"
 
@@ -293,32 +292,76 @@ void ExpectTracks(const std::string& scene, size_t ref, size_t cur, double max_t
   EXPECT_LT(r.rmse, 12.0) << scene;
 }
 
-// The single-precision accumulation of the 8x8 normal matrix agrees with a plain double sum
-// over many residuals (several flushes, a count that is not a multiple of four).
-TEST(NormalAccumulator8, MatchesADoubleSum) {
-  std::mt19937 rng(5);
-  std::normal_distribution<float> n(0.0f, 1.0f);
-  NormalAccumulator8 acc;
-  Eigen::Matrix<double, 8, 8> truth = Eigen::Matrix<double, 8, 8>::Zero();
-  for (int i = 0; i < 5003; ++i) {
-    float j[8];
-    for (float& v : j) v = n(rng) * 100.0f;
-    const float w = std::abs(n(rng));
-    acc.Add(w, j);
-    for (int c = 0; c < 8; ++c) {
-      for (int r = 0; r < 8; ++r) truth(r, c) += static_cast<double>(w) * j[r] * j[c];
+// The tracker's four-lane single-precision normal equations agree with a plain double sum over
+// the same residuals (vo/photometric.h's EvaluatePixelResidual): counts, cost, gradient and
+// matrix, at a pose off the optimum (Huber and outlier residuals among them), with a point at the
+// image edge so that the residual count is not a multiple of four.
+TEST(CoarseTracker, NormalEquationsMatchADoubleSum) {
+  const RenderedPair p = Render("road", 10, 11, 4);
+  // Points of the image's middle (the last group of four, the right-most point's, lands inside the
+  // next image), and one whose pattern has a pixel left of the image: 7 entries, so that the count
+  // is not a multiple of four.
+  const int width = p.ref->camera(0).width(), height = p.ref->camera(0).height();
+  std::vector<TrackPoint> points;
+  for (const TrackPoint& tp : PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000)) {
+    if (tp.uv.x() > 0.3 * width && tp.uv.x() < 0.6 * width && tp.uv.y() > 0.3 * height && tp.uv.y() < 0.7 * height) {
+      points.push_back(tp);
     }
   }
+  ASSERT_GT(points.size(), 100u);
+  points.push_back({Vec2(1, height / 2), 0.05});
+  TrackerOptions options;
+  CoarseTracker tracker(options);
+  tracker.SetReference(p.ref, points);
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  const SE3 at = SE3::Exp((Vec6() << 0.02, -0.01, 0.05, 0.002, -0.003, 0.001).finished()) * truth;
+  const AffineBrightness affine{0.05, -3.0};
+  const CoarseTracker::LevelSystem s = tracker.Linearize(*p.cur, 0, at, affine, true);
+
+  const PinholeCamera& cam = p.ref->camera(0);
+  const GradientImage& host = p.ref->level(0);
+  const Mat3 r_th = at.rotation().matrix();
+  const double outlier_cost = HuberCost(options.outlier_threshold, options.huber);
   Eigen::Matrix<double, 8, 8> h = Eigen::Matrix<double, 8, 8>::Zero();
-  acc.AddUpperTo(h.data());
-  for (int c = 0; c < 8; ++c) {
-    for (int r = 0; r <= c; ++r) EXPECT_NEAR(h(r, c), truth(r, c), 1e-5 * truth.cwiseAbs().maxCoeff()) << r << "," << c;
-    for (int r = c + 1; r < 8; ++r) EXPECT_EQ(h(r, c), 0.0);  // Upper triangle only.
+  Eigen::Matrix<double, 8, 1> g = Eigen::Matrix<double, 8, 1>::Zero();
+  double cost = 0.0;
+  int residuals = 0, inliers = 0, entries = 0;
+  for (const TrackPoint& tp : points) {
+    for (int k = 0; k < kPatternSize; ++k) {
+      const Vec2 q = tp.uv + Vec2(kPattern[k][0], kPattern[k][1]);
+      Vec3f host_sample;
+      if (!SampleIntensityAndGradient(host, q.x(), q.y(), &host_sample)) continue;
+      ++entries;
+      PixelResidual res;
+      if (!EvaluatePixelResidual(cam, p.cur->level(0), r_th, at.translation(), cam.Ray(q), tp.idepth,
+                                 host_sample[0], affine, true, &res, 2.0)) {
+        continue;
+      }
+      ++residuals;
+      const double weight = static_cast<float>(GradientWeight(host_sample[1], host_sample[2], options.gradient_weight));
+      if (std::abs(res.r) > options.outlier_threshold) {
+        cost += weight * outlier_cost;
+        continue;
+      }
+      ++inliers;
+      cost += weight * HuberCost(res.r, options.huber);
+      Eigen::Matrix<double, 8, 1> j;
+      j << res.d_xi.transpose(), res.d_a, res.d_b;
+      const double w = weight * HuberWeight(res.r, options.huber);
+      h += w * j * j.transpose();
+      g += w * res.r * j;
+    }
   }
-  // It starts over.
-  Eigen::Matrix<double, 8, 8> again = Eigen::Matrix<double, 8, 8>::Zero();
-  acc.AddUpperTo(again.data());
-  EXPECT_EQ(again.cwiseAbs().maxCoeff(), 0.0);
+  ASSERT_NE(entries % 4, 0);
+  EXPECT_EQ(s.residuals, residuals);
+  EXPECT_EQ(s.inliers, inliers);
+  EXPECT_GT(residuals - inliers, 0) << "no outliers at this pose";
+  EXPECT_NEAR(s.cost, cost, 1e-4 * cost);
+  const double g_scale = g.cwiseAbs().maxCoeff(), h_scale = h.cwiseAbs().maxCoeff();
+  for (int c = 0; c < 8; ++c) {
+    EXPECT_NEAR(s.g(c), g(c), 1e-4 * g_scale) << c;
+    for (int r = 0; r < 8; ++r) EXPECT_NEAR(s.h(r, c), h(r, c), 1e-4 * h_scale) << r << "," << c;
+  }
 }
 
 // Above the finest level each pixel the patterns cover is sampled once (DSO's coarse depth maps):
