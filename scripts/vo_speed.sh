@@ -6,7 +6,7 @@
 # keyframes, ATE (SE3) and t_rel.
 #
 #   scripts/vo_speed.sh [--frames N] [--out DIR] [--depth exact|stereo] [--set KEY=VALUE ...]
-#                       [--compare 'KEY=VALUE ...'] [--baseline D3VO_BINARY]
+#                       [--compare 'KEY=VALUE ...'] [--baseline D3VO_BINARY] [--seeds 'S ...']
 #
 # --depth stereo: the depth of semi-global stereo matching (configs/vo_stereo.json) instead of the
 # renderer's exact depth (configs/vo_exact_depth.json); the matching is the prediction stage.
@@ -14,7 +14,9 @@
 # overrides on top of the first's) on the same frames in the same run; --baseline runs another
 # build of d3vo (e.g. an earlier revision built in a git worktree) on them, without the --set
 # overrides. The table gives the ratio of each one's CPU time to the first's (absolute times on a
-# shared machine vary by tens of percent between runs).
+# shared machine vary by tens of percent between runs). --seeds adds a road and a room sequence with
+# mild phenomena for each seed given (seeds nothing was tuned on, to check that accuracy holds), with
+# the mean t_rel and ATE over those rows.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,6 +26,7 @@ sets=()
 compare=""
 baseline=""
 depth=exact
+seeds=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --frames) frames="$2"; shift 2 ;;
@@ -32,7 +35,8 @@ while [[ $# -gt 0 ]]; do
     --compare) compare="$2"; shift 2 ;;
     --baseline) baseline="$2"; shift 2 ;;
     --depth) depth="$2"; shift 2 ;;
-    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --seeds) seeds="$2"; shift 2 ;;
+    -h|--help) sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "vo_speed.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -56,6 +60,16 @@ sequences=(
   "room_mild_2|--scene room --layout euroc --phenomena mild --seed 2|.|mav0/ground_truth/poses_left.txt"
   "room_mild_7|--scene room --layout euroc --phenomena mild --seed 7|.|mav0/ground_truth/poses_left.txt"
 )
+extra=()
+for seed in $seeds; do
+  [[ "$seed" =~ ^[0-9]+$ ]] || { echo "vo_speed.sh: --seeds takes numbers, not '$seed'" >&2; exit 2; }
+  sequences+=("road_mild_$seed|--layout kitti-odometry --phenomena mild --seed $seed|sequences/00|sequences/00/ground_truth/poses_left.txt")
+  extra+=("road_mild_$seed")
+done
+for seed in $seeds; do
+  sequences+=("room_mild_$seed|--scene room --layout euroc --phenomena mild --seed $seed|.|mav0/ground_truth/poses_left.txt")
+  extra+=("room_mild_$seed")
+done
 
 configs=("base")
 [[ -n "$compare" ]] && configs+=("compare")
@@ -95,10 +109,11 @@ for entry in "${sequences[@]}"; do
   done
 done
 
-python3 - "$out" "$frames" "${configs[@]}" <<'EOF'
+EXTRA="${extra[*]}" python3 - "$out" "$frames" "${configs[@]}" <<'EOF'
 import json, os, re, sys
 out, frames, configs = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
-names = ["road_none_2", "road_mild_2", "road_mild_7", "room_none_2", "room_mild_2", "room_mild_7"]
+extra = os.environ["EXTRA"].split()
+names = ["road_none_2", "road_mild_2", "road_mild_7", "room_none_2", "room_mild_2", "room_mild_7"] + extra
 
 def row(config, name):
     base = os.path.join(out, config, name)
@@ -126,13 +141,28 @@ print(header)
 print("|" + "---|" * (header.count("|") - 1))
 for name in names:
     r = row(configs[0], name)
-    t = "%.2f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
+    t = "%.3f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
     line = "| %s | %.1f | %.1f + %.1f + %.1f + %.1f | %d / %d | %s | %s | %d |" % (
         name, r["cpu"], r["tracking"], r["trace"], r["predict"], r["backend"], r["keyframes"], frames, ate(r), t,
         r["lost"])
     for other in configs[1:]:
         c = row(other, name)
-        tc = "%.2f%%" % c["t_rel"] if c["t_rel"] is not None else "-"
+        tc = "%.3f%%" % c["t_rel"] if c["t_rel"] is not None else "-"
         line += " %.1f (%.2fx) | %d | %s | %s |" % (c["cpu"], c["cpu"] / r["cpu"], c["keyframes"], ate(c), tc)
     print(line)
+
+# The seeds of --seeds: mean accuracy per scene and configuration.
+for scene in ("road", "room"):
+    rows = [n for n in extra if n.startswith(scene)]
+    if not rows:
+        continue
+    parts = []
+    for config in configs:
+        rs = [row(config, n) for n in rows]
+        text = "%s: ATE %s" % (config, ate(dict(ate=sum(r["ate"] for r in rs) / len(rs))))
+        if scene == "road":
+            text += ", t_rel %.3f%%" % (sum(r["t_rel"] for r in rs) / len(rs))
+        text += ", %.0f keyframes" % (sum(r["keyframes"] for r in rs) / len(rs))
+        parts.append(text)
+    print("\nmean over %s (%s): %s" % (", ".join(rows), scene, "; ".join(parts)))
 EOF
