@@ -63,12 +63,14 @@ struct VoOptions {
   // Motion hypotheses are tried in turn until one tracks with an RMSE within this x the previous
   // frame's (as DSO) and the latest first RMSE on a keyframe; 0: all are tried and the best kept.
   double hypothesis_rmse_ratio = 1.5;
-  // Which keyframe leaves a full window: oldest, or distance (DSO's rules: a keyframe with under 5%
-  // of its points visible in the newest or a large exposure change, else the highest distance
-  // score). Measured with true depth: distance halves the drift of rotation and t_rel on the
-  // synthetic road and the room's ATE, but frame-to-frame errors on the road grow (90th percentile
-  // 3.3 cm instead of 1.2 cm per frame): oldest stays the default.
-  std::string marginalize = "oldest";
+  // Which keyframe leaves a full window: distance (DSO's rules: a keyframe with under 5% of its
+  // points visible in the newest or a large exposure change, else the highest distance score), or
+  // oldest. Measured with the exact depth on 16 drives (README, VO speed): distance has the lower
+  // ATE on 15 and t_rel on 7 of the 8 roads, the room's ATE about halved, and with a network-like
+  // oracle the lower error too; the frames' steps on the road are noisier (90th percentile of the
+  // step error 10-15 mm against 7-13 mm per 1 m frame), the keyframes' optimized poses departing
+  // further from the tracked ones.
+  std::string marginalize = "distance";
   std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
   // split: a frame that becomes a keyframe waits until the mapper has published it as the new
   // reference (its prediction and points), so the next frame tracks against it. false: DSO's way:
