@@ -69,7 +69,8 @@ struct VoOptions {
   // ATE on 15 and t_rel on 7 of the 8 roads, the room's ATE about halved, and with a network-like
   // oracle the lower error too; the frames' steps on the road are noisier (90th percentile of the
   // step error 10-15 mm against 7-13 mm per 1 m frame), the keyframes' optimized poses departing
-  // further from the tracked ones.
+  // further from the tracked ones. With stereo-matched depth oldest is better on the road (t_rel
+  // 0.26-0.35% against 0.30-0.55%), distance in the room.
   std::string marginalize = "distance";
   std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
   // split: a frame that becomes a keyframe waits until the mapper has published it as the new
