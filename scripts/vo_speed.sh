@@ -60,16 +60,22 @@ sequences=(
   "room_mild_2|--scene room --layout euroc --phenomena mild --seed 2|.|mav0/ground_truth/poses_left.txt"
   "room_mild_7|--scene room --layout euroc --phenomena mild --seed 7|.|mav0/ground_truth/poses_left.txt"
 )
+# --seeds: the mild road and room of each seed, after the rows above (roads first).
 extra=()
-for seed in $seeds; do
-  [[ "$seed" =~ ^[0-9]+$ ]] || { echo "vo_speed.sh: --seeds takes numbers, not '$seed'" >&2; exit 2; }
-  sequences+=("road_mild_$seed|--layout kitti-odometry --phenomena mild --seed $seed|sequences/00|sequences/00/ground_truth/poses_left.txt")
-  extra+=("road_mild_$seed")
+for scene in road room; do
+  for seed in $seeds; do
+    [[ "$seed" =~ ^[0-9]+$ ]] || { echo "vo_speed.sh: --seeds takes numbers, not '$seed'" >&2; exit 2; }
+    for entry in "${sequences[@]:0:6}"; do
+      # The seed-2 mild row of the scene, with this seed.
+      [[ "$entry" == "${scene}_mild_2|"* ]] || continue
+      entry="${entry//--seed 2/--seed $seed}"
+      sequences+=("${scene}_mild_$seed|${entry#*|}")
+      extra+=("${scene}_mild_$seed")
+    done
+  done
 done
-for seed in $seeds; do
-  sequences+=("room_mild_$seed|--scene room --layout euroc --phenomena mild --seed $seed|.|mav0/ground_truth/poses_left.txt")
-  extra+=("room_mild_$seed")
-done
+names=()
+for entry in "${sequences[@]}"; do names+=("${entry%%|*}"); done
 
 configs=("base")
 [[ -n "$compare" ]] && configs+=("compare")
@@ -109,11 +115,10 @@ for entry in "${sequences[@]}"; do
   done
 done
 
-EXTRA="${extra[*]}" python3 - "$out" "$frames" "${configs[@]}" <<'EOF'
+NAMES="${names[*]}" EXTRA="${extra[*]}" python3 - "$out" "$frames" "${configs[@]}" <<'EOF'
 import json, os, re, sys
 out, frames, configs = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
-extra = os.environ["EXTRA"].split()
-names = ["road_none_2", "road_mild_2", "road_mild_7", "room_none_2", "room_mild_2", "room_mild_7"] + extra
+names, extra = os.environ["NAMES"].split(), os.environ["EXTRA"].split()
 
 def row(config, name):
     base = os.path.join(out, config, name)
@@ -130,6 +135,9 @@ def row(config, name):
                 predict=float(stages.group(3) or 0), backend=float(stages.group(4)), keyframes=keyframes, lost=lost, ate=m["ate_m"]["se3"]["rmse"],
                 t_rel=t_rel)
 
+def t_rel(r):
+    return "%.3f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
+
 def ate(r):
     return "%.2f m" % r["ate"] if r["ate"] >= 0.1 else "%.1f mm" % (1000 * r["ate"])
 
@@ -139,30 +147,30 @@ for other in configs[1:]:
     header += " %s: CPU ms/frame (ratio to this one's) | keyframes | ATE | t_rel |" % other
 print(header)
 print("|" + "---|" * (header.count("|") - 1))
+rows = {(config, name): row(config, name) for config in configs for name in names}
 for name in names:
-    r = row(configs[0], name)
-    t = "%.3f%%" % r["t_rel"] if r["t_rel"] is not None else "-"
+    r = rows[configs[0], name]
     line = "| %s | %.1f | %.1f + %.1f + %.1f + %.1f | %d / %d | %s | %s | %d |" % (
-        name, r["cpu"], r["tracking"], r["trace"], r["predict"], r["backend"], r["keyframes"], frames, ate(r), t,
-        r["lost"])
+        name, r["cpu"], r["tracking"], r["trace"], r["predict"], r["backend"], r["keyframes"], frames, ate(r),
+        t_rel(r), r["lost"])
     for other in configs[1:]:
-        c = row(other, name)
-        tc = "%.3f%%" % c["t_rel"] if c["t_rel"] is not None else "-"
-        line += " %.1f (%.2fx) | %d | %s | %s |" % (c["cpu"], c["cpu"] / r["cpu"], c["keyframes"], ate(c), tc)
+        c = rows[other, name]
+        line += " %.1f (%.2fx) | %d | %s | %s |" % (c["cpu"], c["cpu"] / r["cpu"], c["keyframes"], ate(c), t_rel(c))
     print(line)
 
 # The seeds of --seeds: mean accuracy per scene and configuration.
 for scene in ("road", "room"):
-    rows = [n for n in extra if n.startswith(scene)]
-    if not rows:
+    scene_names = [n for n in extra if n.startswith(scene)]
+    if not scene_names:
         continue
     parts = []
     for config in configs:
-        rs = [row(config, n) for n in rows]
+        rs = [rows[config, n] for n in scene_names]
         text = "%s: ATE %s" % (config, ate(dict(ate=sum(r["ate"] for r in rs) / len(rs))))
-        if scene == "road":
-            text += ", t_rel %.3f%%" % (sum(r["t_rel"] for r in rs) / len(rs))
+        t_rels = [r["t_rel"] for r in rs if r["t_rel"] is not None]  # (None on paths under 100 m.)
+        if t_rels:
+            text += ", t_rel %.3f%%" % (sum(t_rels) / len(t_rels))
         text += ", %.0f keyframes" % (sum(r["keyframes"] for r in rs) / len(rs))
         parts.append(text)
-    print("\nmean over %s (%s): %s" % (", ".join(rows), scene, "; ".join(parts)))
+    print("\nmean over %s (%s): %s" % (", ".join(scene_names), scene, "; ".join(parts)))
 EOF
