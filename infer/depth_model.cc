@@ -159,6 +159,7 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
   if (variant != InferenceVariant::kAsTrained) {
     const InferenceMode mode = variant == InferenceVariant::kFolded         ? InferenceMode::kFolded
                                : variant == InferenceVariant::kChannelsLast ? InferenceMode::kChannelsLast
+                               : variant == InferenceVariant::kOneDnnDirect ? InferenceMode::kOneDnnDirect
                                                                             : InferenceMode::kOneDnn;
     depth_net->PrepareForInference(mode);
     pose_net->PrepareForInference(mode);
@@ -192,7 +193,8 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
   InferenceTiming t;
   t.depth_ms = median(depth_ms);
   t.pose_ms = median(pose_ms);
-  if (variant != InferenceVariant::kOneDnn) {  // Its convolutions bypass conv2d: nothing to count.
+  if (variant != InferenceVariant::kOneDnn && variant != InferenceVariant::kOneDnnDirect) {
+    // Theirs bypass conv2d: nothing to count.
     t.depth_gflop = ConvolutionGflop([&] { (void)depth_net->forward(images, scales); });
     t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });
   }

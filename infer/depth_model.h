@@ -17,9 +17,9 @@ namespace d3vo {
 
 // One image's maps at the image's own size.
 struct DepthMaps {
-  GreyImage depth;        // Metric z-depth (metres), of the left image.
-  GreyImage right_depth;  // Metric z-depth of the virtual right image (the training baseline).
-  GreyImage uncertainty;  // Sigma: the photometric-error scale the network predicts (loss units).
+  GreyImage depth;         // Metric z-depth (metres), of the left image.
+  GreyImage right_depth;   // Metric z-depth of the virtual right image (the training baseline).
+  GreyImage uncertainty;   // Sigma: the photometric-error scale the network predicts (loss units).
   double focal_scale = 1;  // The factor the depths were multiplied by for the camera (see Predict).
 };
 
@@ -34,7 +34,7 @@ class DepthModel {
 
   const Json& metadata() const;
   const std::string& path() const;
-  int input_width() const;   // The networks' input size (the training size unless SetInputSize).
+  int input_width() const;  // The networks' input size (the training size unless SetInputSize).
   int input_height() const;
   // Runs the networks at width x height (positive multiples of 32) instead of the training size
   // (both are fully convolutional); training_focal() is then the training camera's fx in pixels of
@@ -43,7 +43,7 @@ class DepthModel {
   // model trained at 416x128 and run at 640x192 had abs_rel 0.57 scaled, 0.29 unscaled, 0.16 at its
   // own size. A network is only as good as at the size it was trained at.) Throws ConfigError.
   void SetInputSize(int width, int height);
-  double baseline() const;   // Metres, of the training rig.
+  double baseline() const;  // Metres, of the training rig.
   // fx of the training camera in pixels of the networks' input size (0 when the file lacks it).
   double training_focal() const;
 
@@ -72,12 +72,12 @@ struct InferenceTiming {
   double depth_ms = 0;  // DepthNet.
   double pose_ms = 0;   // PoseNet on `batch` pairs.
   // Convolution arithmetic of one forward (ConvolutionGflop): counted on at::conv2d calls, so 0 for
-  // kOneDnn (it runs the same convolutions as kFolded through oneDNN directly).
+  // kOneDnn and kOneDnnDirect (they run the same convolutions as kFolded through oneDNN directly).
   double depth_gflop = 0, pose_gflop = 0;
 };
 // How the networks run: as in training (4 scales' heads, batch norm), or prepared for inference
 // (scale 0 only, batch norms folded) in one of InferenceMode's ways (kOneDnn: what DepthModel runs).
-enum class InferenceVariant { kAsTrained, kFolded, kChannelsLast, kOneDnn };
+enum class InferenceVariant { kAsTrained, kFolded, kChannelsLast, kOneDnnDirect, kOneDnn };
 // `scope`, when given, is called before the measured runs and its result released after them (a
 // profiler, say).
 InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,

@@ -8,14 +8,14 @@
 // each variant reaches, and this machine's dense matrix-product rate (the ceiling for convolutions
 // here), from which the least time the networks can take on it follows. End-to-end images/s
 // including I/O are what `d3vo infer` prints at its end.
+#include <torch/csrc/autograd/profiler_legacy.h>
+
 #include <cstdlib>
 #include <iomanip>
 #include <iostream>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <torch/csrc/autograd/profiler_legacy.h>
 
 #include "common/malloc_tuning.h"
 #include "infer/depth_model.h"
@@ -54,7 +54,8 @@ int main(int argc, char** argv) {
     // One run of each network at 512x256 (or the given size) under the autograd profiler: a Chrome
     // trace that scripts/profile_summary.py sums per operator.
     d3vo::BenchmarkInference(width > 0 ? width : 512, height > 0 ? height : 256, batch, 1,
-                             d3vo::InferenceVariant::kOneDnn, [&] { return std::make_shared<torch::autograd::profiler::RecordProfile>(profile); });
+                             d3vo::InferenceVariant::kOneDnn,
+                             [&] { return std::make_shared<torch::autograd::profiler::RecordProfile>(profile); });
     std::cout << "wrote " << profile << "\n";
     return 0;
   }
@@ -71,7 +72,8 @@ int main(int argc, char** argv) {
       {d3vo::InferenceVariant::kAsTrained, "as in training (4 scales, batch norm)"},
       {d3vo::InferenceVariant::kFolded, "scale 0 only, batch norms folded"},
       {d3vo::InferenceVariant::kChannelsLast, "the same, channels-last layout"},
-      {d3vo::InferenceVariant::kOneDnn, "the same, oneDNN weights packed once (d3vo infer)"}};
+      {d3vo::InferenceVariant::kOneDnnDirect, "the same, one oneDNN graph (weights packed once, blocked layout)"},
+      {d3vo::InferenceVariant::kOneDnn, "the same, Winograd where oneDNN has it (d3vo infer)"}};
   for (const auto& [w, h] : shapes) {
     d3vo::InferenceTiming base, folded;
     for (const auto& [variant, name] : variants) {
@@ -81,8 +83,8 @@ int main(int argc, char** argv) {
       if (t.depth_gflop == 0) t.depth_gflop = folded.depth_gflop, t.pose_gflop = folded.pose_gflop;  // oneDNN
       std::cout << std::fixed << std::setprecision(1) << std::setw(3) << w << "x" << std::left << std::setw(6) << h
                 << std::right << std::setw(10) << t.depth_ms << std::setw(10) << t.pose_ms << std::setprecision(2)
-                << std::setw(8) << base.depth_ms / t.depth_ms << "x " << std::setw(5) << base.pose_ms / t.pose_ms
-                << "x" << std::setprecision(0) << std::setw(14) << t.depth_gflop / t.depth_ms * 1e3 << std::setw(9)
+                << std::setw(8) << base.depth_ms / t.depth_ms << "x " << std::setw(5) << base.pose_ms / t.pose_ms << "x"
+                << std::setprecision(0) << std::setw(14) << t.depth_gflop / t.depth_ms * 1e3 << std::setw(9)
                 << t.pose_gflop / t.pose_ms * 1e3 << "  " << name << "\n";
     }
     std::cout << std::setprecision(2) << "  convolutions per forward (scale 0 only): DepthNet " << folded.depth_gflop
@@ -91,8 +93,8 @@ int main(int argc, char** argv) {
               << folded.pose_gflop / machine_gflops * 1e3 << " ms\n";
     if (w == 512 && h == 256 && batch == 1) {
       // The targets of 55 ms and 7 ms (set where a plain implementation took 80 and 13 ms).
-      std::cout << std::setprecision(0) << "  the targets 55 ms / 7 ms need " << folded.depth_gflop / 0.055
-                << " / " << folded.pose_gflop / 0.007 << " GFLOP/s: " << std::setprecision(2)
+      std::cout << std::setprecision(0) << "  the targets 55 ms / 7 ms need " << folded.depth_gflop / 0.055 << " / "
+                << folded.pose_gflop / 0.007 << " GFLOP/s: " << std::setprecision(2)
                 << folded.depth_gflop / 0.055 / machine_gflops << "x / " << folded.pose_gflop / 0.007 / machine_gflops
                 << "x this machine's matrix-product rate\n";
     }

@@ -3,6 +3,7 @@ add_library(d3vo_train
   loss.cc
   networks.cc
   onednn_chain.cc
+  onednn_depth.cc
   torch_runtime.cc
   train_data.cc
   trainer.cc

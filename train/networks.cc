@@ -15,6 +15,7 @@
 
 #include "common/error.h"
 #include "train/onednn_chain.h"
+#include "train/onednn_depth.h"
 
 namespace d3vo {
 namespace nn = torch::nn;
@@ -26,8 +27,8 @@ nn::Conv2d Conv(int64_t in, int64_t out, int64_t kernel, int64_t stride, int64_t
   return nn::Conv2d(nn::Conv2dOptions(in, out, kernel).stride(stride).padding(padding).bias(bias));
 }
 
-torch::Tensor FoldedConv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
-                         int64_t stride, int64_t padding) {
+torch::Tensor FoldedConv(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias, int64_t stride,
+                         int64_t padding) {
   const int64_t strides[2] = {stride, stride}, paddings[2] = {padding, padding};
   return at::conv2d(x, weight, bias, at::IntArrayRef(strides), at::IntArrayRef(paddings));
 }
@@ -37,24 +38,6 @@ nn::Sequential ResLayer(int64_t in, int64_t out, int64_t stride) {
 }
 
 }  // namespace
-
-// ---------------------------------------------------------------- inference helpers
-
-PackedConv::PackedConv(const torch::Tensor& dense_weight, const torch::Tensor& dense_bias, int64_t stride_,
-                       int64_t padding_)
-    : stride(stride_), padding(padding_) {
-  torch::NoGradGuard no_grad;
-  const int64_t strides[2] = {stride, stride}, paddings[2] = {padding, padding}, dilations[2] = {1, 1};
-  weight = at::mkldnn_reorder_conv2d_weight(dense_weight.contiguous().to_mkldnn(), at::IntArrayRef(paddings),
-                                            at::IntArrayRef(strides), at::IntArrayRef(dilations), 1);
-  bias = dense_bias.defined() ? dense_bias.contiguous() : at::zeros({dense_weight.size(0)});
-}
-
-torch::Tensor PackedConv::operator()(const torch::Tensor& mkldnn_input) const {
-  const int64_t strides[2] = {stride, stride}, paddings[2] = {padding, padding}, dilations[2] = {1, 1};
-  return at::mkldnn_convolution(mkldnn_input, weight, bias, at::IntArrayRef(paddings), at::IntArrayRef(strides),
-                                at::IntArrayRef(dilations), 1);
-}
 
 // ---------------------------------------------------------------- encoder
 
@@ -70,10 +53,6 @@ BasicBlockImpl::BasicBlockImpl(int64_t in_channels, int64_t out_channels, int64_
 }
 
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
-  if (p1_.defined()) {  // oneDNN tensors in and out.
-    const torch::Tensor y = at::relu(p1_(x));
-    return at::relu(at::add(p2_(y), pd_.defined() ? pd_(x) : x));
-  }
   if (w1_.defined()) {
     D3VO_CHECK(!is_training(), "a block with folded batch norms cannot be trained");
     const torch::Tensor y = at::relu(FoldedConv(x, w1_, b1_, stride_, 1));
@@ -125,18 +104,21 @@ ResNet18EncoderImpl::ResNet18EncoderImpl() {
   }
 }
 
-void BasicBlockImpl::PackForOneDnn() {
-  D3VO_CHECK(w1_.defined(), "PackForOneDnn needs the folded weights");
-  p1_ = PackedConv(w1_, b1_, stride_, 1);
-  p2_ = PackedConv(w2_, b2_, 1, 1);
-  if (wd_.defined()) pd_ = PackedConv(wd_, bd_, stride_, 0);
+void BasicBlockImpl::AddFoldedWeights(OneDnnDepthWeights* out) const {
+  D3VO_CHECK(w1_.defined(), "the oneDNN network needs the folded weights");
+  OneDnnDepthWeights::Block block;
+  block.conv1 = {w1_, b1_};
+  block.conv2 = {w2_, b2_};
+  if (wd_.defined()) block.downsample = {wd_, bd_};
+  block.stride = stride_;
+  out->blocks.push_back(block);
 }
 
-void ResNet18EncoderImpl::PackForOneDnn() {
-  D3VO_CHECK(w1_.defined(), "PackForOneDnn needs the folded weights");
-  p1_ = PackedConv(w1_, b1_, 2, 3);
-  for (auto& module : modules(/*include_self=*/false)) {
-    if (auto* block = module->as<BasicBlock>()) block->PackForOneDnn();
+void ResNet18EncoderImpl::AddFoldedWeights(OneDnnDepthWeights* out) const {
+  D3VO_CHECK(w1_.defined(), "the oneDNN network needs the folded weights");
+  out->stem = {w1_, b1_};
+  for (const auto& module : modules(/*include_self=*/false)) {  // Depth first: layer1.0, layer1.1, ...
+    if (const auto* block = module->as<BasicBlock>()) block->AddFoldedWeights(out);
   }
 }
 
@@ -150,17 +132,6 @@ void ResNet18EncoderImpl::FoldBatchNorm() {
 
 std::vector<torch::Tensor> ResNet18EncoderImpl::forward(const torch::Tensor& x) {
   std::vector<torch::Tensor> features;
-  if (p1_.defined()) {
-    D3VO_CHECK(!is_training(), "an encoder prepared for inference cannot be trained");
-    torch::Tensor y = at::relu(p1_(x.contiguous().to_mkldnn()));
-    features.push_back(y.to_dense());
-    y = at::max_pool2d(y, {3, 3}, {2, 2}, {1, 1});
-    for (nn::Sequential* layer : {&layer1_, &layer2_, &layer3_, &layer4_}) {
-      for (size_t k = 0; k < (*layer)->size(); ++k) y = (*layer)[k]->as<BasicBlock>()->forward(y);
-      features.push_back(y.to_dense());
-    }
-    return features;
-  }
   if (w1_.defined()) {
     D3VO_CHECK(!is_training(), "an encoder with folded batch norms cannot be trained");
     features.push_back(at::relu(FoldedConv(x, w1_, b1_, 2, 3)));
@@ -181,27 +152,8 @@ ConvBlockImpl::ConvBlockImpl(int64_t in_channels, int64_t out_channels, bool elu
       "conv", nn::Conv2d(nn::Conv2dOptions(in_channels, out_channels, 3).padding(1).padding_mode(torch::kReflect)));
 }
 
-namespace {
-// Reflection padding by 1 as copies (the same values as at::reflection_pad2d, which runs several
-// times slower here): the interior, the top and bottom rows, then the left and right columns.
-torch::Tensor ReflectionPad1(const torch::Tensor& x) {
-  const int64_t h = x.size(2), w = x.size(3);
-  D3VO_CHECK(h >= 2 && w >= 2, "reflection padding of a " << h << "x" << w << " map");
-  torch::Tensor out = at::empty({x.size(0), x.size(1), h + 2, w + 2}, x.options());
-  out.narrow(2, 1, h).narrow(3, 1, w).copy_(x);
-  out.narrow(2, 0, 1).narrow(3, 1, w).copy_(x.narrow(2, 1, 1));
-  out.narrow(2, h + 1, 1).narrow(3, 1, w).copy_(x.narrow(2, h - 2, 1));
-  out.narrow(3, 0, 1).copy_(out.narrow(3, 2, 1));
-  out.narrow(3, w + 1, 1).copy_(out.narrow(3, w - 1, 1));
-  return out;
-}
-}  // namespace
-
-void ConvBlockImpl::PackForOneDnn() { packed_ = PackedConv(conv_->weight, conv_->bias, 1, 0); }
-
 torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
-  const torch::Tensor y =
-      packed_.defined() ? packed_(ReflectionPad1(x).to_mkldnn()).to_dense() : conv_(x);
+  const torch::Tensor y = conv_(x);
   return elu_ ? at::elu(y) : y;
 }
 
@@ -232,6 +184,14 @@ DepthDecoderImpl::DepthDecoderImpl() {
   }
 }
 
+void DepthDecoderImpl::AddWeights(OneDnnDepthWeights* out) const {
+  for (int i = 0; i < 5; ++i) {
+    out->upconv0.push_back({upconv0_[i]->conv()->weight, upconv0_[i]->conv()->bias});
+    out->upconv1.push_back({upconv1_[i]->conv()->weight, upconv1_[i]->conv()->bias});
+  }
+  out->head = {heads_[0]->conv()->weight, heads_[0]->conv()->bias};
+}
+
 std::vector<torch::Tensor> DepthDecoderImpl::forward(const std::vector<torch::Tensor>& features, int scales) {
   D3VO_CHECK(features.size() == 5, "the decoder takes 5 encoder features, got " << features.size());
   D3VO_CHECK(scales >= 1 && scales <= 4, "the decoder has scales 1..4, asked for " << scales);
@@ -255,9 +215,16 @@ DepthNetImpl::DepthNetImpl() {
 DepthOutput DepthNetImpl::forward(const torch::Tensor& rgb, int scales) {
   D3VO_CHECK_AS(DataError, rgb.dim() == 4 && rgb.size(1) == 3 && rgb.size(2) % 32 == 0 && rgb.size(3) % 32 == 0,
                 "DepthNet takes [B, 3, H, W] with H and W multiples of 32, got " << rgb.sizes());
-  torch::Tensor input = NormalizeImage(rgb);
-  if (channels_last_) input = input.contiguous(at::MemoryFormat::ChannelsLast);
-  const std::vector<torch::Tensor> maps = decoder_(encoder_(input), scales);
+  std::vector<torch::Tensor> maps;
+  if (onednn_) {
+    D3VO_CHECK(!is_training(), "a DepthNet prepared for inference cannot be trained");
+    D3VO_CHECK(scales == 1, "DepthNet prepared for oneDNN inference gives scale 0 only, asked for " << scales);
+    maps.push_back(onednn_->Forward(rgb.to(at::kFloat), kImageMean, kImageStd));  // Normalized on the way.
+  } else {
+    torch::Tensor input = NormalizeImage(rgb);
+    if (channels_last_) input = input.contiguous(at::MemoryFormat::ChannelsLast);
+    maps = decoder_(encoder_(input), scales);
+  }
   DepthOutput out;
   for (const torch::Tensor& m : maps) {
     out.disparity.push_back(m.narrow(1, 0, 1));
@@ -281,11 +248,14 @@ void DepthNetImpl::PrepareForInference(InferenceMode mode) {
   channels_last_ = mode == InferenceMode::kChannelsLast;
   if (channels_last_) ToChannelsLast(*this);  // First: the folded weights keep the layout.
   encoder_->FoldBatchNorm();
-  if (mode == InferenceMode::kOneDnn) {
-    encoder_->PackForOneDnn();
-    for (auto& module : decoder_->modules(/*include_self=*/false)) {
-      if (auto* block = module->as<ConvBlock>()) block->PackForOneDnn();
-    }
+  onednn_.reset();
+  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect) {
+    OneDnnDepthWeights weights;
+    encoder_->AddFoldedWeights(&weights);
+    decoder_->AddWeights(&weights);
+    OneDnnDepthNet::Options options;
+    options.winograd = mode == InferenceMode::kOneDnn;
+    onednn_ = std::make_shared<OneDnnDepthNet>(std::move(weights), options);
   }
 }
 
@@ -318,8 +288,8 @@ PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor&
     if (channels_last_) x = x.contiguous(at::MemoryFormat::ChannelsLast);
     features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
   }
-  const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;           // [B, 6]
-  const torch::Tensor ab = ab_head_(features).flatten(1);                            // [B, 2]
+  const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;  // [B, 6]
+  const torch::Tensor ab = ab_head_(features).flatten(1);                   // [B, 2]
   PoseOutput out;
   out.axis_angle = pose.narrow(1, 0, 3);
   out.translation = pose.narrow(1, 3, 3);
@@ -334,7 +304,7 @@ void PoseNetImpl::PrepareForInference(InferenceMode mode) {
   channels_last_ = mode == InferenceMode::kChannelsLast;
   if (channels_last_) ToChannelsLast(*this);
   chain_.reset();
-  if (mode == InferenceMode::kOneDnn) {
+  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect) {
     std::vector<OneDnnConvChain::Layer> layers;
     for (size_t k = 0; k < convs_->size(); ++k) {
       if (auto* conv = convs_[k]->as<nn::Conv2d>()) {

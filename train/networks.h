@@ -19,22 +19,16 @@
 namespace d3vo {
 
 class OneDnnConvChain;
+class OneDnnDepthNet;
+struct OneDnnDepthWeights;
 
 // How a network prepared for inference runs its convolutions (all with batch norms folded):
 // kFolded as training's tensors (oneDNN reorders inputs and weights at every call), kChannelsLast
-// in NHWC layout, kOneDnn with weights reordered once into oneDNN's blocked layout and the encoder's
-// activations kept in it between layers (build/infer/infer_bench measures the three).
-enum class InferenceMode { kFolded, kChannelsLast, kOneDnn };
-
-// A convolution with its weights in oneDNN's layout (reordered once), applied to oneDNN tensors.
-struct PackedConv {
-  torch::Tensor weight, bias;  // Weight as at::mkldnn_reorder_conv2d_weight gives it; bias dense.
-  int64_t stride = 1, padding = 0;
-  PackedConv() = default;
-  PackedConv(const torch::Tensor& dense_weight, const torch::Tensor& dense_bias, int64_t stride, int64_t padding);
-  bool defined() const { return weight.defined(); }
-  torch::Tensor operator()(const torch::Tensor& mkldnn_input) const;
-};
+// in NHWC layout, kOneDnn as one oneDNN graph with weights reordered once, activations in oneDNN's
+// blocked layout throughout and Winograd convolutions where oneDNN offers them (train/onednn_depth.h;
+// PoseNet: train/onednn_chain.h); kOneDnnDirect the same without Winograd. build/infer/infer_bench
+// measures them.
+enum class InferenceMode { kFolded, kChannelsLast, kOneDnn, kOneDnnDirect };
 
 // torchvision's BasicBlock: conv3x3-bn-relu-conv3x3-bn + identity (or 1x1 conv-bn "downsample").
 class BasicBlockImpl : public torch::nn::Module {
@@ -45,11 +39,10 @@ class BasicBlockImpl : public torch::nn::Module {
   // Folds the batch norms (their running statistics) into the convolutions: inference only (the
   // module must be in eval mode; training it afterwards is refused).
   void FoldBatchNorm();
-  void PackForOneDnn();  // After FoldBatchNorm: forward then takes and returns oneDNN tensors.
+  void AddFoldedWeights(OneDnnDepthWeights* out) const;  // After FoldBatchNorm.
 
  private:
   torch::nn::Conv2d conv1_{nullptr}, conv2_{nullptr};
-  PackedConv p1_, p2_, pd_;
   torch::nn::BatchNorm2d bn1_{nullptr}, bn2_{nullptr};
   torch::nn::Sequential downsample_{nullptr};
   // After FoldBatchNorm: weight and bias of conv1+bn1, conv2+bn2, downsample (undefined before).
@@ -66,12 +59,11 @@ class ResNet18EncoderImpl : public torch::nn::Module {
   // [B, 3, H, W] (already normalized) -> 5 features: 64 @ H/2, 64 @ H/4, 128 @ H/8, 256 @ H/16, 512 @ H/32.
   std::vector<torch::Tensor> forward(const torch::Tensor& x);
   static std::vector<int64_t> Channels() { return {64, 64, 128, 256, 512}; }
-  void FoldBatchNorm();  // As BasicBlock's.
-  void PackForOneDnn();  // After FoldBatchNorm (features are still returned as dense tensors).
+  void FoldBatchNorm();                                  // As BasicBlock's.
+  void AddFoldedWeights(OneDnnDepthWeights* out) const;  // After FoldBatchNorm: the stem and the blocks.
 
  private:
   torch::Tensor w1_, b1_;  // conv1 + bn1 after FoldBatchNorm.
-  PackedConv p1_;
   torch::nn::Conv2d conv1_{nullptr};
   torch::nn::BatchNorm2d bn1_{nullptr};
   torch::nn::Sequential layer1_{nullptr}, layer2_{nullptr}, layer3_{nullptr}, layer4_{nullptr};
@@ -83,11 +75,10 @@ class ConvBlockImpl : public torch::nn::Module {
  public:
   ConvBlockImpl(int64_t in_channels, int64_t out_channels, bool elu = true);
   torch::Tensor forward(const torch::Tensor& x);
-  void PackForOneDnn();
+  const torch::nn::Conv2d& conv() const { return conv_; }
 
  private:
   torch::nn::Conv2d conv_{nullptr};
-  PackedConv packed_;
   bool elu_;
 };
 TORCH_MODULE(ConvBlock);
@@ -103,6 +94,7 @@ class DepthDecoderImpl : public torch::nn::Module {
   // channel 0 left disparity, 1 right disparity, 2 uncertainty (before the floor DepthNet adds).
   // `scales` (1..4): the heads of scales 0..scales-1 only (inference needs scale 0).
   std::vector<torch::Tensor> forward(const std::vector<torch::Tensor>& features, int scales = 4);
+  void AddWeights(OneDnnDepthWeights* out) const;  // The 5 levels and the scale-0 head.
 
  private:
   std::vector<ConvBlock> upconv0_, upconv1_;  // Index = level 0..4.
@@ -132,6 +124,7 @@ class DepthNetImpl : public torch::nn::Module {
   ResNet18Encoder encoder_{nullptr};
   DepthDecoder decoder_{nullptr};
   bool channels_last_ = false;
+  std::shared_ptr<OneDnnDepthNet> onednn_;  // kOneDnn / kOneDnnDirect: the whole scale-0 network.
 };
 TORCH_MODULE(DepthNet);
 
@@ -149,7 +142,7 @@ class PoseNetImpl : public torch::nn::Module {
   // Two RGB images [B, 3, H, W] each in [0, 1], in temporal order.
   PoseOutput forward(const torch::Tensor& first, const torch::Tensor& second);
   void PrepareForInference(InferenceMode mode = InferenceMode::kOneDnn);  // As DepthNet's (no batch norms).
-  static constexpr double kPoseScale = 0.01;  // Small outputs at the start of training.
+  static constexpr double kPoseScale = 0.01;                              // Small outputs at the start of training.
 
  private:
   torch::nn::Sequential convs_{nullptr};

@@ -22,8 +22,8 @@
 #include "train/loss.h"
 #include "train/model_file.h"
 #include "train/networks.h"
-#include "train/train_data.h"
 #include "train/torch_runtime.h"
+#include "train/train_data.h"
 #include "train/trainer.h"
 
 namespace d3vo {
@@ -394,8 +394,9 @@ TEST(Networks, OutputShapesAndRanges) {
 
 TEST(Networks, EveryInferenceModeGivesTheOutputsOfTheNetworkAsTrained) {
   // The same weights (same seed; batch-norm statistics from a few training-mode passes) as trained
-  // in eval mode, and prepared for inference in each mode: folded, channels-last, oneDNN (PoseNet's
-  // convolutions through oneDNN directly), on two input shapes one after the other.
+  // in eval mode, and prepared for inference in each mode: folded, channels-last, oneDNN (each
+  // network as one oneDNN graph; Winograd convolutions where this machine has them) and oneDNN with
+  // direct convolutions only, on two input shapes one after the other.
   const auto make = [] {
     at::manual_seed(5);
     auto nets = std::make_pair(DepthNet(), PoseNet());
@@ -410,7 +411,8 @@ TEST(Networks, EveryInferenceModeGivesTheOutputsOfTheNetworkAsTrained) {
   const std::vector<std::pair<at::Tensor, at::Tensor>> inputs = {{at::rand({1, 3, 64, 128}), at::rand({1, 3, 64, 128})},
                                                                  {at::rand({2, 3, 96, 64}), at::rand({2, 3, 96, 64})}};
   auto reference = make();
-  for (const InferenceMode mode : {InferenceMode::kFolded, InferenceMode::kChannelsLast, InferenceMode::kOneDnn}) {
+  for (const InferenceMode mode :
+       {InferenceMode::kFolded, InferenceMode::kChannelsLast, InferenceMode::kOneDnnDirect, InferenceMode::kOneDnn}) {
     SCOPED_TRACE(static_cast<int>(mode));
     auto prepared = make();
     prepared.first->PrepareForInference(mode);
@@ -419,6 +421,7 @@ TEST(Networks, EveryInferenceModeGivesTheOutputsOfTheNetworkAsTrained) {
       const DepthOutput want = reference.first->forward(first, 1), got = prepared.first->forward(first, 1);
       EXPECT_LT((got.disparity[0] - want.disparity[0]).abs().max().item<double>(), 1e-5);
       EXPECT_LT((got.uncertainty[0] - want.uncertainty[0]).abs().max().item<double>(), 1e-5);
+      EXPECT_GT((want.disparity[0].max() - want.disparity[0].min()).item<double>(), 1e-3);  // Not a constant map.
       const PoseOutput pw = reference.second->forward(first, second), pg = prepared.second->forward(first, second);
       EXPECT_LT((pg.axis_angle - pw.axis_angle).abs().max().item<double>(), 1e-6);
       EXPECT_LT((pg.translation - pw.translation).abs().max().item<double>(), 1e-6);
@@ -790,7 +793,6 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   EXPECT_THROW_WITH(ExportModel(dir.File("foreign.d3vo"), dir.File("x.d3vo")), IoError, "foreign.d3vo");
 }
 
-
 // A model file from one training step of TinyTraining on `drive` (inference needs only its shape).
 std::string TinyModel(const testing::TempDir& dir, const std::string& drive, uint64_t seed) {
   TrainRun run;
@@ -874,7 +876,8 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   EXPECT_GT(largest, 0.0);  // Not the same computation.
   // PoseNet prepared likewise gives the pose of the network as trained.
   const RgbImage previous = ResizeToNetwork(data->ReadRgb(1, Side::kLeft), 128, 64);
-  const PoseOutput trained = loaded.pose_net->forward(ImagesToTensor({&previous}, at::kCPU), ImagesToTensor({&input}, at::kCPU));
+  const PoseOutput trained =
+      loaded.pose_net->forward(ImagesToTensor({&previous}, at::kCPU), ImagesToTensor({&input}, at::kCPU));
   const PairPrediction prepared = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
   EXPECT_NEAR(prepared.a, trained.a.item<double>(), 1e-5);
   EXPECT_NEAR(prepared.second_from_first.translation().x(),
