@@ -11,6 +11,7 @@
 #include "common/error.h"
 #include "train/model_file.h"
 #include "train/networks.h"
+#include "train/onednn_depth.h"
 #include "train/torch_runtime.h"
 #include "train/train_data.h"
 
@@ -25,6 +26,7 @@ struct DepthModel::State {
   at::Device device{at::kCPU};
   int width = 0, height = 0;
   double min_depth = 0.1, max_depth = 100, baseline = 0, focal = 0;
+  std::string precision = "float";
 };
 
 DepthModel::DepthModel(const std::string& path, const std::string& device) : state_(std::make_unique<State>()) {
@@ -76,6 +78,19 @@ void DepthModel::SetInputSize(int width, int height) {
   state_->focal *= static_cast<double>(width) / state_->width;
   state_->width = width, state_->height = height;
 }
+
+void DepthModel::SetPrecision(const std::string& precision) {
+  State& s = *state_;
+  D3VO_CHECK_AS(ConfigError, precision == "float" || precision == "bf16",
+                "precision '" << precision << "': float or bf16");
+  if (precision == s.precision) return;
+  D3VO_CHECK_AS(ConfigError, s.device.is_cpu(), "precision bf16 is a CPU mode (the model runs on " << s.device << ")");
+  s.model.depth_net->PrepareForInference(precision == "bf16" ? InferenceMode::kOneDnnBf16 : kInferenceMode);
+  s.precision = precision;
+}
+const std::string& DepthModel::precision() const { return state_->precision; }
+
+bool Bfloat16InferenceOffered(std::string* why) { return OneDnnDepthNet::Bfloat16Offered(why); }
 
 double DepthModel::baseline() const { return state_->baseline; }
 double DepthModel::training_focal() const { return state_->focal; }
@@ -160,6 +175,7 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
     const InferenceMode mode = variant == InferenceVariant::kFolded         ? InferenceMode::kFolded
                                : variant == InferenceVariant::kChannelsLast ? InferenceMode::kChannelsLast
                                : variant == InferenceVariant::kOneDnnDirect ? InferenceMode::kOneDnnDirect
+                               : variant == InferenceVariant::kOneDnnBf16   ? InferenceMode::kOneDnnBf16
                                                                             : InferenceMode::kOneDnn;
     depth_net->PrepareForInference(mode);
     pose_net->PrepareForInference(mode);
@@ -193,7 +209,8 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
   InferenceTiming t;
   t.depth_ms = median(depth_ms);
   t.pose_ms = median(pose_ms);
-  if (variant != InferenceVariant::kOneDnn && variant != InferenceVariant::kOneDnnDirect) {
+  if (variant == InferenceVariant::kAsTrained || variant == InferenceVariant::kFolded ||
+      variant == InferenceVariant::kChannelsLast) {
     // Theirs bypass conv2d: nothing to count.
     t.depth_gflop = ConvolutionGflop([&] { (void)depth_net->forward(images, scales); });
     t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });

@@ -43,6 +43,12 @@ class DepthModel {
   // model trained at 416x128 and run at 640x192 had abs_rel 0.57 scaled, 0.29 unscaled, 0.16 at its
   // own size. A network is only as good as at the size it was trained at.) Throws ConfigError.
   void SetInputSize(int width, int height);
+  // DepthNet's arithmetic on the CPU: "float" (default) or "bf16" (bfloat16 activations and
+  // weights, float accumulation: 2.8x faster at 512x256 on a CPU with AMX; the road model's depth
+  // moved by 0.12% per pixel on average, 0.44% at the 99th percentile, abs_rel 0.15851 -> 0.15857;
+  // README). Throws ConfigError for another name, or bf16 on a CPU without its kernels.
+  void SetPrecision(const std::string& precision);
+  const std::string& precision() const;
   double baseline() const;  // Metres, of the training rig.
   // fx of the training camera in pixels of the networks' input size (0 when the file lacks it).
   double training_focal() const;
@@ -77,7 +83,8 @@ struct InferenceTiming {
 };
 // How the networks run: as in training (4 scales' heads, batch norm), or prepared for inference
 // (scale 0 only, batch norms folded) in one of InferenceMode's ways (kOneDnn: what DepthModel runs).
-enum class InferenceVariant { kAsTrained, kFolded, kChannelsLast, kOneDnnDirect, kOneDnn };
+enum class InferenceVariant { kAsTrained, kFolded, kChannelsLast, kOneDnnDirect, kOneDnn, kOneDnnBf16 };
+bool Bfloat16InferenceOffered(std::string* why = nullptr);  // kOneDnnBf16 / SetPrecision("bf16") work here.
 // `scope`, when given, is called before the measured runs and its result released after them (a
 // profiler, say).
 InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,

@@ -73,10 +73,15 @@ int main(int argc, char** argv) {
       {d3vo::InferenceVariant::kFolded, "scale 0 only, batch norms folded"},
       {d3vo::InferenceVariant::kChannelsLast, "the same, channels-last layout"},
       {d3vo::InferenceVariant::kOneDnnDirect, "the same, one oneDNN graph (weights packed once, blocked layout)"},
-      {d3vo::InferenceVariant::kOneDnn, "the same, Winograd where oneDNN has it (d3vo infer)"}};
+      {d3vo::InferenceVariant::kOneDnn, "the same, Winograd where oneDNN has it (d3vo infer)"},
+      {d3vo::InferenceVariant::kOneDnnBf16, "the same graph in bfloat16, direct (precision bf16)"}};
+  std::string no_bf16;
+  const bool bf16 = d3vo::Bfloat16InferenceOffered(&no_bf16);
+  if (!bf16) std::cout << "(no bfloat16 row: " << no_bf16 << ")\n";
   for (const auto& [w, h] : shapes) {
     d3vo::InferenceTiming base, folded;
     for (const auto& [variant, name] : variants) {
+      if (variant == d3vo::InferenceVariant::kOneDnnBf16 && !bf16) continue;
       d3vo::InferenceTiming t = d3vo::BenchmarkInference(w, h, batch, runs, variant);
       if (base.depth_ms == 0) base = t;
       if (variant == d3vo::InferenceVariant::kFolded) folded = t;

@@ -44,7 +44,8 @@ struct EvalDepthOptions {
   // Where the ground truth built from velodyne scans is kept between runs: "auto" =
   // $XDG_CACHE_HOME/d3vo or ~/.cache/d3vo; "" = no cache.
   std::string cache_dir = "auto";
-  std::vector<int> input_size;  // As `d3vo infer`'s: the networks' [width, height]; empty: the model's.
+  std::vector<int> input_size;      // As `d3vo infer`'s: the networks' [width, height]; empty: the model's.
+  std::string precision = "float";  // As `d3vo infer`'s: DepthNet's arithmetic, float | bf16.
 
   template <class V>
   void VisitFields(V& v) {
@@ -58,9 +59,11 @@ struct EvalDepthOptions {
     v("focal_scaling", focal_scaling);
     v("cache_dir", cache_dir);
     v("input_size", input_size);
+    v("precision", precision);
   }
   void Check(const std::string& prefix) const {
     CheckModelInputSize(prefix, "input_size", input_size);
+    CheckOneOf(prefix, "precision", precision, {"float", "bf16"});
     CheckRange(prefix, "min_depth", min_depth, 0.0, 1e6);
     CheckRange(prefix, "max_depth", max_depth, min_depth, 1e7);
     CheckRange(prefix, "worst_frames", worst_frames, 0, 1000);
@@ -93,13 +96,13 @@ struct EvalDepthFlags {
 
 // One frame to evaluate.
 struct EvalFrame {
-  std::string name;                   // Output and prediction file names.
-  std::string what;                   // For messages ("split line 12: 2011_09_26/... 69 l").
-  std::function<GreyImage()> truth;   // Loads (or builds) the ground truth.
-  std::string truth_file;             // What must exist for the truth ("" = built in memory).
-  std::optional<DepthInput> image;    // The image, where the source has one.
-  bool crop = false;                  // Garg crop.
-  std::function<GreyImage()> flags;   // The renderer's surface flags (empty function or image: none).
+  std::string name;                  // Output and prediction file names.
+  std::string what;                  // For messages ("split line 12: 2011_09_26/... 69 l").
+  std::function<GreyImage()> truth;  // Loads (or builds) the ground truth.
+  std::string truth_file;            // What must exist for the truth ("" = built in memory).
+  std::optional<DepthInput> image;   // The image, where the source has one.
+  bool crop = false;                 // Garg crop.
+  std::function<GreyImage()> flags;  // The renderer's surface flags (empty function or image: none).
 };
 
 // The surfaces of a rendered frame that the metrics are also given for (the renderer's flags).
@@ -269,8 +272,8 @@ FrameList SplitFrames(const std::string& root, const std::string& split, const E
     }
     list.frames.push_back(std::move(f));
   }
-  list.source = "KITTI split " + split + " under " + root + ": velodyne ground truth" +
-                (o.garg_crop ? ", Garg crop" : "");
+  list.source =
+      "KITTI split " + split + " under " + root + ": velodyne ground truth" + (o.garg_crop ? ", Garg crop" : "");
   return list;
 }
 
@@ -508,8 +511,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     }
     const DepthMetrics d = ComputeDepthMetrics(predicted, truth, o.min_depth, o.max_depth, scale, m);
     std::ostringstream line;
-    line << std::setprecision(9) << f.name << "," << d.abs_rel << "," << d.sq_rel << "," << d.rmse << ","
-         << d.rmse_log << "," << d.a1 << "," << d.a2 << "," << d.a3 << "," << d.pixels << "," << scale << "\n";
+    line << std::setprecision(9) << f.name << "," << d.abs_rel << "," << d.sq_rel << "," << d.rmse << "," << d.rmse_log
+         << "," << d.a1 << "," << d.a2 << "," << d.a3 << "," << d.pixels << "," << scale << "\n";
     per_image->AppendLine(line.str());
     if (d.pixels == 0) {
       D3VO_LOG(Warning) << "eval-depth: " << f.what << " has no valid ground-truth pixel";
@@ -559,7 +562,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   if (!e.model.empty()) {
     DepthModel model(e.model, flags.device);
     if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
-    prediction_source = "model " + e.model;
+    model.SetPrecision(o.precision);
+    prediction_source = "model " + e.model + (o.precision == "float" ? "" : " (" + o.precision + ")");
     std::vector<DepthInput> inputs;
     for (const EvalFrame& f : frames) inputs.push_back(*f.image);
     PredictAll(
@@ -615,8 +619,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     for (double r : ratios) var += (r - mean_ratio) * (r - mean_ratio) / ratios.size();
     const double median = sorted[sorted.size() / 2];
     result["median_scaling"] = {{"median", median}, {"std", std::sqrt(var) / std::max(mean_ratio, 1e-12)}};
-    std::cout << std::fixed << std::setprecision(3) << "eval-depth: scaling ratios median " << median
-              << ", std/mean " << std::sqrt(var) / std::max(mean_ratio, 1e-12) << "\n";
+    std::cout << std::fixed << std::setprecision(3) << "eval-depth: scaling ratios median " << median << ", std/mean "
+              << std::sqrt(var) / std::max(mean_ratio, 1e-12) << "\n";
   }
   if (!worst.empty()) {
     CreateDirectories((out / "error_maps").string());

@@ -20,8 +20,8 @@ namespace fs = std::filesystem;
 namespace {
 
 struct InferOptions {
-  int batch = 4;           // Images per network call.
-  int loader_threads = 2;  // Threads reading the next images meanwhile.
+  int batch = 4;            // Images per network call.
+  int loader_threads = 2;   // Threads reading the next images meanwhile.
   bool right_depth = true;  // Also write right_depth/ (the virtual right image's depth).
   bool uncertainty = true;  // Also write uncertainty/.
   bool preview = true;      // preview/NAME.jpg: input, depth and uncertainty side by side.
@@ -32,6 +32,9 @@ struct InferOptions {
   int png_compression = 1;
   // The networks' input size [width, height] (multiples of 32); empty: the model's training size.
   std::vector<int> input_size;
+  // DepthNet's arithmetic: float | bf16 (bfloat16: faster on CPUs with AMX, depth within 0.5% of
+  // float's at the 99th percentile; DepthModel::SetPrecision; an error on CPUs without its kernels).
+  std::string precision = "float";
 
   template <class V>
   void VisitFields(V& v) {
@@ -44,9 +47,11 @@ struct InferOptions {
     v("fx", fx);
     v("png_compression", png_compression);
     v("input_size", input_size);
+    v("precision", precision);
   }
   void Check(const std::string& prefix) const {
     CheckModelInputSize(prefix, "input_size", input_size);
+    CheckOneOf(prefix, "precision", precision, {"float", "bf16"});
     CheckRange(prefix, "batch", batch, 1, 256);
     CheckRange(prefix, "loader_threads", loader_threads, 1, 64);
     CheckRange(prefix, "fx", fx, 0.0, 1e7);
@@ -94,6 +99,7 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   }
   DepthModel model(infer_flags.model, flags.device);
   if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
+  model.SetPrecision(o.precision);
   PrepareOutputFolder(flags);
   WriteResolvedConfig(flags, "infer", OptionsToJson(options));
   const fs::path out(flags.out);
@@ -133,6 +139,7 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   const double rate = static_cast<double>(written) / std::max(seconds, 1e-9);
   const Json summary{{"model", model.path()},
                      {"model_input_size", {model.input_width(), model.input_height()}},
+                     {"precision", model.precision()},
                      {"input", infer_flags.input},
                      {"images", written},
                      {"seconds", seconds},

@@ -9,9 +9,9 @@
 #include <iomanip>
 #include <iostream>
 #include <limits>
-#include <thread>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include <thread>
 
 #include "common/dataset.h"
 #include "common/error.h"
@@ -33,16 +33,17 @@ namespace fs = std::filesystem;
 namespace {
 
 struct VoCommandOptions {
-  std::string layout = "auto";        // auto | kitti-raw | kitti-odometry | euroc.
+  std::string layout = "auto";  // auto | kitti-raw | kitti-odometry | euroc.
   // auto (model when `model` is given, else ground-truth when present, else stereo) | model |
   // ground-truth | oracle (the ground truth degraded as `oracle` says) | stereo.
   std::string depth = "auto";
-  std::string model;                  // Model file (d3vo export) for depth = model.
-  std::vector<int> model_input_size;  // The networks' [width, height]; empty: the model's training size.
-  OracleOptions oracle;               // For depth = oracle (vo/oracle_predictor.h).
-  std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
-  int first_frame = 0;                // First frame to process.
-  int max_frames = 0;                 // 0: all.
+  std::string model;                      // Model file (d3vo export) for depth = model.
+  std::vector<int> model_input_size;      // The networks' [width, height]; empty: the model's training size.
+  std::string model_precision = "float";  // DepthNet's arithmetic, float | bf16 (as infer.precision).
+  OracleOptions oracle;                   // For depth = oracle (vo/oracle_predictor.h).
+  std::string on_bad_frame = "stop";      // stop | skip: an unreadable frame ends the run or is skipped.
+  int first_frame = 0;                    // First frame to process.
+  int max_frames = 0;                     // 0: all.
   // 0: frames as fast as the VO takes them; r > 0: each frame is handed over no earlier than its
   // timestamp (from the first frame's) divided by r, as a live camera would deliver it (1: its own
   // rate), and its latency from that moment is reported.
@@ -55,6 +56,7 @@ struct VoCommandOptions {
     v("depth", depth);
     v("model", model);
     v("model_input_size", model_input_size);
+    v("model_precision", model_precision);
     v("oracle", oracle);
     v("on_bad_frame", on_bad_frame);
     v("first_frame", first_frame);
@@ -66,6 +68,7 @@ struct VoCommandOptions {
     CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
     CheckOneOf(prefix, "depth", depth, {"auto", "model", "ground-truth", "oracle", "stereo"});
     CheckModelInputSize(prefix, "model_input_size", model_input_size);
+    CheckOneOf(prefix, "model_precision", model_precision, {"float", "bf16"});
     oracle.Check(prefix.empty() ? "oracle" : prefix + ".oracle");
     CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
     CheckRange(prefix, "first_frame", first_frame, 0, 1 << 30);
@@ -260,7 +263,8 @@ std::vector<std::string> VoModeOverrides(const std::string& mode) {
   return {Override("vo.window.virtual_stereo_weight", dd ? kVirtualStereoWeight : 0.0),
           Override("vo.window.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
           Override("vo.tracker.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
-          Override("vo.pose_hypothesis", false), Override("vo.tracker.pose_prior_weight", dp ? kPosePriorWeight : 0.0),
+          Override("vo.pose_hypothesis", false),
+          Override("vo.tracker.pose_prior_weight", dp ? kPosePriorWeight : 0.0),
           Override("vo.window.pose_factor_weight", dp ? kPosePriorWeight : 0.0)};
 }
 
@@ -293,6 +297,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
     if (!options.model_input_size.empty()) {
       model->SetInputSize(options.model_input_size[0], options.model_input_size[1]);
     }
+    model->SetPrecision(options.model_precision);
     predictor = std::make_unique<ModelPredictor>(*model, data->Rig().left().fx());
 #endif
   } else if (depth == "oracle") {
@@ -430,21 +435,20 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   D3VO_LOG(Info) << "vo: " << n << " frames, " << keyframes << " keyframes, " << lost << " lost, " << skipped
                  << " skipped; " << std::fixed << std::setprecision(1) << ms_tracking / std::max<size_t>(n, 1)
                  << " ms/frame tracking, " << ms_pose / std::max<size_t>(n, 1) << " pose prediction, "
-                 << ms_trace / std::max<size_t>(n, 1) << " epipolar search, "
-                 << ms_predict / std::max<size_t>(n, 1) << " keyframe prediction (depth), "
-                 << ms_backend / std::max<size_t>(n, 1) << " ms/frame backend; per frame "
-                 << Percentile(frame_ms, 0.5) << " ms median, " << Percentile(frame_ms, 0.95)
-                 << " ms 95th percentile; " << cloud.size() << " points; wrote "
+                 << ms_trace / std::max<size_t>(n, 1) << " epipolar search, " << ms_predict / std::max<size_t>(n, 1)
+                 << " keyframe prediction (depth), " << ms_backend / std::max<size_t>(n, 1)
+                 << " ms/frame backend; per frame " << Percentile(frame_ms, 0.5) << " ms median, "
+                 << Percentile(frame_ms, 0.95) << " ms 95th percentile; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
   if (options.playback_rate > 0 && !latency_ms.empty()) {
     // A live camera's view: from the moment each frame was due to its pose.
     const double span = n > 1 ? data->Timestamp(processed.back()) - data->Timestamp(processed.front()) : 0.0;
     const double interval_ms = n > 1 ? 1000.0 * span / options.playback_rate / (n - 1) : 0.0;
     D3VO_LOG(Info) << "vo: played back at " << options.playback_rate << "x the camera's rate (" << std::fixed
-                   << std::setprecision(1) << interval_ms
-                   << " ms between frames): latency " << Percentile(latency_ms, 0.5) << " ms median, "
-                   << Percentile(latency_ms, 0.95) << " ms 95th percentile, "
-                   << *std::max_element(latency_ms.begin(), latency_ms.end()) << " ms at most";
+                   << std::setprecision(1) << interval_ms << " ms between frames): latency "
+                   << Percentile(latency_ms, 0.5) << " ms median, " << Percentile(latency_ms, 0.95)
+                   << " ms 95th percentile, " << *std::max_element(latency_ms.begin(), latency_ms.end())
+                   << " ms at most";
   }
   if (n > 0 && 2 * static_cast<size_t>(lost) > n) {
     D3VO_LOG(Error) << "vo: FAILED: " << lost << " of " << n

@@ -249,12 +249,13 @@ void DepthNetImpl::PrepareForInference(InferenceMode mode) {
   if (channels_last_) ToChannelsLast(*this);  // First: the folded weights keep the layout.
   encoder_->FoldBatchNorm();
   onednn_.reset();
-  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect) {
+  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect || mode == InferenceMode::kOneDnnBf16) {
     OneDnnDepthWeights weights;
     encoder_->AddFoldedWeights(&weights);
     decoder_->AddWeights(&weights);
     OneDnnDepthNet::Options options;
     options.winograd = mode == InferenceMode::kOneDnn;
+    options.bf16 = mode == InferenceMode::kOneDnnBf16;
     onednn_ = std::make_shared<OneDnnDepthNet>(std::move(weights), options);
   }
 }
@@ -304,7 +305,7 @@ void PoseNetImpl::PrepareForInference(InferenceMode mode) {
   channels_last_ = mode == InferenceMode::kChannelsLast;
   if (channels_last_) ToChannelsLast(*this);
   chain_.reset();
-  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect) {
+  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect || mode == InferenceMode::kOneDnnBf16) {
     std::vector<OneDnnConvChain::Layer> layers;
     for (size_t k = 0; k < convs_->size(); ++k) {
       if (auto* conv = convs_[k]->as<nn::Conv2d>()) {

@@ -26,9 +26,10 @@ struct OneDnnDepthWeights;
 // kFolded as training's tensors (oneDNN reorders inputs and weights at every call), kChannelsLast
 // in NHWC layout, kOneDnn as one oneDNN graph with weights reordered once, activations in oneDNN's
 // blocked layout throughout and Winograd convolutions where oneDNN offers them (train/onednn_depth.h;
-// PoseNet: train/onednn_chain.h); kOneDnnDirect the same without Winograd. build/infer/infer_bench
+// PoseNet: train/onednn_chain.h); kOneDnnDirect the same without Winograd; kOneDnnBf16 DepthNet's
+// graph in bfloat16 (PoseNet as kOneDnn; CPUs with AVX-512, fast with AMX). build/infer/infer_bench
 // measures them.
-enum class InferenceMode { kFolded, kChannelsLast, kOneDnn, kOneDnnDirect };
+enum class InferenceMode { kFolded, kChannelsLast, kOneDnn, kOneDnnDirect, kOneDnnBf16 };
 
 // torchvision's BasicBlock: conv3x3-bn-relu-conv3x3-bn + identity (or 1x1 conv-bn "downsample").
 class BasicBlockImpl : public torch::nn::Module {

@@ -31,12 +31,14 @@ int64_t ChannelBlock() {
 
 int64_t Reflect(int64_t i, int64_t n) { return i < 0 ? -i : i >= n ? 2 * (n - 1) - i : i; }
 
-// An activation [B, C, H, W] in the blocked layout nChw{K}c: element (n, c, y, x) at
-// (((n * C / K + c / K) * H + y) * W + x) * K + c % K.
+// An activation [B, C, H, W]: float in the blocked layout nChw{K}c, element (n, c, y, x) at
+// (((n * C / K + c / K) * H + y) * W + x) * K + c % K; bfloat16 in NHWC (oneDNN's AMX kernels'
+// layout), element (n, c, y, x) at ((n * H + y) * W + x) * C + c.
 struct Activation {
   int64_t channels = 0, height = 0, width = 0;
   memory mem;
   float* data() const { return static_cast<float*>(mem.get_data_handle()); }
+  char* bytes() const { return static_cast<char*>(mem.get_data_handle()); }
 };
 
 // Writes `src` (C channels, h x w), upsampled by `factor` (1 or 2, nearest) and reflection-padded
@@ -75,6 +77,27 @@ void PadInto(const Activation& src, int factor, const Activation& dst, int64_t c
   });
 }
 
+// PadInto for NHWC activations of `element` bytes (bfloat16).
+void PadIntoNhwc(const Activation& src, int factor, const Activation& dst, int64_t c0, int64_t batch, size_t element) {
+  const int64_t full_h = src.height * factor, full_w = src.width * factor;
+  D3VO_CHECK(dst.height == full_h + 2 && dst.width == full_w + 2 && c0 + src.channels <= dst.channels,
+             "padded copy of " << src.channels << "x" << src.height << "x" << src.width << " into " << dst.channels
+                               << "x" << dst.height << "x" << dst.width << " at channel " << c0);
+  const size_t src_pixel = src.channels * element, dst_pixel = dst.channels * element;
+  std::vector<size_t> columns(static_cast<size_t>(dst.width));
+  for (int64_t x = 0; x < dst.width; ++x) columns[x] = Reflect(x - 1, full_w) / factor * src_pixel;
+  const char* in = src.bytes();
+  char* out = dst.bytes();
+  at::parallel_for(0, batch * dst.height, 16, [&](int64_t begin, int64_t end) {
+    for (int64_t r = begin; r < end; ++r) {
+      const int64_t y = r % dst.height, n = r / dst.height;
+      const char* src_row = in + ((n * src.height + Reflect(y - 1, full_h) / factor) * src.width) * src_pixel;
+      char* dst_row = out + ((n * dst.height + y) * dst.width) * dst_pixel + c0 * element;
+      for (int64_t x = 0; x < dst.width; ++x) std::memcpy(dst_row + x * dst_pixel, src_row + columns[x], src_pixel);
+    }
+  });
+}
+
 }  // namespace
 
 struct OneDnnDepthNet::Impl {
@@ -84,11 +107,12 @@ struct OneDnnDepthNet::Impl {
   // Per input shape: the steps of the graph in order, the buffers they share, and the output.
   int64_t batch = -1, height = -1, width = -1;
   std::vector<std::function<void(dnnl::stream&)>> steps;
-  memory input, head_output, output_plain;
+  memory input, input_bf16, head_output, output_plain;  // input_bf16: the stem's input with bf16.
   int winograd_convolutions = 0;
   std::mutex mutex;
 
   memory::desc Blocked(int64_t c, int64_t h, int64_t w) const {
+    if (options.bf16) return memory::desc({batch, c, h, w}, Type::bf16, Tag::nhwc);
     return memory::desc({batch, c, h, w}, Type::f32, block == 16 ? Tag::nChw16c : Tag::nChw8c);
   }
   Activation NewActivation(int64_t c, int64_t h, int64_t w) const {
@@ -115,7 +139,7 @@ struct OneDnnDepthNet::Impl {
       attr.set_post_ops(ops);
       return attr;
     };
-    const memory::desc weight_any({out, in, k, k}, Type::f32, Tag::any);
+    const memory::desc weight_any({out, in, k, k}, options.bf16 ? Type::bf16 : Type::f32, Tag::any);
     const memory::desc bias_desc({out}, Type::f32, Tag::x);
     const auto make = [&](dnnl::algorithm algorithm, bool with_eltwise) {
       const dnnl::convolution_forward::desc desc(dnnl::prop_kind::forward_inference, algorithm, src.get_desc(),
@@ -126,7 +150,8 @@ struct OneDnnDepthNet::Impl {
     // Winograd with the activation fused, or (ELU: oneDNN's Winograd fuses ReLU only) followed by
     // it in place; direct convolutions where neither is offered.
     dnnl::convolution_forward::primitive_desc pd;
-    bool winograd = options.winograd && k == 3 && stride == 1 && in >= 64 && out >= 64, fused = true;
+    bool winograd = options.winograd && !options.bf16 && k == 3 && stride == 1 && in >= 64 && out >= 64;
+    bool fused = true;
     if (winograd) {
       try {
         pd = make(dnnl::algorithm::convolution_winograd, true);
@@ -164,7 +189,10 @@ struct OneDnnDepthNet::Impl {
 
   void AddPadInto(const Activation& src, int factor, const Activation& dst, int64_t c0) {
     const int64_t b = batch;
-    if (block == 16) {
+    if (options.bf16) {
+      steps.push_back(
+          [src, factor, dst, c0, b](dnnl::stream& s) { s.wait(), PadIntoNhwc(src, factor, dst, c0, b, 2); });
+    } else if (block == 16) {
       steps.push_back([src, factor, dst, c0, b](dnnl::stream& s) { s.wait(), PadInto<16>(src, factor, dst, c0, b); });
     } else {
       steps.push_back([src, factor, dst, c0, b](dnnl::stream& s) { s.wait(), PadInto<8>(src, factor, dst, c0, b); });
@@ -182,7 +210,13 @@ struct OneDnnDepthNet::Impl {
     // Encoder. The stem reads the normalized image in plain NCHW (3 channels).
     input = memory({{b, 3, h, w}, Type::f32, Tag::nchw}, Engine());
     Activation x = NewActivation(64, h / 2, w / 2);
-    AddConvolution(weights.stem, input, x.mem, 2, 3, Activate::kRelu, stream);
+    if (options.bf16) {
+      input_bf16 = memory(Blocked(3, h, w), Engine());
+      memory from = input, to = input_bf16;
+      const dnnl::reorder convert(from, to);
+      steps.push_back([convert, from, to](dnnl::stream& s) mutable { convert.execute(s, from, to); });
+    }
+    AddConvolution(weights.stem, options.bf16 ? input_bf16 : input, x.mem, 2, 3, Activate::kRelu, stream);
     std::vector<Activation> features = {x};
     Activation pooled = NewActivation(64, h / 4, w / 4);
     {
@@ -240,8 +274,10 @@ struct OneDnnDepthNet::Impl {
     }
     Activation padded = NewActivation(x.channels, x.height + 2, x.width + 2);
     AddPadInto(x, 1, padded, 0);
-    // The head's 3 output channels: in a blocked layout padded to a block, reordered to plain below.
-    head_output = memory(Blocked(weights.head.weight.size(0), h, w), Engine());
+    // The head's 3 output channels: in a blocked layout padded to a block (float) or in NHWC (float
+    // from bfloat16 inputs), reordered to plain below.
+    head_output = options.bf16 ? memory({{b, weights.head.weight.size(0), h, w}, Type::f32, Tag::nhwc}, Engine())
+                               : memory(Blocked(weights.head.weight.size(0), h, w), Engine());
     AddConvolution(weights.head, padded.mem, head_output, 1, 0, Activate::kSigmoid, stream);
     output_plain = memory({{b, weights.head.weight.size(0), h, w}, Type::f32, Tag::nchw}, Engine(), nullptr);
     stream.wait();
@@ -272,11 +308,31 @@ OneDnnDepthNet::OneDnnDepthNet(OneDnnDepthWeights weights, Options options) : im
   };
   for (const auto& c : weights.upconv0) blocked(c);
   for (const auto& c : weights.upconv1) blocked(c);
+  if (options.bf16) {
+    std::string why;
+    D3VO_CHECK_AS(ConfigError, Bfloat16Offered(&why), "bfloat16 inference on this CPU: " << why);
+  }
   impl_->weights = std::move(weights);
   impl_->options = options;
 }
 
 OneDnnDepthNet::~OneDnnDepthNet() = default;
+
+bool OneDnnDepthNet::Bfloat16Offered(std::string* why) {
+  const memory::desc act({1, 64, 8, 8}, Type::bf16, Tag::nhwc);
+  try {
+    const dnnl::convolution_forward::desc desc(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
+                                               act, memory::desc({64, 64, 3, 3}, Type::bf16, Tag::any),
+                                               memory::desc({64}, Type::f32, Tag::x), act, {1, 1}, {1, 1}, {1, 1});
+    const dnnl::convolution_forward::primitive_desc pd(desc, Engine());
+    const std::string impl = pd.impl_info_str();
+    if (impl.find("ref") == std::string::npos) return true;
+    if (why) *why = "oneDNN has only its reference kernels for it here (" + impl + ")";
+  } catch (const dnnl::error& e) {
+    if (why) *why = std::string("oneDNN offers none here (it needs AVX-512): ") + e.what();
+  }
+  return false;
+}
 
 int OneDnnDepthNet::WinogradConvolutions() const { return impl_->winograd_convolutions; }
 

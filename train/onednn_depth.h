@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace d3vo {
@@ -37,6 +38,10 @@ class OneDnnDepthNet {
  public:
   struct Options {
     bool winograd = true;  // Where oneDNN has it (AVX-512); direct convolutions everywhere if false.
+    // Activations and weights in bfloat16 (8 significant bits; products accumulated in float), NHWC,
+    // direct convolutions: for CPUs with AMX or AVX-512 BF16 (a ConfigError where oneDNN has no
+    // such kernels). Winograd does not apply.
+    bool bf16 = false;
   };
   OneDnnDepthNet(OneDnnDepthWeights weights, Options options);
   ~OneDnnDepthNet();
@@ -47,6 +52,9 @@ class OneDnnDepthNet {
   // 32) -> [B, 3, H, W] the head's sigmoid outputs (left disparity, right disparity, uncertainty).
   // Callable from several threads (one at a time runs; the buffers are shared).
   at::Tensor Forward(const at::Tensor& rgb, double mean, double std);
+
+  // Whether this CPU has oneDNN bfloat16 convolution kernels (not the reference ones); if not, `why`.
+  static bool Bfloat16Offered(std::string* why = nullptr);
 
   // How many convolutions of the last prepared shape run as Winograd (0 where none is offered).
   int WinogradConvolutions() const;

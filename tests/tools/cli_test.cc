@@ -134,6 +134,17 @@ TEST(Cli, ConfigErrorsNameTheKey) {
   result = RunD3vo("infer " + KittiSample() + " --model m.d3vo --set infer.input_size=[640] --out " + dir.File("i"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("'infer.input_size' = [640] must be"), std::string::npos) << result.output;
+  // DepthNet's precision: float or bf16, for each command that runs it.
+  result = RunD3vo("vo " + KittiSample() + " --set model_precision=half --out " + dir.File("vo"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'model_precision' = 'half' must be one of"), std::string::npos) << result.output;
+  result = RunD3vo("infer " + KittiSample() + " --model m.d3vo --set infer.precision=f16 --out " + dir.File("i"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'infer.precision' = 'f16' must be one of"), std::string::npos) << result.output;
+  result =
+      RunD3vo("eval-depth " + KittiSample() + " --model m.d3vo --set eval_depth.precision=int8 --out " + dir.File("e"));
+  EXPECT_EQ(result.exit_code, 2);
+  EXPECT_NE(result.output.find("'eval_depth.precision' = 'int8' must be one of"), std::string::npos) << result.output;
   result = RunD3vo("vo " + KittiSample() + " --set playback_rate=-1 --out " + dir.File("vo"));
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("'playback_rate' = -1.0 must be"), std::string::npos) << result.output;

@@ -432,6 +432,40 @@ TEST(Networks, EveryInferenceModeGivesTheOutputsOfTheNetworkAsTrained) {
   }
 }
 
+TEST(Networks, Bfloat16InferenceStaysCloseToTheNetworkAsTrained) {
+  // DepthNet's graph in bfloat16 (8 significant bits, float accumulation) against the float network:
+  // each map within 0.5% per pixel and 0.1% on average (measured with these weights: 0.07% and
+  // 0.013%; a trained model's depth: README), on CPUs that have the kernels; elsewhere a clear error.
+  std::string why;
+  if (!Bfloat16InferenceOffered(&why)) {
+    DepthNet net;
+    net->eval();
+    EXPECT_THROW(net->PrepareForInference(InferenceMode::kOneDnnBf16), ConfigError);
+    GTEST_SKIP() << "no bfloat16 kernels on this CPU: " << why;
+  }
+  at::manual_seed(5);
+  DepthNet reference, prepared;
+  at::manual_seed(6);
+  for (int i = 0; i < 3; ++i) reference->forward(at::rand({2, 3, 64, 96}));
+  torch::NoGradGuard no_grad;
+  for (const auto& p : reference->named_parameters()) prepared->named_parameters()[p.key()].copy_(p.value());
+  for (const auto& b : reference->named_buffers()) prepared->named_buffers()[b.key()].copy_(b.value());
+  reference->eval();
+  prepared->PrepareForInference(InferenceMode::kOneDnnBf16);
+  at::manual_seed(7);
+  for (const at::Tensor& image : {at::rand({1, 3, 64, 128}), at::rand({2, 3, 96, 64})}) {
+    const DepthOutput want = reference->forward(image, 1), got = prepared->forward(image, 1);
+    for (const auto& [g, w] :
+         {std::pair{got.disparity[0], want.disparity[0]}, std::pair{got.right_disparity[0], want.right_disparity[0]},
+          std::pair{got.uncertainty[0], want.uncertainty[0]}}) {
+      const at::Tensor relative = (g - w).abs() / w.abs();
+      EXPECT_LT(relative.max().item<double>(), 0.005);
+      EXPECT_LT(relative.mean().item<double>(), 0.001);
+    }
+    EXPECT_GT((want.disparity[0].max() - want.disparity[0].min()).item<double>(), 1e-3);
+  }
+}
+
 std::string SystemPythonWithTorchvision() {
   if (std::system("/usr/bin/python3 -c 'import torchvision' > /dev/null 2>&1") == 0) return "/usr/bin/python3";
   return "";
@@ -940,6 +974,34 @@ TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   EXPECT_GT(changed, 1e-3);  // Another input size, another map.
   const PairPrediction pair = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
   EXPECT_TRUE(pair.second_from_first.translation().allFinite());
+}
+
+TEST(Inference, TheModelRunsInBfloat16WhereTheCpuHasIt) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  const std::string path = TinyModel(dir, drive, 4);
+  DepthModel model(path);
+  const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
+  const RgbImage frame = data->ReadRgb(2, Side::kLeft);
+  const DepthMaps exact = model.Predict({&frame}).front();
+  EXPECT_THROW_WITH(model.SetPrecision("half"), ConfigError, "float or bf16");
+  EXPECT_EQ(model.precision(), "float");
+  std::string why;
+  if (!Bfloat16InferenceOffered(&why)) {
+    EXPECT_THROW_WITH(model.SetPrecision("bf16"), ConfigError, "bfloat16");
+    GTEST_SKIP() << "no bfloat16 kernels on this CPU: " << why;
+  }
+  model.SetPrecision("bf16");
+  EXPECT_EQ(model.precision(), "bf16");
+  const DepthMaps low = model.Predict({&frame}).front();
+  EXPECT_EQ(low.depth.width(), exact.depth.width());
+  const double depth = LargestRelativeDifference(low.depth, exact.depth);
+  const double right = LargestRelativeDifference(low.right_depth, exact.right_depth);
+  EXPECT_LT(depth, 0.01);
+  EXPECT_LT(right, 0.01);
+  EXPECT_GT(depth, 0.0);  // bfloat16 did run (float would give the same bits).
+  model.SetPrecision("float");
+  EXPECT_EQ(LargestRelativeDifference(model.Predict({&frame}).front().depth, exact.depth), 0.0);
 }
 
 }  // namespace
