@@ -1,13 +1,14 @@
 #include "train/onednn_chain.h"
 
-#include <oneapi/dnnl/dnnl.hpp>
-
 #include <ATen/Parallel.h>
 
+#include <algorithm>
 #include <mutex>
+#include <oneapi/dnnl/dnnl.hpp>
 #include <utility>
 
 #include "common/error.h"
+#include "train/onednn_util.h"
 
 namespace d3vo {
 
@@ -17,10 +18,9 @@ using dnnl::memory;
 using Tag = dnnl::memory::format_tag;
 using Type = dnnl::memory::data_type;
 
-dnnl::engine& Engine() {
-  static dnnl::engine engine(dnnl::engine::kind::cpu, 0);
-  return engine;
-}
+using onednn::Engine;
+using onednn::Reorder;
+using onednn::UserScratchpad;
 
 }  // namespace
 
@@ -35,11 +35,13 @@ struct OneDnnConvChain::Impl {
   std::vector<memory> inputs;
   std::vector<bool> reordered;
   memory::desc output_plain;
-  std::mutex mutex;  // Forward may be called from several threads; the buffers are shared.
+  memory scratchpad;  // Shared by the layers (they run one after the other): the largest they ask for.
+  std::mutex mutex;   // Forward may be called from several threads; the buffers are shared.
 
   void Prepare(int64_t b, int64_t h, int64_t w) {
     if (b == batch && h == height && w == width) return;
     convolutions.clear(), weights.clear(), biases.clear(), outputs.clear(), inputs.clear(), reordered.clear();
+    size_t scratchpad_bytes = 0;
     dnnl::stream stream(Engine());
     int64_t ih = h, iw = w;
     for (size_t i = 0; i < layers.size(); ++i) {
@@ -52,7 +54,7 @@ struct OneDnnConvChain::Impl {
       const memory::desc dst({b, out, oh, ow}, Type::f32, Tag::any);
       dnnl::post_ops relu;
       relu.append_eltwise(1.f, dnnl::algorithm::eltwise_relu, 0.f, 0.f);
-      dnnl::primitive_attr attr;
+      dnnl::primitive_attr attr = UserScratchpad();
       attr.set_post_ops(relu);
       const dnnl::convolution_forward::desc desc(dnnl::prop_kind::forward_inference,
                                                  dnnl::algorithm::convolution_direct, src, wei, bia, dst,
@@ -60,7 +62,8 @@ struct OneDnnConvChain::Impl {
       const dnnl::convolution_forward::primitive_desc pd(desc, attr, Engine());
       memory dense_weight({{out, in, k, k}, Type::f32, Tag::oihw}, Engine(), l.weight.data_ptr<float>());
       memory packed(pd.weights_desc(), Engine());
-      dnnl::reorder(dense_weight, packed).execute(stream, dense_weight, packed);
+      Reorder(stream, dense_weight, packed);
+      scratchpad_bytes = std::max(scratchpad_bytes, pd.scratchpad_desc().get_size());
       weights.push_back(packed);
       biases.emplace_back(bia, Engine(), l.bias.data_ptr<float>());
       const bool own_input = i == 0 || pd.src_desc() != outputs.back().get_desc();
@@ -70,6 +73,7 @@ struct OneDnnConvChain::Impl {
       convolutions.emplace_back(pd);
       ih = oh, iw = ow;
     }
+    scratchpad = memory({{static_cast<int64_t>(scratchpad_bytes)}, Type::u8, Tag::x}, Engine());
     stream.wait();
     output_plain = memory::desc({b, layers.back().weight.size(0), ih, iw}, Type::f32, Tag::nchw);
     batch = b, height = h, width = w;
@@ -138,20 +142,21 @@ at::Tensor OneDnnConvChain::Forward(const std::vector<at::Tensor>& parts, double
     for (const at::Tensor& p : parts) mapped.push_back((p - mean) / std);
     const at::Tensor input = (mapped.size() == 1 ? mapped[0] : at::cat(mapped, 1)).contiguous();
     memory user(plain, Engine(), const_cast<float*>(input.data_ptr<float>()));
-    dnnl::reorder(user, m.inputs[0]).execute(stream, user, m.inputs[0]);
+    Reorder(stream, user, m.inputs[0]);
     stream.wait();  // `input` is released at the end of this block.
   }
   for (size_t i = 0; i < m.convolutions.size(); ++i) {
-    if (m.reordered[i]) dnnl::reorder(m.outputs[i - 1], m.inputs[i]).execute(stream, m.outputs[i - 1], m.inputs[i]);
+    if (m.reordered[i]) Reorder(stream, m.outputs[i - 1], m.inputs[i]);
     m.convolutions[i].execute(stream, {{DNNL_ARG_SRC, m.inputs[i]},
                                        {DNNL_ARG_WEIGHTS, m.weights[i]},
                                        {DNNL_ARG_BIAS, m.biases[i]},
-                                       {DNNL_ARG_DST, m.outputs[i]}});
+                                       {DNNL_ARG_DST, m.outputs[i]},
+                                       {DNNL_ARG_SCRATCHPAD, m.scratchpad}});
   }
   const memory::dims dims = m.output_plain.dims();
   at::Tensor out = at::empty({dims[0], dims[1], dims[2], dims[3]}, at::kFloat);
   memory result(m.output_plain, Engine(), out.data_ptr<float>());
-  dnnl::reorder(m.outputs.back(), result).execute(stream, m.outputs.back(), result);
+  Reorder(stream, m.outputs.back(), result);
   stream.wait();
   return out;
 }

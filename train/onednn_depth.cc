@@ -2,13 +2,16 @@
 
 #include <ATen/Parallel.h>
 
+#include <algorithm>
 #include <cstring>
 #include <functional>
 #include <mutex>
 #include <oneapi/dnnl/dnnl.hpp>
+#include <unordered_map>
 #include <utility>
 
 #include "common/error.h"
+#include "train/onednn_util.h"
 
 namespace d3vo {
 
@@ -18,10 +21,9 @@ using dnnl::memory;
 using Tag = dnnl::memory::format_tag;
 using Type = dnnl::memory::data_type;
 
-dnnl::engine& Engine() {
-  static dnnl::engine engine(dnnl::engine::kind::cpu, 0);
-  return engine;
-}
+using onednn::Engine;
+using onednn::Reorder;
+using onednn::UserScratchpad;
 
 // oneDNN's own blocking on this machine: 16 floats (one AVX-512 register) or 8 (AVX2).
 int64_t ChannelBlock() {
@@ -108,8 +110,22 @@ struct OneDnnDepthNet::Impl {
   int64_t batch = -1, height = -1, width = -1;
   std::vector<std::function<void(dnnl::stream&)>> steps;
   memory input, input_bf16, head_output, output_plain;  // input_bf16: the stem's input with bf16.
+  std::function<void(dnnl::stream&)> to_plain;          // head_output -> output_plain.
   int winograd_convolutions = 0;
+  // One scratchpad for all the primitives (they run one after the other): the largest they ask for.
+  memory scratchpad;
+  size_t scratchpad_bytes = 0;
   std::mutex mutex;
+
+  // Runs `primitive` with `args` and the network's scratchpad.
+  std::function<void(dnnl::stream&)> Step(const dnnl::primitive& primitive, const dnnl::primitive_desc_base& pd,
+                                          std::unordered_map<int, memory> args) {
+    scratchpad_bytes = std::max(scratchpad_bytes, pd.scratchpad_desc().get_size());
+    return [this, primitive, args](dnnl::stream& s) mutable {
+      args[DNNL_ARG_SCRATCHPAD] = scratchpad;
+      primitive.execute(s, args);
+    };
+  }
 
   memory::desc Blocked(int64_t c, int64_t h, int64_t w) const {
     if (options.bf16) return memory::desc({batch, c, h, w}, Type::bf16, Tag::nhwc);
@@ -135,7 +151,7 @@ struct OneDnnDepthNet::Impl {
       dnnl::post_ops ops;
       if (activate == Activate::kSumRelu) ops.append_sum(1.f);
       if (activate != Activate::kNone && with_eltwise) ops.append_eltwise(1.f, eltwise, alpha, 0.f);
-      dnnl::primitive_attr attr;
+      dnnl::primitive_attr attr = UserScratchpad();
       attr.set_post_ops(ops);
       return attr;
     };
@@ -168,22 +184,18 @@ struct OneDnnDepthNet::Impl {
     winograd_convolutions += winograd ? 1 : 0;
     memory dense({{out, in, k, k}, Type::f32, Tag::oihw}, Engine(), w.data_ptr<float>());
     memory packed(pd.weights_desc(), Engine());
-    dnnl::reorder(dense, packed).execute(stream, dense, packed);
+    Reorder(stream, dense, packed);
     memory bias(bias_desc, Engine(), conv.bias.data_ptr<float>());
     D3VO_CHECK(pd.src_desc() == src.get_desc() && pd.dst_desc() == dst.get_desc(),
                "oneDNN chose other layouts for a " << in << "->" << out << " convolution");
-    dnnl::convolution_forward primitive(pd);
-    steps.push_back([primitive, src, packed, bias, dst](dnnl::stream& s) {
-      primitive.execute(s,
-                        {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, packed}, {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}});
-    });
+    steps.push_back(
+        Step(dnnl::convolution_forward(pd), pd,
+             {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, packed}, {DNNL_ARG_BIAS, bias}, {DNNL_ARG_DST, dst}}));
     if (!fused) {
       D3VO_CHECK(activate != Activate::kSumRelu, "the residual add needs its ReLU fused");
       const dnnl::eltwise_forward::desc desc(dnnl::prop_kind::forward_inference, eltwise, dst.get_desc(), alpha, 0.f);
-      const dnnl::eltwise_forward activation(dnnl::eltwise_forward::primitive_desc(desc, Engine()));
-      steps.push_back([activation, dst](dnnl::stream& s) {
-        activation.execute(s, {{DNNL_ARG_SRC, dst}, {DNNL_ARG_DST, dst}});
-      });
+      const dnnl::eltwise_forward::primitive_desc epd(desc, UserScratchpad(), Engine());
+      steps.push_back(Step(dnnl::eltwise_forward(epd), epd, {{DNNL_ARG_SRC, dst}, {DNNL_ARG_DST, dst}}));
     }
   }
 
@@ -202,6 +214,7 @@ struct OneDnnDepthNet::Impl {
   void Prepare(int64_t b, int64_t h, int64_t w) {
     if (b == batch && h == height && w == width) return;
     steps.clear();
+    scratchpad_bytes = 0;
     winograd_convolutions = 0;
     batch = b;
     height = -1;  // Until the graph below is complete.
@@ -212,9 +225,8 @@ struct OneDnnDepthNet::Impl {
     Activation x = NewActivation(64, h / 2, w / 2);
     if (options.bf16) {
       input_bf16 = memory(Blocked(3, h, w), Engine());
-      memory from = input, to = input_bf16;
-      const dnnl::reorder convert(from, to);
-      steps.push_back([convert, from, to](dnnl::stream& s) mutable { convert.execute(s, from, to); });
+      const dnnl::reorder::primitive_desc rpd(input, input_bf16, UserScratchpad());
+      steps.push_back(Step(dnnl::reorder(rpd), rpd, {{DNNL_ARG_FROM, input}, {DNNL_ARG_TO, input_bf16}}));
     }
     AddConvolution(weights.stem, options.bf16 ? input_bf16 : input, x.mem, 2, 3, Activate::kRelu, stream);
     std::vector<Activation> features = {x};
@@ -222,11 +234,8 @@ struct OneDnnDepthNet::Impl {
     {
       const dnnl::pooling_forward::desc desc(dnnl::prop_kind::forward_inference, dnnl::algorithm::pooling_max,
                                              x.mem.get_desc(), pooled.mem.get_desc(), {2, 2}, {3, 3}, {1, 1}, {1, 1});
-      const dnnl::pooling_forward pool(dnnl::pooling_forward::primitive_desc(desc, Engine()));
-      const memory from = x.mem, to = pooled.mem;
-      steps.push_back([pool, from, to](dnnl::stream& s) {
-        pool.execute(s, {{DNNL_ARG_SRC, from}, {DNNL_ARG_DST, to}});
-      });
+      const dnnl::pooling_forward::primitive_desc ppd(desc, UserScratchpad(), Engine());
+      steps.push_back(Step(dnnl::pooling_forward(ppd), ppd, {{DNNL_ARG_SRC, x.mem}, {DNNL_ARG_DST, pooled.mem}}));
     }
     x = pooled;
     for (size_t i = 0; i < weights.blocks.size(); ++i) {
@@ -280,6 +289,11 @@ struct OneDnnDepthNet::Impl {
                                : memory(Blocked(weights.head.weight.size(0), h, w), Engine());
     AddConvolution(weights.head, padded.mem, head_output, 1, 0, Activate::kSigmoid, stream);
     output_plain = memory({{b, weights.head.weight.size(0), h, w}, Type::f32, Tag::nchw}, Engine(), nullptr);
+    const dnnl::reorder::primitive_desc to_plain_pd(head_output, output_plain, UserScratchpad());
+    // output_plain is a handle: Forward points it at each call's result tensor.
+    to_plain =
+        Step(dnnl::reorder(to_plain_pd), to_plain_pd, {{DNNL_ARG_FROM, head_output}, {DNNL_ARG_TO, output_plain}});
+    scratchpad = memory({{static_cast<int64_t>(scratchpad_bytes)}, Type::u8, Tag::x}, Engine());
     stream.wait();
     height = h, width = w;
   }
@@ -355,7 +369,7 @@ at::Tensor OneDnnDepthNet::Forward(const at::Tensor& rgb, double mean, double st
   for (const auto& step : m.steps) step(stream);
   at::Tensor out = at::empty({b, m.weights.head.weight.size(0), h, w}, at::kFloat);
   m.output_plain.set_data_handle(out.data_ptr<float>());
-  dnnl::reorder(m.head_output, m.output_plain).execute(stream, m.head_output, m.output_plain);
+  m.to_plain(stream);
   stream.wait();
   return out;
 }

@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "common/dataset.h"
 #include "common/error.h"
@@ -430,6 +431,33 @@ TEST(Networks, EveryInferenceModeGivesTheOutputsOfTheNetworkAsTrained) {
       EXPECT_GT(pw.translation.abs().max().item<double>(), 1e-5);  // Not trivially zero.
     }
   }
+}
+
+TEST(Networks, DepthNetAndPoseNetRunConcurrentlyFromTwoThreads) {
+  // The VO's split threading runs DepthNet (mapping thread) while PoseNet runs (tracking thread):
+  // every result the same as when each runs alone, bit for bit (oneDNN's shared scratchpad, which
+  // both would otherwise use, made this crash or give other values).
+  at::manual_seed(5);
+  DepthNet depth;
+  PoseNet pose;
+  depth->PrepareForInference(InferenceMode::kOneDnn);
+  pose->PrepareForInference(InferenceMode::kOneDnn);
+  torch::NoGradGuard no_grad;
+  at::manual_seed(7);
+  const at::Tensor image = at::rand({1, 3, 128, 256}), other = at::rand({1, 3, 128, 256});
+  const at::Tensor want_depth = depth->forward(image, 1).disparity[0];
+  const at::Tensor want_pose = pose->forward(image, other).translation;
+  int depth_mismatches = 0, pose_mismatches = 0;
+  std::thread mapping([&] {
+    for (int i = 0; i < 15; ++i) depth_mismatches += !depth->forward(image, 1).disparity[0].equal(want_depth);
+  });
+  std::thread tracking([&] {
+    for (int i = 0; i < 60; ++i) pose_mismatches += !pose->forward(image, other).translation.equal(want_pose);
+  });
+  mapping.join();
+  tracking.join();
+  EXPECT_EQ(depth_mismatches, 0);
+  EXPECT_EQ(pose_mismatches, 0);
 }
 
 TEST(Networks, Bfloat16InferenceStaysCloseToTheNetworkAsTrained) {
