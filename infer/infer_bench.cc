@@ -93,9 +93,12 @@ int main(int argc, char** argv) {
                 << t.pose_gflop / t.pose_ms * 1e3 << "  " << name << "\n";
     }
     std::cout << std::setprecision(2) << "  convolutions per forward (scale 0 only): DepthNet " << folded.depth_gflop
-              << " GFLOP, PoseNet " << folded.pose_gflop << " GFLOP; at this machine's matrix-product rate at least "
+              << " GFLOP, PoseNet " << folded.pose_gflop
+              << " GFLOP; at this machine's matrix-product rate direct convolutions take at least "
               << std::setprecision(1) << folded.depth_gflop / machine_gflops * 1e3 << " ms and "
-              << folded.pose_gflop / machine_gflops * 1e3 << " ms\n";
+              << folded.pose_gflop / machine_gflops * 1e3
+              << " ms (Winograd does fewer multiplications, bfloat16 cheaper ones: their GFLOP/s count the direct"
+                 " arithmetic)\n";
     if (w == 512 && h == 256 && batch == 1) {
       // The targets of 55 ms and 7 ms (set where a plain implementation took 80 and 13 ms).
       std::cout << std::setprecision(0) << "  the targets 55 ms / 7 ms need " << folded.depth_gflop / 0.055 << " / "

@@ -125,7 +125,7 @@ class DepthNetImpl : public torch::nn::Module {
   ResNet18Encoder encoder_{nullptr};
   DepthDecoder decoder_{nullptr};
   bool channels_last_ = false;
-  std::shared_ptr<OneDnnDepthNet> onednn_;  // kOneDnn / kOneDnnDirect: the whole scale-0 network.
+  std::shared_ptr<OneDnnDepthNet> onednn_;  // The oneDNN modes: the whole scale-0 network.
 };
 TORCH_MODULE(DepthNet);
 
