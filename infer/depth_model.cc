@@ -85,7 +85,9 @@ void DepthModel::SetPrecision(const std::string& precision) {
                 "precision '" << precision << "': float or bf16");
   if (precision == s.precision) return;
   D3VO_CHECK_AS(ConfigError, s.device.is_cpu(), "precision bf16 is a CPU mode (the model runs on " << s.device << ")");
-  s.model.depth_net->PrepareForInference(precision == "bf16" ? InferenceMode::kOneDnnBf16 : kInferenceMode);
+  const InferenceMode mode = precision == "bf16" ? InferenceMode::kOneDnnBf16 : kInferenceMode;
+  s.model.depth_net->PrepareForInference(mode);
+  s.model.pose_net->PrepareForInference(mode);
   s.precision = precision;
 }
 const std::string& DepthModel::precision() const { return state_->precision; }

@@ -43,8 +43,8 @@ class DepthModel {
   // model trained at 416x128 and run at 640x192 had abs_rel 0.57 scaled, 0.29 unscaled, 0.16 at its
   // own size. A network is only as good as at the size it was trained at.) Throws ConfigError.
   void SetInputSize(int width, int height);
-  // DepthNet's arithmetic on the CPU: "float" (default) or "bf16" (bfloat16 activations and
-  // weights, float accumulation: 2.8x faster at 512x256 on a CPU with AMX; the road model's depth
+  // The networks' arithmetic on the CPU: "float" (default) or "bf16" (bfloat16 activations and
+  // weights, float accumulation: DepthNet 2.8x faster at 512x256 on a CPU with AMX; the road model's depth
   // moved by 0.12% per pixel on average, 0.44% at the 99th percentile, abs_rel 0.15851 -> 0.15857;
   // README). Throws ConfigError for another name, or bf16 on a CPU without its kernels.
   void SetPrecision(const std::string& precision);

@@ -312,7 +312,10 @@ void PoseNetImpl::PrepareForInference(InferenceMode mode) {
         layers.push_back({conv->weight, conv->bias, 2, conv->weight.size(-1) / 2});
       }
     }
-    chain_ = std::make_shared<OneDnnConvChain>(std::move(layers));
+    std::string why;
+    D3VO_CHECK_AS(ConfigError, mode != InferenceMode::kOneDnnBf16 || OneDnnDepthNet::Bfloat16Offered(&why),
+                  "bfloat16 inference on this CPU: " << why);
+    chain_ = std::make_shared<OneDnnConvChain>(std::move(layers), mode == InferenceMode::kOneDnnBf16);
   }
 }
 

@@ -27,7 +27,7 @@ struct OneDnnDepthWeights;
 // in NHWC layout, kOneDnn as one oneDNN graph with weights reordered once, activations in oneDNN's
 // blocked layout throughout and Winograd convolutions where oneDNN offers them (train/onednn_depth.h;
 // PoseNet: train/onednn_chain.h); kOneDnnDirect the same without Winograd; kOneDnnBf16 DepthNet's
-// graph in bfloat16 (PoseNet as kOneDnn; CPUs with AVX-512, fast with AMX). build/infer/infer_bench
+// graph and PoseNet's chain in bfloat16 (CPUs with AVX-512, fast with AMX). build/infer/infer_bench
 // measures them.
 enum class InferenceMode { kFolded, kChannelsLast, kOneDnn, kOneDnnDirect, kOneDnnBf16 };
 

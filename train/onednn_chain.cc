@@ -26,6 +26,7 @@ using onednn::UserScratchpad;
 
 struct OneDnnConvChain::Impl {
   std::vector<Layer> layers;
+  bool bf16 = false;
   // Per input shape: the primitives, the packed weights and the activations between layers.
   int64_t batch = -1, height = -1, width = -1;
   std::vector<dnnl::convolution_forward> convolutions;
@@ -48,10 +49,11 @@ struct OneDnnConvChain::Impl {
       const Layer& l = layers[i];
       const int64_t out = l.weight.size(0), in = l.weight.size(1), k = l.weight.size(2);
       const int64_t oh = (ih + 2 * l.padding - k) / l.stride + 1, ow = (iw + 2 * l.padding - k) / l.stride + 1;
-      const memory::desc src({b, in, ih, iw}, Type::f32, Tag::any);
-      const memory::desc wei({out, in, k, k}, Type::f32, Tag::any);
+      const Type type = bf16 ? Type::bf16 : Type::f32;
+      const memory::desc src({b, in, ih, iw}, type, Tag::any);
+      const memory::desc wei({out, in, k, k}, type, Tag::any);
       const memory::desc bia({out}, Type::f32, Tag::x);
-      const memory::desc dst({b, out, oh, ow}, Type::f32, Tag::any);
+      const memory::desc dst({b, out, oh, ow}, type, Tag::any);
       dnnl::post_ops relu;
       relu.append_eltwise(1.f, dnnl::algorithm::eltwise_relu, 0.f, 0.f);
       dnnl::primitive_attr attr = UserScratchpad();
@@ -80,7 +82,7 @@ struct OneDnnConvChain::Impl {
   }
 };
 
-OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers) : impl_(std::make_unique<Impl>()) {
+OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers, bool bf16) : impl_(std::make_unique<Impl>()) {
   D3VO_CHECK(!layers.empty(), "an empty convolution chain");
   for (Layer& l : layers) {
     l.weight = l.weight.detach().to(at::kFloat).contiguous();
@@ -91,6 +93,7 @@ OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers) : impl_(std::make_un
     D3VO_CHECK(layers[i].weight.size(1) == layers[i - 1].weight.size(0), "convolution " << i << " does not chain");
   }
   impl_->layers = std::move(layers);
+  impl_->bf16 = bf16;
 }
 
 OneDnnConvChain::~OneDnnConvChain() = default;

@@ -492,6 +492,21 @@ TEST(Networks, Bfloat16InferenceStaysCloseToTheNetworkAsTrained) {
     }
     EXPECT_GT((want.disparity[0].max() - want.disparity[0].min()).item<double>(), 1e-3);
   }
+  // PoseNet's chain in bfloat16: each output within 1% of the largest value of its kind (measured
+  // with these weights: 0.17% at most, for b).
+  at::manual_seed(8);
+  PoseNet pose_reference, pose_prepared;
+  for (const auto& p : pose_reference->named_parameters()) pose_prepared->named_parameters()[p.key()].copy_(p.value());
+  pose_reference->eval();
+  pose_prepared->PrepareForInference(InferenceMode::kOneDnnBf16);
+  const at::Tensor first = at::rand({2, 3, 64, 128}), second = at::rand({2, 3, 64, 128});
+  const PoseOutput want = pose_reference->forward(first, second), got = pose_prepared->forward(first, second);
+  for (const auto& [g, w] : {std::pair{got.axis_angle, want.axis_angle}, std::pair{got.translation, want.translation},
+                             std::pair{got.a, want.a}, std::pair{got.b, want.b}}) {
+    const double scale = w.abs().max().item<double>();
+    EXPECT_GT(scale, 1e-6);
+    EXPECT_LT((g - w).abs().max().item<double>(), 0.01 * scale);
+  }
 }
 
 std::string SystemPythonWithTorchvision() {
