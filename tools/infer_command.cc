@@ -32,7 +32,7 @@ struct InferOptions {
   int png_compression = 1;
   // The networks' input size [width, height] (multiples of 32); empty: the model's training size.
   std::vector<int> input_size;
-  // DepthNet's arithmetic: float | bf16 (bfloat16: faster on CPUs with AMX, depth within 0.5% of
+  // The networks' arithmetic: float | bf16 (bfloat16: faster on CPUs with AMX, depth within 0.5% of
   // float's at the 99th percentile; DepthModel::SetPrecision; an error on CPUs without its kernels).
   std::string precision = "float";
 

@@ -39,7 +39,7 @@ struct VoCommandOptions {
   std::string depth = "auto";
   std::string model;                      // Model file (d3vo export) for depth = model.
   std::vector<int> model_input_size;      // The networks' [width, height]; empty: the model's training size.
-  std::string model_precision = "float";  // DepthNet's arithmetic, float | bf16 (as infer.precision).
+  std::string model_precision = "float";  // The networks' arithmetic, float | bf16 (as infer.precision).
   OracleOptions oracle;                   // For depth = oracle (vo/oracle_predictor.h).
   std::string on_bad_frame = "stop";      // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                    // First frame to process.
