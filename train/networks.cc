@@ -235,6 +235,10 @@ DepthOutput DepthNetImpl::forward(const torch::Tensor& rgb, int scales) {
 }
 
 namespace {
+bool RunsOnOneDnn(InferenceMode mode) {
+  return mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect || mode == InferenceMode::kOneDnnBf16;
+}
+
 void ToChannelsLast(nn::Module& module) {
   torch::NoGradGuard no_grad;
   for (auto& p : module.parameters()) {
@@ -249,7 +253,7 @@ void DepthNetImpl::PrepareForInference(InferenceMode mode) {
   if (channels_last_) ToChannelsLast(*this);  // First: the folded weights keep the layout.
   encoder_->FoldBatchNorm();
   onednn_.reset();
-  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect || mode == InferenceMode::kOneDnnBf16) {
+  if (RunsOnOneDnn(mode)) {
     OneDnnDepthWeights weights;
     encoder_->AddFoldedWeights(&weights);
     decoder_->AddWeights(&weights);
@@ -305,16 +309,13 @@ void PoseNetImpl::PrepareForInference(InferenceMode mode) {
   channels_last_ = mode == InferenceMode::kChannelsLast;
   if (channels_last_) ToChannelsLast(*this);
   chain_.reset();
-  if (mode == InferenceMode::kOneDnn || mode == InferenceMode::kOneDnnDirect || mode == InferenceMode::kOneDnnBf16) {
+  if (RunsOnOneDnn(mode)) {
     std::vector<OneDnnConvChain::Layer> layers;
     for (size_t k = 0; k < convs_->size(); ++k) {
       if (auto* conv = convs_[k]->as<nn::Conv2d>()) {
         layers.push_back({conv->weight, conv->bias, 2, conv->weight.size(-1) / 2});
       }
     }
-    std::string why;
-    D3VO_CHECK_AS(ConfigError, mode != InferenceMode::kOneDnnBf16 || OneDnnDepthNet::Bfloat16Offered(&why),
-                  "bfloat16 inference on this CPU: " << why);
     chain_ = std::make_shared<OneDnnConvChain>(std::move(layers), mode == InferenceMode::kOneDnnBf16);
   }
 }

@@ -92,6 +92,7 @@ OneDnnConvChain::OneDnnConvChain(std::vector<Layer> layers, bool bf16) : impl_(s
   for (size_t i = 1; i < layers.size(); ++i) {
     D3VO_CHECK(layers[i].weight.size(1) == layers[i - 1].weight.size(0), "convolution " << i << " does not chain");
   }
+  if (bf16) onednn::CheckBfloat16Offered();
   impl_->layers = std::move(layers);
   impl_->bf16 = bf16;
 }

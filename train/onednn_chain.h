@@ -19,8 +19,8 @@ class OneDnnConvChain {
     at::Tensor weight, bias;  // Dense float [out, in, k, k] and [out].
     int64_t stride = 1, padding = 0;
   };
-  // `bf16`: activations and weights in bfloat16, products accumulated in float (the caller checks
-  // that this CPU has the kernels: OneDnnDepthNet::Bfloat16Offered).
+  // `bf16`: activations and weights in bfloat16, products accumulated in float (a ConfigError where
+  // this CPU has no such kernels).
   explicit OneDnnConvChain(std::vector<Layer> layers, bool bf16 = false);
   ~OneDnnConvChain();
   OneDnnConvChain(const OneDnnConvChain&) = delete;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstring>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <oneapi/dnnl/dnnl.hpp>
 #include <unordered_map>
@@ -43,34 +44,38 @@ struct Activation {
   char* bytes() const { return static_cast<char*>(mem.get_data_handle()); }
 };
 
-// Writes `src` (C channels, h x w), upsampled by `factor` (1 or 2, nearest) and reflection-padded
-// by 1, into channels [c0, c0 + C) of `dst` (h * factor + 2 rows, w * factor + 2 columns): the
-// padding, the decoder's upsampling and its skip concatenation in one pass.
+// One copy of `src` (C channels, h x w), upsampled by `factor` (1 or 2, nearest) and
+// reflection-padded by 1, into channels [c0, c0 + C) of `dst` (h * factor + 2 rows, w * factor + 2
+// columns): the padding, the decoder's upsampling and its skip concatenation in one pass. Checked,
+// and its source column offsets computed, once per input shape.
+struct PadCopy {
+  Activation src, dst;
+  int factor = 1;
+  int64_t c0 = 0, batch = 1;
+  std::vector<int64_t> columns;  // Per destination column: the source pixel's offset in its row.
+  int64_t full_h() const { return src.height * factor; }
+};
+
+// Float in blocks of K channels.
 template <int K>
-void PadInto(const Activation& src, int factor, const Activation& dst, int64_t c0, int64_t batch) {
-  const int64_t full_h = src.height * factor, full_w = src.width * factor;
-  D3VO_CHECK(dst.height == full_h + 2 && dst.width == full_w + 2 && c0 % K == 0 && c0 + src.channels <= dst.channels,
-             "padded copy of " << src.channels << "x" << src.height << "x" << src.width << " into " << dst.channels
-                               << "x" << dst.height << "x" << dst.width << " at channel " << c0);
+void PadInto(const PadCopy& p) {
+  const Activation &src = p.src, &dst = p.dst;
   const int64_t src_blocks = src.channels / K, dst_blocks = dst.channels / K;
-  const int64_t rows = batch * src_blocks * dst.height;
   const float* in = src.data();
   float* out = dst.data();
-  std::vector<int64_t> columns(static_cast<size_t>(dst.width));
-  for (int64_t x = 0; x < dst.width; ++x) columns[x] = Reflect(x - 1, full_w) / factor * K;
-  at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
+  at::parallel_for(0, p.batch * src_blocks * dst.height, 16, [&](int64_t begin, int64_t end) {
     for (int64_t r = begin; r < end; ++r) {
       const int64_t y = r % dst.height, block = r / dst.height % src_blocks, n = r / dst.height / src_blocks;
       const float* src_row =
-          in + ((n * src_blocks + block) * src.height + Reflect(y - 1, full_h) / factor) * src.width * K;
-      float* dst_row = out + ((n * dst_blocks + c0 / K + block) * dst.height + y) * dst.width * K;
-      if (factor == 1) {
+          in + ((n * src_blocks + block) * src.height + Reflect(y - 1, p.full_h()) / p.factor) * src.width * K;
+      float* dst_row = out + ((n * dst_blocks + p.c0 / K + block) * dst.height + y) * dst.width * K;
+      if (p.factor == 1) {
         std::memcpy(dst_row + K, src_row, sizeof(float) * K * src.width);
         std::memcpy(dst_row, src_row + K, sizeof(float) * K);
         std::memcpy(dst_row + (dst.width - 1) * K, src_row + (src.width - 2) * K, sizeof(float) * K);
       } else {
         for (int64_t x = 0; x < dst.width; ++x) {
-          const float* s = src_row + columns[x];
+          const float* s = src_row + p.columns[x];
           float* d = dst_row + x * K;
           for (int k = 0; k < K; ++k) d[k] = s[k];
         }
@@ -79,23 +84,21 @@ void PadInto(const Activation& src, int factor, const Activation& dst, int64_t c
   });
 }
 
-// PadInto for NHWC activations of `element` bytes (bfloat16).
-void PadIntoNhwc(const Activation& src, int factor, const Activation& dst, int64_t c0, int64_t batch, size_t element) {
-  const int64_t full_h = src.height * factor, full_w = src.width * factor;
-  D3VO_CHECK(dst.height == full_h + 2 && dst.width == full_w + 2 && c0 + src.channels <= dst.channels,
-             "padded copy of " << src.channels << "x" << src.height << "x" << src.width << " into " << dst.channels
-                               << "x" << dst.height << "x" << dst.width << " at channel " << c0);
-  const size_t src_pixel = src.channels * element, dst_pixel = dst.channels * element;
-  std::vector<size_t> columns(static_cast<size_t>(dst.width));
-  for (int64_t x = 0; x < dst.width; ++x) columns[x] = Reflect(x - 1, full_w) / factor * src_pixel;
+// Bfloat16 in NHWC: a pixel's channels are one run of 2-byte values.
+void PadIntoNhwc(const PadCopy& p) {
+  const Activation &src = p.src, &dst = p.dst;
+  constexpr size_t kElement = 2;
+  const size_t src_pixel = src.channels * kElement, dst_pixel = dst.channels * kElement;
   const char* in = src.bytes();
   char* out = dst.bytes();
-  at::parallel_for(0, batch * dst.height, 16, [&](int64_t begin, int64_t end) {
+  at::parallel_for(0, p.batch * dst.height, 16, [&](int64_t begin, int64_t end) {
     for (int64_t r = begin; r < end; ++r) {
       const int64_t y = r % dst.height, n = r / dst.height;
-      const char* src_row = in + ((n * src.height + Reflect(y - 1, full_h) / factor) * src.width) * src_pixel;
-      char* dst_row = out + ((n * dst.height + y) * dst.width) * dst_pixel + c0 * element;
-      for (int64_t x = 0; x < dst.width; ++x) std::memcpy(dst_row + x * dst_pixel, src_row + columns[x], src_pixel);
+      const char* src_row = in + ((n * src.height + Reflect(y - 1, p.full_h()) / p.factor) * src.width) * src_pixel;
+      char* dst_row = out + ((n * dst.height + y) * dst.width) * dst_pixel + p.c0 * kElement;
+      for (int64_t x = 0; x < dst.width; ++x) {
+        std::memcpy(dst_row + x * dst_pixel, src_row + p.columns[x] * src_pixel, src_pixel);
+      }
     }
   });
 }
@@ -111,7 +114,6 @@ struct OneDnnDepthNet::Impl {
   std::vector<std::function<void(dnnl::stream&)>> steps;
   memory input, input_bf16, head_output, output_plain;  // input_bf16: the stem's input with bf16.
   std::function<void(dnnl::stream&)> to_plain;          // head_output -> output_plain.
-  int winograd_convolutions = 0;
   // One scratchpad for all the primitives (they run one after the other): the largest they ask for.
   memory scratchpad;
   size_t scratchpad_bytes = 0;
@@ -181,7 +183,6 @@ struct OneDnnDepthNet::Impl {
       }
     }
     if (!winograd) pd = make(dnnl::algorithm::convolution_direct, true);
-    winograd_convolutions += winograd ? 1 : 0;
     memory dense({{out, in, k, k}, Type::f32, Tag::oihw}, Engine(), w.data_ptr<float>());
     memory packed(pd.weights_desc(), Engine());
     Reorder(stream, dense, packed);
@@ -200,22 +201,23 @@ struct OneDnnDepthNet::Impl {
   }
 
   void AddPadInto(const Activation& src, int factor, const Activation& dst, int64_t c0) {
-    const int64_t b = batch;
-    if (options.bf16) {
-      steps.push_back(
-          [src, factor, dst, c0, b](dnnl::stream& s) { s.wait(), PadIntoNhwc(src, factor, dst, c0, b, 2); });
-    } else if (block == 16) {
-      steps.push_back([src, factor, dst, c0, b](dnnl::stream& s) { s.wait(), PadInto<16>(src, factor, dst, c0, b); });
-    } else {
-      steps.push_back([src, factor, dst, c0, b](dnnl::stream& s) { s.wait(), PadInto<8>(src, factor, dst, c0, b); });
-    }
+    const int64_t full_w = src.width * factor;
+    D3VO_CHECK(dst.height == src.height * factor + 2 && dst.width == full_w + 2 && (options.bf16 || c0 % block == 0) &&
+                   c0 + src.channels <= dst.channels,
+               "padded copy of " << src.channels << "x" << src.height << "x" << src.width << " into " << dst.channels
+                                 << "x" << dst.height << "x" << dst.width << " at channel " << c0);
+    auto copy = std::make_shared<PadCopy>(PadCopy{src, dst, factor, c0, batch, {}});
+    // Source offsets in elements of a block (float) or in pixels (NHWC, scaled by the pixel's size).
+    const int64_t unit = options.bf16 ? 1 : block;
+    for (int64_t x = 0; x < dst.width; ++x) copy->columns.push_back(Reflect(x - 1, full_w) / factor * unit);
+    void (*const run)(const PadCopy&) = options.bf16 ? PadIntoNhwc : block == 16 ? PadInto<16> : PadInto<8>;
+    steps.push_back([copy, run](dnnl::stream& s) { s.wait(), run(*copy); });
   }
 
   void Prepare(int64_t b, int64_t h, int64_t w) {
     if (b == batch && h == height && w == width) return;
     steps.clear();
     scratchpad_bytes = 0;
-    winograd_convolutions = 0;
     batch = b;
     height = -1;  // Until the graph below is complete.
     dnnl::stream stream(Engine());
@@ -322,33 +324,14 @@ OneDnnDepthNet::OneDnnDepthNet(OneDnnDepthWeights weights, Options options) : im
   };
   for (const auto& c : weights.upconv0) blocked(c);
   for (const auto& c : weights.upconv1) blocked(c);
-  if (options.bf16) {
-    std::string why;
-    D3VO_CHECK_AS(ConfigError, Bfloat16Offered(&why), "bfloat16 inference on this CPU: " << why);
-  }
+  if (options.bf16) onednn::CheckBfloat16Offered();
   impl_->weights = std::move(weights);
   impl_->options = options;
 }
 
 OneDnnDepthNet::~OneDnnDepthNet() = default;
 
-bool OneDnnDepthNet::Bfloat16Offered(std::string* why) {
-  const memory::desc act({1, 64, 8, 8}, Type::bf16, Tag::nhwc);
-  try {
-    const dnnl::convolution_forward::desc desc(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_direct,
-                                               act, memory::desc({64, 64, 3, 3}, Type::bf16, Tag::any),
-                                               memory::desc({64}, Type::f32, Tag::x), act, {1, 1}, {1, 1}, {1, 1});
-    const dnnl::convolution_forward::primitive_desc pd(desc, Engine());
-    const std::string impl = pd.impl_info_str();
-    if (impl.find("ref") == std::string::npos) return true;
-    if (why) *why = "oneDNN has only its reference kernels for it here (" + impl + ")";
-  } catch (const dnnl::error& e) {
-    if (why) *why = std::string("oneDNN offers none here (it needs AVX-512): ") + e.what();
-  }
-  return false;
-}
-
-int OneDnnDepthNet::WinogradConvolutions() const { return impl_->winograd_convolutions; }
+bool OneDnnDepthNet::Bfloat16Offered(std::string* why) { return onednn::Bfloat16Offered(why); }
 
 at::Tensor OneDnnDepthNet::Forward(const at::Tensor& rgb, double mean, double std) {
   D3VO_CHECK(rgb.dim() == 4 && rgb.size(1) == 3 && rgb.device().is_cpu() && rgb.scalar_type() == at::kFloat &&

@@ -57,9 +57,6 @@ class OneDnnDepthNet {
   // Whether this CPU has oneDNN bfloat16 convolution kernels (not the reference ones); if not, `why`.
   static bool Bfloat16Offered(std::string* why = nullptr);
 
-  // How many convolutions of the last prepared shape run as Winograd (0 where none is offered).
-  int WinogradConvolutions() const;
-
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
