@@ -213,7 +213,7 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
   t.pose_ms = median(pose_ms);
   if (variant == InferenceVariant::kAsTrained || variant == InferenceVariant::kFolded ||
       variant == InferenceVariant::kChannelsLast) {
-    // Theirs bypass conv2d: nothing to count.
+    // Counted on at::conv2d calls, which the oneDNN variants bypass (nothing to count there).
     t.depth_gflop = ConvolutionGflop([&] { (void)depth_net->forward(images, scales); });
     t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });
   }
