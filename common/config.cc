@@ -89,6 +89,22 @@ void MergeJson(const Json& overlay, Json* base) {
   }
 }
 
+std::vector<std::string> JsonToOverrides(const Json& json, const std::string& prefix) {
+  D3VO_CHECK_AS(ConfigError, json.is_object(),
+                (prefix.empty() ? std::string("(top level)") : prefix) << " is " << config_internal::TypeName(json) << ", expected an object");
+  std::vector<std::string> out;
+  for (const auto& [key, value] : json.items()) {
+    const std::string path = config_internal::JoinKey(prefix, key);
+    if (value.is_object()) {
+      const std::vector<std::string> inner = JsonToOverrides(value, path);
+      out.insert(out.end(), inner.begin(), inner.end());
+    } else {
+      out.push_back(path + "=" + value.dump());
+    }
+  }
+  return out;
+}
+
 void ApplyOverride(const std::string& assignment, Json* json) {
   const size_t eq = assignment.find('=');
   D3VO_CHECK_AS(ConfigError, eq != std::string::npos,

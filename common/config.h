@@ -180,6 +180,10 @@ void MergeJson(const Json& overlay, Json* base);
 // text has no '=', the key is empty, or a path component is not an object.
 void ApplyOverride(const std::string& assignment, Json* json);
 
+// `json` (an object) as "key.path=value" overrides, one per leaf (arrays are leaves), in key order:
+// a config fragment applied through ApplyOverride.
+std::vector<std::string> JsonToOverrides(const Json& json, const std::string& prefix = "");
+
 // The resolved options: defaults, then the config file (if any), then each override in order;
 // then options.Check(""). Throws ConfigError naming the key of any problem.
 template <class T>

@@ -166,6 +166,23 @@ PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& se
   return p;
 }
 
+std::vector<float> DepthModel::InputTensor(const RgbImage& image) const {
+  const State& s = *state_;
+  const RgbImage resized = ResizeToNetwork(image, s.width, s.height);
+  const at::Tensor t = ImagesToTensor({&resized}, at::kCPU).contiguous();
+  return std::vector<float>(t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
+}
+
+namespace {
+bool TrainedTerm(const Json& metadata, const char* term) {
+  const Json terms = metadata.value("loss_terms", Json::object());
+  return !terms.is_object() || !terms.contains(term) || !terms[term].is_boolean() || terms[term].get<bool>();
+}
+}  // namespace
+
+bool DepthModel::TrainedRightDepth() const { return TrainedTerm(metadata(), "right_depth"); }
+bool DepthModel::TrainedUncertainty() const { return TrainedTerm(metadata(), "uncertainty"); }
+
 InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, InferenceVariant variant,
                                    const std::function<std::shared_ptr<void>()>& scope) {
   DepthNet depth_net;
@@ -222,16 +239,26 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
 
 // ---------------------------------------------------------------- the VO's predictor
 
-namespace {
-RgbImage ColourOf(const PredictorFrame& frame) {
+RgbImage ModelPredictor::NetworkImage(const PredictorFrame& frame) {
   if (frame.rgb != nullptr) return *frame.rgb;
   D3VO_CHECK_AS(DataError, frame.grey != nullptr, "the predictor was given a frame without an image");
   return GreyToRgb(*frame.grey, 1.0f / 255.0f);
 }
-}  // namespace
+
+PredictorCapabilities ModelPredictor::Capabilities() const {
+  PredictorCapabilities c;
+  c.name = "the model " + model_.path();
+  c.right_depth = model_.TrainedRightDepth();
+  c.uncertainty = model_.TrainedUncertainty();
+  if (!c.right_depth) c.right_depth_missing = "it was trained without the right-depth term (loss_terms.right_depth false)";
+  if (!c.uncertainty) c.uncertainty_missing = "it was trained without the uncertainty term (loss_terms.uncertainty false)";
+  c.pair = true;  // PoseNet is trained by every loss (the temporal warps).
+  c.colour = true;
+  return c;
+}
 
 KeyframePrediction ModelPredictor::PredictKeyframe(const PredictorFrame& frame) {
-  const RgbImage rgb = ColourOf(frame);
+  const RgbImage rgb = NetworkImage(frame);
   DepthMaps maps = std::move(model_.Predict({&rgb}, {fx_}).front());
   KeyframePrediction p;
   p.depth = std::move(maps.depth);
@@ -242,7 +269,7 @@ KeyframePrediction ModelPredictor::PredictKeyframe(const PredictorFrame& frame) 
 }
 
 std::optional<PairPrediction> ModelPredictor::PredictPair(const PredictorFrame& first, const PredictorFrame& second) {
-  return model_.PredictPair(ColourOf(first), ColourOf(second));
+  return model_.PredictPair(NetworkImage(first), NetworkImage(second));
 }
 
 }  // namespace d3vo

@@ -67,6 +67,13 @@ class DepthModel {
   PairPrediction PredictPair(const RgbImage& first, const RgbImage& second, double translation_sigma = 0.05,
                              double rotation_sigma = 0.005) const;
 
+  // The networks' input tensor for `image` as Predict and PredictPair build it ([3, H, W] at the
+  // input size, row-major, RGB in [0, 1]): for tests that two paths feed the networks alike.
+  std::vector<float> InputTensor(const RgbImage& image) const;
+  // Whether the model's training trained the head (metadata loss_terms; files without them: true).
+  bool TrainedRightDepth() const;
+  bool TrainedUncertainty() const;
+
  private:
   struct State;
   std::unique_ptr<State> state_;
@@ -92,13 +99,19 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
                                    const std::function<std::shared_ptr<void>()>& scope = {});
 
 // The VO's predictor from a model file: keyframe depth, right depth and uncertainty at the image's
-// size (focal scaling from the VO's camera), and PoseNet's prediction for frame pairs. Grey images
-// are given to the networks as three equal channels when the caller has no colour.
+// size (focal scaling from the VO's camera), and PoseNet's prediction for frame pairs. The networks
+// see the frame's colour image (PredictorFrame::rgb) where the caller gives it, as `d3vo infer`
+// and training do; a grey frame as three equal channels (what the networks saw in training when
+// the dataset is grey, but not otherwise: a colour-trained model is worse on grey input).
 class ModelPredictor : public Predictor {
  public:
   ModelPredictor(const DepthModel& model, double camera_fx) : model_(model), fx_(camera_fx) {}
   KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override;
   std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override;
+  // Right depth and uncertainty as the model's metadata says they were trained (loss_terms).
+  PredictorCapabilities Capabilities() const override;
+  // The image the networks are given for `frame` (before resizing to the input size).
+  static RgbImage NetworkImage(const PredictorFrame& frame);
 
  private:
   const DepthModel& model_;

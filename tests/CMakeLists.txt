@@ -51,5 +51,5 @@ gtest_discover_tests(vo_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS vo)
 # Training: networks, loss, data, trainer, export (one libtorch binary: each starts slowly).
 add_executable(train_tests train/train_test.cc)
 target_compile_definitions(train_tests PRIVATE D3VO_SOURCE_DIR="${D3VO_ROOT}")
-target_link_libraries(train_tests PRIVATE d3vo_infer d3vo_train d3vo_synth d3vo_test_util GTest::gtest_main)
+target_link_libraries(train_tests PRIVATE d3vo_infer d3vo_train d3vo_vo d3vo_synth d3vo_test_util GTest::gtest_main)
 gtest_discover_tests(train_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS train)

@@ -23,7 +23,8 @@ add_library(d3vo_tools STATIC
   vo_command.cc
 )
 target_include_directories(d3vo_tools PUBLIC ${D3VO_ROOT})
-target_compile_definitions(d3vo_tools PRIVATE D3VO_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(d3vo_tools PRIVATE D3VO_VERSION="${PROJECT_VERSION}"
+  D3VO_SOURCE_CONFIG_DIR="${D3VO_ROOT}/configs")
 target_include_directories(d3vo_tools SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_tools PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_infer d3vo_train d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
 
@@ -40,7 +41,8 @@ add_library(d3vo_tools_lite STATIC
   vo_command.cc
 )
 target_include_directories(d3vo_tools_lite PUBLIC ${D3VO_ROOT})
-target_compile_definitions(d3vo_tools_lite PRIVATE D3VO_LITE=1 D3VO_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(d3vo_tools_lite PRIVATE D3VO_LITE=1 D3VO_VERSION="${PROJECT_VERSION}"
+  D3VO_SOURCE_CONFIG_DIR="${D3VO_ROOT}/configs")
 target_include_directories(d3vo_tools_lite SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_tools_lite PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
 

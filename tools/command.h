@@ -95,14 +95,17 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth);
 
 // Runs the VO on a dataset folder into flags.out (the vo command, also used by the demo);
 // `extra_sets` are --set overrides applied after the user's.
-// `mode`: "" (as configured) or an ablation mode of D3VO's terms (VoModeNames), applied after
-// --config and before --set (which can change any of its values).
+// `mode`: "" (as configured), an ablation mode of D3VO's terms (VoModeNames: the file
+// configs/modes/NAME.json) or the path of such a JSON file (a `d3vo vo` config fragment), applied
+// after --config and before --set (which can change any of its values).
 int RunVo(const CommonFlags& flags, const std::string& dataset, const std::vector<std::string>& extra_sets,
           const std::string& mode = "");
 // dso (no D3VO term: the predictor's depth initializes points and is their prior), dd (+ virtual
 // stereo), dd+dp (+ the predicted pose), dd+du (+ the uncertainty weights), full (all).
 std::vector<std::string> VoModeNames();
-// The option values a mode stands for, as --set assignments.
+// The folder of the mode files: $D3VO_CONFIG_DIR/modes when set, else this source tree's configs/modes.
+std::string VoModeFolder();
+// The option values a mode (a name or a .json path) stands for, as --set assignments.
 std::vector<std::string> VoModeOverrides(const std::string& mode);
 
 // The commands of this build, in the order `d3vo --help` lists them.

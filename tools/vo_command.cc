@@ -4,6 +4,7 @@
 // Writes poses (KITTI and TUM), per-frame statistics (JSONL), keyframe points (PLY).
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -40,6 +41,9 @@ struct VoCommandOptions {
   std::string model;                      // Model file (d3vo export) for depth = model.
   std::vector<int> model_input_size;      // The networks' [width, height]; empty: the model's training size.
   std::string model_precision = "float";  // The networks' arithmetic, float | bf16 (as infer.precision).
+  // The networks get the dataset's images in RGB as stored (colour, as in training and `d3vo
+  // infer`); false: the grey image in three channels (only to measure what colour is worth).
+  bool model_colour = true;
   OracleOptions oracle;                   // For depth = oracle (vo/oracle_predictor.h).
   std::string on_bad_frame = "stop";      // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                    // First frame to process.
@@ -57,6 +61,7 @@ struct VoCommandOptions {
     v("model", model);
     v("model_input_size", model_input_size);
     v("model_precision", model_precision);
+    v("model_colour", model_colour);
     v("oracle", oracle);
     v("on_bad_frame", on_bad_frame);
     v("first_frame", first_frame);
@@ -86,6 +91,11 @@ class GroundTruthDepth : public Predictor {
     p.depth = gt_.ReadDepth(frame.index, Side::kLeft);
     return p;
   }
+  PredictorCapabilities Capabilities() const override {
+    PredictorCapabilities c;
+    c.name = "ground-truth depth (depth = ground-truth)";
+    return c;
+  }
 
  private:
   SyntheticGroundTruth gt_;
@@ -103,6 +113,11 @@ class StereoDepth : public Predictor {
     }
     p.depth = Match(frame.index, *frame.grey);
     return p;
+  }
+  PredictorCapabilities Capabilities() const override {
+    PredictorCapabilities c;
+    c.name = "stereo matching (depth = stereo)";
+    return c;
   }
 
  private:
@@ -248,24 +263,35 @@ Json StatsJson(const FrameStats& s) {
 
 std::vector<std::string> VoModeNames() { return {"dso", "dd", "dd+dp", "dd+du", "full"}; }
 
+std::string VoModeFolder() {
+  const char* dir = std::getenv("D3VO_CONFIG_DIR");
+  return (fs::path(dir != nullptr && *dir != '\0' ? dir : D3VO_SOURCE_CONFIG_DIR) / "modes").string();
+}
+
 std::vector<std::string> VoModeOverrides(const std::string& mode) {
   if (mode.empty()) return {};
   const std::vector<std::string> names = VoModeNames();
+  const bool named = std::find(names.begin(), names.end(), mode) != names.end();
   std::string list;
   for (const std::string& n : names) list += (list.empty() ? "" : ", ") + n;
-  D3VO_CHECK_AS(ConfigError, std::find(names.begin(), names.end(), mode) != names.end(),
-                "--mode '" << mode << "': expected one of " << list);
-  const bool dd = mode != "dso", dp = mode == "dd+dp" || mode == "full", du = mode == "dd+du" || mode == "full";
-  // The weights each term gets when on (measured on rendered drives: README, "D3VO's terms").
-  // The predicted pose as the first tracking hypothesis stays off in every mode: with a trained
-  // PoseNet it made the tracker start, and stay, on the network's poor translation (README).
-  constexpr double kVirtualStereoWeight = 1.0, kUncertaintyAlpha = 0.1, kPosePriorWeight = 1.0;
-  return {Override("vo.window.virtual_stereo_weight", dd ? kVirtualStereoWeight : 0.0),
-          Override("vo.window.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
-          Override("vo.tracker.uncertainty_alpha", du ? kUncertaintyAlpha : 0.0),
-          Override("vo.pose_hypothesis", false),
-          Override("vo.tracker.pose_prior_weight", dp ? kPosePriorWeight : 0.0),
-          Override("vo.window.pose_factor_weight", dp ? kPosePriorWeight : 0.0)};
+  D3VO_CHECK_AS(ConfigError, named || fs::path(mode).extension() == ".json",
+                "--mode '" << mode << "': expected one of " << list << ", or a mode file (.json)");
+  const std::string path = named ? (fs::path(VoModeFolder()) / (mode + ".json")).string() : mode;
+  // The terms' weights each mode sets are in its file (measured on rendered drives: README, "D3VO's terms").
+  std::error_code ec;
+  D3VO_CHECK_AS(IoError, fs::is_regular_file(path, ec),
+                "--mode " << mode << ": mode file " << path << " not found"
+                          << (named ? " (set D3VO_CONFIG_DIR to the folder holding modes/)" : ""));
+  try {
+    const Json file = LoadJsonFile(path);
+    VoCommandOptions checked;  // Unknown keys and wrong types are named with the file.
+    Json merged = OptionsToJson(checked);
+    MergeJson(file, &merged);
+    OptionsFromJson(merged, &checked);
+    return JsonToOverrides(file);
+  } catch (const ConfigError& e) {
+    throw ConfigError(std::string(e.what()) + " (in mode file " + path + ")");
+  }
 }
 
 int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::vector<std::string>& extra_sets,
@@ -316,11 +342,14 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                                   "(stereo matching needs the right camera; a trained model comes with `d3vo train`)");
     predictor = std::make_unique<StereoDepth>(*data);
   }
+  // Before anything is written: a term the predictor cannot feed is refused here.
+  VisualOdometry vo(data->Rig().left(), options.vo, predictor.get());
+  // The networks were trained on the dataset's colour images: they get them (the VO itself runs on grey).
+  const bool colour = predictor->Capabilities().colour && options.model_colour;
   PrepareOutputFolder(flags);
   WriteResolvedConfig(flags, "vo", OptionsToJson(options));
   const fs::path out(flags.out);
 
-  VisualOdometry vo(data->Rig().left(), options.vo, predictor.get());
   PointCollector cloud;
   vo.AddObserver(&cloud);
   const size_t first = static_cast<size_t>(options.first_frame);
@@ -332,8 +361,11 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << ", depth from " << depth << "; D3VO terms: virtual stereo "
                  << (options.vo.window.virtual_stereo_weight > 0 ? "on" : "off") << ", uncertainty weights "
                  << (options.vo.window.uncertainty_alpha > 0 || options.vo.tracker.uncertainty_alpha > 0 ? "on" : "off")
-                 << ", predicted pose " << (options.vo.pose_hypothesis ? "on" : "off")
-                 << (mode.empty() ? "" : " (--mode " + mode + ")");
+                 << ", pose prior / factors "
+                 << (options.vo.tracker.pose_prior_weight > 0 ? "on" : "off") << " / "
+                 << (options.vo.window.pose_factor_weight > 0 ? "on" : "off")
+                 << (options.vo.pose_hypothesis ? ", predicted pose first" : "")
+                 << (mode.empty() ? "" : " (--mode " + mode + ")") << (colour ? "; the networks get the images in RGB as stored" : "");
 
   // Poses and statistics are appended as frames finish (whole lines), so an interrupted or killed run
   // leaves a valid prefix; at the end (also after an error or a signal) the poses are rewritten with
@@ -379,8 +411,10 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
         std::this_thread::sleep_until(due);  // Returns at once when the VO is behind.
       }
       GreyImage image;
+      RgbImage colour_image;
       try {
         image = data->ReadGrey(i, Side::kLeft);
+        if (colour) colour_image = data->ReadRgb(i, Side::kLeft);
       } catch (const Error& e) {
         const bool bad_frame = dynamic_cast<const IoError*>(&e) || dynamic_cast<const DataError*>(&e);
         if (!bad_frame || options.on_bad_frame == "stop") throw;
@@ -394,7 +428,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
         progress.Advance();
         continue;
       }
-      const FrameStats s = vo.AddFrame(image, data->Timestamp(i), i);
+      const FrameStats s = vo.AddFrame(image, data->Timestamp(i), i, colour ? &colour_image : nullptr);
       processed.push_back(i);
       Json line = StatsJson(s);
       line["frame"] = i;  // The dataset's index (the VO counts the frames it was given).
@@ -440,6 +474,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << " ms/frame backend; per frame " << Percentile(frame_ms, 0.5) << " ms median, "
                  << Percentile(frame_ms, 0.95) << " ms 95th percentile; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
+  D3VO_LOG(Info) << "vo: D3VO's terms: " << vo.Usage().Summary(options.vo);
   if (options.playback_rate > 0 && !latency_ms.empty()) {
     // A live camera's view: from the moment each frame was due to its pose.
     const double span = n > 1 ? data->Timestamp(processed.back()) - data->Timestamp(processed.front()) : 0.0;

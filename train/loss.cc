@@ -40,6 +40,7 @@ Json LossOptions::Terms() const {
               {"smoothness", smoothness > 0},
               {"second_order_smoothness", smoothness2 > 0},
               {"ab_regularizer", affine && ab_weight > 0},
+              {"ab_placement", ab_placement},
               {"full_resolution_scales", full_resolution_scales}};
 }
 
@@ -871,7 +872,13 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
   if (options.affine && options.ab_weight > 0) {
     at::Tensor ab = at::zeros({}, batch.target.options());
     for (size_t k = 0; k < 3; ++k) ab = ab + ((motion.raw_a[k] - 1).pow(2) + motion.raw_b[k].pow(2)).mean();
-    ab = options.ab_weight * ab;
+    double weight = options.ab_weight;
+    if (options.ab_placement == "regularizer") {  // Inside each scale's lambda^s, averaged over the scales.
+      double mean_lambda = 0;
+      for (int s = 0; s < scales; ++s) mean_lambda += options.smoothness / std::pow(2.0, s) / scales;
+      weight *= mean_lambda;
+    }
+    ab = weight * ab;
     terms.ab = ab.item<double>();
     total = total + ab;
   }

@@ -21,6 +21,11 @@ struct LossOptions {
   // disparity is affine in the pixel coordinates), at scale 0, halved per scale; 0: off.
   double smoothness2 = 0.0;
   double ab_weight = 1e-2;    // beta of L_ab = sum (a - 1)^2 + b^2.
+  // Where beta L_ab enters: "regularizer" (the supplementary's L_total = 1/s sum_s (L_self^s +
+  // lambda^s (L_smooth^s + beta L_ab)): beta L_ab times the mean of the scales' smoothness weights
+  // lambda / 2^s, 4.7e-6 with lambda 1e-3 and beta 1e-2) or "total" (beta L_ab added to the total
+  // as it is: about 2000x the paper's weight, which holds a and b near 1 and 0).
+  std::string ab_placement = "regularizer";
   double overexposed = 0.99;  // Target pixels with a channel at or above this are masked (>= 1: off).
   double min_depth = 0.1;     // Disparity 1 maps to this depth (metres) ...
   double max_depth = 100.0;   // ... and disparity 0 to this one.
@@ -46,6 +51,7 @@ struct LossOptions {
     v("smoothness", smoothness);
     v("smoothness2", smoothness2);
     v("ab_weight", ab_weight);
+    v("ab_placement", ab_placement);
     v("overexposed", overexposed);
     v("min_depth", min_depth);
     v("max_depth", max_depth);

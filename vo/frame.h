@@ -35,10 +35,11 @@ inline bool SampleIntensityAndGradient(const GradientImage& image, double x, dou
 class Frame {
  public:
   // `image` grey in [0, 255] of the size of cameras[0]; `cameras` is the camera pyramid (one per
-  // level, from CameraPyramid). `exposure_time` in seconds when known (1 otherwise). Throws
-  // DataError when the image size differs from the camera's.
+  // level, from CameraPyramid). `exposure_time` in seconds when known (1 otherwise). `colour`, when
+  // given, is the same image in RGB [0, 1] (kept for the predictor: the networks are trained on
+  // colour). Throws DataError when an image's size differs from the camera's.
   Frame(int id, double timestamp, const GreyImage& image, const std::vector<PinholeCamera>& cameras,
-        double exposure_time = 1.0);
+        double exposure_time = 1.0, const RgbImage* colour = nullptr);
 
   int id() const { return id_; }
   double timestamp() const { return timestamp_; }
@@ -47,12 +48,15 @@ class Frame {
   const GradientImage& level(int l) const { return levels_[l]; }
   const PinholeCamera& camera(int l) const { return cameras_[l]; }
   const GreyImage& image() const { return image_; }
+  // The image in colour, or null when the frame was given grey only.
+  const RgbImage* colour() const { return colour_.empty() ? nullptr : &colour_; }
 
  private:
   int id_;
   double timestamp_;
   double exposure_time_;
   GreyImage image_;
+  RgbImage colour_;  // Empty when not given.
   std::vector<PinholeCamera> cameras_;
   std::vector<GradientImage> levels_;
 };

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <vector>
 
 #include "common/config.h"
@@ -66,6 +67,16 @@ std::vector<float> SmoothField(int width, int height, double wavelength, Rng* dr
 OraclePredictor::OraclePredictor(SyntheticGroundTruth gt, double baseline, const OracleOptions& options)
     : gt_(std::move(gt)), baseline_(baseline), options_(options) {
   options_.Check("oracle");
+}
+
+PredictorCapabilities OraclePredictor::Capabilities() const {
+  PredictorCapabilities c;
+  c.name = "the oracle (degraded ground truth)";
+  std::error_code ec;
+  c.right_depth = gt_.NumFrames() > 0 && std::filesystem::is_regular_file(gt_.DepthPath(0, Side::kRight, ".pfm"), ec);
+  if (!c.right_depth) c.right_depth_missing = "the render has no right-image depth";
+  c.uncertainty = c.pair = true;
+  return c;
 }
 
 void OraclePredictor::Degrade(const GreyImage& truth, const GreyImage& flags, size_t frame, int stream,

@@ -73,6 +73,8 @@ class OraclePredictor : public Predictor {
   // second_from_first from the true poses with the configured noise; a, b from the exposures; the
   // information is that noise's (floored at 1 mm and 0.01 degree).
   std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override;
+  // Depth, right depth (where the render has the right image's depth), uncertainty, pairs.
+  PredictorCapabilities Capabilities() const override;
 
   // The degraded depth of one image and its uncertainty (exposed for tests): `stream` separates the
   // random draws of the left (0) and right (1) image.

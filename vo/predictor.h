@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <optional>
+#include <string>
 
 #include "common/image.h"
 #include "common/lie.h"
@@ -41,6 +42,19 @@ struct PairPrediction {
   bool nominal_information = false;
 };
 
+// What a predictor gives besides the keyframe depth: the VO refuses a term that would get nothing
+// from it (VerifyTermsHaveInputs in vo/system.h) instead of running without it.
+struct PredictorCapabilities {
+  std::string name = "the predictor";  // What it is, for messages ("ground-truth depth", "model m.d3vo").
+  bool right_depth = false;            // KeyframePrediction::right_depth (virtual stereo).
+  bool uncertainty = false;            // KeyframePrediction::uncertainty (uncertainty weights).
+  bool pair = false;                   // PredictPair (pose prior, pose factors, pose hypothesis).
+  bool colour = false;                 // Reads PredictorFrame::rgb when given (the networks).
+  // Why a capability is missing, where there is more to say than the name ("trained with --loss
+  // baseline: no right-depth head").
+  std::string right_depth_missing, uncertainty_missing;
+};
+
 // With the VO's threading "split" the calls come from several threads and may overlap (keyframe
 // predictions on threads of their own, pair predictions on the tracker's): implementations must
 // allow that (the ones here keep no state between calls).
@@ -53,6 +67,9 @@ class Predictor {
   virtual std::optional<PairPrediction> PredictPair(const PredictorFrame& /*first*/, const PredictorFrame& /*second*/) {
     return std::nullopt;
   }
+  // What it gives (the default: keyframe depth only). A predictor that fills right_depth or
+  // uncertainty, or answers PredictPair, says so here: the VO refuses the terms it does not declare.
+  virtual PredictorCapabilities Capabilities() const { return {}; }
 };
 
 }  // namespace d3vo

@@ -52,10 +52,63 @@ void VoOptions::Check(const std::string& prefix) const {
   keyframes.Check(sub("keyframes"));
 }
 
+void VerifyTermsHaveInputs(const VoOptions& options, const PredictorCapabilities& predictor) {
+  const auto refuse = [&](const std::string& term, const std::string& key, const std::string& off,
+                          const std::string& needs, const std::string& why) {
+    D3VO_THROW(ConfigError, term << " (" << key << ") needs " << needs << ", which " << predictor.name
+                                 << " does not give" << (why.empty() ? "" : ": " + why)
+                                 << "; it would act on nothing. Turn it off (--mode dso, or --set " << key << "=" << off
+                                 << ") or use a predictor that gives it");
+  };
+  if (options.window.virtual_stereo_weight > 0 && !predictor.right_depth) {
+    refuse("virtual stereo (Dd)", "vo.window.virtual_stereo_weight", "0", "a right-image depth",
+           predictor.right_depth_missing);
+  }
+  if (options.window.uncertainty_alpha > 0 && !predictor.uncertainty) {
+    refuse("uncertainty weighting (Du)", "vo.window.uncertainty_alpha", "0", "an uncertainty map",
+           predictor.uncertainty_missing);
+  }
+  if (options.tracker.uncertainty_alpha > 0 && !predictor.uncertainty) {
+    refuse("uncertainty weighting (Du)", "vo.tracker.uncertainty_alpha", "0", "an uncertainty map",
+           predictor.uncertainty_missing);
+  }
+  if (options.tracker.pose_prior_weight > 0 && !predictor.pair) {
+    refuse("the pose prior (Dp)", "vo.tracker.pose_prior_weight", "0", "relative-pose predictions", "");
+  }
+  if (options.window.pose_factor_weight > 0 && !predictor.pair) {
+    refuse("the pose factors (Dp)", "vo.window.pose_factor_weight", "0", "relative-pose predictions", "");
+  }
+  if (options.pose_hypothesis && !predictor.pair) {
+    refuse("the predicted pose hypothesis", "vo.pose_hypothesis", "false", "relative-pose predictions", "");
+  }
+}
+
+std::string TermUsage::Summary(const VoOptions& options) const {
+  std::ostringstream out;
+  const auto sep = [&] { return out.tellp() > 0 ? "; " : ""; };
+  if (options.window.virtual_stereo_weight > 0) {
+    out << sep() << "virtual stereo on " << virtual_stereo_keyframes << " of " << keyframes << " keyframes ("
+        << virtual_stereo_points << " points)";
+  }
+  if (options.window.uncertainty_alpha > 0 || options.tracker.uncertainty_alpha > 0) {
+    out << sep() << "uncertainty weights on " << uncertainty_points << " points, " << uncertainty_tracked_frames
+        << " of " << frames << " tracked frames";
+  }
+  if (options.tracker.pose_prior_weight > 0) {
+    out << sep() << "pose prior on " << pose_prior_frames << " of " << frames << " frames";
+  }
+  if (options.window.pose_factor_weight > 0) {
+    out << sep() << "pose factors on " << pose_factor_keyframes << " of " << keyframes << " keyframes";
+  }
+  if (options.pose_hypothesis) out << sep() << "predicted pose first on " << pose_hypothesis_frames << " frames";
+  return out.tellp() > 0 ? out.str() : "none of D3VO's terms on";
+}
+
 VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& options, Predictor* predictor)
     : options_(options), predictor_(predictor), window_(options.window), tracker_(options.tracker) {
   options_.Check("vo");
   D3VO_CHECK_AS(ConfigError, predictor != nullptr, "the VO needs a depth predictor");
+  VerifyTermsHaveInputs(options_, predictor->Capabilities());
   int levels = options_.pyramid_levels;
   if (levels == 0) {
     levels = 1;
@@ -135,6 +188,12 @@ int VisualOdometry::ActivateCandidates() {
                               &candidates_depth_, &candidates_uncertainty_);
   }
   candidates_.clear();
+  const bool virtual_stereo = window_.keyframes()[window_.KeyframeIndex(candidates_host_)].virtual_stereo != nullptr;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (virtual_stereo && options_.window.virtual_stereo_weight > 0) mapper_usage_.virtual_stereo_points += added;
+  if (options_.window.uncertainty_alpha > 0 && !candidates_uncertainty_.empty()) {
+    mapper_usage_.uncertainty_points += added;
+  }
   return added;
 }
 
@@ -166,6 +225,7 @@ std::pair<KeyframePrediction, double> VisualOdometry::PredictKeyframe(const Fram
   input.index = source_index;
   input.timestamp = frame.timestamp();
   input.grey = &frame.image();
+  input.rgb = frame.colour();
   KeyframePrediction prediction = predictor_->PredictKeyframe(input);
   return {std::move(prediction), Milliseconds(start, std::chrono::steady_clock::now())};
 }
@@ -188,7 +248,11 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job, double* ms_predict, doub
   if (!job.tracked && job.reference_id >= 0 && options_.untracked_hold_weight > 0) {
     window_.HoldKeyframe(id, options_.untracked_hold_weight);
   }
-  if (job.pose_factor && window_.KeyframeIndex(job.pose_factor->first_id) >= 0) window_.AddPoseFactor(*job.pose_factor);
+  if (job.pose_factor && window_.KeyframeIndex(job.pose_factor->first_id) >= 0) {
+    window_.AddPoseFactor(*job.pose_factor);
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++mapper_usage_.pose_factor_keyframes;
+  }
   const int activated = ActivateCandidates();
   const auto wait_start = std::chrono::steady_clock::now();
   std::pair<KeyframePrediction, double> timed =
@@ -209,6 +273,8 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job, double* ms_predict, doub
                    "predicted right depth");
     window_.SetVirtualStereo(id, MakeVirtualStereoImage(frame->level(0), prediction.right_depth, frame->camera(0).fx(),
                                                         prediction.baseline));
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++mapper_usage_.virtual_stereo_keyframes;
   }
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
@@ -436,6 +502,7 @@ void VisualOdometry::AdoptPublication() {
   // A new reference, or new points for the same one (the window's after an optimization).
   if (p->frame) {
     tracker_.SetReference(p->frame, p->points);
+    reference_has_sigma_ = std::any_of(p->points.begin(), p->points.end(), [](const TrackPoint& t) { return t.uncertainty > 0; });
     reference_points_ = std::move(p->points);
     if (p->reference_id != reference_id_) reference_rmse_ = -1;
     reference_id_ = p->reference_id;
@@ -482,7 +549,8 @@ double VisualOdometry::KeyframeScore(const SE3& cur_from_ref, const AffineBright
                             o.flow_weight * scale * std::sqrt(sum_full / n) + o.exposure_weight * std::abs(affine.a));
 }
 
-FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, size_t source_index) {
+FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, size_t source_index,
+                                    const RgbImage* colour) {
   const auto start = std::chrono::steady_clock::now();
   RethrowMappingError();
   AdoptPublication();
@@ -491,7 +559,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
   stats.source_index = source_index;
   stats.timestamp = timestamp;
   CheckImageSize(image, cameras_[0].width(), cameras_[0].height(), "VO frame " + std::to_string(stats.index));
-  auto frame = std::make_shared<Frame>(static_cast<int>(stats.index), timestamp, image, cameras_);
+  auto frame = std::make_shared<Frame>(static_cast<int>(stats.index), timestamp, image, cameras_, 1.0, colour);
   MappingJob job;
   job.frame = frame;
   job.index = stats.index;
@@ -521,7 +589,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     if (UsesPredictedPoses() && !last_image_.empty()) {
       PredictorFrame previous, current;
       previous.index = last_source_index_, previous.timestamp = last_timestamp_, previous.grey = &last_image_;
-      current.index = source_index, current.timestamp = timestamp, current.grey = &image;
+      previous.rgb = last_colour_.empty() ? nullptr : &last_colour_;
+      current.index = source_index, current.timestamp = timestamp, current.grey = &image, current.rgb = colour;
       const auto pose_start = std::chrono::steady_clock::now();
       pair = predictor_->PredictPair(previous, current);
       stats.ms_pose = Milliseconds(pose_start, std::chrono::steady_clock::now());
@@ -569,6 +638,9 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       stats.pose_prior = true;
     }
     const TrackResult r = tracker_.Track(*frame, hypotheses, start_affine, good_enough, prior ? &*prior : nullptr);
+    tracker_usage_.pose_prior_frames += stats.pose_prior;
+    tracker_usage_.pose_hypothesis_frames += stats.pose_predicted;
+    tracker_usage_.uncertainty_tracked_frames += options_.tracker.uncertainty_alpha > 0 && reference_has_sigma_;
     stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now()) - stats.ms_pose;
     stats.status = StatusName(r.status);
     stats.rmse = r.rmse;
@@ -715,9 +787,12 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
   stats.activated_points = mapping.activated_points;
   if (UsesPredictedPoses()) {
     last_image_ = image;
+    last_colour_ = colour != nullptr ? *colour : RgbImage();
     last_source_index_ = source_index;
     last_timestamp_ = timestamp;
   }
+  ++tracker_usage_.frames;
+  tracker_usage_.keyframes += stats.keyframe;
   stats.ms_total = Milliseconds(start, std::chrono::steady_clock::now());
   if (!observers_.empty()) {
     const FrameRecord& rec = records_.back();
@@ -734,6 +809,17 @@ Trajectory VisualOdometry::Poses() {
     poses.push_back({r.timestamp, (r.cur_from_ref * KeyframeCamFromWorld(r.reference_id)).inverse()});
   }
   return poses;
+}
+
+TermUsage VisualOdometry::Usage() {
+  WaitForMapping(false);
+  TermUsage u = tracker_usage_;
+  std::lock_guard<std::mutex> lock(mutex_);
+  u.virtual_stereo_keyframes = mapper_usage_.virtual_stereo_keyframes;
+  u.virtual_stereo_points = mapper_usage_.virtual_stereo_points;
+  u.uncertainty_points = mapper_usage_.uncertainty_points;
+  u.pose_factor_keyframes = mapper_usage_.pose_factor_keyframes;
+  return u;
 }
 
 void VisualOdometry::Finish() {

@@ -193,6 +193,26 @@ struct FrameStats {
   double ms_tracking = 0.0, ms_pose = 0.0, ms_trace = 0.0, ms_predict = 0.0, ms_backend = 0.0, ms_total = 0.0;
 };
 
+// How often each of D3VO's terms acted in a run (VisualOdometry::Usage): a term that is on and
+// acted on nothing is a configuration that does not do what it says.
+struct TermUsage {
+  int frames = 0, keyframes = 0;
+  int virtual_stereo_keyframes = 0;     // Keyframes given a virtual right image (Dd).
+  long virtual_stereo_points = 0;       // Points activated on such keyframes: each has a virtual stereo residual.
+  long uncertainty_points = 0;          // Points activated with weights from the predicted uncertainty (Du).
+  int uncertainty_tracked_frames = 0;   // Frames tracked with uncertainty weights on the reference's points.
+  int pose_prior_frames = 0;            // Frames tracked with the predicted pose as a prior (Dp).
+  int pose_factor_keyframes = 0;        // Keyframes linked to the previous one by a pose factor.
+  int pose_hypothesis_frames = 0;       // Frames whose first motion hypothesis was the predicted pose.
+  // One line for logs: each term that is on, with its counts.
+  std::string Summary(const VoOptions& options) const;
+};
+
+// Throws ConfigError naming the term and its option when a term is on that the predictor cannot
+// feed (virtual stereo without a right depth, uncertainty weights without an uncertainty, pose
+// priors, factors or hypotheses without pair predictions).
+void VerifyTermsHaveInputs(const VoOptions& options, const PredictorCapabilities& predictor);
+
 // Receives read-only snapshots after every frame. With threading "split",
 // OnKeyframeMarginalized is called from the mapping thread.
 class VoObserver {
@@ -212,8 +232,10 @@ class VisualOdometry {
   // Processes the next frame (grey, [0, 255], the camera's size). Throws DataError on a wrong size;
   // an error of the mapping thread is rethrown here (or by Poses / Finish).
   // `source_index` is the frame's index in its dataset: what the predictor is asked for (frames may
-  // start anywhere and skip).
-  FrameStats AddFrame(const GreyImage& image, double timestamp, size_t source_index);
+  // start anywhere and skip). `colour`, when given, is the same image in RGB [0, 1]: what the
+  // predictor gets beside the grey one (a network trained on colour must see colour at run time).
+  FrameStats AddFrame(const GreyImage& image, double timestamp, size_t source_index,
+                      const RgbImage* colour = nullptr);
   // The tracker's current reference points (pixel and inverse depth in the reference keyframe), as
   // last adopted: the prediction's or the window's (track_against).
   const std::vector<TrackPoint>& ReferencePoints() const { return reference_points_; }
@@ -226,6 +248,8 @@ class VisualOdometry {
   // keyframes).
   void Finish();
   const std::vector<PinholeCamera>& cameras() const { return cameras_; }
+  // How often each term acted so far (waits for the mapping).
+  TermUsage Usage();
 
  private:
   struct FrameRecord {
@@ -307,7 +331,8 @@ class VisualOdometry {
   // Tracker state.
   CoarseTracker tracker_;
   std::vector<FrameRecord> records_;
-  GreyImage last_image_;  // The previous frame (for the predictor's pair prediction).
+  GreyImage last_image_;   // The previous frame (for the predictor's pair prediction).
+  RgbImage last_colour_;   // ... in colour, when it was given.
   size_t last_source_index_ = 0;
   double last_timestamp_ = 0;
   std::map<int, SE3> keyframe_poses_;  // As last published.
@@ -339,6 +364,9 @@ class VisualOdometry {
   bool busy_ = false, stop_ = false;
   std::unique_ptr<Publication> publication_;
   MappingStats mapping_stats_;
+  TermUsage mapper_usage_;   // The mapper's counts (under mutex_).
+  TermUsage tracker_usage_;  // The tracker's (the caller's thread).
+  bool reference_has_sigma_ = false;  // Some reference point carries a predicted uncertainty.
   std::exception_ptr mapping_error_;
   std::thread mapper_;
 };

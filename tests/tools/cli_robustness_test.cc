@@ -215,7 +215,7 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
   EXPECT_EQ(LoadJsonFile(dir.File("seeded/config.json"))["vo"]["selector"]["seed"], 7);
   EXPECT_EQ(RunD3vo("vo " + seq + " --threads 2 --out " + dir.File("threads")).exit_code, 2);
   // Each --mode switches exactly its terms (virtual stereo, uncertainty weights, predicted pose
-  // priors and factors);
+  // priors and factors; with the oracle, which feeds them all, and the summary says how often each acted);
   // --set after it still changes a value; an unknown mode is a usage error naming it.
   struct Mode {
     const char* name;
@@ -224,8 +224,12 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
   for (const Mode& m : {Mode{"dso", false, false, false}, Mode{"dd", true, false, false}, Mode{"dd+dp", true, false, true},
                         Mode{"dd+du", true, true, false}, Mode{"full", true, true, true}}) {
     const std::string out = dir.File(std::string("mode_") + m.name);
-    const RunResult r = RunD3vo("vo " + seq + " --mode " + m.name + " --set max_frames=2 --out " + out);
+    const RunResult r = RunD3vo("vo " + seq + " --mode " + m.name + " --set depth=oracle --set max_frames=2 --out " + out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_EQ(r.output.find("virtual stereo on 1 of 1 keyframes") != std::string::npos, m.vs) << r.output;
+    EXPECT_EQ(r.output.find("pose prior on 1 of 2 frames") != std::string::npos, m.dp) << r.output;
+    EXPECT_EQ(r.output.find("uncertainty weights on 0 points, 1 of 2 tracked frames") != std::string::npos, m.du)
+        << r.output;
     const Json vo = LoadJsonFile(out + "/config.json")["vo"];
     EXPECT_EQ(vo["window"]["virtual_stereo_weight"].get<double>() > 0, m.vs) << m.name;
     EXPECT_EQ(vo["window"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
@@ -235,13 +239,37 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
     EXPECT_EQ(vo["tracker"]["pose_prior_weight"].get<double>() > 0, m.dp) << m.name;
     EXPECT_EQ(vo["window"]["pose_factor_weight"].get<double>() > 0, m.dp) << m.name;
   }
-  const RunResult changed = RunD3vo("vo " + seq + " --mode full --set vo.window.virtual_stereo_weight=3 --set max_frames=2 "
-                                    "--out " + dir.File("mode_changed"));
+  const RunResult changed = RunD3vo("vo " + seq + " --mode full --set depth=oracle --set vo.window.virtual_stereo_weight=3 "
+                                    "--set max_frames=2 --out " + dir.File("mode_changed"));
   ASSERT_EQ(changed.exit_code, 0) << changed.output;
   EXPECT_EQ(LoadJsonFile(dir.File("mode_changed/config.json"))["vo"]["window"]["virtual_stereo_weight"], 3.0);
   const RunResult unknown = RunD3vo("vo " + seq + " --mode d3vo --out " + dir.File("mode_unknown"));
   EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
   EXPECT_NE(unknown.output.find("--mode 'd3vo'"), std::string::npos) << unknown.output;
+  // A mode is a file a user can copy: a path to one works like a name.
+  dir.Write("mine.json", R"({"vo": {"window": {"virtual_stereo_weight": 2.5}}})");
+  const RunResult own = RunD3vo("vo " + seq + " --mode " + dir.File("mine.json") +
+                                " --set depth=oracle --set max_frames=2 --out " + dir.File("mode_own"));
+  ASSERT_EQ(own.exit_code, 0) << own.output;
+  EXPECT_EQ(LoadJsonFile(dir.File("mode_own/config.json"))["vo"]["window"]["virtual_stereo_weight"], 2.5);
+  dir.Write("bad.json", R"({"vo": {"window": {"virtual_stereo_wieght": 1}}})");
+  const RunResult bad = RunD3vo("vo " + seq + " --mode " + dir.File("bad.json") + " --out " + dir.File("mode_bad"));
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_NE(bad.output.find("virtual_stereo_wieght"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("bad.json"), std::string::npos) << bad.output;
+  // A term the depth source cannot feed is refused before anything is written: the renderer's
+  // exact depth has no right-image depth and no uncertainty.
+  for (const std::string mode : {"dd", "dd+du", "full"}) {
+    const RunResult refused = RunD3vo("vo " + seq + " --mode " + mode + " --out " + dir.File("refused_" + mode));
+    EXPECT_EQ(refused.exit_code, 2) << refused.output;
+    EXPECT_NE(refused.output.find("virtual stereo (Dd) (vo.window.virtual_stereo_weight) needs a right-image depth"), std::string::npos) << refused.output;
+    EXPECT_NE(refused.output.find("ground-truth depth"), std::string::npos) << refused.output;
+    EXPECT_FALSE(fs::exists(dir.File("refused_" + mode))) << mode;
+  }
+  const RunResult du_only = RunD3vo("vo " + seq + " --set vo.window.uncertainty_alpha=0.1 --out " + dir.File("du_only"));
+  EXPECT_EQ(du_only.exit_code, 2) << du_only.output;
+  EXPECT_NE(du_only.output.find("uncertainty weighting (Du) (vo.window.uncertainty_alpha) needs an uncertainty map"), std::string::npos)
+      << du_only.output;
   // No ground truth and no right image: nothing gives the points a depth.
   fs::remove_all(seq + "/ground_truth");
   for (const auto& e : fs::directory_iterator(seq + "/image_3")) fs::remove(e.path());

@@ -26,6 +26,7 @@
 #include "train/torch_runtime.h"
 #include "train/train_data.h"
 #include "train/trainer.h"
+#include "vo/system.h"
 
 namespace d3vo {
 namespace {
@@ -752,6 +753,16 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   LossOptions no_smooth = LossOptions::Preset("baseline");
   no_smooth.smoothness = 0;
   EXPECT_EQ(ComputeLoss(no_smooth, batch, d, m).smoothness, 0.0);
+  // beta L_ab inside the scales' regularizer (the supplementary's L_total) against beside it: the
+  // mean over the 4 scales of lambda / 2^s, 1e-3 x 1.875 / 4.
+  LossOptions total = LossOptions::Preset("ab"), inside = total;
+  total.ab_placement = "total";
+  inside.ab_placement = "regularizer";
+  const double ab_total = ComputeLoss(total, batch, d, m).ab, ab_inside = ComputeLoss(inside, batch, d, m).ab;
+  double l_ab = 0;
+  for (size_t k = 0; k < 3; ++k) l_ab += ((m.raw_a[k] - 1).pow(2) + m.raw_b[k].pow(2)).mean().item<double>();
+  EXPECT_NEAR(ab_total, 1e-2 * l_ab, 1e-9 + 1e-6 * ab_total);
+  EXPECT_NEAR(ab_inside, 1e-2 * 1e-3 * 1.875 / 4 * l_ab, 1e-12 + 1e-6 * ab_inside);
 }
 
 TEST(Training, TwentyStepsOnATinyBatchLowerTheLoss) {
@@ -1045,6 +1056,94 @@ TEST(Inference, TheModelRunsInBfloat16WhereTheCpuHasIt) {
   EXPECT_GT(depth, 0.0);  // bfloat16 did run (float would give the same bits).
   model.SetPrecision("float");
   EXPECT_EQ(LargestRelativeDifference(model.Predict({&frame}).front().depth, exact.depth), 0.0);
+}
+
+// Records, per frame, the network input the model predictor builds from what the VO hands it.
+class RecordingPredictor : public Predictor {
+ public:
+  RecordingPredictor(const DepthModel& model, double fx) : model_(model), inner_(model, fx) {}
+  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
+    keyframe_inputs[frame.index] = model_.InputTensor(ModelPredictor::NetworkImage(frame));
+    return inner_.PredictKeyframe(frame);
+  }
+  std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override {
+    pair_inputs[first.index] = model_.InputTensor(ModelPredictor::NetworkImage(first));
+    pair_inputs[second.index] = model_.InputTensor(ModelPredictor::NetworkImage(second));
+    return inner_.PredictPair(first, second);
+  }
+  PredictorCapabilities Capabilities() const override { return inner_.Capabilities(); }
+  std::map<size_t, std::vector<float>> keyframe_inputs, pair_inputs;
+
+ private:
+  const DepthModel& model_;
+  ModelPredictor inner_;
+};
+
+// At run time the networks get what `d3vo infer` gives them for the same image (the dataset's
+// colour image, as in training), for the keyframes' depth and PoseNet's pairs alike; the grey
+// image copied into three channels is another input.
+TEST(Inference, TheVoFeedsTheNetworksTheImagesInferFeedsThem) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  const DepthModel model(TinyModel(dir, drive, 5));
+  const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
+  RecordingPredictor predictor(model, data->Rig().left().fx());
+  VoOptions options;
+  options.tracker.pose_prior_weight = 1.0;  // Asks for PoseNet's pairs.
+  VisualOdometry vo(data->Rig().left(), options, &predictor);
+  for (size_t i = 0; i < data->NumFrames(); ++i) {
+    const RgbImage colour = data->ReadRgb(i, Side::kLeft);  // As `d3vo vo` reads a frame for a model.
+    vo.AddFrame(data->ReadGrey(i, Side::kLeft), data->Timestamp(i), i, &colour);
+  }
+  vo.Finish();
+  ASSERT_FALSE(predictor.keyframe_inputs.empty());
+  ASSERT_EQ(predictor.pair_inputs.size(), data->NumFrames());
+  for (const auto* inputs : {&predictor.keyframe_inputs, &predictor.pair_inputs}) {
+    for (const auto& [index, tensor] : *inputs) {
+      const RgbImage infer = data->ReadRgb(index, Side::kLeft);  // What `d3vo infer DRIVE` predicts from.
+      EXPECT_TRUE(tensor == model.InputTensor(infer)) << "frame " << index;
+      const RgbImage grey = GreyToRgb(data->ReadGrey(index, Side::kLeft), 1.0f / 255.0f);
+      EXPECT_FALSE(tensor == model.InputTensor(grey)) << "frame " << index << ": the render is in colour";
+    }
+  }
+}
+
+// A term the predictor cannot feed is refused when the VO starts: a model trained without the
+// right-depth and uncertainty heads has no virtual stereo and no uncertainty weights.
+TEST(Inference, TermsAModelWasNotTrainedForAreRefused) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  TrainRun run;
+  run.data = drive, run.out = dir.File("run"), run.seed = 6;
+  CreateDirectories(run.out);
+  run.stop_at_step = 1;
+  TrainOptions baseline = TinyTraining();
+  baseline.loss = LossOptions::Preset("baseline");
+  RunTraining(baseline, run);
+  ExportModel(run.out, dir.File("baseline.d3vo"));
+  const DepthModel model(dir.File("baseline.d3vo"));
+  const DepthModel full(TinyModel(dir, drive, 6));
+  const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
+  ModelPredictor predictor(model, data->Rig().left().fx()), full_predictor(full, data->Rig().left().fx());
+  EXPECT_FALSE(predictor.Capabilities().right_depth);
+  EXPECT_FALSE(predictor.Capabilities().uncertainty);
+  EXPECT_TRUE(predictor.Capabilities().pair);
+  EXPECT_TRUE(full_predictor.Capabilities().right_depth);
+  EXPECT_TRUE(full_predictor.Capabilities().uncertainty);
+  VoOptions dd;
+  dd.window.virtual_stereo_weight = 1.0;
+  EXPECT_THROW_WITH(VisualOdometry(data->Rig().left(), dd, &predictor), ConfigError,
+                    "virtual stereo (Dd) (vo.window.virtual_stereo_weight) needs a right-image depth, which the model");
+  EXPECT_THROW_WITH(VisualOdometry(data->Rig().left(), dd, &predictor), ConfigError, "right-depth term");
+  VoOptions du;
+  du.tracker.uncertainty_alpha = 0.1;
+  EXPECT_THROW_WITH(VisualOdometry(data->Rig().left(), du, &predictor), ConfigError, "uncertainty term");
+  VoOptions dp;
+  dp.window.pose_factor_weight = 1.0;
+  dp.tracker.pose_prior_weight = 1.0;
+  EXPECT_NO_THROW(VisualOdometry(data->Rig().left(), dp, &predictor));  // PoseNet is always trained.
+  dd.window.uncertainty_alpha = dd.tracker.uncertainty_alpha = 0.1;
+  EXPECT_NO_THROW(VisualOdometry(data->Rig().left(), dd, &full_predictor));
 }
 
 }  // namespace

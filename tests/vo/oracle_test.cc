@@ -5,12 +5,17 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iostream>
+#include <map>
 #include <vector>
 
+#include "common/config.h"
 #include "tests/test_util.h"
+#include "tools/odometry_metrics.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
 #include "vo/oracle_predictor.h"
+#include "vo/system.h"
 
 namespace d3vo {
 namespace {
@@ -22,12 +27,12 @@ struct Rendered {
   std::unique_ptr<SyntheticGroundTruth> gt;
 };
 
-std::unique_ptr<Rendered> Render(const std::string& phenomena, int frames) {
+std::unique_ptr<Rendered> Render(const std::string& phenomena, int frames, int width = 192, int height = 96) {
   auto r = std::make_unique<Rendered>();
   SynthOptions options;
   options.frames = frames;
-  options.width = 192;
-  options.height = 96;
+  options.width = width;
+  options.height = height;
   options.velodyne = false;
   options.phenomena = Phenomena::Preset(phenomena);
   options.phenomena.motion_blur = 0;
@@ -189,6 +194,81 @@ TEST(Oracle, PairPredictionIsTheTruePoseWithTheConfiguredNoise) {
   const SE3 s = scaled_oracle.PredictPair(first, second)->second_from_first;
   EXPECT_LT((s.translation() - 1.03 * truth.translation()).norm(), 1e-9);
   EXPECT_LT(RotationAngle(s.rotation() * truth.rotation().inverse()), 1e-9);
+}
+
+// ---------------------------------------------------------------- D3VO's terms, end to end
+
+// The VO options of a mode as `d3vo vo --mode NAME` applies them (configs/modes/NAME.json).
+VoOptions ModeOptions(const std::string& mode) {
+  VoOptions vo;
+  const Json file = LoadJsonFile(testing::ConfigDir() + "/modes/" + mode + ".json");
+  OptionsFromJson(file.at("vo"), &vo, "vo");
+  return vo;
+}
+
+struct ModeRun {
+  TermUsage usage;
+  double ate = 0;  // SE3-aligned, metres.
+  Trajectory poses;
+};
+
+ModeRun RunMode(const Rendered& r, const std::string& mode, const OracleOptions& oracle_options) {
+  OraclePredictor oracle(*r.gt, r.sequence->rig().baseline(), oracle_options);
+  VisualOdometry vo(r.sequence->rig().left(), ModeOptions(mode), &oracle);
+  Trajectory truth;
+  const SE3 first_inv = r.sequence->WorldFromLeft(0).inverse();
+  for (size_t i = 0; i < r.sequence->NumFrames(); ++i) {
+    const SyntheticFrame f = r.sequence->Render(i, false);
+    vo.AddFrame(f.left_grey, f.time, i);
+    truth.push_back({f.time, first_inv * f.world_from_left});
+  }
+  vo.Finish();
+  ModeRun run;
+  run.usage = vo.Usage();
+  run.poses = vo.Poses();
+  run.ate = EvaluateAte(PairByIndex(run.poses, truth, "vo", "truth"), Alignment::kSE3).translation.rmse;
+  return run;
+}
+
+double LargestPoseDifference(const Trajectory& a, const Trajectory& b) {
+  double largest = 0;
+  for (size_t i = 0; i < std::min(a.size(), b.size()); ++i) {
+    largest = std::max(largest, (a[i].world_from_cam.translation() - b[i].world_from_cam.translation()).norm());
+  }
+  return largest;
+}
+
+// Each mode's terms act, and only those: virtual stereo on every keyframe and on the points they
+// host, the uncertainty weights on the points and the tracked frames, the pose prior on the
+// tracked frames and the pose factors between keyframes. And each term makes the trajectory
+// better, on a road with a network-like oracle
+// (noise, smooth bias, scale error, holes, wrong depth on flagged surfaces, pose noise): a term
+// that is switched on but silently does nothing fails here.
+TEST(Oracle, EachModesTermsActAndPay) {
+  const auto r = Render("mild", 120, 320, 160);
+  const OracleOptions oracle = OracleOptions::Preset("network");
+  std::map<std::string, ModeRun> runs;
+  for (const std::string mode : {"dso", "dd", "dd+du", "dd+dp", "full"}) {
+    runs[mode] = RunMode(*r, mode, oracle);
+    const TermUsage& u = runs[mode].usage;
+    std::cout << mode << ": ATE " << runs[mode].ate << " m; " << u.Summary(ModeOptions(mode)) << "\n";
+    const bool dd = mode != "dso", du = mode == "dd+du" || mode == "full", dp = mode == "dd+dp" || mode == "full";
+    EXPECT_EQ(u.frames, 120) << mode;
+    EXPECT_GE(u.keyframes, 5) << mode;
+    EXPECT_EQ(u.virtual_stereo_keyframes, dd ? u.keyframes : 0) << mode;
+    EXPECT_EQ(u.virtual_stereo_points > 100, dd) << mode;
+    EXPECT_EQ(u.uncertainty_points > 100, du) << mode;
+    EXPECT_EQ(u.uncertainty_tracked_frames, du ? u.frames - 1 : 0) << mode;  // All but the first frame.
+    EXPECT_EQ(u.pose_prior_frames > u.frames / 2, dp) << mode;
+    EXPECT_EQ(u.pose_factor_keyframes > u.keyframes / 2, dp) << mode;
+    EXPECT_EQ(u.pose_hypothesis_frames, 0) << mode;
+  }
+  // Measured: dso 3.68, dd 2.51, dd+du 0.88, dd+dp 1.19, full 0.34 m (120 frames, 320x160).
+  EXPECT_LT(runs["dd"].ate, 0.85 * runs["dso"].ate);
+  EXPECT_LT(runs["dd+du"].ate, 0.85 * runs["dd"].ate);
+  EXPECT_LT(runs["dd+dp"].ate, 0.85 * runs["dd"].ate);
+  EXPECT_LT(runs["full"].ate, 0.85 * runs["dd+du"].ate);
+  EXPECT_GT(LargestPoseDifference(runs["dd+dp"].poses, runs["dd"].poses), 1e-3);
 }
 
 }  // namespace

@@ -288,6 +288,11 @@ TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
 class TrueDepthAndPose : public Predictor {
  public:
   TrueDepthAndPose(const SyntheticSequence& seq, double error_m) : seq_(seq), error_m_(error_m) {}
+  PredictorCapabilities Capabilities() const override {
+    PredictorCapabilities c;
+    c.pair = true;
+    return c;
+  }
   KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
     KeyframePrediction p;
     p.depth = seq_.Render(frame.index, false).left_depth;
@@ -380,6 +385,11 @@ TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
 class NoisyPoses : public Predictor {
  public:
   NoisyPoses(const SyntheticSequence& seq, bool nominal) : seq_(seq), rng_(testing::SeededRng()), nominal_(nominal) {}
+  PredictorCapabilities Capabilities() const override {
+    PredictorCapabilities c;
+    c.pair = true;
+    return c;
+  }
   KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
     KeyframePrediction p;
     p.depth = seq_.Render(frame.index, false).left_depth;
