@@ -4,6 +4,7 @@ add_library(d3vo_common
   config.cc
   dataset.cc
   depth_metrics.cc
+  prediction_quality.cc
   euroc.cc
   kitti.cc
   kitti_depth.cc

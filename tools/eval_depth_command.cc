@@ -22,6 +22,7 @@
 #include "common/kitti.h"
 #include "common/kitti_depth.h"
 #include "common/logging.h"
+#include "common/prediction_quality.h"
 #include "infer/depth_model.h"
 #include "tools/command.h"
 #include "tools/depth_maps.h"
@@ -46,6 +47,11 @@ struct EvalDepthOptions {
   std::string cache_dir = "auto";
   std::vector<int> input_size;      // As `d3vo infer`'s: the networks' [width, height]; empty: the model's.
   std::string precision = "float";  // As `d3vo infer`'s: DepthNet's arithmetic, float | bf16.
+  // With --model on a render: also what the VO's deep terms are fed: the right-depth head against
+  // the right image's exact depth (virtual stereo), how the uncertainty ranks the depth errors (the
+  // uncertainty weights), PoseNet's relative pose and a, b on consecutive frames against the true
+  // poses and exposures (the pose prior and factors).
+  bool term_inputs = true;
 
   template <class V>
   void VisitFields(V& v) {
@@ -60,6 +66,7 @@ struct EvalDepthOptions {
     v("cache_dir", cache_dir);
     v("input_size", input_size);
     v("precision", precision);
+    v("term_inputs", term_inputs);
   }
   void Check(const std::string& prefix) const {
     CheckModelInputSize(prefix, "input_size", input_size);
@@ -103,6 +110,10 @@ struct EvalFrame {
   std::optional<DepthInput> image;   // The image, where the source has one.
   bool crop = false;                 // Garg crop.
   std::function<GreyImage()> flags;  // The renderer's surface flags (empty function or image: none).
+  // Renders: the right image's exact depth and flags (what the right-depth head predicts), and
+  // the frame's index in the dataset (its true pose and exposure); empty / -1: none.
+  std::function<GreyImage()> right_truth, right_flags;
+  long dataset_frame = -1;
 };
 
 // The surfaces of a rendered frame that the metrics are also given for (the renderer's flags).
@@ -238,6 +249,7 @@ struct FrameList {
   // The split's entries and their velodyne maps, built (or read from the cache) before evaluating.
   std::vector<SplitEntry> entries;
   std::shared_ptr<std::vector<GreyImage>> velodyne;
+  std::shared_ptr<const SyntheticGroundTruth> render;  // A rendered dataset's ground truth (poses, exposures).
 };
 
 FrameList SplitFrames(const std::string& root, const std::string& split, const EvalDepthOptions& o) {
@@ -295,6 +307,12 @@ FrameList DatasetFrames(const std::string& path, const EvalDepthOptions& o, bool
       f.truth_file = gt->DepthPath(frame, Side::kLeft, ".pfm");
       f.truth = [gt, frame] { return gt->ReadDepth(frame, Side::kLeft); };
       f.flags = [gt, frame] { return gt->ReadFlags(frame, Side::kLeft); };
+      std::error_code ec;
+      if (fs::is_regular_file(gt->DepthPath(frame, Side::kRight, ".pfm"), ec)) {
+        f.right_truth = [gt, frame] { return gt->ReadDepth(frame, Side::kRight); };
+        f.right_flags = [gt, frame] { return gt->ReadFlags(frame, Side::kRight); };
+      }
+      f.dataset_frame = static_cast<long>(frame);
     }
     if (data->HasImage(frame, Side::kLeft)) {
       f.image = DepthInput{f.name, data->ImagePath(frame, Side::kLeft),
@@ -302,6 +320,7 @@ FrameList DatasetFrames(const std::string& path, const EvalDepthOptions& o, bool
     }
     list.frames.push_back(std::move(f));
   }
+  list.render = gt;
   list.source = data->layout() + " " + path + " frames " + std::to_string(first) + ".." + std::to_string(end - 1) +
                 (gt ? ": the renderer's exact depth" : "");
   return list;
@@ -411,8 +430,10 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       const std::string file = f.truth_file;
       f.truth = [file] { return ReadMap(file); };
       f.crop = false;
-      f.flags = nullptr;
+      f.flags = f.right_truth = f.right_flags = nullptr;
+      f.dataset_frame = -1;
     }
+    list.render = nullptr;
   }
 
   // What is missing: an error naming the first, or skipped and counted.
@@ -557,6 +578,34 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     ThrowIfInterrupted("eval-depth: interrupted after " + std::to_string(metrics.size()) + " frames");
   };
 
+  // What the VO's deep terms are fed (term_inputs: a model on a render).
+  std::vector<DepthMetrics> right_metrics;
+  std::vector<std::vector<DepthMetrics>> right_by_range(ranges.size());
+  UncertaintyCalibration calibration;
+  PoseQuality pose_quality;
+  const auto evaluate_terms = [&](const EvalFrame& f, const DepthMaps& maps) {
+    if (f.right_truth && !maps.right_depth.empty()) {
+      const GreyImage truth = f.right_truth();
+      const DepthMetrics d = ComputeDepthMetrics(maps.right_depth, truth, o.min_depth, o.max_depth);
+      if (d.pixels > 0) right_metrics.push_back(d);
+      for (size_t r = 0; r < ranges.size(); ++r) {
+        GreyImage on(truth.width(), truth.height(), 0.0f);
+        for (int i = 0; i < truth.width() * truth.height(); ++i) {
+          on.data()[i] = truth.data()[i] >= ranges[r].first && truth.data()[i] < ranges[r].second ? 1.0f : 0.0f;
+        }
+        const DepthMetrics part = ComputeDepthMetrics(maps.right_depth, truth, o.min_depth, o.max_depth, 1.0, &on);
+        if (part.pixels > 0) right_by_range[r].push_back(part);
+      }
+    }
+    if (!maps.uncertainty.empty()) {
+      const GreyImage truth = f.truth();
+      GreyImage mask;
+      if (f.crop) mask = CropMask(truth.width(), truth.height(), GargCrop(truth.width(), truth.height()));
+      calibration.Add(maps.depth, truth, maps.uncertainty, f.flags ? f.flags() : GreyImage(), o.min_depth,
+                      o.max_depth, 1.0, mask.empty() ? nullptr : &mask);
+    }
+  };
+
   InstallInterruptHandler();
   std::string prediction_source;
   if (!e.model.empty()) {
@@ -566,10 +615,46 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     prediction_source = "model " + e.model + (o.precision == "float" ? "" : " (" + o.precision + ")");
     std::vector<DepthInput> inputs;
     for (const EvalFrame& f : frames) inputs.push_back(*f.image);
+    // Heads the model was not trained for are not measured (their maps mean nothing).
+    const bool terms = o.term_inputs && !e.median_scaling;
     PredictAll(
         model, inputs, o.batch, o.loader_threads, o.focal_scaling,
-        [&](size_t i, const RgbImage& image, DepthMaps& maps) { evaluate(frames[i], &image, maps.depth); },
+        [&](size_t i, const RgbImage& image, DepthMaps& maps) {
+          evaluate(frames[i], &image, maps.depth);
+          if (!terms) return;
+          if (!model.TrainedRightDepth()) maps.right_depth = GreyImage();
+          if (!model.TrainedUncertainty()) maps.uncertainty = GreyImage();
+          evaluate_terms(frames[i], maps);
+        },
         "eval-depth");
+    // PoseNet on each pair of consecutive frames evaluated, against the render's poses and exposures.
+    if (terms && list.render && list.render->exposures().size() == list.render->NumFrames()) {
+      const SyntheticGroundTruth& gt = *list.render;
+      std::vector<size_t> pairs;
+      for (size_t i = 1; i < frames.size(); ++i) {
+        const long a = frames[i - 1].dataset_frame, b = frames[i].dataset_frame;
+        if (a >= 0 && b == a + 1 && static_cast<size_t>(b) < gt.NumFrames()) pairs.push_back(i);
+      }
+      ProgressBar progress("posenet", static_cast<long>(pairs.size()));
+      RgbImage previous;
+      long previous_index = -1;
+      for (size_t i : pairs) {
+        const size_t a = static_cast<size_t>(frames[i - 1].dataset_frame), b = a + 1;
+        if (previous_index != static_cast<long>(a)) previous = frames[i - 1].image->load();
+        RgbImage current = frames[i].image->load();
+        const PairPrediction p = model.PredictPair(previous, current);
+        const SE3 truth = gt.poses()[b].world_from_cam.inverse() * gt.poses()[a].world_from_cam;
+        const FrameExposure& e1 = gt.exposures()[a];
+        const FrameExposure& e2 = gt.exposures()[b];
+        const double true_a = e2.left_gain / e1.left_gain, true_b = e2.left_bias - true_a * e1.left_bias;
+        pose_quality.Add(p.second_from_first, truth, p.a, p.b, true_a, true_b);
+        previous = std::move(current);
+        previous_index = static_cast<long>(b);
+        progress.Advance();
+        ThrowIfInterrupted("eval-depth: interrupted during the PoseNet pairs");
+      }
+      progress.Finish();
+    }
   } else {
     prediction_source = "maps in " + e.pred;
     ProgressBar progress("eval-depth", static_cast<long>(frames.size()));
@@ -611,6 +696,23 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     surfaces_json.push_back(entry);
   }
   if (!surfaces_json.empty()) result["by_surface"] = surfaces_json;
+  // What the VO's deep terms are fed.
+  Json term_inputs = Json::object();
+  if (!right_metrics.empty()) {
+    Json right{{"metrics", MeanDepthMetrics(right_metrics).ToJson()}, {"frames", right_metrics.size()}};
+    Json by = Json::array();
+    for (size_t r = 0; r < ranges.size(); ++r) {
+      if (right_by_range[r].empty()) continue;
+      Json entry = MeanDepthMetrics(right_by_range[r]).ToJson();
+      entry["range_m"] = {ranges[r].first, ranges[r].second};
+      by.push_back(entry);
+    }
+    right["by_depth_range"] = by;
+    term_inputs["right_depth"] = right;
+  }
+  if (calibration.pixels() > 0) term_inputs["uncertainty"] = calibration.ToJson();
+  if (pose_quality.pairs() > 0) term_inputs["pose"] = pose_quality.ToJson();
+  if (!term_inputs.empty()) result["term_inputs"] = term_inputs;
   if (e.median_scaling) {
     std::vector<double> sorted = ratios;
     std::sort(sorted.begin(), sorted.end());
@@ -654,6 +756,26 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
               << " surfaces: abs_rel " << std::setprecision(4) << r["abs_rel"].get<double>() << "  rmse "
               << r["rmse"].get<double>() << "  a1 " << r["a1"].get<double>() << "  (" << std::setprecision(1)
               << 100 * r["pixel_fraction"].get<double>() << "% of the pixels)\n";
+  }
+  if (term_inputs.contains("right_depth")) {
+    const Json& r = term_inputs["right_depth"]["metrics"];
+    std::cout << "  right-depth head (virtual stereo) against the right image's depth: abs_rel " << std::setprecision(4)
+              << r["abs_rel"].get<double>() << "  rmse " << r["rmse"].get<double>() << "  a1 " << r["a1"].get<double>()
+              << "\n";
+  }
+  if (calibration.pixels() > 0) {
+    std::cout << "  uncertainty (the weights): rank correlation with |log depth error| " << std::setprecision(3)
+              << calibration.RankCorrelation() << "; abs_rel by sigma:\n"
+              << calibration.Table();
+  }
+  if (pose_quality.pairs() > 0) {
+    const Json p = pose_quality.ToJson();
+    std::cout << "  PoseNet (the pose prior) on " << p["pairs"].get<size_t>() << " consecutive pairs: translation error "
+              << std::setprecision(4) << p["translation_rmse_m"].get<double>() << " m RMS (steps of "
+              << p["true_translation_mean_m"].get<double>() << " m), scale ratio " << p["scale_ratio_median"].get<double>()
+              << " (median), rotation " << p["rotation_rmse_deg"].get<double>() << " deg RMS; a, b RMS error "
+              << p["a_rmse"].get<double>() << ", " << p["b_rmse"].get<double>() << " (a = 1, b = 0: "
+              << p["a_rmse_identity"].get<double>() << ", " << p["b_rmse_identity"].get<double>() << ")\n";
   }
   std::cout << "  " << (out / "metrics.json").string() << ", per_image.csv"
             << (worst.empty() ? "" : ", error_maps/ (worst frames: image | prediction | abs_rel 0..0.5)") << "\n";
