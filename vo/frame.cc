@@ -11,7 +11,8 @@ Frame::Frame(int id, double timestamp, const GreyImage& image, const std::vector
   D3VO_CHECK_AS(ConfigError, !cameras.empty(), "a frame needs at least one pyramid level");
   CheckImageSize(image, cameras[0].width(), cameras[0].height(), "VO input frame " + std::to_string(id));
   if (colour != nullptr) {
-    CheckImageSize(*colour, cameras[0].width(), cameras[0].height(), "VO input frame " + std::to_string(id) + " (colour)");
+    CheckImageSize(*colour, cameras[0].width(), cameras[0].height(),
+                   "VO input frame " + std::to_string(id) + " (colour)");
     colour_ = *colour;
   }
   const std::vector<GreyImage> pyramid = BuildPyramid(image, static_cast<int>(cameras.size()));

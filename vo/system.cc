@@ -36,6 +36,7 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
   CheckOneOf(prefix, "threading", threading, {"single", "split"});
   CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
+  CheckOneOf(prefix, "virtual_stereo_scale", virtual_stereo_scale, {"left", "predicted"});
   CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
   CheckRange(prefix, "untracked_hold_weight", untracked_hold_weight, 0.0, 1e15);
   CheckOneOf(prefix, "calibrate_pose_information", calibrate_pose_information, {"auto", "on", "off"});
@@ -88,7 +89,11 @@ std::string TermUsage::Summary(const VoOptions& options) const {
   const auto sep = [&] { return out.tellp() > 0 ? "; " : ""; };
   if (options.window.virtual_stereo_weight > 0) {
     out << sep() << "virtual stereo on " << virtual_stereo_keyframes << " of " << keyframes << " keyframes ("
-        << virtual_stereo_points << " points)";
+        << virtual_stereo_points << " points";
+    if (options.virtual_stereo_scale == "left" && virtual_stereo_keyframes > 0) {
+      out << "; right depth scaled by " << virtual_stereo_scale_sum / virtual_stereo_keyframes << " on average";
+    }
+    out << ")";
   }
   if (options.window.uncertainty_alpha > 0 || options.tracker.uncertainty_alpha > 0) {
     out << sep() << "uncertainty weights on " << uncertainty_points << " points, " << uncertainty_tracked_frames
@@ -271,10 +276,21 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job, double* ms_predict, doub
                   "the predictor gave a right depth without its baseline (needed for virtual stereo)");
     CheckImageSize(prediction.right_depth, frame->camera(0).width(), frame->camera(0).height(),
                    "predicted right depth");
+    double scale = 1.0;
+    if (options_.virtual_stereo_scale == "left") {
+      const double k = RightToLeftDepthScale(depth, prediction.right_depth, frame->camera(0).fx(), prediction.baseline);
+      if (k > 0 && std::isfinite(k)) scale = k;
+      float* z = prediction.right_depth.data();
+      for (size_t i = 0, n = static_cast<size_t>(prediction.right_depth.width()) * prediction.right_depth.height();
+           i < n; ++i) {
+        z[i] *= static_cast<float>(scale);
+      }
+    }
     window_.SetVirtualStereo(id, MakeVirtualStereoImage(frame->level(0), prediction.right_depth, frame->camera(0).fx(),
                                                         prediction.baseline));
     std::lock_guard<std::mutex> lock(mutex_);
     ++mapper_usage_.virtual_stereo_keyframes;
+    mapper_usage_.virtual_stereo_scale_sum += scale;
   }
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
   const std::vector<SelectedPixel> pixels = SelectPixels(*frame, options_.selector);
@@ -502,7 +518,8 @@ void VisualOdometry::AdoptPublication() {
   // A new reference, or new points for the same one (the window's after an optimization).
   if (p->frame) {
     tracker_.SetReference(p->frame, p->points);
-    reference_has_sigma_ = std::any_of(p->points.begin(), p->points.end(), [](const TrackPoint& t) { return t.uncertainty > 0; });
+    reference_has_sigma_ =
+        std::any_of(p->points.begin(), p->points.end(), [](const TrackPoint& t) { return t.uncertainty > 0; });
     reference_points_ = std::move(p->points);
     if (p->reference_id != reference_id_) reference_rmse_ = -1;
     reference_id_ = p->reference_id;
@@ -817,6 +834,7 @@ TermUsage VisualOdometry::Usage() {
   std::lock_guard<std::mutex> lock(mutex_);
   u.virtual_stereo_keyframes = mapper_usage_.virtual_stereo_keyframes;
   u.virtual_stereo_points = mapper_usage_.virtual_stereo_points;
+  u.virtual_stereo_scale_sum = mapper_usage_.virtual_stereo_scale_sum;
   u.uncertainty_points = mapper_usage_.uncertainty_points;
   u.pose_factor_keyframes = mapper_usage_.pose_factor_keyframes;
   return u;

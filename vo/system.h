@@ -84,6 +84,11 @@ struct VoOptions {
   // newest keyframe, republished after every optimization) or "both" (the window's points, and the
   // prediction where none of them lands).
   std::string track_against = "prediction";
+  // The scale of the virtual stereo term's right depth: "left" (the right-depth map rescaled per
+  // keyframe to agree with the left one in the median, RightToLeftDepthScale: the term then adds
+  // the right head's shape, not a second, disagreeing scale) or "predicted" (as the network gives
+  // it). Measured: README, "D3VO's terms with a trained model".
+  std::string virtual_stereo_scale = "left";
   // D3VO's deep pose in the front end: the predictor's relative pose from the previous frame (PoseNet)
   // is the first motion hypothesis, before constant velocity and no motion (false: DSO's).
   bool pose_hypothesis = false;
@@ -136,6 +141,7 @@ struct VoOptions {
     v("wait_for_keyframe", wait_for_keyframe);
     v("track_against", track_against);
     v("pose_hypothesis", pose_hypothesis);
+    v("virtual_stereo_scale", virtual_stereo_scale);
     v("degenerate_sigma", degenerate_sigma);
     v("untracked_hold_weight", untracked_hold_weight);
     v("calibrate_pose_information", calibrate_pose_information);
@@ -199,6 +205,7 @@ struct TermUsage {
   int frames = 0, keyframes = 0;
   int virtual_stereo_keyframes = 0;     // Keyframes given a virtual right image (Dd).
   long virtual_stereo_points = 0;       // Points activated on such keyframes: each has a virtual stereo residual.
+  double virtual_stereo_scale_sum = 0;  // Sum over those keyframes of the right depth's rescaling (1: none).
   long uncertainty_points = 0;          // Points activated with weights from the predicted uncertainty (Du).
   int uncertainty_tracked_frames = 0;   // Frames tracked with uncertainty weights on the reference's points.
   int pose_prior_frames = 0;            // Frames tracked with the predicted pose as a prior (Dp).

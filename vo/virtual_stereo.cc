@@ -1,7 +1,9 @@
 #include "vo/virtual_stereo.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "common/error.h"
 
@@ -40,6 +42,28 @@ std::shared_ptr<const VirtualStereoImage> MakeVirtualStereoImage(const GradientI
     }
   }
   return out;
+}
+
+double RightToLeftDepthScale(const GreyImage& left_depth, const GreyImage& right_depth, double fx, double baseline,
+                             int stride) {
+  D3VO_CHECK_AS(DataError, right_depth.width() == left_depth.width() && right_depth.height() == left_depth.height(),
+                "the right depth is " << right_depth.width() << "x" << right_depth.height() << ", the left "
+                                      << left_depth.width() << "x" << left_depth.height());
+  std::vector<float> ratios;
+  const int w = left_depth.width(), h = left_depth.height();
+  for (int y = 0; y < h; y += stride) {
+    for (int x = 0; x < w; x += stride) {
+      const float z = left_depth.at(x, y);
+      if (!(z > 0) || !std::isfinite(z)) continue;
+      const long u = std::lround(x - fx * baseline / z);
+      if (u < 0 || u >= w) continue;
+      const float zr = right_depth.at(static_cast<int>(u), y);
+      if (zr > 0 && std::isfinite(zr)) ratios.push_back(z / zr);
+    }
+  }
+  if (ratios.empty()) return 0.0;
+  std::nth_element(ratios.begin(), ratios.begin() + static_cast<long>(ratios.size() / 2), ratios.end());
+  return ratios[ratios.size() / 2];
 }
 
 }  // namespace d3vo

@@ -29,6 +29,13 @@ std::shared_ptr<const VirtualStereoImage> MakeVirtualStereoImage(const GradientI
                                                                  const GreyImage& right_depth, double fx,
                                                                  double baseline);
 
+// How the right-depth map's scale relates to the left one's: the median over the left pixels with
+// depth (every `stride`-th in x and y) of z_left(p) / z_right(p'), p' = (u - f_x b / z_left, v) the
+// pixel's position in the right image (skipped where p' leaves the image or has no depth). 1: the
+// two maps agree; < 1: the right map puts the surfaces further away. 0 when no pixel pairs up.
+double RightToLeftDepthScale(const GreyImage& left_depth, const GreyImage& right_depth, double fx, double baseline,
+                             int stride = 4);
+
 // One pattern pixel's residual: the host pixel at `uv` (level 0) with inverse depth `idepth` and
 // intensity `host_intensity`. Returns false where the virtual pixel is outside the image or NaN.
 // `jacobian` (optional): dr / d idepth.

@@ -263,7 +263,8 @@ TEST(Oracle, EachModesTermsActAndPay) {
     EXPECT_EQ(u.pose_factor_keyframes > u.keyframes / 2, dp) << mode;
     EXPECT_EQ(u.pose_hypothesis_frames, 0) << mode;
   }
-  // Measured: dso 3.68, dd 2.51, dd+du 0.88, dd+dp 1.19, full 0.34 m (120 frames, 320x160).
+  // Measured: dso 3.68, dd 2.78, dd+du 0.97, dd+dp 1.32, full 0.43 m (120 frames, 320x160; with
+  // vo.virtual_stereo_scale=predicted 2.51, 0.88, 1.19, 0.34 m).
   EXPECT_LT(runs["dd"].ate, 0.85 * runs["dso"].ate);
   EXPECT_LT(runs["dd+du"].ate, 0.85 * runs["dd"].ate);
   EXPECT_LT(runs["dd+dp"].ate, 0.85 * runs["dd"].ate);

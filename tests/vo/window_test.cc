@@ -403,6 +403,25 @@ TEST(WindowedBundleAdjustment, FirstEstimateJacobiansKeepTheGaugeUnobservable) {
 namespace d3vo {
 namespace {
 
+// The rendered stereo pair's exact depths agree (scale 1 up to occlusions and pixel rounding); a
+// right depth 5% too far gives 1 / 1.05; maps of other sizes are refused.
+TEST(VirtualStereo, RightToLeftDepthScaleMeasuresHowTheTwoMapsDisagree) {
+  SynthOptions o;
+  o.scene = "room";
+  o.frames = 1;
+  o.width = 320, o.height = 240;
+  o.phenomena = Phenomena::Preset("none");
+  const SyntheticSequence seq(o, 3);
+  const SyntheticFrame f = seq.Render(0, true);
+  const double fx = seq.rig().left().fx(), b = seq.rig().baseline();
+  EXPECT_NEAR(RightToLeftDepthScale(f.left_depth, f.right_depth, fx, b), 1.0, 0.01);
+  GreyImage far = f.right_depth;
+  for (int i = 0; i < far.width() * far.height(); ++i) far.data()[i] *= 1.05f;
+  EXPECT_NEAR(RightToLeftDepthScale(f.left_depth, far, fx, b), 1.0 / 1.05, 0.01);
+  EXPECT_EQ(RightToLeftDepthScale(f.left_depth, GreyImage(320, 240, 0.0f), fx, b), 0.0);  // Nothing pairs.
+  EXPECT_THROW(RightToLeftDepthScale(f.left_depth, GreyImage(10, 10), fx, b), DataError);
+}
+
 // The rendered left image warped with the true right depth is the rendered right image, and the
 // virtual stereo residuals vanish at the true depth (the term's geometry and signs).
 TEST(VirtualStereo, VirtualRightImageFromTheTrueRightDepthIsTheRightImage) {
