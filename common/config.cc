@@ -91,7 +91,8 @@ void MergeJson(const Json& overlay, Json* base) {
 
 std::vector<std::string> JsonToOverrides(const Json& json, const std::string& prefix) {
   D3VO_CHECK_AS(ConfigError, json.is_object(),
-                (prefix.empty() ? std::string("(top level)") : prefix) << " is " << config_internal::TypeName(json) << ", expected an object");
+                (prefix.empty() ? std::string("(top level)") : prefix)
+                    << " is " << config_internal::TypeName(json) << ", expected an object");
   std::vector<std::string> out;
   for (const auto& [key, value] : json.items()) {
     const std::string path = config_internal::JoinKey(prefix, key);

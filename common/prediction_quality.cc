@@ -22,9 +22,11 @@ const std::vector<std::pair<double, double>>& UncertaintyCalibration::Ranges() {
 }
 
 const std::vector<std::pair<std::string, int>>& UncertaintyCalibration::Surfaces() {
-  static const std::vector<std::pair<std::string, int>> surfaces = {
-      {"plain", 0}, {"mirror", kMirrorFlag}, {"specular", kSpecularFlag}, {"moving", kMovingFlag},
-      {"clipped", kSaturatedFlag}};
+  static const std::vector<std::pair<std::string, int>> surfaces = {{"plain", 0},
+                                                                    {"mirror", kMirrorFlag},
+                                                                    {"specular", kSpecularFlag},
+                                                                    {"moving", kMovingFlag},
+                                                                    {"clipped", kSaturatedFlag}};
   return surfaces;
 }
 
@@ -61,10 +63,10 @@ void UncertaintyCalibration::Add(const GreyImage& predicted, const GreyImage& tr
                                  const GreyImage& flags, double min_depth, double max_depth, double scale,
                                  const GreyImage* mask) {
   const int w = truth.width(), h = truth.height();
-  D3VO_CHECK_AS(DataError, predicted.width() == w && predicted.height() == h && sigma.width() == w && sigma.height() == h,
-                "uncertainty calibration: prediction " << predicted.width() << "x" << predicted.height() << ", sigma "
-                                                       << sigma.width() << "x" << sigma.height() << ", truth " << w
-                                                       << "x" << h);
+  D3VO_CHECK_AS(
+      DataError, predicted.width() == w && predicted.height() == h && sigma.width() == w && sigma.height() == h,
+      "uncertainty calibration: prediction " << predicted.width() << "x" << predicted.height() << ", sigma "
+                                             << sigma.width() << "x" << sigma.height() << ", truth " << w << "x" << h);
   const bool with_flags = flags.width() == w && flags.height() == h;
   if (by_range_.empty()) by_range_.resize(Ranges().size()), by_surface_.resize(Surfaces().size());
   const std::vector<double>& edges = Edges();

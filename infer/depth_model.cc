@@ -250,8 +250,10 @@ PredictorCapabilities ModelPredictor::Capabilities() const {
   c.name = "the model " + model_.path();
   c.right_depth = model_.TrainedRightDepth();
   c.uncertainty = model_.TrainedUncertainty();
-  if (!c.right_depth) c.right_depth_missing = "it was trained without the right-depth term (loss_terms.right_depth false)";
-  if (!c.uncertainty) c.uncertainty_missing = "it was trained without the uncertainty term (loss_terms.uncertainty false)";
+  if (!c.right_depth)
+    c.right_depth_missing = "it was trained without the right-depth term (loss_terms.right_depth false)";
+  if (!c.uncertainty)
+    c.uncertainty_missing = "it was trained without the uncertainty term (loss_terms.uncertainty false)";
   c.pair = true;  // PoseNet is trained by every loss (the temporal warps).
   c.colour = true;
   return c;

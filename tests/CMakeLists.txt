@@ -14,6 +14,7 @@ add_executable(common_tests
   common/datasets_test.cc
   common/image_test.cc
   common/depth_metrics_test.cc
+  common/prediction_quality_test.cc
   common/kitti_depth_test.cc
   common/lie_test.cc
   common/logging_test.cc

@@ -581,6 +581,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   // What the VO's deep terms are fed (term_inputs: a model on a render).
   std::vector<DepthMetrics> right_metrics;
   std::vector<std::vector<DepthMetrics>> right_by_range(ranges.size());
+  // Per frame median(truth) / median(prediction) of each head: a scale bias the VO inherits.
+  std::vector<double> left_scales, right_scales;
   UncertaintyCalibration calibration;
   PoseQuality pose_quality;
   const auto evaluate_terms = [&](const EvalFrame& f, const DepthMaps& maps) {
@@ -588,6 +590,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       const GreyImage truth = f.right_truth();
       const DepthMetrics d = ComputeDepthMetrics(maps.right_depth, truth, o.min_depth, o.max_depth);
       if (d.pixels > 0) right_metrics.push_back(d);
+      const double right_scale = MedianScale(maps.right_depth, truth, o.min_depth, o.max_depth);
+      if (right_scale > 0) right_scales.push_back(right_scale);
       for (size_t r = 0; r < ranges.size(); ++r) {
         GreyImage on(truth.width(), truth.height(), 0.0f);
         for (int i = 0; i < truth.width() * truth.height(); ++i) {
@@ -597,10 +601,14 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
         if (part.pixels > 0) right_by_range[r].push_back(part);
       }
     }
-    if (!maps.uncertainty.empty()) {
+    {
       const GreyImage truth = f.truth();
       GreyImage mask;
       if (f.crop) mask = CropMask(truth.width(), truth.height(), GargCrop(truth.width(), truth.height()));
+      const double left_scale =
+          MedianScale(maps.depth, truth, o.min_depth, o.max_depth, mask.empty() ? nullptr : &mask);
+      if (left_scale > 0) left_scales.push_back(left_scale);
+      if (maps.uncertainty.empty()) return;
       calibration.Add(maps.depth, truth, maps.uncertainty, f.flags ? f.flags() : GreyImage(), o.min_depth,
                       o.max_depth, 1.0, mask.empty() ? nullptr : &mask);
     }
@@ -698,6 +706,11 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   if (!surfaces_json.empty()) result["by_surface"] = surfaces_json;
   // What the VO's deep terms are fed.
   Json term_inputs = Json::object();
+  const auto median_of = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  if (!left_scales.empty()) term_inputs["left_scale_median"] = median_of(left_scales);
   if (!right_metrics.empty()) {
     Json right{{"metrics", MeanDepthMetrics(right_metrics).ToJson()}, {"frames", right_metrics.size()}};
     Json by = Json::array();
@@ -708,6 +721,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
       by.push_back(entry);
     }
     right["by_depth_range"] = by;
+    if (!right_scales.empty()) right["scale_median"] = median_of(right_scales);
     term_inputs["right_depth"] = right;
   }
   if (calibration.pixels() > 0) term_inputs["uncertainty"] = calibration.ToJson();
@@ -761,7 +775,9 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
     const Json& r = term_inputs["right_depth"]["metrics"];
     std::cout << "  right-depth head (virtual stereo) against the right image's depth: abs_rel " << std::setprecision(4)
               << r["abs_rel"].get<double>() << "  rmse " << r["rmse"].get<double>() << "  a1 " << r["a1"].get<double>()
-              << "\n";
+              << "; median(truth)/median(prediction) per frame, median: right "
+              << term_inputs["right_depth"].value("scale_median", 0.0) << ", left "
+              << term_inputs.value("left_scale_median", 0.0) << "\n";
   }
   if (calibration.pixels() > 0) {
     std::cout << "  uncertainty (the weights): rank correlation with |log depth error| " << std::setprecision(3)
