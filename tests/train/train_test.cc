@@ -881,14 +881,18 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   EXPECT_THROW_WITH(ExportModel(dir.File("foreign.d3vo"), dir.File("x.d3vo")), IoError, "foreign.d3vo");
 }
 
-// A model file from one training step of TinyTraining on `drive` (inference needs only its shape).
-std::string TinyModel(const testing::TempDir& dir, const std::string& drive, uint64_t seed) {
+// A model file from one training step of TinyTraining on `drive` (inference needs only its shape),
+// with the loss preset `loss` ("": TinyTraining's), as dir/NAME.d3vo.
+std::string TinyModel(const testing::TempDir& dir, const std::string& drive, uint64_t seed,
+                      const std::string& loss = "", const std::string& name = "model") {
   TrainRun run;
-  run.data = drive, run.out = dir.File("run"), run.seed = seed;
+  run.data = drive, run.out = dir.File(name == "model" ? "run" : name + "_run"), run.seed = seed;
   CreateDirectories(run.out);
   run.stop_at_step = 1;
-  RunTraining(TinyTraining(), run);
-  const std::string path = dir.File("model.d3vo");
+  TrainOptions options = TinyTraining();
+  if (!loss.empty()) options.loss = LossOptions::Preset(loss);
+  RunTraining(options, run);
+  const std::string path = dir.File(name + ".d3vo");
   ExportModel(run.out, path);
   return path;
 }
@@ -1113,15 +1117,7 @@ TEST(Inference, TheVoFeedsTheNetworksTheImagesInferFeedsThem) {
 TEST(Inference, TermsAModelWasNotTrainedForAreRefused) {
   testing::TempDir dir;
   const std::string drive = RenderDrive(dir, 6);
-  TrainRun run;
-  run.data = drive, run.out = dir.File("run"), run.seed = 6;
-  CreateDirectories(run.out);
-  run.stop_at_step = 1;
-  TrainOptions baseline = TinyTraining();
-  baseline.loss = LossOptions::Preset("baseline");
-  RunTraining(baseline, run);
-  ExportModel(run.out, dir.File("baseline.d3vo"));
-  const DepthModel model(dir.File("baseline.d3vo"));
+  const DepthModel model(TinyModel(dir, drive, 6, "baseline", "baseline"));
   const DepthModel full(TinyModel(dir, drive, 6));
   const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
   ModelPredictor predictor(model, data->Rig().left().fx()), full_predictor(full, data->Rig().left().fx());
