@@ -41,6 +41,7 @@ Json LossOptions::Terms() const {
               {"second_order_smoothness", smoothness2 > 0},
               {"ab_regularizer", affine && ab_weight > 0},
               {"ab_placement", ab_placement},
+              {"pose_loss", pose_loss},
               {"full_resolution_scales", full_resolution_scales}};
 }
 
@@ -694,6 +695,7 @@ struct ScaleImages {
   at::Tensor valid;        // Target pixels below the over-exposure threshold.
   at::Tensor right_valid;  // The same for the right image.
   at::Tensor identity;     // Min error of the unwarped sources (auto-mask).
+  at::Tensor identity_each;  // The unwarped prev and next sources' own errors [2 * B, 1, h, w].
   std::optional<TargetStatistics> target_stats, stereo_stats;
 };
 
@@ -744,6 +746,7 @@ ScaleImages MakeScaleImages(const LossOptions& options, const LossBatch& batch, 
                                   ? FusedPhotometricErrors(s.all_sources, *s.target_stats, alpha)
                                   : PhotometricError(s.all_sources, s.target.repeat({3, 1, 1, 1}), alpha);
     s.identity = std::get<0>(errors.view({3, bsize, 1, h, w}).min(0)) + 1e-5;
+    s.identity_each = errors.narrow(0, 0, 2 * bsize) + 1e-5;
   }
   return s;
 }
@@ -759,6 +762,9 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
   const double alpha = options.ssim_weight;
   // The sources' motions and brightness maps stacked by source (the fused warp's inputs).
   const at::Tensor all_transforms = at::cat(source_from_target, 0);
+  const bool pose_per_source = options.pose_loss == "per_source";
+  // The minimum's warps: with the per-source pose term the motion reaches PoseNet only through it.
+  const at::Tensor min_transforms = pose_per_source ? all_transforms.detach() : all_transforms;
   at::Tensor all_gain, all_bias, stereo_gain, stereo_bias;
   if (options.affine) {
     all_gain = at::cat({motion.a[0].reshape({bsize}), motion.a[1].reshape({bsize}), motion.a[2].reshape({bsize})});
@@ -792,12 +798,13 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     // All sources warped in one batch.
     at::Tensor all_warped;
     if (options.fused_warp) {
-      all_warped = WarpSources(in.all_sources, left_depth, in.intrinsics, all_transforms, all_gain, all_bias);
+      all_warped = WarpSources(in.all_sources, left_depth, in.intrinsics, min_transforms, all_gain, all_bias);
     } else {
       const std::vector<at::Tensor> sources = in.all_sources.chunk(3, 0);
       std::vector<at::Tensor> warped;
       for (size_t k = 0; k < sources.size(); ++k) {
-        at::Tensor image = WarpSource(sources[k], left_depth, in.intrinsics, source_from_target[k]);
+        at::Tensor image = WarpSource(sources[k], left_depth, in.intrinsics,
+                                      pose_per_source ? source_from_target[k].detach() : source_from_target[k]);
         if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
         warped.push_back(image);
       }
@@ -809,7 +816,7 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
                                   .view({3, bsize, 1, in.h, in.w})
                                   .permute({1, 0, 2, 3, 4})
                                   .reshape({bsize, 3, in.h, in.w});
-    at::Tensor min_error = std::get<0>(errors.min(1, true));
+    const auto [min_error, best_source] = errors.min(1, true);
     at::Tensor mask = in.valid;
     if (options.automask) {
       const at::Tensor moving = (min_error < in.identity).to(min_error.dtype());
@@ -817,6 +824,13 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       if (s == 0) terms.automasked = 1.0 - moving.mean().item<double>();
     }
     const at::Tensor mask_sum = mask.sum().clamp_min(1.0);
+    if (s == 0) {
+      at::NoGradGuard no_grad;
+      for (int64_t k = 0; k < 3; ++k) {
+        terms.source_wins[k] = ((best_source == k).to(mask.dtype()) * mask).sum().item<double>() /
+                               mask_sum.item<double>();
+      }
+    }
     const at::Tensor reprojection = (min_error * mask).sum() / mask_sum;
     terms.reprojection += reprojection.item<double>() / scales;
     at::Tensor photometric = reprojection;
@@ -825,6 +839,36 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     }
     terms.photometric += photometric.item<double>() / scales;
     at::Tensor scale_loss = photometric;
+
+    if (pose_per_source) {
+      // Each temporal source's own error with the depth fixed: PoseNet fits the motion to every
+      // pixel the auto-mask keeps for that source, not only to those where it beats the stereo pair.
+      const int64_t n = 2 * bsize;
+      const at::Tensor temporal = in.all_sources.narrow(0, 0, n);
+      const at::Tensor depth_fixed = left_depth.detach();
+      at::Tensor warped;
+      if (options.fused_warp) {
+        warped = WarpSources(temporal, depth_fixed, in.intrinsics, all_transforms.narrow(0, 0, n),
+                             all_gain.narrow(0, 0, n), all_bias.narrow(0, 0, n));
+      } else {
+        std::vector<at::Tensor> parts;
+        for (int k = 0; k < 2; ++k) {
+          at::Tensor image =
+              WarpSource(temporal.narrow(0, k * bsize, bsize), depth_fixed, in.intrinsics, source_from_target[k]);
+          if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
+          parts.push_back(image);
+        }
+        warped = at::cat(parts, 0);
+      }
+      const at::Tensor pose_errors = options.shared_target_statistics
+                                         ? FusedPhotometricErrors(warped, *in.target_stats, alpha)
+                                         : PhotometricError(warped, in.target.repeat({2, 1, 1, 1}), alpha);
+      at::Tensor pose_mask = in.valid.repeat({2, 1, 1, 1});
+      if (options.automask) pose_mask = pose_mask * (pose_errors.detach() < in.identity_each).to(pose_errors.dtype());
+      const at::Tensor pose_term = (pose_errors * pose_mask).sum() / pose_mask.sum().clamp_min(1.0);
+      terms.pose += pose_term.item<double>() / scales;
+      scale_loss = scale_loss + pose_term;
+    }
 
     if (options.right_depth) {
       // I_t^s synthesized from I_t with the right depth D_t^s.

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <ATen/ATen.h>
+#include <array>
 
 #include <string>
 #include <vector>
@@ -42,6 +43,10 @@ struct LossTerms {
   double smoothness = 0;    // Weighted smoothness, mean over scales.
   double ab = 0;            // beta * L_ab.
   double automasked = 0;    // Fraction of pixels the auto-mask ignores (scale 0).
+  double pose = 0;          // Mean over scales of the per-source pose term (pose_loss "per_source").
+  // Of the pixels the reprojection term keeps at scale 0, the fraction each source (prev, next,
+  // stereo) gives the minimum error for: only those pixels train the source's pose.
+  std::array<double, 3> source_wins = {0, 0, 0};
 };
 
 LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const DepthOutput& depth,

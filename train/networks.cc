@@ -266,7 +266,8 @@ void DepthNetImpl::PrepareForInference(InferenceMode mode) {
 
 // ---------------------------------------------------------------- PoseNet
 
-PoseNetImpl::PoseNetImpl() {
+PoseNetImpl::PoseNetImpl(double rotation_scale, double translation_scale)
+    : rotation_scale_(rotation_scale), translation_scale_(translation_scale) {
   const int64_t channels[7] = {16, 32, 64, 128, 256, 512, 1024};
   const int64_t kernels[7] = {7, 5, 3, 3, 3, 3, 3};
   convs_ = nn::Sequential();
@@ -293,11 +294,11 @@ PoseOutput PoseNetImpl::forward(const torch::Tensor& first, const torch::Tensor&
     if (channels_last_) x = x.contiguous(at::MemoryFormat::ChannelsLast);
     features = convs_->forward(x).mean({2, 3}, /*keepdim=*/true);  // [B, 1024, 1, 1]
   }
-  const torch::Tensor pose = pose_head_(features).flatten(1) * kPoseScale;  // [B, 6]
-  const torch::Tensor ab = ab_head_(features).flatten(1);                   // [B, 2]
+  const torch::Tensor pose = pose_head_(features).flatten(1);  // [B, 6]
+  const torch::Tensor ab = ab_head_(features).flatten(1);      // [B, 2]
   PoseOutput out;
-  out.axis_angle = pose.narrow(1, 0, 3);
-  out.translation = pose.narrow(1, 3, 3);
+  out.axis_angle = pose.narrow(1, 0, 3) * rotation_scale_;
+  out.translation = pose.narrow(1, 3, 3) * translation_scale_;
   // softplus(0) = log 2: shifted so that an untrained head starts at a = 1, b = 0.
   out.a = at::softplus(ab.narrow(1, 0, 1) + std::log(std::exp(1.0) - 1.0));
   out.b = at::tanh(ab.narrow(1, 1, 1));

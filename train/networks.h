@@ -139,15 +139,18 @@ struct PoseOutput {
 // Seven stride-2 convolutions (16..1024 channels, ReLU), global average pooling, 1x1 heads.
 class PoseNetImpl : public torch::nn::Module {
  public:
-  PoseNetImpl();
+  // The head's outputs times `rotation_scale` (axis-angle) and `translation_scale` (translation).
+  explicit PoseNetImpl(double rotation_scale = 0.01, double translation_scale = 0.01);
   // Two RGB images [B, 3, H, W] each in [0, 1], in temporal order.
   PoseOutput forward(const torch::Tensor& first, const torch::Tensor& second);
   void PrepareForInference(InferenceMode mode = InferenceMode::kOneDnn);  // As DepthNet's (no batch norms).
-  static constexpr double kPoseScale = 0.01;                              // Small outputs at the start of training.
+  double rotation_scale() const { return rotation_scale_; }
+  double translation_scale() const { return translation_scale_; }
 
  private:
   torch::nn::Sequential convs_{nullptr};
   torch::nn::Conv2d pose_head_{nullptr}, ab_head_{nullptr};
+  double rotation_scale_ = 0.01, translation_scale_ = 0.01;
   bool channels_last_ = false;
   // kOneDnn mode: the 7 convolutions with their ReLUs as one oneDNN chain.
   std::shared_ptr<OneDnnConvChain> chain_;

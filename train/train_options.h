@@ -30,6 +30,11 @@ struct LossOptions {
   // t_rel 2.3-3.0% against 0.8-1.8%), PoseNet's a, b no better: "total" stays the default until
   // more seeds say otherwise.
   std::string ab_placement = "total";
+  // What trains PoseNet's motion: "min" (the paper's: the pose's gradient comes through the minimum
+  // over the sources, so only from the pixels where a temporal source wins against the stereo one)
+  // or "per_source" (the minimum's temporal warps use the pose detached; PoseNet is trained by each
+  // temporal source's own auto-masked error, warped with the depth detached, over all its pixels).
+  std::string pose_loss = "min";
   double overexposed = 0.99;  // Target pixels with a channel at or above this are masked (>= 1: off).
   double min_depth = 0.1;     // Disparity 1 maps to this depth (metres) ...
   double max_depth = 100.0;   // ... and disparity 0 to this one.
@@ -56,6 +61,7 @@ struct LossOptions {
     v("smoothness2", smoothness2);
     v("ab_weight", ab_weight);
     v("ab_placement", ab_placement);
+    v("pose_loss", pose_loss);
     v("overexposed", overexposed);
     v("min_depth", min_depth);
     v("max_depth", max_depth);
@@ -73,9 +79,26 @@ struct LossOptions {
   Json Terms() const;
 };
 
+// PoseNet's outputs are its 1x1 head times these: axis-angle radians and translation metres per unit
+// (Monodepth2's 0.01 for both keeps the first warps near the identity). With 0.01 on the translation
+// the README's 1200-step recipe learns steps of 0.6% of the true ones; with 1.0 it learns the motion
+// (docs/training_loss.md: what that does to the depth and the VO).
+struct PoseHeadOptions {
+  double rotation_scale = 0.01;
+  double translation_scale = 0.01;
+  static constexpr double kLegacyScale = 0.01;  // Both scales of files written before the option.
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("rotation_scale", rotation_scale);
+    v("translation_scale", translation_scale);
+  }
+};
+
 struct TrainOptions {
   TrainDataOptions data;
   LossOptions loss;
+  PoseHeadOptions posenet;
   int batch_size = 4;           // Samples per step.
   int epochs = 20;              // Passes over the training frames (when steps is 0).
   long steps = 0;               // Total steps (0: epochs x steps per epoch).
@@ -91,6 +114,7 @@ struct TrainOptions {
   void VisitFields(V& v) {
     v("data", data);
     v("loss", loss);
+    v("posenet", posenet);
     v("batch_size", batch_size);
     v("epochs", epochs);
     v("steps", steps);

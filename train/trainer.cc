@@ -37,6 +37,7 @@ void LossOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "smoothness2", smoothness2, 0.0, 1.0);
   CheckRange(prefix, "ab_weight", ab_weight, 0.0, 100.0);
   CheckOneOf(prefix, "ab_placement", ab_placement, {"regularizer", "total"});
+  CheckOneOf(prefix, "pose_loss", pose_loss, {"min", "per_source"});
   CheckRange(prefix, "overexposed", overexposed, 0.0, 2.0);
   CheckRange(prefix, "min_depth", min_depth, 1e-4, 1e4);
   CheckRange(prefix, "max_depth", max_depth, 1e-3, 1e5);
@@ -57,6 +58,8 @@ void TrainOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "validate_every", validate_every, 0L, 1L << 40);
   CheckRange(prefix, "val_frames", val_frames, 0, 1 << 20);
   CheckRange(prefix, "max_minutes", max_minutes, 0.0, 1e7);
+  CheckRange(sub("posenet"), "rotation_scale", posenet.rotation_scale, 1e-6, 100.0);
+  CheckRange(sub("posenet"), "translation_scale", posenet.translation_scale, 1e-6, 100.0);
 }
 
 namespace {
@@ -119,7 +122,9 @@ Json TermsJson(const LossTerms& t) {
   return Json{{"total", t.total.item<double>()}, {"photometric", t.photometric},
               {"reprojection", t.reprojection},  {"right", t.right},
               {"smoothness", t.smoothness},      {"ab", t.ab},
-              {"automasked", t.automasked}};
+              {"automasked", t.automasked},
+              {"pose", t.pose},
+              {"wins", Json{{"prev", t.source_wins[0]}, {"next", t.source_wins[1]}, {"stereo", t.source_wins[2]}}}};
 }
 
 class Training {
@@ -128,7 +133,7 @@ class Training {
       : options_(options), run_(run), device_(run.device == "cuda" ? at::kCUDA : at::kCPU) {
     torch::manual_seed(run.seed);
     depth_net_ = DepthNet();
-    pose_net_ = PoseNet();
+    pose_net_ = PoseNet(options.posenet.rotation_scale, options.posenet.translation_scale);
     if (!options.encoder_weights.empty()) {
       const int n = ImportTorchvisionResNet18(options.encoder_weights, depth_net_->encoder());
       D3VO_LOG(Info) << "encoder: " << n << " tensors from " << options.encoder_weights;
@@ -433,6 +438,10 @@ CheckpointInfo InfoFromArchive(torch::serialize::InputArchive& archive, const st
   const Json info = Json::parse(ReadString(archive, "info", path, "checkpoint"));
   CheckpointInfo result;
   OptionsFromJson(info["options"], &result.options);
+  if (!info["options"].contains("posenet")) {  // Written before the scales were options.
+    result.options.posenet.rotation_scale = PoseHeadOptions::kLegacyScale;
+    result.options.posenet.translation_scale = PoseHeadOptions::kLegacyScale;
+  }
   result.data = info.value("data", "");
   result.seed = info.value("seed", uint64_t{1});
   result.step = info.value("step", 0L);
@@ -452,8 +461,9 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
   torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
   const CheckpointInfo info = InfoFromArchive(archive, path);
   torch::serialize::InputArchive depth_in, pose_in;
+  const TrainOptions& o = info.options;
   DepthNet depth_net;
-  PoseNet pose_net;
+  PoseNet pose_net(o.posenet.rotation_scale, o.posenet.translation_scale);
   try {
     archive.read("depth_net", depth_in);
     archive.read("pose_net", pose_in);
@@ -463,7 +473,6 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
     D3VO_THROW(DataError, path << ": the networks do not match this version of d3vo: "
                                << std::string(e.what_without_backtrace()).substr(0, 200));
   }
-  const TrainOptions& o = info.options;
   const Json metadata{{"format", kModelFormat},
                       {"format_version", kModelFormatVersion},
                       {"d3vo_version", D3VO_VERSION},
@@ -475,6 +484,8 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
                       {"normalization", {{"mean", kImageMean}, {"std", kImageStd}, {"input", "RGB in [0, 1]"}}},
                       {"outputs", {"left disparity", "right disparity", "uncertainty"}},
                       {"loss_terms", o.loss.Terms()},
+                      {"pose_output_scale",
+                       {{"rotation", o.posenet.rotation_scale}, {"translation", o.posenet.translation_scale}}},
                       {"trained_steps", info.step},
                       {"training_data", info.dataset.value("root", info.data)},
                       {"seed", info.seed}};
@@ -522,7 +533,16 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
   torch::serialize::InputArchive archive = OpenArchive(path, "model file");
   model.metadata = MetadataFromArchive(archive, path);
   model.depth_net = DepthNet();
-  model.pose_net = PoseNet();
+  // Files written before the scales were recorded used 0.01 for both.
+  const Json scale = model.metadata.value("pose_output_scale", Json::object());
+  const auto scale_of = [&](const char* key) {
+    const Json value = scale.value(key, Json(PoseHeadOptions::kLegacyScale));
+    D3VO_CHECK_AS(DataError, value.is_number() && std::isfinite(value.get<double>()) && value.get<double>() > 0,
+                  path << ": pose_output_scale." << key << " in the metadata is " << value.dump()
+                       << "; a positive number is needed");
+    return value.get<double>();
+  };
+  model.pose_net = PoseNet(scale_of("rotation"), scale_of("translation"));
   try {
     torch::serialize::InputArchive depth, pose;
     archive.read("depth_net", depth);

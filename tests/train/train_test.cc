@@ -11,11 +11,13 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <thread>
 
 #include "common/dataset.h"
 #include "common/error.h"
 #include "common/files.h"
+#include "common/prediction_quality.h"
 #include "infer/depth_model.h"
 #include "tests/test_util.h"
 #include "tools/synth/layout_writer.h"
@@ -675,6 +677,50 @@ struct TinyBatchAndNets {
   PoseNet pose{nullptr};
 };
 
+TEST(Loss, ARenderedDrivesTemporalWarpFitsBestWithTheTrueMotion) {
+  // The temporal warp's geometry against the renderer's: frame t+1 warped into frame t with t's
+  // exact depth and the true motion, its translation scaled by k. The error is lowest at k = 1
+  // (a PoseNet trained through this warp learns the renderer's metric steps).
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 10, 5);
+  const std::unique_ptr<StereoDataset> data = OpenDataset(drive);
+  const std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
+  ASSERT_TRUE(gt.has_value());
+  const PinholeCamera cam = data->Rig().left();
+  at::Tensor k = Intrinsics(cam.fx(), cam.cx(), cam.cy()).to(at::kFloat);
+  k[0][1][1] = cam.fy();
+  const double scales[] = {0.8, 0.9, 1.0, 1.1, 1.25};
+  std::vector<double> error(5, 0.0);
+  for (size_t t = 2; t + 1 < 9; ++t) {
+    const RgbImage target_rgb = data->ReadRgb(t, Side::kLeft), next_rgb = data->ReadRgb(t + 1, Side::kLeft);
+    const at::Tensor target = ImagesToTensor({&target_rgb}, at::kCPU), next = ImagesToTensor({&next_rgb}, at::kCPU);
+    const GreyImage depth_image = gt->ReadDepth(t, Side::kLeft);
+    at::Tensor depth = at::from_blob(const_cast<float*>(depth_image.data()),
+                                     {1, 1, depth_image.height(), depth_image.width()}, at::kFloat)
+                           .clone();
+    const at::Tensor valid = (depth > 0).to(at::kFloat);
+    depth = at::where(depth > 0, depth, at::full_like(depth, 100.0f));
+    const SE3 next_from_target = gt->poses()[t + 1].world_from_cam.inverse() * gt->poses()[t].world_from_cam;
+    for (int i = 0; i < 5; ++i) {
+      SE3 scaled = next_from_target;
+      scaled.translation() *= scales[i];
+      const Mat4 m = scaled.matrix();
+      at::Tensor transform = at::zeros({1, 4, 4}, at::kFloat);
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) transform[0][r][c] = static_cast<float>(m(r, c));
+      const at::Tensor warped = WarpSource(next, depth, k, transform);
+      const at::Tensor e = PhotometricError(warped, target, 0.85) * valid;
+      // Away from the borders, where the forward motion brings in what the next frame does not see.
+      const int64_t h = e.size(2), w = e.size(3);
+      error[i] += e.narrow(2, h / 8, h * 3 / 4).narrow(3, w / 8, w * 3 / 4).mean().item<double>();
+    }
+  }
+  EXPECT_LT(error[2], error[1]) << error[1] << " " << error[2] << " " << error[3];
+  EXPECT_LT(error[2], error[3]) << error[1] << " " << error[2] << " " << error[3];
+  EXPECT_LT(error[2], error[0]);
+  EXPECT_LT(error[2], error[4]);
+}
+
 TEST(Loss, TheFusedLossHasTheValueAndGradientsOfThePlainOne) {
   // The whole D3VO loss on a rendered batch through the networks: the hand-written kernels (fused
   // warp, fused SSIM) against the tensor operations, value and every parameter's gradient.
@@ -713,6 +759,50 @@ TEST(Loss, TheFusedLossHasTheValueAndGradientsOfThePlainOne) {
   const at::Tensor plain_pose = plain.narrow(0, plain.numel() - pose_size, pose_size);
   EXPECT_GT(plain_pose.norm().item<double>(), 0.0);
   EXPECT_LT(((fused_pose - plain_pose).norm() / plain_pose.norm()).item<double>(), 1e-3);
+}
+
+TEST(Loss, ThePerSourcePoseTermTrainsPoseNetAndLeavesTheDepthsGradientAlone) {
+  // pose_loss "per_source": the minimum's warps use the motion detached and each temporal source's
+  // own error (depth detached) trains PoseNet. The depth's gradient is then the one of "min", the
+  // total is "min"'s plus the pose term, PoseNet's gradient differs; fused and plain paths agree.
+  TinyBatchAndNets t(4);
+  const LossBatch& batch = t.batch;
+  DepthNet& depth = t.depth;
+  PoseNet& pose = t.pose;
+  const int64_t depth_size = [&] {
+    int64_t n = 0;
+    for (const auto& p : depth->parameters()) n += p.numel();
+    return n;
+  }();
+  const auto run = [&](const std::string& pose_loss, bool fused, LossTerms* terms) {
+    LossOptions options = LossOptions::Preset("full");
+    options.pose_loss = pose_loss;
+    options.fused_warp = options.shared_target_statistics = fused;
+    depth->zero_grad();
+    pose->zero_grad();
+    *terms = ComputeLoss(options, batch, depth->forward(batch.target), Motion(pose, batch));
+    terms->total.backward();
+    std::vector<at::Tensor> grads;
+    for (const auto& p : depth->parameters()) grads.push_back(p.grad().flatten().clone());
+    for (const auto& p : pose->parameters()) grads.push_back(p.grad().flatten().clone());
+    return at::cat(grads);
+  };
+  LossTerms min_terms, per_source, per_source_plain;
+  const at::Tensor g_min = run("min", true, &min_terms);
+  const at::Tensor g_per = run("per_source", true, &per_source);
+  const at::Tensor g_plain = run("per_source", false, &per_source_plain);
+  EXPECT_EQ(min_terms.pose, 0.0);
+  EXPECT_GT(per_source.pose, 0.0);
+  EXPECT_NEAR(per_source.total.item<double>(), min_terms.total.item<double>() + per_source.pose,
+              1e-5 * std::abs(min_terms.total.item<double>()));
+  EXPECT_NEAR(per_source.reprojection, min_terms.reprojection, 1e-7);
+  const at::Tensor depth_min = g_min.narrow(0, 0, depth_size), depth_per = g_per.narrow(0, 0, depth_size);
+  EXPECT_LT(((depth_per - depth_min).norm() / depth_min.norm()).item<double>(), 1e-5);
+  const int64_t pose_size = g_min.numel() - depth_size;
+  const at::Tensor pose_min = g_min.narrow(0, depth_size, pose_size), pose_per = g_per.narrow(0, depth_size, pose_size);
+  EXPECT_GT(((pose_per - pose_min).norm() / pose_min.norm()).item<double>(), 0.05);
+  EXPECT_NEAR(per_source_plain.pose, per_source.pose, 1e-4 * per_source.pose);
+  EXPECT_LT(((g_plain - g_per).norm() / g_per.norm()).item<double>(), 1e-3);
 }
 
 TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
@@ -878,6 +968,35 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
     archive.save_to(dir.File("future.d3vo"));
   }
   EXPECT_THROW_WITH(ReadModelMetadata(dir.File("future.d3vo")), DataError, "version 99");
+  // PoseNet's output scales are recorded; a file written before they were (no record) loads with
+  // the 0.01 both had then, a nonsensical one is refused.
+  EXPECT_EQ(metadata["pose_output_scale"], (Json{{"rotation", 0.01}, {"translation", 0.01}}));
+  const auto rewrite = [&](const std::string& name, const std::function<void(Json&)>& edit) {
+    torch::serialize::OutputArchive archive, depth, pose;
+    loaded.depth_net->save(depth);
+    loaded.pose_net->save(pose);
+    archive.write("depth_net", depth);
+    archive.write("pose_net", pose);
+    Json changed = metadata;
+    edit(changed);
+    archive.write("metadata", c10::IValue(changed.dump()));
+    archive.save_to(dir.File(name));
+    return dir.File(name);
+  };
+  LoadedModel scaled = LoadModel(rewrite("scaled.d3vo", [](Json& m) { m["pose_output_scale"]["translation"] = 1.0; }));
+  EXPECT_EQ(scaled.pose_net->translation_scale(), 1.0);
+  LoadedModel legacy = LoadModel(rewrite("legacy.d3vo", [](Json& m) { m.erase("pose_output_scale"); }));
+  EXPECT_EQ(legacy.pose_net->rotation_scale(), 0.01);
+  EXPECT_EQ(legacy.pose_net->translation_scale(), 0.01);
+  {
+    at::NoGradGuard no_grad;
+    const at::Tensor first = at::rand({1, 3, 64, 128}), second = at::rand({1, 3, 64, 128});
+    const PoseOutput now = scaled.pose_net->forward(first, second), then = legacy.pose_net->forward(first, second);
+    EXPECT_TRUE(at::allclose(now.translation * 0.01, then.translation, 1e-5, 1e-9));
+    EXPECT_TRUE(at::allclose(now.axis_angle, then.axis_angle, 1e-5, 1e-9));
+  }
+  EXPECT_THROW_WITH(LoadModel(rewrite("negative.d3vo", [](Json& m) { m["pose_output_scale"]["translation"] = -1; })),
+                    DataError, "pose_output_scale.translation");
   EXPECT_THROW_WITH(ExportModel(dir.File("foreign.d3vo"), dir.File("x.d3vo")), IoError, "foreign.d3vo");
 }
 
