@@ -801,7 +801,9 @@ TEST(Loss, ThePerSourcePoseTermTrainsPoseNetAndLeavesTheDepthsGradientAlone) {
   const int64_t pose_size = g_min.numel() - depth_size;
   const at::Tensor pose_min = g_min.narrow(0, depth_size, pose_size), pose_per = g_per.narrow(0, depth_size, pose_size);
   EXPECT_GT(((pose_per - pose_min).norm() / pose_min.norm()).item<double>(), 0.05);
-  EXPECT_NEAR(per_source_plain.pose, per_source.pose, 1e-4 * per_source.pose);
+  // Float rounding, and the auto-mask's comparison flipping on a few pixels with it (measured 1.1e-4
+  // of the term with the tests run in parallel).
+  EXPECT_NEAR(per_source_plain.pose, per_source.pose, 1e-3 * per_source.pose);
   EXPECT_LT(((g_plain - g_per).norm() / g_per.norm()).item<double>(), 1e-3);
 }
 
