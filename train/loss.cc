@@ -795,21 +795,24 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     const ScaleImages& in = full ? *full : *own;
     const at::Tensor left_depth =
         DisparityToDepth(Upsample(depth.disparity[s], in.h, in.w), options.min_depth, options.max_depth);
-    // All sources warped in one batch.
-    at::Tensor all_warped;
-    if (options.fused_warp) {
-      all_warped = WarpSources(in.all_sources, left_depth, in.intrinsics, min_transforms, all_gain, all_bias);
-    } else {
-      const std::vector<at::Tensor> sources = in.all_sources.chunk(3, 0);
+    // The first `count` sources (prev, next, stereo order) warped with `depth` and their
+    // `transforms` [count * B, 4, 4], brightness-mapped: in one batch, or per source (plain path).
+    const auto warp = [&](int64_t count, const at::Tensor& depth, const at::Tensor& transforms) {
+      const at::Tensor sources = in.all_sources.narrow(0, 0, count * bsize);
+      if (options.fused_warp) {
+        return WarpSources(sources, depth, in.intrinsics, transforms, all_gain.narrow(0, 0, count * bsize),
+                           all_bias.narrow(0, 0, count * bsize));
+      }
       std::vector<at::Tensor> warped;
-      for (size_t k = 0; k < sources.size(); ++k) {
-        at::Tensor image = WarpSource(sources[k], left_depth, in.intrinsics,
-                                      pose_per_source ? source_from_target[k].detach() : source_from_target[k]);
+      for (int64_t k = 0; k < count; ++k) {
+        at::Tensor image = WarpSource(sources.narrow(0, k * bsize, bsize), depth, in.intrinsics,
+                                      transforms.narrow(0, k * bsize, bsize));
         if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
         warped.push_back(image);
       }
-      all_warped = at::cat(warped, 0);
-    }
+      return at::cat(warped, 0);
+    };
+    const at::Tensor all_warped = warp(3, left_depth, min_transforms);
     const at::Tensor errors = (options.shared_target_statistics
                                    ? FusedPhotometricErrors(all_warped, *in.target_stats, alpha)
                                    : PhotometricError(all_warped, in.target.repeat({3, 1, 1, 1}), alpha))
@@ -844,22 +847,7 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
       // Each temporal source's own error with the depth fixed: PoseNet fits the motion to every
       // pixel the auto-mask keeps for that source, not only to those where it beats the stereo pair.
       const int64_t n = 2 * bsize;
-      const at::Tensor temporal = in.all_sources.narrow(0, 0, n);
-      const at::Tensor depth_fixed = left_depth.detach();
-      at::Tensor warped;
-      if (options.fused_warp) {
-        warped = WarpSources(temporal, depth_fixed, in.intrinsics, all_transforms.narrow(0, 0, n),
-                             all_gain.narrow(0, 0, n), all_bias.narrow(0, 0, n));
-      } else {
-        std::vector<at::Tensor> parts;
-        for (int k = 0; k < 2; ++k) {
-          at::Tensor image =
-              WarpSource(temporal.narrow(0, k * bsize, bsize), depth_fixed, in.intrinsics, source_from_target[k]);
-          if (options.affine) image = Brightness(image, motion.a[k], motion.b[k]);
-          parts.push_back(image);
-        }
-        warped = at::cat(parts, 0);
-      }
+      const at::Tensor warped = warp(2, left_depth.detach(), all_transforms.narrow(0, 0, n));
       const at::Tensor pose_errors = options.shared_target_statistics
                                          ? FusedPhotometricErrors(warped, *in.target_stats, alpha)
                                          : PhotometricError(warped, in.target.repeat({2, 1, 1, 1}), alpha);
