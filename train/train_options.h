@@ -25,7 +25,7 @@ struct LossOptions {
   // lambda^s (L_smooth^s + beta L_ab)): beta L_ab times the mean of the scales' smoothness weights
   // lambda / 2^s, 4.7e-6 with lambda 1e-3 and beta 1e-2) or "total" (beta L_ab added to the total
   // as it is: about 2000x the paper's weight, which holds a and b near 1 and 0). Measured with the
-  // own-resolution recipe, one seed each (README, "D3VO's terms with a trained model"): depth
+  // own-resolution recipe, one seed each (docs/trained_model_terms.md): depth
   // abs_rel 0.162 against 0.165, the VO worse (its depth 1.2% further in the median; every mode's
   // t_rel 2.3-3.0% against 0.8-1.8%), PoseNet's a, b no better: "total" stays the default until
   // more seeds say otherwise.

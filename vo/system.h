@@ -87,7 +87,7 @@ struct VoOptions {
   // The scale of the virtual stereo term's right depth: "left" (the right-depth map rescaled per
   // keyframe to agree with the left one in the median, RightToLeftDepthScale: the term then adds
   // the right head's shape, not a second, disagreeing scale) or "predicted" (as the network gives
-  // it). Measured: README, "D3VO's terms with a trained model".
+  // it). Measured: docs/trained_model_terms.md.
   std::string virtual_stereo_scale = "left";
   // D3VO's deep pose in the front end: the predictor's relative pose from the previous frame (PoseNet)
   // is the first motion hypothesis, before constant velocity and no motion (false: DSO's).
