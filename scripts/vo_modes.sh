@@ -6,14 +6,15 @@
 #
 #   scripts/vo_modes.sh --depth model:FILE.d3vo|oracle|network-oracle|stereo [--room-model FILE.d3vo]
 #                       [--roads 'S ...'] [--rooms 'S ...'] [--modes 'dso dd dd+du full']
-#                       [--frames N] [--out DIR] [--jobs J] [--set KEY=VALUE ...]
+#                       [--frames N] [--out DIR] [--jobs J] [--threads T] [--set KEY=VALUE ...]
 #
 # Roads: `d3vo synth --layout kitti-odometry --phenomena mild --seed S` (640x192); rooms: `--scene
 # room --variant difficult --layout euroc --phenomena mild --seed S` (752x480). --depth: a trained
 # model (the room drives use --room-model when given), the lighter oracle of the README (10% noise,
 # 10% smooth bias, 3% scale, 2 cm / 0.2 degree pose noise), the network-like oracle preset, or
 # semi-global stereo matching (configs/vo_stereo.json; no right depth, uncertainty or pose: dso
-# only). --jobs runs that many drives at once (the networks get one thread each when J > 1).
+# only). --jobs runs that many drives at once (the networks get one thread each when J > 1, or T
+# with --threads: e.g. --jobs 1 --threads 1 beside a training run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,6 +26,7 @@ roads="2"
 rooms=""
 modes="dso dd dd+du full"
 jobs=1
+net_threads=""
 sets=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -36,8 +38,9 @@ while [[ $# -gt 0 ]]; do
     --frames) frames="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --jobs) jobs="$2"; shift 2 ;;
+    --threads) net_threads="$2"; shift 2 ;;
     --set) sets+=("--set" "$2"); shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "vo_modes.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -48,6 +51,10 @@ for s in $roads $rooms; do
 done
 threads=()
 [[ "$jobs" -gt 1 ]] && threads=(--threads 1)
+if [[ -n "$net_threads" ]]; then
+  [[ "$net_threads" =~ ^[1-9][0-9]*$ ]] || { echo "vo_modes.sh: --threads needs a positive number" >&2; exit 2; }
+  threads=(--threads "$net_threads")
+fi
 case "$depth" in
   model:*)
     model="${depth#model:}"

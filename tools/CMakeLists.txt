@@ -13,6 +13,7 @@ add_library(d3vo_tools STATIC
   colour_maps.cc
   command.cc
   commands.cc
+  demo_command.cc
   depth_maps.cc
   eval_depth_command.cc
   eval_odom_command.cc
@@ -24,7 +25,7 @@ add_library(d3vo_tools STATIC
 )
 target_include_directories(d3vo_tools PUBLIC ${D3VO_ROOT})
 target_compile_definitions(d3vo_tools PRIVATE D3VO_VERSION="${PROJECT_VERSION}"
-  D3VO_SOURCE_CONFIG_DIR="${D3VO_ROOT}/configs")
+  D3VO_SOURCE_CONFIG_DIR="${D3VO_ROOT}/configs" D3VO_SOURCE_MODEL_DIR="${D3VO_ROOT}/models")
 target_include_directories(d3vo_tools SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_tools PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_infer d3vo_train d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
 
@@ -42,7 +43,7 @@ add_library(d3vo_tools_lite STATIC
 )
 target_include_directories(d3vo_tools_lite PUBLIC ${D3VO_ROOT})
 target_compile_definitions(d3vo_tools_lite PRIVATE D3VO_LITE=1 D3VO_VERSION="${PROJECT_VERSION}"
-  D3VO_SOURCE_CONFIG_DIR="${D3VO_ROOT}/configs")
+  D3VO_SOURCE_CONFIG_DIR="${D3VO_ROOT}/configs" D3VO_SOURCE_MODEL_DIR="${D3VO_ROOT}/models")
 target_include_directories(d3vo_tools_lite SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_tools_lite PUBLIC d3vo_common d3vo_eval d3vo_synth d3vo_vo CLI11::CLI11 PRIVATE ${OpenCV_LIBS})
 

@@ -8,6 +8,7 @@
 
 #include "common/error.h"
 #include "common/files.h"
+#include "common/logging.h"
 
 #ifndef D3VO_VERSION
 #define D3VO_VERSION "unknown"
@@ -89,6 +90,19 @@ void WriteResolvedConfig(const CommonFlags& flags, const std::string& command, c
   WriteFileAtomically((out / "config.json").string(), DumpJson(options, 2) + "\n");
   const Json run{{"command", command}, {"version", D3VO_VERSION}, {"flags", flags.ToJson()}};
   WriteFileAtomically((out / "run.json").string(), DumpJson(run, 2) + "\n");
+}
+
+std::string DefaultModel(const std::string& command) {
+  const char* env = std::getenv("D3VO_MODEL");
+  const bool from_env = env != nullptr && *env != '\0';
+  const std::string path = from_env ? env : (fs::path(D3VO_SOURCE_MODEL_DIR) / kDefaultModelName).string();
+  std::error_code ec;
+  D3VO_CHECK_AS(IoError, fs::is_regular_file(path, ec),
+                command << ": no --model given and the default model " << path << " is not there"
+                        << (from_env ? " (named by D3VO_MODEL)" : "")
+                        << "; pass --model MODEL.d3vo (d3vo train + d3vo export make one) or set D3VO_MODEL");
+  D3VO_LOG(Info) << command << ": no --model given: the default model " << path;
+  return path;
 }
 
 }  // namespace d3vo

@@ -48,6 +48,8 @@ inline constexpr char kTrainSummary[] = "Train DepthNet and PoseNet on stereo vi
 inline constexpr char kExportSummary[] = "Export a checkpoint as a model file";
 inline constexpr char kInferSummary[] = "Predict depth and uncertainty maps for images";
 inline constexpr char kEvalDepthSummary[] = "Evaluate predicted depth against ground truth";
+inline constexpr char kDemoSummary[] =
+    "D3VO end to end on a rendered test drive: the default model's depth, VO in full / dd / dso, a summary";
 
 // A CLI11 check: the flag's value is a finite number in [min, max] (CLI::Range lets NaN through).
 CLI::Validator FiniteNumber(double min, double max);
@@ -108,8 +110,20 @@ std::string VoModeFolder();
 // The option values a mode (a name or a .json path) stands for, as --set assignments.
 std::vector<std::string> VoModeOverrides(const std::string& mode);
 
+// The model file `infer`, `eval-depth` and `vo` use when --model is not given and a model is needed:
+// $D3VO_MODEL when set, else models/d3vo_road.d3vo of this source tree (models/README.md: what it
+// was trained on and what it measured). Logs which file `command` uses; throws IoError naming the
+// file and how to give another when it is not there.
+std::string DefaultModel(const std::string& command);
+constexpr const char* kDefaultModelName = "d3vo_road.d3vo";
+
 // The commands of this build, in the order `d3vo --help` lists them.
 std::vector<Command> AllCommands();
+
+// Runs `d3vo ARGS` in this process (args[0] is the command): the command's own flag parsing and
+// run, as main does; returns its exit code and throws what it throws (a flag it does not take is a
+// ConfigError). What `d3vo demo` runs its steps with.
+int RunCommandLine(const std::vector<std::string>& args);
 
 // Individual commands (tools/*_command.cc).
 Command InfoCommand();
@@ -119,6 +133,7 @@ Command TrainCommand();
 Command ExportCommand();
 Command InferCommand();
 Command EvalDepthCommand();
+Command DemoCommand();
 Command EvalOdomCommand();
 
 }  // namespace d3vo

@@ -386,15 +386,17 @@ RgbImage ErrorMap(const Worst& w, double min_depth, double max_depth) {
   return SideBySide(panels);
 }
 
-int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
+int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
   RefuseUnusedFlags(flags, "eval-depth", false, true);
   const EvalDepthCommandOptions options = ResolveCommandOptions<EvalDepthCommandOptions>(flags);
   const EvalDepthOptions& o = options.eval_depth;
-  const bool predict = !e.model.empty() || !e.pred.empty();
+  EvalDepthFlags e = given;
   D3VO_CHECK_AS(ConfigError, e.model.empty() || e.pred.empty(), "give --model or --pred, not both");
-  D3VO_CHECK_AS(ConfigError, predict || !e.write_gt.empty(),
-                "d3vo eval-depth needs --model MODEL.d3vo or --pred DIR (or --write-gt DIR to write the ground truth)");
+  // Neither a model nor predictions (and not only writing the ground truth): the default model.
+  const bool use_default = e.model.empty() && e.pred.empty() && e.write_gt.empty();
+  const bool predict = use_default || !e.model.empty() || !e.pred.empty();
   D3VO_CHECK_AS(ConfigError, !predict || !flags.out.empty(), "d3vo eval-depth needs --out DIR");
+  if (use_default) e.model = DefaultModel("eval-depth");
   D3VO_CHECK_AS(ConfigError, e.split.empty() || e.gt.empty(), "give --split (velodyne ground truth) or --gt, not both");
 
   // The frames and their ground truth.
@@ -609,8 +611,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
           MedianScale(maps.depth, truth, o.min_depth, o.max_depth, mask.empty() ? nullptr : &mask);
       if (left_scale > 0) left_scales.push_back(left_scale);
       if (maps.uncertainty.empty()) return;
-      calibration.Add(maps.depth, truth, maps.uncertainty, f.flags ? f.flags() : GreyImage(), o.min_depth,
-                      o.max_depth, 1.0, mask.empty() ? nullptr : &mask);
+      calibration.Add(maps.depth, truth, maps.uncertainty, f.flags ? f.flags() : GreyImage(), o.min_depth, o.max_depth,
+                      1.0, mask.empty() ? nullptr : &mask);
     }
   };
 
@@ -786,12 +788,14 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& e) {
   }
   if (pose_quality.pairs() > 0) {
     const Json p = pose_quality.ToJson();
-    std::cout << "  PoseNet (the pose prior) on " << p["pairs"].get<size_t>() << " consecutive pairs: translation error "
-              << std::setprecision(4) << p["translation_rmse_m"].get<double>() << " m RMS (steps of "
-              << p["true_translation_mean_m"].get<double>() << " m), scale ratio " << p["scale_ratio_median"].get<double>()
-              << " (median), rotation " << p["rotation_rmse_deg"].get<double>() << " deg RMS; a, b RMS error "
-              << p["a_rmse"].get<double>() << ", " << p["b_rmse"].get<double>() << " (a = 1, b = 0: "
-              << p["a_rmse_identity"].get<double>() << ", " << p["b_rmse_identity"].get<double>() << ")\n";
+    std::cout << "  PoseNet (the pose prior) on " << p["pairs"].get<size_t>()
+              << " consecutive pairs: translation error " << std::setprecision(4)
+              << p["translation_rmse_m"].get<double>() << " m RMS (steps of "
+              << p["true_translation_mean_m"].get<double>() << " m), scale ratio "
+              << p["scale_ratio_median"].get<double>() << " (median), rotation " << p["rotation_rmse_deg"].get<double>()
+              << " deg RMS; a, b RMS error " << p["a_rmse"].get<double>() << ", " << p["b_rmse"].get<double>()
+              << " (a = 1, b = 0: " << p["a_rmse_identity"].get<double>() << ", " << p["b_rmse_identity"].get<double>()
+              << ")\n";
   }
   std::cout << "  " << (out / "metrics.json").string() << ", per_image.csv"
             << (worst.empty() ? "" : ", error_maps/ (worst frames: image | prediction | abs_rel 0..0.5)") << "\n";
@@ -809,7 +813,7 @@ Command EvalDepthCommand() {
     app->add_option("data", f->data, "KITTI raw root (with --split) or a dataset folder");
     app->add_option("--split", f->split, "Split file (e.g. splits/eigen/test_files.txt): velodyne ground truth");
     app->add_option("--gt", f->gt, "Folder of ground-truth maps NAME.pfm / NAME.png (KITTI 16-bit)");
-    app->add_option("--model", f->model, "Predict with this model file");
+    app->add_option("--model", f->model, "Predict with this model file (default: the default model, models/README.md)");
     app->add_option("--pred", f->pred, "Predicted maps NAME.pfm / NAME.png (d3vo infer's depth/ folder or its --out)");
     app->add_option("--write-gt", f->write_gt, "Write the ground truth used, one NAME.pfm per frame");
     app->add_flag("--median-scaling", f->median_scaling, "Scale each prediction by median(truth)/median(prediction)");

@@ -88,8 +88,8 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   RefuseUnusedFlags(flags, "infer", false, true);
   const InferCommandOptions options = ResolveCommandOptions<InferCommandOptions>(flags);
   const InferOptions& o = options.infer;
-  D3VO_CHECK_AS(ConfigError, !infer_flags.model.empty(), "d3vo infer needs --model MODEL.d3vo");
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo infer needs --out DIR");
+  const std::string model_path = infer_flags.model.empty() ? DefaultModel("infer") : infer_flags.model;
   std::string description;
   std::vector<DepthInput> inputs = ListDepthInputs(infer_flags.input, &description);
   if (o.fx > 0) {
@@ -97,7 +97,7 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
       if (input.fx == 0) input.fx = o.fx;
     }
   }
-  DepthModel model(infer_flags.model, flags.device);
+  DepthModel model(model_path, flags.device);
   if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
   model.SetPrecision(o.precision);
   PrepareOutputFolder(flags);
@@ -169,7 +169,7 @@ Command InferCommand() {
   command.summary = kInferSummary;
   command.add_flags = [f](CLI::App* app) {
     app->add_option("input", f->input, "An image, a folder of images, or a dataset folder")->required();
-    app->add_option("--model", f->model, "Model file (d3vo export)")->required();
+    app->add_option("--model", f->model, "Model file (d3vo export; default: the default model, models/README.md)");
   };
   command.run = [f](const CommonFlags& flags) { return RunInfer(flags, *f); };
   return command;

@@ -27,7 +27,9 @@ void RememberCommandLine(int argc, char** argv) { CommandLine().assign(argv, arg
 bool NeedsTorch(int argc, char** argv) {
   if (argc < 2) return false;
   const std::string command = argv[1];
-  if (command == "train" || command == "export" || command == "infer" || command == "eval-depth") return true;
+  if (command == "train" || command == "export" || command == "infer" || command == "eval-depth" || command == "demo") {
+    return true;
+  }
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     const std::string next = i + 1 < argc ? argv[i + 1] : "";

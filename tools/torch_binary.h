@@ -1,6 +1,6 @@
 // `d3vo` is built without libtorch, so that the commands that do not need it (synth, vo with the
-// stand-in depth, eval-odom, info, demo) start in about 0.2 s instead of 0.8 s of CPU. What needs
-// libtorch (train, export, infer, eval-depth, vo with a model, --device other than cpu) runs in
+// stand-in depth, eval-odom, info) start in about 0.2 s instead of 0.8 s of CPU. What needs
+// libtorch (train, export, infer, eval-depth, demo, vo with a model, --device other than cpu) runs in
 // d3vo-torch, built beside it: `d3vo` replaces itself with it (exec) on the same command line, so
 // messages, outputs and exit codes are those of one d3vo.
 #pragma once

@@ -117,9 +117,12 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
     run.seed = flags.seed;
   }
   if (!train_flags.loss.empty()) {
+    // A preset switches the terms on and off; the weights and the rest come from the defaults, the
+    // --config file and --set (so that `--config configs/train_kitti.json --loss baseline` keeps the
+    // file's smoothness).
     const Json preset = OptionsToJson(LossOptions::Preset(train_flags.loss));  // Outlives the loop.
-    for (const auto& [key, value] : preset.items()) {
-      overrides.push_back(Override("train.loss." + key, value));
+    for (const char* key : LossOptions::PresetSwitches()) {
+      overrides.push_back(Override(std::string("train.loss.") + key, preset.at(key)));
     }
   }
   overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
@@ -143,7 +146,14 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   return 0;
 }
 
-int RunExport(const CommonFlags& flags, const std::string& checkpoint) {
+struct ExportFlags {
+  std::string checkpoint;
+  std::string weights = "float32";
+  std::string about;  // A JSON file stored as the metadata's "about".
+};
+
+int RunExport(const CommonFlags& flags, const ExportFlags& export_flags) {
+  const std::string& checkpoint = export_flags.checkpoint;
   RefuseUnusedFlags(flags, "export", false, false);
   ResolveCommandOptions<NoOptions>(flags);
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo export needs --out MODEL.d3vo");
@@ -152,12 +162,20 @@ int RunExport(const CommonFlags& flags, const std::string& checkpoint) {
                 "--out " << flags.out << " is a folder; name the model file");
   D3VO_CHECK_AS(IoError, flags.force || !fs::exists(flags.out, ec),
                 "--out " << flags.out << " exists; pass --force to replace it");
+  ExportOptions export_options;
+  export_options.weights = export_flags.weights;
+  if (!export_flags.about.empty()) {
+    export_options.about = LoadJsonFile(export_flags.about);
+    D3VO_CHECK_AS(DataError, export_options.about.is_object(),
+                  "--about " << export_flags.about << ": expected a JSON object ({...})");
+  }
   const fs::path parent = fs::path(flags.out).parent_path();
   if (!parent.empty()) CreateDirectories(parent.string());
-  const Json metadata = ExportModel(checkpoint, flags.out);
+  const Json metadata = ExportModel(checkpoint, flags.out, export_options);
   std::cout << "export: wrote " << flags.out << " (" << metadata["input_size"][0] << "x" << metadata["input_size"][1]
             << ", depth " << metadata["depth_range"][0] << ".." << metadata["depth_range"][1] << " m, baseline "
-            << metadata["baseline"] << " m, " << metadata["trained_steps"] << " steps)\n";
+            << metadata["baseline"] << " m, " << metadata["trained_steps"] << " steps, " << export_flags.weights
+            << " weights)\n";
   return 0;
 }
 
@@ -179,14 +197,20 @@ Command TrainCommand() {
 }
 
 Command ExportCommand() {
-  auto checkpoint = std::make_shared<std::string>();
+  auto export_flags = std::make_shared<ExportFlags>();
   Command command;
   command.name = "export";
   command.summary = kExportSummary;
-  command.add_flags = [checkpoint](CLI::App* app) {
-    app->add_option("checkpoint", *checkpoint, "A training run folder or its checkpoint.pt")->required();
+  command.add_flags = [export_flags](CLI::App* app) {
+    app->add_option("checkpoint", export_flags->checkpoint, "A training run folder or its checkpoint.pt")->required();
+    app->add_option("--weights", export_flags->weights,
+                    "Stored precision: float32 (as trained) or float16 (half the file; loaded as float32)")
+        ->check(CLI::IsMember({"float32", "float16"}));
+    app->add_option("--about", export_flags->about,
+                    "A JSON file (an object) stored in the model's metadata as \"about\": how its data was made, "
+                    "what it measured");
   };
-  command.run = [checkpoint](const CommonFlags& flags) { return RunExport(flags, *checkpoint); };
+  command.run = [export_flags](const CommonFlags& flags) { return RunExport(flags, *export_flags); };
   return command;
 }
 

@@ -44,10 +44,10 @@ struct VoCommandOptions {
   // The networks get the dataset's images in RGB as stored (colour, as in training and `d3vo
   // infer`); false: the grey image in three channels (only to measure what colour is worth).
   bool model_colour = true;
-  OracleOptions oracle;                   // For depth = oracle (vo/oracle_predictor.h).
-  std::string on_bad_frame = "stop";      // stop | skip: an unreadable frame ends the run or is skipped.
-  int first_frame = 0;                    // First frame to process.
-  int max_frames = 0;                     // 0: all.
+  OracleOptions oracle;               // For depth = oracle (vo/oracle_predictor.h).
+  std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
+  int first_frame = 0;                // First frame to process.
+  int max_frames = 0;                 // 0: all.
   // 0: frames as fast as the VO takes them; r > 0: each frame is handed over no earlier than its
   // timestamp (from the first frame's) divided by r, as a live camera would deliver it (1: its own
   // rate), and its latency from that moment is reported.
@@ -307,19 +307,26 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   std::unique_ptr<Predictor> predictor;
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
   std::string depth = options.depth;
-  if (depth == "auto") depth = !options.model.empty() ? "model" : gt ? "ground-truth" : "stereo";
+  // "auto": a model when one is named or when a D3VO term needs the network's outputs (right depth,
+  // uncertainty, pose: the default model then), else the renderer's exact depth, else stereo.
+  const VoOptions& v = options.vo;
+  const bool network_terms = v.window.virtual_stereo_weight > 0 || v.window.uncertainty_alpha > 0 ||
+                             v.tracker.uncertainty_alpha > 0 || v.tracker.pose_prior_weight > 0 ||
+                             v.window.pose_factor_weight > 0 || v.pose_hypothesis;
+  if (depth == "auto") depth = !options.model.empty() || network_terms ? "model" : gt ? "ground-truth" : "stereo";
   D3VO_CHECK_AS(ConfigError, depth == "model" || !flags.threads_given,
                 "--threads has no effect on `d3vo vo` without a model (it sets the networks' threads; "
                 "vo.threading splits the VO itself)");
 #ifndef D3VO_LITE
   std::unique_ptr<DepthModel> model;
 #endif
+  std::string model_path;  // The model file the depth comes from ("" for the other sources).
   if (depth == "model") {
 #ifdef D3VO_LITE
     RunInTorchBinary();  // The network runs in the libtorch binary: the same command line there.
 #else
-    D3VO_CHECK_AS(ConfigError, !options.model.empty(), "depth = model needs --model MODEL.d3vo");
-    model = std::make_unique<DepthModel>(options.model, flags.device);
+    model_path = options.model.empty() ? DefaultModel("vo") : options.model;
+    model = std::make_unique<DepthModel>(model_path, flags.device);
     if (!options.model_input_size.empty()) {
       model->SetInputSize(options.model_input_size[0], options.model_input_size[1]);
     }
@@ -361,11 +368,11 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << ", depth from " << depth << "; D3VO terms: virtual stereo "
                  << (options.vo.window.virtual_stereo_weight > 0 ? "on" : "off") << ", uncertainty weights "
                  << (options.vo.window.uncertainty_alpha > 0 || options.vo.tracker.uncertainty_alpha > 0 ? "on" : "off")
-                 << ", pose prior / factors "
-                 << (options.vo.tracker.pose_prior_weight > 0 ? "on" : "off") << " / "
+                 << ", pose prior / factors " << (options.vo.tracker.pose_prior_weight > 0 ? "on" : "off") << " / "
                  << (options.vo.window.pose_factor_weight > 0 ? "on" : "off")
                  << (options.vo.pose_hypothesis ? ", predicted pose first" : "")
-                 << (mode.empty() ? "" : " (--mode " + mode + ")") << (colour ? "; the networks get the images in RGB as stored" : "");
+                 << (mode.empty() ? "" : " (--mode " + mode + ")")
+                 << (colour ? "; the networks get the images in RGB as stored" : "");
 
   // Poses and statistics are appended as frames finish (whole lines), so an interrupted or killed run
   // leaves a valid prefix; at the end (also after an error or a signal) the poses are rewritten with
@@ -474,7 +481,40 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << " ms/frame backend; per frame " << Percentile(frame_ms, 0.5) << " ms median, "
                  << Percentile(frame_ms, 0.95) << " ms 95th percentile; " << cloud.size() << " points; wrote "
                  << (out / "poses.txt").string();
-  D3VO_LOG(Info) << "vo: D3VO's terms: " << vo.Usage().Summary(options.vo);
+  const TermUsage usage = vo.Usage();
+  D3VO_LOG(Info) << "vo: D3VO's terms: " << usage.Summary(options.vo);
+  {
+    // The run in one record (what `d3vo demo` and `d3vo report` read).
+    const double per = 1.0 / static_cast<double>(std::max<size_t>(n, 1));
+    const Json summary{{"dataset", data->root()},
+                       {"layout", data->layout()},
+                       {"frames", n},
+                       {"keyframes", keyframes},
+                       {"lost", lost},
+                       {"skipped", skipped},
+                       {"interrupted", stopped_at < last},
+                       {"depth", depth},
+                       {"model", model_path},
+                       {"mode", mode},
+                       {"points", cloud.size()},
+                       {"ms_per_frame",
+                        {{"tracking", ms_tracking * per},
+                         {"pose_prediction", ms_pose * per},
+                         {"epipolar_search", ms_trace * per},
+                         {"keyframe_prediction", ms_predict * per},
+                         {"backend", ms_backend * per},
+                         {"median", Percentile(frame_ms, 0.5)},
+                         {"p95", Percentile(frame_ms, 0.95)}}},
+                       {"terms",
+                        {{"virtual_stereo_keyframes", usage.virtual_stereo_keyframes},
+                         {"virtual_stereo_points", usage.virtual_stereo_points},
+                         {"uncertainty_points", usage.uncertainty_points},
+                         {"uncertainty_tracked_frames", usage.uncertainty_tracked_frames},
+                         {"pose_prior_frames", usage.pose_prior_frames},
+                         {"pose_factor_keyframes", usage.pose_factor_keyframes},
+                         {"pose_hypothesis_frames", usage.pose_hypothesis_frames}}}};
+    WriteFileAtomically((out / "summary.json").string(), DumpJson(summary, 2) + "\n");
+  }
   if (options.playback_rate > 0 && !latency_ms.empty()) {
     // A live camera's view: from the moment each frame was due to its pose.
     const double span = n > 1 ? data->Timestamp(processed.back()) - data->Timestamp(processed.front()) : 0.0;

@@ -16,11 +16,15 @@ struct LossOptions {
   bool uncertainty = true;    // L = r / Sigma + log Sigma (else the plain min reprojection error).
   bool right_depth = true;    // Synthesize I_t^s from I_t with D_t^s and compare it with I_t^s.
   double ssim_weight = 0.85;  // alpha in r = alpha/2 (1 - SSIM) + (1 - alpha) |I - I'|_1.
-  double smoothness = 1e-3;   // lambda of the edge-aware smoothness at scale 0 (halved per scale).
+  // lambda of the edge-aware smoothness at scale 0 (halved per scale). 1e-2, not the supplementary's
+  // 1e-3: with the uncertainty term the photometric gradient is scaled by 1/Sigma (about 20-50), so
+  // 1e-3 counts for far less than in a plain loss; 1e-2 measured better with lr 3e-4 (README,
+  // "Training"; configs/train_kitti.json keeps the paper's 1e-3).
+  double smoothness = 1e-2;
   // lambda of the second-order edge-aware smoothness (|d_xx|, |d_yy|; zero on any plane, whose
   // disparity is affine in the pixel coordinates), at scale 0, halved per scale; 0: off.
   double smoothness2 = 0.0;
-  double ab_weight = 1e-2;    // beta of L_ab = sum (a - 1)^2 + b^2.
+  double ab_weight = 1e-2;  // beta of L_ab = sum (a - 1)^2 + b^2.
   // Where beta L_ab enters: "regularizer" (the supplementary's L_total = 1/s sum_s (L_self^s +
   // lambda^s (L_smooth^s + beta L_ab)): beta L_ab times the mean of the scales' smoothness weights
   // lambda / 2^s, 4.7e-6 with lambda 1e-3 and beta 1e-2) or "total" (beta L_ab added to the total
@@ -42,7 +46,9 @@ struct LossOptions {
   // Each scale's disparity upsampled to the input size and the loss computed there (Monodepth2's
   // way); false: each scale's loss at its own resolution, on area-averaged images with the
   // intrinsics scaled (Monodepth's way; a coarse scale sees disparity errors of several pixels).
-  bool full_resolution_scales = true;
+  // Own resolution is the default: it measured better on the renderer in the same hour
+  // (docs/training_loss.md); configs/train_kitti.json sets the paper's full-resolution way.
+  bool full_resolution_scales = false;
   // The target's SSIM statistics once per batch and the fused photometric error (false: the plain
   // tensor-operation way, per source and scale; the same value).
   bool shared_target_statistics = true;
@@ -75,6 +81,8 @@ struct LossOptions {
   // brightness and L_ab), "uncer" (+ uncertainty), "full" (all: + right-depth term). Throws ConfigError.
   static LossOptions Preset(const std::string& name);
   static std::vector<std::string> PresetNames() { return {"baseline", "ab", "uncer", "full"}; }
+  // The keys a preset sets (`d3vo train --loss NAME`); the weights stay as configured.
+  static std::vector<const char*> PresetSwitches() { return {"automask", "affine", "uncertainty", "right_depth"}; }
   // The switches of the loss as JSON ({"automask": true, ...}): recorded in the model file.
   Json Terms() const;
 };
@@ -102,7 +110,7 @@ struct TrainOptions {
   int batch_size = 4;           // Samples per step.
   int epochs = 20;              // Passes over the training frames (when steps is 0).
   long steps = 0;               // Total steps (0: epochs x steps per epoch).
-  double learning_rate = 1e-4;  // Adam's step size ...
+  double learning_rate = 3e-4;  // Adam's step size (the paper's 1e-4: configs/train_kitti.json) ...
   double lr_drop_at = 0.75;     // ... divided by 10 after this fraction of the steps.
   std::string encoder_weights;  // A torchvision ResNet-18 state dict (scripts/export_torchvision_resnet18.py).
   long checkpoint_every = 500;  // Steps between checkpoints (also at the end of each epoch and of the run).

@@ -119,9 +119,12 @@ StepResult Forward(DepthNet& depth_net, PoseNet& pose_net, const LossOptions& op
 }
 
 Json TermsJson(const LossTerms& t) {
-  return Json{{"total", t.total.item<double>()}, {"photometric", t.photometric},
-              {"reprojection", t.reprojection},  {"right", t.right},
-              {"smoothness", t.smoothness},      {"ab", t.ab},
+  return Json{{"total", t.total.item<double>()},
+              {"photometric", t.photometric},
+              {"reprojection", t.reprojection},
+              {"right", t.right},
+              {"smoothness", t.smoothness},
+              {"ab", t.ab},
               {"automasked", t.automasked},
               {"pose", t.pose},
               {"wins", Json{{"prev", t.source_wins[0]}, {"next", t.source_wins[1]}, {"stereo", t.source_wins[2]}}}};
@@ -456,7 +459,51 @@ CheckpointInfo ReadCheckpointInfo(const std::string& path_or_run) {
   return InfoFromArchive(archive, path);
 }
 
-Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_path) {
+namespace {
+// A module's parameters and buffers in the layout torch::nn::Module::save writes (one archive per
+// child), floating-point tensors converted to `dtype`.
+void SaveModule(const torch::nn::Module& module, at::ScalarType dtype, torch::serialize::OutputArchive& archive) {
+  const auto stored = [&](const at::Tensor& t) { return t.is_floating_point() ? t.detach().to(dtype) : t.detach(); };
+  for (const auto& p : module.named_parameters(/*recurse=*/false)) archive.write(p.key(), stored(p.value()));
+  for (const auto& b : module.named_buffers(/*recurse=*/false)) archive.write(b.key(), stored(b.value()), true);
+  for (const auto& c : module.named_children()) {
+    torch::serialize::OutputArchive child;
+    SaveModule(*c.value(), dtype, child);
+    archive.write(c.key(), child);
+  }
+}
+
+// The inverse for any stored floating-point type: each tensor is copied into the module's own (so a
+// float16 file loads into float32 networks). Throws c10::Error for a missing entry, DataError (naming
+// the entry) for a shape that does not fit.
+void LoadModule(torch::nn::Module& module, torch::serialize::InputArchive& archive, const std::string& path,
+                const std::string& prefix = "") {
+  at::NoGradGuard no_grad;
+  const auto load = [&](const std::string& key, at::Tensor& into, bool buffer) {
+    at::Tensor stored;
+    archive.read(key, stored, buffer);
+    D3VO_CHECK_AS(DataError, stored.sizes() == into.sizes() && stored.is_floating_point() == into.is_floating_point(),
+                  path << ": weight " << prefix << key << " is " << stored.sizes() << " " << stored.scalar_type()
+                       << "; the network has " << into.sizes() << " " << into.scalar_type());
+    into.copy_(stored);
+  };
+  for (auto& p : module.named_parameters(/*recurse=*/false)) load(p.key(), p.value(), false);
+  for (auto& b : module.named_buffers(/*recurse=*/false)) load(b.key(), b.value(), true);
+  for (auto& c : module.named_children()) {
+    torch::serialize::InputArchive child;
+    archive.read(c.key(), child);
+    LoadModule(*c.value(), child, path, prefix + c.key() + ".");
+  }
+}
+}  // namespace
+
+Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_path,
+                 const ExportOptions& export_options) {
+  const std::string& weights = export_options.weights;
+  D3VO_CHECK_AS(ConfigError, weights == "float32" || weights == "float16",
+                "model weights '" << weights << "': expected float32 or float16");
+  D3VO_CHECK_AS(ConfigError, export_options.about.is_null() || export_options.about.is_object(),
+                "the model's \"about\" record must be a JSON object, not " << export_options.about.type_name());
   const std::string path = CheckpointPath(checkpoint_or_run);
   torch::serialize::InputArchive archive = OpenArchive(path, "checkpoint");
   const CheckpointInfo info = InfoFromArchive(archive, path);
@@ -473,25 +520,28 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
     D3VO_THROW(DataError, path << ": the networks do not match this version of d3vo: "
                                << std::string(e.what_without_backtrace()).substr(0, 200));
   }
-  const Json metadata{{"format", kModelFormat},
-                      {"format_version", kModelFormatVersion},
-                      {"d3vo_version", D3VO_VERSION},
-                      {"input_size", {o.data.width, o.data.height}},
-                      {"depth_range", {o.loss.min_depth, o.loss.max_depth}},
-                      {"baseline", info.dataset.value("baseline", 0.0)},
-                      {"training_camera", info.dataset.value("camera", Json::object())},
-                      {"training_image_size", info.dataset.value("image_size", Json::array())},
-                      {"normalization", {{"mean", kImageMean}, {"std", kImageStd}, {"input", "RGB in [0, 1]"}}},
-                      {"outputs", {"left disparity", "right disparity", "uncertainty"}},
-                      {"loss_terms", o.loss.Terms()},
-                      {"pose_output_scale",
-                       {{"rotation", o.posenet.rotation_scale}, {"translation", o.posenet.translation_scale}}},
-                      {"trained_steps", info.step},
-                      {"training_data", info.dataset.value("root", info.data)},
-                      {"seed", info.seed}};
+  Json metadata{
+      {"format", kModelFormat},
+      {"format_version", kModelFormatVersion},
+      {"d3vo_version", D3VO_VERSION},
+      {"input_size", {o.data.width, o.data.height}},
+      {"depth_range", {o.loss.min_depth, o.loss.max_depth}},
+      {"baseline", info.dataset.value("baseline", 0.0)},
+      {"training_camera", info.dataset.value("camera", Json::object())},
+      {"training_image_size", info.dataset.value("image_size", Json::array())},
+      {"normalization", {{"mean", kImageMean}, {"std", kImageStd}, {"input", "RGB in [0, 1]"}}},
+      {"outputs", {"left disparity", "right disparity", "uncertainty"}},
+      {"loss_terms", o.loss.Terms()},
+      {"pose_output_scale", {{"rotation", o.posenet.rotation_scale}, {"translation", o.posenet.translation_scale}}},
+      {"trained_steps", info.step},
+      {"training_data", info.dataset.value("root", info.data)},
+      {"seed", info.seed},
+      {"weights", weights}};
+  if (export_options.about.is_object()) metadata["about"] = export_options.about;
   torch::serialize::OutputArchive out, depth_out, pose_out;
-  depth_net->save(depth_out);
-  pose_net->save(pose_out);
+  const at::ScalarType dtype = weights == "float16" ? at::kHalf : at::kFloat;
+  SaveModule(*depth_net, dtype, depth_out);
+  SaveModule(*pose_net, dtype, pose_out);
   out.write("depth_net", depth_out);
   out.write("pose_net", pose_out);
   out.write("metadata", c10::IValue(DumpJson(metadata)));
@@ -547,8 +597,8 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
     torch::serialize::InputArchive depth, pose;
     archive.read("depth_net", depth);
     archive.read("pose_net", pose);
-    model.depth_net->load(depth);
-    model.pose_net->load(pose);
+    LoadModule(*model.depth_net, depth, path);
+    LoadModule(*model.pose_net, pose, path);
   } catch (const c10::Error& e) {
     D3VO_THROW(DataError, path << ": the weights do not fit this version's networks: "
                                << std::string(e.what_without_backtrace()).substr(0, 200));

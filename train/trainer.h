@@ -49,8 +49,17 @@ CheckpointInfo ReadCheckpointInfo(const std::string& path);
 
 // Writes the model file: DepthNet and PoseNet weights and a JSON metadata record (format version,
 // input size, depth range, baseline, normalization, the loss terms trained, steps). `checkpoint` is
-// a checkpoint.pt or a run folder holding one. Throws IoError (unreadable, truncated, foreign file).
-Json ExportModel(const std::string& checkpoint, const std::string& model_path);
+// a checkpoint.pt or a run folder holding one. Throws IoError (unreadable, truncated, foreign file)
+// and ConfigError for a bad ExportOptions.
+struct ExportOptions {
+  // "float32" stores the weights as trained, "float16" in half precision (half the file; the
+  // networks still run in float32 after loading; the metadata's "weights" says which).
+  std::string weights = "float32";
+  // A JSON object stored as the metadata's "about" (how the data was made, what the model measured).
+  Json about;
+};
+Json ExportModel(const std::string& checkpoint, const std::string& model_path,
+                 const ExportOptions& export_options = {});
 
 // The metadata of a model file. Throws IoError for a truncated or foreign file and DataError for
 // an unsupported format version.

@@ -4,6 +4,7 @@
 #include <signal.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include "common/config.h"
@@ -221,10 +222,12 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
     const char* name;
     bool vs, du, dp;
   };
-  for (const Mode& m : {Mode{"dso", false, false, false}, Mode{"dd", true, false, false}, Mode{"dd+dp", true, false, true},
-                        Mode{"dd+du", true, true, false}, Mode{"full", true, true, true}}) {
+  for (const Mode& m :
+       {Mode{"dso", false, false, false}, Mode{"dd", true, false, false}, Mode{"dd+dp", true, false, true},
+        Mode{"dd+du", true, true, false}, Mode{"full", true, true, true}}) {
     const std::string out = dir.File(std::string("mode_") + m.name);
-    const RunResult r = RunD3vo("vo " + seq + " --mode " + m.name + " --set depth=oracle --set max_frames=2 --out " + out);
+    const RunResult r =
+        RunD3vo("vo " + seq + " --mode " + m.name + " --set depth=oracle --set max_frames=2 --out " + out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_EQ(r.output.find("virtual stereo on 1 of 1 keyframes") != std::string::npos, m.vs) << r.output;
     EXPECT_EQ(r.output.find("pose prior on 1 of 2 frames") != std::string::npos, m.dp) << r.output;
@@ -239,8 +242,10 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
     EXPECT_EQ(vo["tracker"]["pose_prior_weight"].get<double>() > 0, m.dp) << m.name;
     EXPECT_EQ(vo["window"]["pose_factor_weight"].get<double>() > 0, m.dp) << m.name;
   }
-  const RunResult changed = RunD3vo("vo " + seq + " --mode full --set depth=oracle --set vo.window.virtual_stereo_weight=3 "
-                                    "--set max_frames=2 --out " + dir.File("mode_changed"));
+  const RunResult changed = RunD3vo("vo " + seq +
+                                    " --mode full --set depth=oracle --set vo.window.virtual_stereo_weight=3 "
+                                    "--set max_frames=2 --out " +
+                                    dir.File("mode_changed"));
   ASSERT_EQ(changed.exit_code, 0) << changed.output;
   EXPECT_EQ(LoadJsonFile(dir.File("mode_changed/config.json"))["vo"]["window"]["virtual_stereo_weight"], 3.0);
   const RunResult unknown = RunD3vo("vo " + seq + " --mode d3vo --out " + dir.File("mode_unknown"));
@@ -260,16 +265,31 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
   // A term the depth source cannot feed is refused before anything is written: the renderer's
   // exact depth has no right-image depth and no uncertainty.
   for (const std::string mode : {"dd", "dd+du", "full"}) {
-    const RunResult refused = RunD3vo("vo " + seq + " --mode " + mode + " --out " + dir.File("refused_" + mode));
+    const RunResult refused =
+        RunD3vo("vo " + seq + " --mode " + mode + " --set depth=ground-truth --out " + dir.File("refused_" + mode));
     EXPECT_EQ(refused.exit_code, 2) << refused.output;
-    EXPECT_NE(refused.output.find("virtual stereo (Dd) (vo.window.virtual_stereo_weight) needs a right-image depth"), std::string::npos) << refused.output;
+    EXPECT_NE(refused.output.find("virtual stereo (Dd) (vo.window.virtual_stereo_weight) needs a right-image depth"),
+              std::string::npos)
+        << refused.output;
     EXPECT_NE(refused.output.find("ground-truth depth"), std::string::npos) << refused.output;
     EXPECT_FALSE(fs::exists(dir.File("refused_" + mode))) << mode;
   }
-  const RunResult du_only = RunD3vo("vo " + seq + " --set vo.window.uncertainty_alpha=0.1 --out " + dir.File("du_only"));
+  const RunResult du_only = RunD3vo(
+      "vo " + seq + " --set vo.window.uncertainty_alpha=0.1 --set depth=ground-truth --out " + dir.File("du_only"));
   EXPECT_EQ(du_only.exit_code, 2) << du_only.output;
-  EXPECT_NE(du_only.output.find("uncertainty weighting (Du) (vo.window.uncertainty_alpha) needs an uncertainty map"), std::string::npos)
+  EXPECT_NE(du_only.output.find("uncertainty weighting (Du) (vo.window.uncertainty_alpha) needs an uncertainty map"),
+            std::string::npos)
       << du_only.output;
+  // Without a depth source named, a mode whose terms need the network takes the default model (here
+  // one that is not there: named, with how to give one, nothing written).
+  setenv("D3VO_MODEL", dir.File("no_such_model.d3vo").c_str(), 1);
+  const RunResult no_default = RunD3vo("vo " + seq + " --mode full --out " + dir.File("no_default"));
+  unsetenv("D3VO_MODEL");
+  EXPECT_EQ(no_default.exit_code, 3) << no_default.output;
+  EXPECT_NE(no_default.output.find("no --model given and the default model " + dir.File("no_such_model.d3vo")),
+            std::string::npos)
+      << no_default.output;
+  EXPECT_FALSE(fs::exists(dir.File("no_default")));
   // No ground truth and no right image: nothing gives the points a depth.
   fs::remove_all(seq + "/ground_truth");
   for (const auto& e : fs::directory_iterator(seq + "/image_3")) fs::remove(e.path());

@@ -5,9 +5,12 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <iomanip>
 #include <map>
+#include <sstream>
 
 #include "common/config.h"
 #include "common/dataset.h"
@@ -67,22 +70,68 @@ TEST(Cli, CommandsNotBuiltSaySoAndFail) {
   }
 }
 
-TEST(Cli, DemoRendersTheSyntheticDefaultAndCanRunAgain) {
+// The demo with the default model on a short drive: every step, the summary's numbers equal the
+// JSON files' (summary.json and each step's own), an interrupted demo continues after its last
+// finished step, a finished one only prints its summary again, and other settings need --force.
+TEST(Cli, DemoMeasuresTheDefaultModelAndContinuesAfterAnInterruption) {
   testing::TempDir dir;
-  for (int run = 0; run < 2; ++run) {
-    if (run == 1) {  // A non-empty --out needs --force, as for every command.
-      const RunResult refused = RunD3vo("demo --frames 6 --out " + dir.File("demo"));
-      EXPECT_EQ(refused.exit_code, 3) << refused.output;
-      EXPECT_NE(refused.output.find("--force"), std::string::npos) << refused.output;
-    }
-    const RunResult result = RunD3vo("demo --frames 6 --out " + dir.File("demo") + (run ? " --force" : ""));
-    EXPECT_EQ(result.exit_code, 0) << result.output;
-    EXPECT_NE(result.output.find("step 3 of 3"), std::string::npos) << result.output;
-    EXPECT_NE(result.output.find("ATE (SE3 alignment"), std::string::npos) << result.output;
+  const std::string out = dir.File("demo");
+  const std::string args = "demo --frames 40 --out " + out;
+  {  // Interrupted in the first VO run: the render and the depth evaluation are done by then.
+    testing::BackgroundD3vo first(args, dir.File("first.log"));
+    ASSERT_TRUE(first.WaitUntil([&] { return fs::exists(out + "/vo_full/config.json"); }, 300))
+        << ReadTextFile(dir.File("first.log"));
+    first.Signal(SIGINT);
+    const RunResult stopped = first.Wait();
+    EXPECT_EQ(stopped.exit_code, 130) << stopped.output;
+    EXPECT_NE(stopped.output.find("continues from there"), std::string::npos) << stopped.output;
   }
-  EXPECT_TRUE(fs::exists(dir.File("demo/data/2020_06_16/2020_06_16_drive_0001_sync/image_02/data/0000000005.png")));
-  EXPECT_TRUE(fs::exists(dir.File("demo/data/manifest.json")));
-  EXPECT_EQ(CountLinesIn(dir.File("demo/vo/poses.txt")), 6u);
+  const Json partial = LoadJsonFile(out + "/demo.json");
+  EXPECT_TRUE(partial["done"].contains("render"));
+  EXPECT_TRUE(partial["done"].contains("depth"));
+  EXPECT_FALSE(partial["done"].contains("vo_full"));
+  const RunResult resumed = RunD3vo(args);
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("step 1 of 5: render the test drive"), std::string::npos) << resumed.output;
+  EXPECT_NE(resumed.output.find("(done earlier)"), std::string::npos) << resumed.output;
+  EXPECT_EQ(resumed.output.find("synth ["), std::string::npos) << "rendered again:\n" << resumed.output;
+  EXPECT_NE(resumed.output.find("vo ["), std::string::npos) << resumed.output;
+  // The summary's numbers are the files'.
+  const Json summary = LoadJsonFile(out + "/summary.json");
+  const Json& model = summary["models"][0];
+  EXPECT_NE(model["model"].get<std::string>().find("d3vo_road.d3vo"), std::string::npos);
+  const Json depth = LoadJsonFile(out + "/depth/metrics.json");
+  EXPECT_EQ(model["depth"]["abs_rel"], depth["metrics"]["abs_rel"]);
+  std::ostringstream abs_rel;
+  abs_rel << std::fixed << std::setprecision(3) << depth["metrics"]["abs_rel"].get<double>();
+  EXPECT_NE(resumed.output.find("abs_rel " + abs_rel.str()), std::string::npos) << resumed.output;
+  for (const char* mode : {"full", "dd", "dso"}) {
+    const Json odom = LoadJsonFile(out + "/eval_" + std::string(mode) + "/metrics.json")["sequences"][0];
+    EXPECT_EQ(model["vo"][mode]["ate_se3_m"], odom["ate_m"]["se3"]["rmse"]) << mode;
+    EXPECT_EQ(model["vo"][mode]["frames"], 40) << mode;
+    EXPECT_EQ(CountLinesIn(out + "/vo_" + std::string(mode) + "/poses.txt"), 40u) << mode;
+    std::ostringstream ate;
+    ate << std::fixed << std::setprecision(2) << odom["ate_m"]["se3"]["rmse"].get<double>();
+    EXPECT_NE(resumed.output.find("| " + std::string(mode) + " | "), std::string::npos) << resumed.output;
+    EXPECT_NE(resumed.output.find(ate.str() + " m"), std::string::npos) << mode << resumed.output;
+  }
+  EXPECT_EQ(LoadJsonFile(out + "/vo_dd/summary.json")["depth"], "model");
+  EXPECT_GT(LoadJsonFile(out + "/vo_full/summary.json")["terms"]["virtual_stereo_points"].get<long>(), 0);
+  // Done: running it again only prints the summary.
+  const RunResult again = RunD3vo(args);
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_EQ(again.output.find("vo ["), std::string::npos) << again.output;
+  EXPECT_EQ(LoadJsonFile(out + "/summary.json"), summary);
+  // Other settings in the same folder: refused (nothing lost), or started over with --force.
+  const RunResult other = RunD3vo("demo --frames 30 --out " + out);
+  EXPECT_EQ(other.exit_code, 2) << other.output;
+  EXPECT_NE(other.output.find("--force"), std::string::npos) << other.output;
+  EXPECT_TRUE(fs::exists(out + "/vo_full/poses.txt"));
+  fs::create_directories(dir.File("busy"));
+  dir.Write("busy/file.txt", "mine");
+  const RunResult busy = RunD3vo("demo --frames 30 --out " + dir.File("busy"));
+  EXPECT_EQ(busy.exit_code, 3) << busy.output;
+  EXPECT_TRUE(fs::exists(dir.File("busy/file.txt")));
 }
 
 TEST(Cli, InfoDescribesTheRealSampleAndRecordsItsConfig) {
@@ -227,7 +276,7 @@ TEST(Cli, TheLibtorchCommandsRunInD3voTorch) {
   EXPECT_NE(libraries.find("libopencv_core"), std::string::npos) << libraries;  // ldd did run.
   EXPECT_EQ(libraries.find("libtorch"), std::string::npos) << "d3vo links libtorch:\n" << libraries;
   // Each libtorch command answers with its own help (d3vo-torch's).
-  for (const std::string command : {"train", "export", "infer", "eval-depth"}) {
+  for (const std::string command : {"train", "export", "infer", "eval-depth", "demo"}) {
     const RunResult help = RunD3vo(command + " --help");
     EXPECT_EQ(help.exit_code, 0) << command << ": " << help.output;
     EXPECT_NE(help.output.find("Usage: d3vo " + command), std::string::npos) << help.output;
@@ -576,6 +625,17 @@ TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   EXPECT_NE(exported.output.find("128x64"), std::string::npos) << exported.output;
   EXPECT_EQ(RunD3vo("export " + dir.File("run") + " --out " + dir.File("m.d3vo")).exit_code, 3);  // Needs --force.
   EXPECT_EQ(RunD3vo("export " + dir.File("run") + " --out " + dir.File("m.d3vo") + " --force").exit_code, 0);
+  // Half-precision weights and an "about" record.
+  const RunResult half = RunD3vo("export " + dir.File("run") + " --out " + dir.File("h.d3vo") +
+                                 " --weights float16 --about " + dir.Write("about.json", R"({"data": "8 frames"})"));
+  ASSERT_EQ(half.exit_code, 0) << half.output;
+  EXPECT_NE(half.output.find("float16 weights"), std::string::npos) << half.output;
+  EXPECT_LT(fs::file_size(dir.File("h.d3vo")), 0.55 * fs::file_size(dir.File("m.d3vo")));
+  const RunResult not_object = RunD3vo("export " + dir.File("run") + " --out " + dir.File("h2.d3vo") + " --about " +
+                                       dir.Write("list.json", "[1, 2]"));
+  EXPECT_EQ(not_object.exit_code, 3) << not_object.output;
+  EXPECT_NE(not_object.output.find("list.json"), std::string::npos) << not_object.output;
+  EXPECT_FALSE(fs::exists(dir.File("h2.d3vo")));
   const RunResult foreign = RunD3vo("export " + dir.Write("foreign.pt", "hello") + " --out " + dir.File("f.d3vo"));
   EXPECT_EQ(foreign.exit_code, 3) << foreign.output;
   EXPECT_NE(foreign.output.find("foreign.pt"), std::string::npos) << foreign.output;
@@ -591,6 +651,72 @@ TEST(CliTrain, TrainsExportsAndRefusesBadInput) {
   EXPECT_EQ(RunD3vo("train " + dir.File("data") + " --loss mono --out " + dir.File("x")).exit_code, 2);
   const RunResult no_data = RunD3vo("train " + dir.File("nothing") + " --out " + dir.File("y"));
   EXPECT_EQ(no_data.exit_code, 3) << no_data.output;
+}
+
+// Each training preset (configs/train_*.json) is a valid --config; a --loss preset switches the terms
+// and keeps the file's weights; the defaults are configs/train_synth.json's recipe.
+TEST(CliTrain, EveryTrainingPresetLoadsAndTheLossPresetKeepsItsWeights) {
+  testing::TempDir dir;
+  ASSERT_EQ(RunD3vo("synth --frames 6 --set width=160 --set height=96 --set velodyne=false --out " + dir.File("data"))
+                .exit_code,
+            0);
+  const std::string tiny =
+      " --set train.data.width=128 --set train.data.height=64 --set train.batch_size=1 --set train.steps=1"
+      " --set train.epochs=1 --set train.val_frames=0";
+  int presets = 0;
+  for (const auto& e : fs::directory_iterator(testing::ConfigDir())) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("train_", 0) != 0 || e.path().extension() != ".json") continue;
+    ++presets;
+    const std::string out = dir.File("run_" + name);
+    const RunResult r = RunD3vo("train " + dir.File("data") + " --config " + e.path().string() + " --loss baseline" +
+                                tiny + " --out " + out);
+    ASSERT_EQ(r.exit_code, 0) << name << "\n" << r.output;
+    const Json file = LoadJsonFile(e.path().string())["train"];
+    const Json used = LoadJsonFile(out + "/config.json")["train"];
+    EXPECT_EQ(used["loss"]["uncertainty"], false) << name;  // --loss baseline
+    EXPECT_EQ(used["loss"]["right_depth"], false) << name;
+    EXPECT_EQ(used["loss"]["smoothness"], file["loss"]["smoothness"]) << name;  // The file's weight stays.
+    EXPECT_EQ(used["loss"]["full_resolution_scales"], file["loss"]["full_resolution_scales"]) << name;
+    EXPECT_EQ(used["learning_rate"], file["learning_rate"]) << name;
+  }
+  EXPECT_GE(presets, 3);
+  // The defaults: the train_synth recipe's loss and schedule.
+  const RunResult plain = RunD3vo("train " + dir.File("data") + tiny + " --out " + dir.File("plain"));
+  ASSERT_EQ(plain.exit_code, 0) << plain.output;
+  const Json synth = LoadJsonFile(testing::ConfigDir() + "/train_synth.json")["train"];
+  const Json used = LoadJsonFile(dir.File("plain/config.json"))["train"];
+  for (const char* key : {"smoothness", "full_resolution_scales", "ab_weight", "ab_placement", "scales"}) {
+    EXPECT_EQ(used["loss"][key], synth["loss"][key]) << key;
+  }
+  EXPECT_EQ(used["learning_rate"], synth["learning_rate"]);
+  EXPECT_EQ(used["lr_drop_at"], synth["lr_drop_at"]);
+  EXPECT_EQ(used["posenet"], synth["posenet"]);
+}
+
+// The repository's default model serves each command that needs a model when none is named: vo in a
+// mode whose terms need the network, infer and eval-depth.
+TEST(CliDepth, TheDefaultModelServesVoInferAndEvalDepth) {
+  testing::TempDir dir;
+  ASSERT_NO_FATAL_FAILURE(RenderTinyDrive(dir, 8));
+  const std::string seq = dir.File("data/sequences/00");
+  const RunResult vo = RunD3vo("vo " + seq + " --mode full --out " + dir.File("vo"));
+  ASSERT_EQ(vo.exit_code, 0) << vo.output;
+  EXPECT_NE(vo.output.find("no --model given: the default model"), std::string::npos) << vo.output;
+  EXPECT_NE(vo.output.find("depth from model"), std::string::npos) << vo.output;
+  EXPECT_EQ(CountLinesIn(dir.File("vo/poses.txt")), 8u);
+  // dso mode needs no network: the renderer's exact depth, as before.
+  const RunResult dso = RunD3vo("vo " + seq + " --mode dso --out " + dir.File("vo_dso"));
+  ASSERT_EQ(dso.exit_code, 0) << dso.output;
+  EXPECT_NE(dso.output.find("depth from ground-truth"), std::string::npos) << dso.output;
+  const RunResult infer = RunD3vo("infer " + seq + "/image_2/000003.png --out " + dir.File("inf"));
+  ASSERT_EQ(infer.exit_code, 0) << infer.output;
+  EXPECT_NE(infer.output.find("the default model"), std::string::npos) << infer.output;
+  EXPECT_TRUE(fs::exists(dir.File("inf/depth/000003.pfm"))) << infer.output;
+  const RunResult eval = RunD3vo("eval-depth " + seq + " --set eval_depth.frames=0:2 --out " + dir.File("ed"));
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  EXPECT_NE(eval.output.find("the default model"), std::string::npos) << eval.output;
+  EXPECT_TRUE(fs::exists(dir.File("ed/metrics.json"))) << eval.output;
 }
 
 // train -> export -> infer -> eval-depth on the synthetic KITTI raw layout: the abs_rel eval-depth

@@ -955,6 +955,34 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   for (const auto& p : loaded.depth_net->named_parameters()) {
     EXPECT_TRUE(at::equal(p.value(), wa.at(p.key()))) << p.key();
   }
+  EXPECT_EQ(metadata["weights"], "float32");
+  {  // Half precision: about half the file, each weight its float16 rounding, loaded as float32.
+    const std::string half = dir.File("half.d3vo");
+    ExportOptions as_half;
+    as_half.weights = "float16";
+    as_half.about = Json{{"data", "a tiny render"}};
+    const Json half_metadata = ExportModel(straight.out, half, as_half);
+    EXPECT_EQ(half_metadata["weights"], "float16");
+    EXPECT_EQ(ReadModelMetadata(half)["about"]["data"], "a tiny render");
+    EXPECT_LT(fs::file_size(half), 0.55 * fs::file_size(model));
+    LoadedModel from_half = LoadModel(half);
+    DepthNet float_net = loaded.depth_net;
+    for (const auto& p : from_half.depth_net->named_parameters()) {
+      EXPECT_EQ(p.value().scalar_type(), at::kFloat) << p.key();
+      EXPECT_TRUE(at::equal(p.value(), wa.at(p.key()).to(at::kHalf).to(at::kFloat))) << p.key();
+      EXPECT_FALSE(at::equal(p.value(), wa.at(p.key())) && p.value().numel() > 1000) << p.key() << " was not rounded";
+    }
+    at::NoGradGuard no_grad;
+    const at::Tensor image = at::rand({1, 3, 64, 128});
+    const at::Tensor a = float_net->forward(image).disparity[0];
+    const at::Tensor b = from_half.depth_net->forward(image).disparity[0];
+    EXPECT_LT((a - b).abs().max().item<double>(), 1e-2);
+    as_half.weights = "int8";
+    EXPECT_THROW_WITH(ExportModel(straight.out, dir.File("x.d3vo"), as_half), ConfigError, "int8");
+    as_half.weights = "float16";
+    as_half.about = Json::array({1, 2});
+    EXPECT_THROW_WITH(ExportModel(straight.out, dir.File("x.d3vo"), as_half), ConfigError, "JSON object");
+  }
   const std::string bytes = ReadTextFile(model);
   WriteFileAtomically(dir.File("truncated.d3vo"), bytes.substr(0, bytes.size() / 2));
   EXPECT_THROW_WITH(ReadModelMetadata(dir.File("truncated.d3vo")), IoError, "truncated.d3vo");
