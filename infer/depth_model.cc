@@ -17,7 +17,7 @@
 
 namespace d3vo {
 
-// The fastest of the three in build/infer/infer_bench on this kind of machine (README).
+// The fastest of the three in build/infer/infer_bench on this kind of machine (docs/results/2026-12-20-inference.md).
 constexpr InferenceMode kInferenceMode = InferenceMode::kOneDnn;
 
 struct DepthModel::State {

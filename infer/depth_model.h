@@ -46,7 +46,7 @@ class DepthModel {
   // The networks' arithmetic on the CPU: "float" (default) or "bf16" (bfloat16 activations and
   // weights, float accumulation: DepthNet 2.8x faster at 512x256 on a CPU with AMX; the road model's depth
   // moved by 0.12% per pixel on average, 0.44% at the 99th percentile, abs_rel 0.15851 -> 0.15857;
-  // README). Throws ConfigError for another name, or bf16 on a CPU without its kernels.
+  // docs/results/2026-12-20-inference.md). Throws ConfigError for another name, or bf16 on a CPU without its kernels.
   void SetPrecision(const std::string& precision);
   const std::string& precision() const;
   double baseline() const;  // Metres, of the training rig.

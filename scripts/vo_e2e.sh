@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# End-to-end VO with a trained model (README, "VO speed", "With the networks"): DepthNet per
+# End-to-end VO with a trained model (docs/results/2026-12-20-vo.md, "With the networks"): DepthNet per
 # keyframe, PoseNet per frame (`--mode full`), the mapping and the keyframe prediction on their own
 # threads (`vo.threading=split`), 2 torch threads, frames played back at the camera's own rate
 # (10 Hz on the road) as a live camera would deliver them. Renders the road drive once (kept under

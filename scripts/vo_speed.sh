@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# VO speed and accuracy on the sequences of the VO speed table (README, "VO speed"): renders them
+# VO speed and accuracy on the sequences of the VO speed table (docs/results/2026-12-20-vo.md, "VO speed"): renders them
 # once (kept under OUT/data), runs `d3vo vo` single-threaded with the exact depth on each, evaluates
 # against the ground truth and prints one table: CPU ms per frame of the whole process (user + sys),
 # the engine's own stage times per frame (tracking, epipolar trace, keyframe prediction, backend),

@@ -20,7 +20,7 @@ Command NotBuilt(const std::string& name, const std::string& summary) {
   command.run = [name](const CommonFlags& flags) -> int {
     ResolveCommandOptions<NoOptions>(flags);  // Still reject bad --config / --set input.
     D3VO_THROW(NotImplementedError, "'d3vo " << name << "' is not built yet in this version of d3vo "
-                                             << "(see the Status section of README.md)");
+                                             << "(README.md, Commands)");
   };
   return command;
 }

@@ -277,7 +277,7 @@ std::vector<std::string> VoModeOverrides(const std::string& mode) {
   D3VO_CHECK_AS(ConfigError, named || fs::path(mode).extension() == ".json",
                 "--mode '" << mode << "': expected one of " << list << ", or a mode file (.json)");
   const std::string path = named ? (fs::path(VoModeFolder()) / (mode + ".json")).string() : mode;
-  // The terms' weights each mode sets are in its file (measured on rendered drives: README, "D3VO's terms").
+  // The terms' weights each mode sets are in its file (measured on rendered drives: docs/trained_model_terms.md).
   std::error_code ec;
   D3VO_CHECK_AS(IoError, fs::is_regular_file(path, ec),
                 "--mode " << mode << ": mode file " << path << " not found"

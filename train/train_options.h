@@ -18,8 +18,8 @@ struct LossOptions {
   double ssim_weight = 0.85;  // alpha in r = alpha/2 (1 - SSIM) + (1 - alpha) |I - I'|_1.
   // lambda of the edge-aware smoothness at scale 0 (halved per scale). 1e-2, not the supplementary's
   // 1e-3: with the uncertainty term the photometric gradient is scaled by 1/Sigma (about 20-50), so
-  // 1e-3 counts for far less than in a plain loss; 1e-2 measured better with lr 3e-4 (README,
-  // "Training"; configs/train_kitti.json keeps the paper's 1e-3).
+  // 1e-3 counts for far less than in a plain loss; 1e-2 measured better with lr 3e-4
+  // (docs/results/2026-12-20-training.md; configs/train_kitti.json keeps the paper's 1e-3).
   double smoothness = 1e-2;
   // lambda of the second-order edge-aware smoothness (|d_xx|, |d_yy|; zero on any plane, whose
   // disparity is affine in the pixel coordinates), at scale 0, halved per scale; 0: off.
@@ -89,7 +89,7 @@ struct LossOptions {
 
 // PoseNet's outputs are its 1x1 head times these: axis-angle radians and translation metres per unit
 // (Monodepth2's 0.01 for both keeps the first warps near the identity). With 0.01 on the translation
-// the README's 1200-step recipe learns steps of 0.6% of the true ones; with 1.0 it learns the motion
+// configs/train_synth.json's 1200-step recipe learns steps of 0.6% of the true ones; with 1.0 it learns the motion
 // (docs/training_loss.md: what that does to the depth and the VO).
 struct PoseHeadOptions {
   double rotation_scale = 0.01;

@@ -874,7 +874,11 @@ TEST(CliDepth, InferAndEvalDepthReproduceTheTrainersValidation) {
   EXPECT_NEAR(median_metrics["median_scaling"]["median"].get<double>(), 2.0, 1e-6);
 
   // Bad input: clear errors, exit codes as documented.
-  EXPECT_EQ(RunD3vo("eval-depth " + drive + " --out " + dir.File("x")).exit_code, 2);  // Nothing to evaluate.
+  // Both a model and maps: which one to evaluate is unclear.
+  EXPECT_EQ(RunD3vo("eval-depth " + drive + " --model " + dir.File("m.d3vo") + " --pred " + dir.File("inf") +
+                    " --out " + dir.File("x"))
+                .exit_code,
+            2);
   const RunResult no_input =
       RunD3vo("infer --model " + dir.File("m.d3vo") + " " + dir.File("nothing") + " --out " + dir.File("y"));
   EXPECT_EQ(no_input.exit_code, 3) << no_input.output;

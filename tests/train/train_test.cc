@@ -466,7 +466,7 @@ TEST(Networks, DepthNetAndPoseNetRunConcurrentlyFromTwoThreads) {
 TEST(Networks, Bfloat16InferenceStaysCloseToTheNetworkAsTrained) {
   // DepthNet's graph in bfloat16 (8 significant bits, float accumulation) against the float network:
   // each map within 0.5% per pixel and 0.1% on average (measured with these weights: 0.07% and
-  // 0.013%; a trained model's depth: README), on CPUs that have the kernels; elsewhere a clear error.
+  // 0.013%; a trained model's depth: docs/results/2026-12-20-inference.md), on CPUs that have the kernels; elsewhere a clear error.
   std::string why;
   if (!Bfloat16InferenceOffered(&why)) {
     DepthNet net;
@@ -846,7 +846,7 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   no_smooth.smoothness = 0;
   EXPECT_EQ(ComputeLoss(no_smooth, batch, d, m).smoothness, 0.0);
   // beta L_ab inside the scales' regularizer (the supplementary's L_total) against beside it: the
-  // mean over the 4 scales of lambda / 2^s, 1e-3 x 1.875 / 4.
+  // mean over the 4 scales of lambda / 2^s, lambda x 1.875 / 4.
   LossOptions total = LossOptions::Preset("ab"), inside = total;
   total.ab_placement = "total";
   inside.ab_placement = "regularizer";
@@ -854,7 +854,7 @@ TEST(Loss, EachPresetChangesExactlyTheTermsItNames) {
   double l_ab = 0;
   for (size_t k = 0; k < 3; ++k) l_ab += ((m.raw_a[k] - 1).pow(2) + m.raw_b[k].pow(2)).mean().item<double>();
   EXPECT_NEAR(ab_total, 1e-2 * l_ab, 1e-9 + 1e-6 * ab_total);
-  EXPECT_NEAR(ab_inside, 1e-2 * 1e-3 * 1.875 / 4 * l_ab, 1e-12 + 1e-6 * ab_inside);
+  EXPECT_NEAR(ab_inside, 1e-2 * inside.smoothness * 1.875 / 4 * l_ab, 1e-12 + 1e-6 * ab_inside);
 }
 
 TEST(Training, TwentyStepsOnATinyBatchLowerTheLoss) {
