@@ -10,7 +10,7 @@
 #
 # Roads: `d3vo synth --layout kitti-odometry --phenomena mild --seed S` (640x192); rooms: `--scene
 # room --variant difficult --layout euroc --phenomena mild --seed S` (752x480). --depth: a trained
-# model (the room drives use --room-model when given), the lighter oracle of the README (10% noise,
+# model (the room drives use --room-model when given), the lighter oracle (docs/trained_model_terms.md; 10% noise,
 # 10% smooth bias, 3% scale, 2 cm / 0.2 degree pose noise), the network-like oracle preset, or
 # semi-global stereo matching (configs/vo_stereo.json; no right depth, uncertainty or pose: dso
 # only). --jobs runs that many drives at once (the networks get one thread each when J > 1, or T

@@ -33,8 +33,8 @@ namespace d3vo {
 
 struct KeyframePolicyOptions {
   // DSO's criterion: a new keyframe when global_weight x (the weighted flow and exposure change
-  // below) exceeds 1. DSO's weight is 1; 0.5 measured better here with fewer keyframes (README,
-  // "VO speed": exact depth, road and room, and a network-like oracle).
+  // below) exceeds 1. DSO's weight is 1; 0.5 measured better here with fewer keyframes
+  // (docs/results/2026-12-20-vo.md, VO speed: exact depth, road and room, and a network-like oracle).
   double global_weight = 0.5;
   double flow_translation_weight = 0.04;  // x (640 + 480) / (w + h): RMS flow (translation only) share.
   double flow_weight = 0.02;              // x (640 + 480) / (w + h): RMS flow (full motion) share.
@@ -65,12 +65,11 @@ struct VoOptions {
   double hypothesis_rmse_ratio = 1.5;
   // Which keyframe leaves a full window: distance (DSO's rules: a keyframe with under 5% of its
   // points visible in the newest or a large exposure change, else the highest distance score), or
-  // oldest. Measured with the exact depth on 16 drives (README, VO speed): distance has the lower
-  // ATE on 15 and t_rel on 7 of the 8 roads, the room's ATE about halved, and with a network-like
-  // oracle the lower error too; the frames' steps on the road are noisier (90th percentile of the
-  // step error 10-15 mm against 7-13 mm per 1 m frame), the keyframes' optimized poses departing
-  // further from the tracked ones. With stereo-matched depth oldest is better on the road (t_rel
-  // 0.26-0.35% against 0.30-0.55%), distance in the room.
+  // oldest. Measured with the exact depth on 16 drives (docs/results/2026-12-20-vo.md, VO speed): distance has the
+  // lower ATE on 15 and t_rel on 7 of the 8 roads, the room's ATE about halved, and with a network-like oracle the
+  // lower error too; the frames' steps on the road are noisier (90th percentile of the step error 10-15 mm against 7-13
+  // mm per 1 m frame), the keyframes' optimized poses departing further from the tracked ones. With stereo-matched
+  // depth oldest is better on the road (t_rel 0.26-0.35% against 0.30-0.55%), distance in the room.
   std::string marginalize = "distance";
   std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
   // split: a frame that becomes a keyframe waits until the mapper has published it as the new
@@ -241,8 +240,7 @@ class VisualOdometry {
   // `source_index` is the frame's index in its dataset: what the predictor is asked for (frames may
   // start anywhere and skip). `colour`, when given, is the same image in RGB [0, 1]: what the
   // predictor gets beside the grey one (a network trained on colour must see colour at run time).
-  FrameStats AddFrame(const GreyImage& image, double timestamp, size_t source_index,
-                      const RgbImage* colour = nullptr);
+  FrameStats AddFrame(const GreyImage& image, double timestamp, size_t source_index, const RgbImage* colour = nullptr);
   // The tracker's current reference points (pixel and inverse depth in the reference keyframe), as
   // last adopted: the prediction's or the window's (track_against).
   const std::vector<TrackPoint>& ReferencePoints() const { return reference_points_; }
@@ -338,8 +336,8 @@ class VisualOdometry {
   // Tracker state.
   CoarseTracker tracker_;
   std::vector<FrameRecord> records_;
-  GreyImage last_image_;   // The previous frame (for the predictor's pair prediction).
-  RgbImage last_colour_;   // ... in colour, when it was given.
+  GreyImage last_image_;  // The previous frame (for the predictor's pair prediction).
+  RgbImage last_colour_;  // ... in colour, when it was given.
   size_t last_source_index_ = 0;
   double last_timestamp_ = 0;
   std::map<int, SE3> keyframe_poses_;  // As last published.
@@ -371,8 +369,8 @@ class VisualOdometry {
   bool busy_ = false, stop_ = false;
   std::unique_ptr<Publication> publication_;
   MappingStats mapping_stats_;
-  TermUsage mapper_usage_;   // The mapper's counts (under mutex_).
-  TermUsage tracker_usage_;  // The tracker's (the caller's thread).
+  TermUsage mapper_usage_;            // The mapper's counts (under mutex_).
+  TermUsage tracker_usage_;           // The tracker's (the caller's thread).
   bool reference_has_sigma_ = false;  // Some reference point carries a predicted uncertainty.
   std::exception_ptr mapping_error_;
   std::thread mapper_;

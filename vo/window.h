@@ -52,8 +52,8 @@ struct WindowOptions {
   double depth_prior_weight = 1.0;  // Weight of the predictor's inverse depth per point (0: none).
   // Relative standard deviation of the predicted depth. The default is looser than a network's
   // error (10-20%) because the photometric residuals, correlated, overstate their information:
-  // measured best with a trained model and with a network-like oracle (README, "the depth
-  // prior's sigma").
+  // measured best with a trained model and with a network-like oracle (docs/results/2026-12-20-vo.md,
+  // "The depth prior's sigma").
   double depth_prior_sigma = 0.8;
   double gauge_weight = 1e8;  // Prior fixing the first keyframe (pose and affine), per squared unit.
   // D3VO's deep-pose term E_pose: weight w of the factors between consecutive keyframes
