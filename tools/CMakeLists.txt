@@ -4,12 +4,14 @@ add_subdirectory(synth)
 add_library(d3vo_eval STATIC
   odometry_metrics.cc
   plot.cc
+  report.cc
 )
 target_include_directories(d3vo_eval PUBLIC ${D3VO_ROOT})
 target_include_directories(d3vo_eval SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(d3vo_eval PUBLIC d3vo_common PRIVATE ${OpenCV_LIBS})
 
 add_library(d3vo_tools STATIC
+  bench_command.cc
   colour_maps.cc
   command.cc
   commands.cc
@@ -19,6 +21,7 @@ add_library(d3vo_tools STATIC
   eval_odom_command.cc
   infer_command.cc
   info_command.cc
+  report_command.cc
   synth_command.cc
   train_command.cc
   vo_command.cc
@@ -37,6 +40,7 @@ add_library(d3vo_tools_lite STATIC
   commands.cc
   eval_odom_command.cc
   info_command.cc
+  report_command.cc
   synth_command.cc
   torch_binary.cc
   vo_command.cc

@@ -48,6 +48,8 @@ inline constexpr char kTrainSummary[] = "Train DepthNet and PoseNet on stereo vi
 inline constexpr char kExportSummary[] = "Export a checkpoint as a model file";
 inline constexpr char kInferSummary[] = "Predict depth and uncertainty maps for images";
 inline constexpr char kEvalDepthSummary[] = "Evaluate predicted depth against ground truth";
+inline constexpr char kBenchSummary[] =
+    "Benchmark the stages on this machine (render, train, infer, vo, vo_full) against their baselines";
 inline constexpr char kDemoSummary[] =
     "D3VO end to end on a rendered test drive: the default model's depth, VO in full / dd / dso, a summary";
 
@@ -135,5 +137,11 @@ Command InferCommand();
 Command EvalDepthCommand();
 Command DemoCommand();
 Command EvalOdomCommand();
+Command ReportCommand();
+Command BenchCommand();
+
+// Writes the report on `inputs` into flags.out (the report command, also used by the demo).
+int WriteReport(const CommonFlags& flags, const std::vector<std::string>& inputs,
+                const std::vector<std::string>& extra_sets = {});
 
 }  // namespace d3vo

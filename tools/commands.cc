@@ -1,4 +1,4 @@
-// The command table, the commands that are not built yet, and running a command line in-process.
+// The command table and running a command line in-process.
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
@@ -11,21 +11,6 @@
 #include "tools/torch_binary.h"
 
 namespace d3vo {
-namespace {
-
-Command NotBuilt(const std::string& name, const std::string& summary) {
-  Command command;
-  command.name = name;
-  command.summary = summary + " (not built yet)";
-  command.run = [name](const CommonFlags& flags) -> int {
-    ResolveCommandOptions<NoOptions>(flags);  // Still reject bad --config / --set input.
-    D3VO_THROW(NotImplementedError, "'d3vo " << name << "' is not built yet in this version of d3vo "
-                                             << "(README.md, Commands)");
-  };
-  return command;
-}
-
-}  // namespace
 
 #ifdef D3VO_LITE
 // The libtorch commands, as this binary lists them: main hands their command lines to d3vo-torch
@@ -43,16 +28,13 @@ Command ExportCommand() { return InTorchBinary("export", kExportSummary); }
 Command InferCommand() { return InTorchBinary("infer", kInferSummary); }
 Command EvalDepthCommand() { return InTorchBinary("eval-depth", kEvalDepthSummary); }
 Command DemoCommand() { return InTorchBinary("demo", kDemoSummary); }
+Command BenchCommand() { return InTorchBinary("bench", kBenchSummary); }
 #endif
 
 std::vector<Command> AllCommands() {
   return {
-      SynthCommand(),     TrainCommand(),
-      ExportCommand(),    InferCommand(),
-      EvalDepthCommand(), VoCommand(),
-      EvalOdomCommand(),  NotBuilt("report", "Write an HTML report with plots"),
-      DemoCommand(),      NotBuilt("bench", "Run the benchmarks"),
-      InfoCommand(),
+      SynthCommand(),    TrainCommand(),  ExportCommand(), InferCommand(), EvalDepthCommand(), VoCommand(),
+      EvalOdomCommand(), ReportCommand(), DemoCommand(),   BenchCommand(), InfoCommand(),
   };
 }
 

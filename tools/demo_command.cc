@@ -1,7 +1,7 @@
 // `d3vo demo`: D3VO end to end on a rendered road drive that the model never saw: the model's depth
 // against the renderer's, the VO in full / dd / dso with it, each trajectory against the truth, a
-// one-screen summary (and summary.json). `--train` first makes a model of its own (render a training
-// drive, train with configs/train_synth.json, export) and measures it beside the given one. Each
+// one-screen summary (and summary.json) and the HTML report (OUT/report). `--train` first makes a model of its own
+// (render a training drive, train with configs/train_synth.json, export) and measures it beside the given one. Each
 // finished step is recorded in OUT/demo.json; running the demo again continues after the last one
 // (an interrupted training resumes from its checkpoint).
 #include <chrono>
@@ -197,6 +197,22 @@ int RunDemo(const CommonFlags& flags, const DemoFlags& demo) {
                                        "--threads", threads, "--out", depth_out, "--force"});
                        return DepthResult(depth_out);
                      }});
+    const std::string infer_out = out + "/maps" + suffix;
+    steps.push_back({"maps" + suffix, "depth and uncertainty maps of three frames with " + file, [=] {
+                       // Three frames spread over the drive, as plain images with the drive's fx.
+                       const std::string samples = out + "/samples";
+                       CreateDirectories(samples);
+                       for (int k = 1; k <= 3; ++k) {
+                         std::ostringstream name;
+                         name << std::setw(6) << std::setfill('0') << (demo.frames - 1) * k / 4 << ".png";
+                         fs::copy_file(seq + "/image_2/" + name.str(), samples + "/" + name.str(),
+                                       fs::copy_options::overwrite_existing);
+                       }
+                       const double fx = LoadJsonFile(data + "/manifest.json")["camera"]["fx"].get<double>();
+                       RunCommandLine({"infer", samples, "--model", file, "--set", Override("infer.fx", fx),
+                                       "--threads", threads, "--out", infer_out, "--force"});
+                       return Json::object();
+                     }});
     for (const std::string& mode : kModes) {
       const std::string vo_out = out + "/vo_" + mode + suffix, eval_out = out + "/eval_" + mode + suffix;
       steps.push_back(
@@ -219,8 +235,8 @@ int RunDemo(const CommonFlags& flags, const DemoFlags& demo) {
     minutes += demo.train_frames / 6.0 / 60.0 + train_steps / 0.5 / 60.0 + vo_minutes;
   }
   std::cout << "d3vo demo: D3VO on a rendered road drive the model never saw, " << steps.size() << " steps, about "
-            << std::max(1, static_cast<int>(minutes + 0.5)) << " minutes on 2 cores; results in " << out << "\n  model "
-            << model << "\n";
+            << std::max(1, static_cast<int>(minutes + 0.5)) << (minutes < 1.5 ? " minute" : " minutes")
+            << " on 2 cores; results in " << out << "\n  model " << model << "\n";
   const Clock::time_point start = Clock::now();
   for (size_t i = 0; i < steps.size(); ++i) {
     const Step& step = steps[i];
@@ -275,9 +291,15 @@ int RunDemo(const CommonFlags& flags, const DemoFlags& demo) {
     summary["models"].push_back(entry);
   }
   WriteFileAtomically(out + "/summary.json", DumpJson(summary, 2) + "\n");
-  std::cout << "\n  " << out << "/summary.json; per step: data/, depth*/ (metrics.json, error maps), vo_*/ "
-            << "(poses, frames.jsonl, summary.json), eval_*/ (metrics.json, plots).\n"
-            << "  The HTML report (d3vo report) is not built yet in this version.\n";
+  // The report of every step's folder (written again each time: it takes a second).
+  CommonFlags report_flags;
+  report_flags.out = out + "/report";
+  report_flags.force = true;
+  std::cout << "\n";
+  WriteReport(report_flags, {out}, {Override("title", "d3vo demo: seed " + std::to_string(seed))});
+  std::cout << "\n  " << out << "/summary.json; per step: data/, depth*/ (metrics.json, error maps), maps*/ (depth "
+            << "and uncertainty), vo_*/ (poses, frames.jsonl, summary.json), eval_*/ (metrics.json, plots).\n"
+            << "  Report: " << out << "/report/index.html\n";
   return 0;
 }
 

@@ -112,9 +112,19 @@ cv::Mat RenderPng(const PlotSpec& spec) {
       points.emplace_back(static_cast<int>(std::lround(f.PixelX(s.x[i]) * 4)),
                           static_cast<int>(std::lround(f.PixelY(s.y[i]) * 4)));
     }
-    if (s.dashed) {
+    const auto colour_at = [&](size_t i) {
+      if (i >= s.colours.size()) return colour;
+      return cv::Scalar(s.colours[i][2], s.colours[i][1], s.colours[i][0]);
+    };
+    if (s.markers) {
+      for (size_t i = 0; i < points.size(); ++i)
+        cv::circle(image, points[i], 10, colour_at(i), cv::FILLED, cv::LINE_AA, 2);
+    } else if (s.dashed) {
       for (size_t i = 1; i < points.size(); i += 2)
-        cv::line(image, points[i - 1], points[i], colour, 2, cv::LINE_AA, 2);
+        cv::line(image, points[i - 1], points[i], colour_at(i), 2, cv::LINE_AA, 2);
+    } else if (!s.colours.empty()) {
+      for (size_t i = 1; i < points.size(); ++i)
+        cv::line(image, points[i - 1], points[i], colour_at(i), 2, cv::LINE_AA, 2);
     } else if (points.size() > 1) {
       cv::polylines(image, points, false, colour, 2, cv::LINE_AA, 2);
     }
@@ -131,9 +141,13 @@ cv::Mat RenderPng(const PlotSpec& spec) {
     y_label.copyTo(image(cv::Rect(6, ly, y_label.cols, y_label.rows)));
   int legend_y = kTop + 22;
   for (const PlotSeries& s : spec.series) {
+    if (s.label.empty()) continue;
     const cv::Scalar colour(s.rgb[2], s.rgb[1], s.rgb[0]);
     const int x0 = spec.width - kRight - 220;
-    cv::line(image, {x0, legend_y - 5}, {x0 + 30, legend_y - 5}, colour, 2, cv::LINE_AA);
+    if (s.markers)
+      cv::circle(image, {x0 + 15, legend_y - 5}, 3, colour, cv::FILLED, cv::LINE_AA);
+    else
+      cv::line(image, {x0, legend_y - 5}, {x0 + 30, legend_y - 5}, colour, 2, cv::LINE_AA);
     cv::putText(image, s.label, {x0 + 38, legend_y}, font, 0.45, cv::Scalar(20, 20, 20), 1, cv::LINE_AA);
     legend_y += 20;
   }
@@ -141,6 +155,25 @@ cv::Mat RenderPng(const PlotSpec& spec) {
 }
 
 }  // namespace
+
+PlotSeries Series(std::string label, std::array<int, 3> rgb) {
+  PlotSeries s;
+  s.label = std::move(label);
+  s.rgb = rgb;
+  return s;
+}
+
+std::array<int, 3> ScaleColour(double value) {
+  const double v = std::isfinite(value) ? std::clamp(value, 0.0, 1.0) : 1.0;
+  // Blue (49, 54, 149) -> yellow (254, 224, 144) -> red (165, 0, 38).
+  const std::array<double, 3> lo = {49, 54, 149}, mid = {254, 224, 144}, hi = {165, 0, 38};
+  std::array<int, 3> rgb{};
+  for (int c = 0; c < 3; ++c) {
+    const double x = v < 0.5 ? lo[c] + (mid[c] - lo[c]) * v * 2 : mid[c] + (hi[c] - mid[c]) * (v - 0.5) * 2;
+    rgb[c] = static_cast<int>(std::lround(x));
+  }
+  return rgb;
+}
 
 std::vector<double> NiceTicks(double lo, double hi, int target) {
   if (!(hi > lo)) return {lo};
@@ -182,10 +215,33 @@ std::string RenderSvg(const PlotSpec& spec) {
   svg << "<clipPath id=\"plot\"><rect x=\"" << kLeft << "\" y=\"" << kTop << "\" width=\""
       << spec.width - kLeft - kRight << "\" height=\"" << spec.height - kTop - kBottom << "\"/></clipPath>\n";
   for (const PlotSeries& s : spec.series) {
-    svg << "<polyline clip-path=\"url(#plot)\" fill=\"none\" stroke=\"" << Rgb(s.rgb) << "\" stroke-width=\"2\""
-        << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << " points=\"";
-    for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) svg << f.PixelX(s.x[i]) << ',' << f.PixelY(s.y[i]) << ' ';
-    svg << "\"/>\n";
+    const size_t n = std::min(s.x.size(), s.y.size());
+    const auto colour_at = [&](size_t i) { return Rgb(i < s.colours.size() ? s.colours[i] : s.rgb); };
+    const auto finite = [&](size_t i) { return std::isfinite(s.x[i]) && std::isfinite(s.y[i]); };
+    if (s.markers) {
+      svg << "<g clip-path=\"url(#plot)\">";
+      for (size_t i = 0; i < n; ++i) {
+        if (!finite(i)) continue;
+        svg << "<circle cx=\"" << f.PixelX(s.x[i]) << "\" cy=\"" << f.PixelY(s.y[i]) << "\" r=\"3.5\" fill=\""
+            << colour_at(i) << "\"/>";
+      }
+      svg << "</g>\n";
+    } else if (!s.colours.empty()) {
+      svg << "<g clip-path=\"url(#plot)\" stroke-width=\"2.5\" stroke-linecap=\"round\">";
+      for (size_t i = 1; i < n; ++i) {
+        if (!finite(i - 1) || !finite(i)) continue;
+        svg << "<line x1=\"" << f.PixelX(s.x[i - 1]) << "\" y1=\"" << f.PixelY(s.y[i - 1]) << "\" x2=\""
+            << f.PixelX(s.x[i]) << "\" y2=\"" << f.PixelY(s.y[i]) << "\" stroke=\"" << colour_at(i) << "\"/>";
+      }
+      svg << "</g>\n";
+    } else {
+      svg << "<polyline clip-path=\"url(#plot)\" fill=\"none\" stroke=\"" << Rgb(s.rgb) << "\" stroke-width=\"2\""
+          << (s.dashed ? " stroke-dasharray=\"6 4\"" : "") << " points=\"";
+      for (size_t i = 0; i < n; ++i) {
+        if (finite(i)) svg << f.PixelX(s.x[i]) << ',' << f.PixelY(s.y[i]) << ' ';
+      }
+      svg << "\"/>\n";
+    }
     if (s.mark_start && !s.x.empty()) {
       svg << "<circle cx=\"" << f.PixelX(s.x[0]) << "\" cy=\"" << f.PixelY(s.y[0]) << "\" r=\"5\" fill=\"" << Rgb(s.rgb)
           << "\"/>\n";
@@ -198,7 +254,15 @@ std::string RenderSvg(const PlotSpec& spec) {
       << ") rotate(-90)\" font-size=\"13\" text-anchor=\"middle\">" << Escape(spec.y_label) << "</text>\n";
   int legend_y = kTop + 22;
   for (const PlotSeries& s : spec.series) {
+    if (s.label.empty()) continue;
     const int x0 = spec.width - kRight - 220;
+    if (s.markers) {
+      svg << "<circle cx=\"" << x0 + 15 << "\" cy=\"" << legend_y - 5 << "\" r=\"3\" fill=\"" << Rgb(s.rgb)
+          << "\"/>\n<text x=\"" << x0 + 38 << "\" y=\"" << legend_y << "\" font-size=\"13\">" << Escape(s.label)
+          << "</text>\n";
+      legend_y += 20;
+      continue;
+    }
     svg << "<line x1=\"" << x0 << "\" y1=\"" << legend_y - 5 << "\" x2=\"" << x0 + 30 << "\" y2=\"" << legend_y - 5
         << "\" stroke=\"" << Rgb(s.rgb) << "\" stroke-width=\"2\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "")
         << "/>\n<text x=\"" << x0 + 38 << "\" y=\"" << legend_y << "\" font-size=\"13\">" << Escape(s.label)

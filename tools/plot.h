@@ -13,7 +13,13 @@ struct PlotSeries {
   std::array<int, 3> rgb = {31, 119, 180};
   bool dashed = false;
   bool mark_start = false;  // Draw a dot at the first point.
+  bool markers = false;     // Small dots at every point instead of a line (keyframe positions, events).
+  // Per-point colours (same length as x): segment i-1 -> i (or dot i) takes colours[i]; empty: rgb.
+  std::vector<std::array<int, 3>> colours;
 };
+
+// A line series named `label` in colour `rgb`.
+PlotSeries Series(std::string label, std::array<int, 3> rgb);
 
 struct PlotSpec {
   std::string title;
@@ -29,6 +35,9 @@ struct PlotSpec {
 std::string RenderSvg(const PlotSpec& spec);
 // Writes <path_stem>.svg and <path_stem>.png. Throws IoError when a file cannot be written.
 void WritePlot(const PlotSpec& spec, const std::string& path_stem);
+
+// A colour for `value` in [0, 1] on a blue - yellow - red scale (clamped): errors, uncertainty.
+std::array<int, 3> ScaleColour(double value);
 
 // Tick positions covering [lo, hi] with a 1-2-5 step (about `target` ticks).
 std::vector<double> NiceTicks(double lo, double hi, int target = 6);

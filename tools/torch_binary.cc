@@ -27,7 +27,8 @@ void RememberCommandLine(int argc, char** argv) { CommandLine().assign(argv, arg
 bool NeedsTorch(int argc, char** argv) {
   if (argc < 2) return false;
   const std::string command = argv[1];
-  if (command == "train" || command == "export" || command == "infer" || command == "eval-depth" || command == "demo") {
+  if (command == "train" || command == "export" || command == "infer" || command == "eval-depth" || command == "demo" ||
+      command == "bench") {
     return true;
   }
   for (int i = 2; i < argc; ++i) {

@@ -56,7 +56,7 @@ void WriteLossCurves(const std::string& out) {
   loss.title = "Training loss (running mean) and validation loss";
   loss.x_label = "step";
   loss.y_label = "loss";
-  PlotSeries running{"train (photometric reprojection)", {}, {}, {31, 119, 180}};
+  PlotSeries running = Series("train (photometric reprojection)", {31, 119, 180});
   // abs_rel is plotted against training time (train.jsonl's elapsed_s at the validated step, which
   // counts on across --resume): what a user weighs a longer run by.
   std::map<long, double> minutes_at_step;
@@ -72,8 +72,8 @@ void WriteLossCurves(const std::string& out) {
     }
   }
   loss.series.push_back(running);
-  PlotSeries validation{"validation (photometric reprojection)", {}, {}, {214, 39, 40}};
-  PlotSeries abs_rel{"validation abs_rel (metric)", {}, {}, {44, 160, 44}};
+  PlotSeries validation = Series("validation (photometric reprojection)", {214, 39, 40});
+  PlotSeries abs_rel = Series("validation abs_rel (metric)", {44, 160, 44});
   for (const Json& v : val) {
     validation.x.push_back(v["step"].get<double>());
     validation.y.push_back(v["reprojection"].get<double>());

@@ -22,6 +22,7 @@
 namespace d3vo {
 using testing::CountLinesIn;
 using testing::FilesUnder;
+using testing::RenderTinyDrive;
 using testing::RunD3vo;
 using testing::RunResult;
 namespace {
@@ -62,14 +63,6 @@ TEST(Cli, UnknownFlagListsTheFlags) {
   EXPECT_EQ(RunD3vo("info --threads -3 " + KittiSample()).exit_code, 2);
 }
 
-TEST(Cli, CommandsNotBuiltSaySoAndFail) {
-  for (const char* command : {"report", "bench"}) {
-    const RunResult result = RunD3vo(command);
-    EXPECT_EQ(result.exit_code, 4) << command << ": " << result.output;
-    EXPECT_NE(result.output.find("not built yet"), std::string::npos) << result.output;
-  }
-}
-
 // The demo with the default model on a short drive: every step, the summary's numbers equal the
 // JSON files' (summary.json and each step's own), an interrupted demo continues after its last
 // finished step, a finished one only prints its summary again, and other settings need --force.
@@ -92,7 +85,7 @@ TEST(Cli, DemoMeasuresTheDefaultModelAndContinuesAfterAnInterruption) {
   EXPECT_FALSE(partial["done"].contains("vo_full"));
   const RunResult resumed = RunD3vo(args);
   ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
-  EXPECT_NE(resumed.output.find("step 1 of 5: render the test drive"), std::string::npos) << resumed.output;
+  EXPECT_NE(resumed.output.find("step 1 of 6: render the test drive"), std::string::npos) << resumed.output;
   EXPECT_NE(resumed.output.find("(done earlier)"), std::string::npos) << resumed.output;
   EXPECT_EQ(resumed.output.find("synth ["), std::string::npos) << "rendered again:\n" << resumed.output;
   EXPECT_NE(resumed.output.find("vo ["), std::string::npos) << resumed.output;
@@ -116,6 +109,19 @@ TEST(Cli, DemoMeasuresTheDefaultModelAndContinuesAfterAnInterruption) {
     EXPECT_NE(resumed.output.find(ate.str() + " m"), std::string::npos) << mode << resumed.output;
   }
   EXPECT_EQ(LoadJsonFile(out + "/vo_dd/summary.json")["depth"], "model");
+  // The report: every step's folder, its odometry table the summary's numbers, the maps' previews.
+  EXPECT_NE(resumed.output.find(out + "/report/index.html"), std::string::npos) << resumed.output;
+  const Json report = LoadJsonFile(out + "/report/report.json");
+  ASSERT_EQ(report["odometry"].size(), 3u) << report.dump(2);
+  for (const Json& row : report["odometry"]) {
+    const std::string mode = row["mode"].get<std::string>();
+    EXPECT_EQ(row["run"], "eval_" + mode);
+    EXPECT_EQ(row["t_rel_percent"], model["vo"][mode].value("t_rel_percent", Json())) << mode;  // null: < 100 m
+    EXPECT_EQ(row["ate_se3_m"], model["vo"][mode]["ate_se3_m"]) << mode;
+    EXPECT_EQ(row["ms_per_frame_median"], model["vo"][mode]["ms_per_frame_median"]) << mode;
+  }
+  EXPECT_GE(report["images"].get<int>(), 3) << report.dump(2);  // The three maps' previews at least.
+  EXPECT_TRUE(fs::is_regular_file(out + "/maps/infer.json"));
   EXPECT_GT(LoadJsonFile(out + "/vo_full/summary.json")["terms"]["virtual_stereo_points"].get<long>(), 0);
   // Done: running it again only prints the summary.
   const RunResult again = RunD3vo(args);
@@ -449,12 +455,6 @@ namespace d3vo {
 namespace {
 
 // A short clean 160x96 drive in the KITTI odometry layout at dir/data (sequence 00).
-void RenderTinyDrive(const testing::TempDir& dir, int frames) {
-  const RunResult r = RunD3vo("synth --layout kitti-odometry --phenomena none --frames " + std::to_string(frames) +
-                              " --set width=160 --set height=96 --set velodyne=false --out " + dir.File("data"));
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-}
-
 TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   testing::TempDir dir;
   ASSERT_NO_FATAL_FAILURE(RenderTinyDrive(dir, 12));

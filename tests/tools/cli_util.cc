@@ -1,5 +1,6 @@
 #include "tests/tools/cli_util.h"
 
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -12,6 +13,12 @@
 
 namespace d3vo::testing {
 namespace fs = std::filesystem;
+
+void RenderTinyDrive(const TempDir& dir, int frames) {
+  const RunResult r = RunD3vo("synth --layout kitti-odometry --phenomena none --frames " + std::to_string(frames) +
+                              " --set width=160 --set height=96 --set velodyne=false --out " + dir.File("data"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+}
 
 RunResult RunD3vo(const std::string& args) {
   const std::string command = std::string(D3VO_BINARY) + " " + args + " 2>&1";

@@ -9,6 +9,8 @@
 #include <map>
 #include <string>
 
+#include "tests/test_util.h"
+
 namespace d3vo::testing {
 
 struct RunResult {
@@ -41,6 +43,10 @@ class BackgroundD3vo {
   int status_ = -1;
   std::string log_path_;
 };
+
+// Renders a small clean road drive (160x96, KITTI odometry layout, `frames` frames) into
+// dir/data with `d3vo synth` (a gtest assertion when that fails).
+void RenderTinyDrive(const TempDir& dir, int frames);
 
 // Lines of a text file that are not blank (0 when it does not exist).
 size_t CountLinesIn(const std::string& path);
