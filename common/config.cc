@@ -1,7 +1,9 @@
 #include "common/config.h"
 
+#include <map>
 #include <sstream>
 
+#include "common/checked_constraints.h"
 #include "common/files.h"
 
 namespace d3vo {
@@ -144,8 +146,16 @@ void ApplyOverride(const std::string& assignment, Json* json) {
   }
 }
 
+namespace {
+thread_local std::map<std::string, std::string> checked_constraints;
+}  // namespace
+
+const std::map<std::string, std::string>& CheckedConstraints() { return checked_constraints; }
+
 void CheckOption(bool ok, const std::string& prefix, const char* key, const std::string& value,
                  const std::string& expected) {
+  std::string& said = checked_constraints[config_internal::JoinKey(prefix, key)];
+  if (said.find(expected) == std::string::npos) said += (said.empty() ? "" : "; ") + expected;
   D3VO_CHECK_AS(ConfigError, ok,
                 "config key '" << config_internal::JoinKey(prefix, key) << "' = " << value << " must be " << expected);
 }

@@ -28,7 +28,7 @@ gtest_discover_tests(common_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS common)
 
 # The d3vo binary end to end: exit codes and messages on good and bad input.
 add_executable(tools_tests tools/cli_test.cc tools/cli_util.cc tools/cli_robustness_test.cc tools/report_test.cc)
-target_compile_definitions(tools_tests PRIVATE D3VO_BINARY="$<TARGET_FILE:d3vo>")
+target_compile_definitions(tools_tests PRIVATE D3VO_BINARY="$<TARGET_FILE:d3vo>" D3VO_SOURCE_DIR="${D3VO_ROOT}")
 target_link_libraries(tools_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main)
 add_dependencies(tools_tests d3vo)
 gtest_discover_tests(tools_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools)

@@ -220,6 +220,7 @@ class Bench {
 int RunBench(const CommonFlags& flags, const BenchFlags& bench) {
   RefuseUnusedFlags(flags, "bench", false, true);
   ResolveCommandOptions<NoOptions>(flags);
+  if (PrintOptions(flags, Json::object())) return 0;
   for (const std::string& stage : bench.only) {
     D3VO_CHECK_AS(ConfigError, std::find(kStages.begin(), kStages.end(), stage) != kStages.end(),
                   "--only " << stage << ": the stages are render, train, infer, vo, vo_full");

@@ -4,8 +4,11 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <iostream>
+#include <map>
 #include <sstream>
 
+#include "common/checked_constraints.h"
 #include "common/error.h"
 #include "common/files.h"
 #include "common/logging.h"
@@ -64,6 +67,61 @@ void AddCommonFlags(CLI::App* app, CommonFlags* flags) {
           "SEED"))
       ->default_val(1);
   app->add_flag("--verbose,-v", flags->verbose, "Print debug messages");
+  app->add_flag("--print-config", flags->print_config,
+                "Print the resolved options (a --config file for this command) and exit");
+  app->add_flag("--print-options", flags->print_options,
+                "Print every option with its value and what it must be (markdown) and exit");
+}
+
+namespace {
+
+// The leaves of `json` as (key path, value) rows.
+void Flatten(const Json& json, const std::string& prefix, std::vector<std::pair<std::string, Json>>* rows) {
+  if (json.is_object() && !json.empty()) {
+    for (const auto& [key, value] : json.items()) Flatten(value, prefix.empty() ? key : prefix + "." + key, rows);
+    return;
+  }
+  rows->emplace_back(prefix, json);
+}
+
+// What a value without a check may be: its JSON kind.
+std::string KindOf(const Json& value) {
+  if (value.is_boolean()) return "true or false";
+  if (value.is_number_integer()) return "an integer";
+  if (value.is_number()) return "a number";
+  if (value.is_string()) return "a string";
+  if (value.is_array()) return "a list";
+  return "any value";
+}
+
+std::string MarkdownCell(std::string text) {
+  std::string out;
+  for (char c : text) out += c == '|' ? std::string("\\|") : std::string(1, c);
+  return out;
+}
+
+}  // namespace
+
+bool PrintOptions(const CommonFlags& flags, const Json& options) {
+  if (flags.print_config) {
+    std::cout << DumpJson(options, 2) << "\n";
+    return true;
+  }
+  if (!flags.print_options) return false;
+  std::vector<std::pair<std::string, Json>> rows;
+  Flatten(options, "", &rows);
+  const std::map<std::string, std::string>& constraints = CheckedConstraints();
+  std::cout << "| key | default | must be |\n|---|---|---|\n";
+  for (const auto& [key, value] : rows) {
+    if (key.empty()) continue;  // A command without options.
+    const auto it = constraints.find(key);
+    std::cout << "| `" << key << "` | `" << MarkdownCell(value.dump()) << "` | "
+              << (it == constraints.end() ? KindOf(value)
+                                          : MarkdownCell(it->second))
+              << " |\n";
+  }
+  if (rows.empty() || (rows.size() == 1 && rows[0].first.empty())) std::cout << "| (no options) | | |\n";
+  return true;
 }
 
 void RefuseUnusedFlags(const CommonFlags& flags, const std::string& command, bool uses_seed, bool uses_threads) {

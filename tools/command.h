@@ -25,6 +25,8 @@ struct CommonFlags {
   uint64_t seed = 1;              // --seed
   bool verbose = false;           // --verbose
   bool force = false;             // --force: allow writing into a non-empty --out folder
+  bool print_config = false;      // --print-config: print the resolved options and exit
+  bool print_options = false;     // --print-options: print the options reference and exit
   bool seed_given = false;        // --seed / --threads were on the command line (set by main).
   bool threads_given = false;
 
@@ -77,6 +79,12 @@ Options ResolveCommandOptions(const CommonFlags& flags, const std::vector<std::s
   overrides.insert(overrides.end(), extra_overrides.begin(), extra_overrides.end());
   return ResolveOptions<Options>(flags.config, overrides);
 }
+
+// --print-config: prints the resolved options as JSON (a --config file for the command);
+// --print-options: the options reference, one markdown row per key (its value here, what it must
+// be, from the options' Check()). Either returns true: the command then exits 0 without
+// running. Call right after resolving, before anything is read or written.
+bool PrintOptions(const CommonFlags& flags, const Json& options);
 
 // Throws ConfigError when --seed / --threads were given to a command they do nothing in.
 void RefuseUnusedFlags(const CommonFlags& flags, const std::string& command, bool uses_seed, bool uses_threads);

@@ -115,6 +115,7 @@ std::string Cell(const Json& r, const char* key, int digits, const std::string& 
 int RunDemo(const CommonFlags& flags, const DemoFlags& demo) {
   RefuseUnusedFlags(flags, "demo", true, true);
   ResolveCommandOptions<NoOptions>(flags);  // The demo has no options of its own: a --set is an error.
+  if (PrintOptions(flags, Json::object())) return 0;
   const std::string out = flags.out.empty() ? "runs/demo" : flags.out;
   const uint64_t seed = flags.seed_given ? flags.seed : kDemoSeed;
   const std::string model = demo.model.empty() ? DefaultModel("demo") : demo.model;

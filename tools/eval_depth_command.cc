@@ -389,6 +389,7 @@ RgbImage ErrorMap(const Worst& w, double min_depth, double max_depth) {
 int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
   RefuseUnusedFlags(flags, "eval-depth", false, true);
   const EvalDepthCommandOptions options = ResolveCommandOptions<EvalDepthCommandOptions>(flags);
+  if (PrintOptions(flags, OptionsToJson(options))) return 0;
   const EvalDepthOptions& o = options.eval_depth;
   EvalDepthFlags e = given;
   D3VO_CHECK_AS(ConfigError, e.model.empty() || e.pred.empty(), "give --model or --pred, not both");

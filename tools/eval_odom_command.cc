@@ -303,6 +303,7 @@ Command EvalOdomCommand() {
     if (!f->align.empty()) overrides.push_back(Override("align", f->align));
     if (f->align_first >= 0) overrides.push_back(Override("align_first", f->align_first));
     const EvalOdomOptions options = ResolveCommandOptions<EvalOdomOptions>(flags, overrides);
+    if (PrintOptions(flags, OptionsToJson(options))) return 0;
     const std::vector<SequenceInput> inputs = CollectInputs(f->est, f->gt, f->est_dir, f->gt_dir);
     // Evaluate everything before writing anything, so bad input leaves no partial output.
     std::vector<SequenceResult> results;

@@ -87,6 +87,7 @@ float Percentile99(const GreyImage& map) {
 int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   RefuseUnusedFlags(flags, "infer", false, true);
   const InferCommandOptions options = ResolveCommandOptions<InferCommandOptions>(flags);
+  if (PrintOptions(flags, OptionsToJson(options))) return 0;
   const InferOptions& o = options.infer;
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo infer needs --out DIR");
   const std::string model_path = infer_flags.model.empty() ? DefaultModel("infer") : infer_flags.model;

@@ -108,6 +108,7 @@ Command InfoCommand() {
     if (!state->layout.empty()) overrides.push_back(Override("layout", state->layout));
     if (state->read_images) overrides.push_back(Override("read_images", true));
     const InfoOptions options = ResolveCommandOptions<InfoOptions>(flags, overrides);
+    if (PrintOptions(flags, OptionsToJson(options))) return 0;
     if (!flags.out.empty()) PrepareOutputFolder(flags);
 
     const std::unique_ptr<StereoDataset> dataset = OpenDataset(state->dataset, options.layout);

@@ -1,6 +1,6 @@
 // The `d3vo` binary: one subcommand per job. Library code throws; this file alone picks exit codes:
 //   0 success, 1 internal error, 2 usage or config error, 3 bad input data (missing/corrupt file,
-//   malformed calibration, inconsistent data), 4 command not built yet, 5 the run finished but failed
+//   malformed calibration, inconsistent data), 4 a part not in this build, 5 the run finished but failed
 //   (vo: most frames lost), 128 + N stopped by signal N
 //   (SIGINT 130, SIGTERM 143) after writing what it had.
 
@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
       "d3vo");
   app.require_subcommand(1, 1);
   app.footer(
-      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not built yet, 5 run failed (vo: "
+      "Exit codes: 0 ok, 1 internal error, 2 usage/config error, 3 bad input data, 4 not in this build, 5 run failed (vo: "
       "most frames lost), 130/143 stopped by "
       "SIGINT/SIGTERM.");
   d3vo::CommonFlags flags;

@@ -17,6 +17,7 @@ int WriteReport(const CommonFlags& flags, const std::vector<std::string>& inputs
                 const std::vector<std::string>& extra_sets) {
   RefuseUnusedFlags(flags, "report", false, false);
   const ReportOptions options = ResolveCommandOptions<ReportOptions>(flags, extra_sets);
+  if (PrintOptions(flags, OptionsToJson(options))) return 0;
   D3VO_CHECK_AS(ConfigError, !inputs.empty(), "give the folders to report on (d3vo report RUN... --out DIR)");
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "give --out DIR: the folder index.html is written to");
   // Read everything before writing anything: a bad input leaves no partial report.

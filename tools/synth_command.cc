@@ -129,6 +129,7 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
   if (!synth.layout.empty()) overrides.push_back(Override("layout", synth.layout));
   if (synth.frames != -1) overrides.push_back(Override("frames", synth.frames));
   const SynthOptions options = ResolveOptions<SynthOptions>(flags.config, overrides);
+  if (PrintOptions(flags, OptionsToJson(options))) return 0;
 
   PrepareOutputFolder(flags);
   if (flags.force) RemovePreviousSynthOutput(flags.out);

@@ -127,6 +127,7 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   }
   overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
   const TrainCommandOptions options = ResolveOptions<TrainCommandOptions>(flags.config, overrides);
+  if (PrintOptions(flags, OptionsToJson(options))) return 0;
   D3VO_CHECK_AS(ConfigError, !run.data.empty(), "d3vo train needs a DATA folder (or --resume RUN)");
   if (!run.resume) PrepareOutputFolder(f);
   WriteResolvedConfig(f, "train", OptionsToJson(options));
@@ -156,6 +157,7 @@ int RunExport(const CommonFlags& flags, const ExportFlags& export_flags) {
   const std::string& checkpoint = export_flags.checkpoint;
   RefuseUnusedFlags(flags, "export", false, false);
   ResolveCommandOptions<NoOptions>(flags);
+  if (PrintOptions(flags, Json::object())) return 0;
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo export needs --out MODEL.d3vo");
   std::error_code ec;
   D3VO_CHECK_AS(IoError, !fs::is_directory(flags.out, ec),

@@ -303,6 +303,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   sets.insert(sets.end(), extra_sets.begin(), extra_sets.end());
   if (flags.seed_given) sets.push_back(Override("vo.selector.seed", flags.seed));  // Pixel selection.
   const VoCommandOptions options = ResolveOptions<VoCommandOptions>(flags.config, sets);
+  if (PrintOptions(flags, OptionsToJson(options))) return 0;
   const std::unique_ptr<StereoDataset> data = OpenDataset(dataset_path, options.layout);
   std::unique_ptr<Predictor> predictor;
   std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);

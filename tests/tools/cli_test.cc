@@ -140,6 +140,45 @@ TEST(Cli, DemoMeasuresTheDefaultModelAndContinuesAfterAnInterruption) {
   EXPECT_TRUE(fs::exists(dir.File("busy/file.txt")));
 }
 
+// docs/options.md is what the binary prints (scripts/options_reference.sh writes it), and
+// --print-config prints a --config file that resolves to the same options.
+TEST(Cli, TheOptionsReferenceIsTheBinarysOptions) {
+  const std::string reference = ReadTextFile(std::string(D3VO_SOURCE_DIR) + "/docs/options.md");
+  const std::vector<std::pair<std::string, std::string>> commands = {
+      {"synth", ""},           {"train", "DATA"}, {"export", "RUN"}, {"infer", "INPUT"},
+      {"eval-depth", "INPUT"}, {"vo", "DATASET"}, {"eval-odom", ""}, {"report", "RUN"},
+      {"info", "DATASET"},     {"demo", ""},      {"bench", ""}};
+  for (const auto& [name, positional] : commands) {
+    const RunResult r = RunD3vo(name + (positional.empty() ? "" : " x") + " --print-options");
+    ASSERT_EQ(r.exit_code, 0) << name << ": " << r.output;
+    const std::string heading = "## `d3vo " + name + (positional.empty() ? "" : " " + positional) + "`\n";
+    const size_t at = reference.find(heading);
+    ASSERT_NE(at, std::string::npos) << heading << "missing: run scripts/options_reference.sh";
+    const size_t end = reference.find("\n## ", at + 1);
+    const std::string section = reference.substr(at, end == std::string::npos ? std::string::npos : end - at);
+    EXPECT_NE(section.find(r.output), std::string::npos)
+        << "docs/options.md is not what `d3vo " << name << " --print-options` prints; run "
+        << "scripts/options_reference.sh. It prints:\n"
+        << r.output;
+  }
+  // A known key with its default and its check.
+  EXPECT_NE(reference.find("| `eval_depth.precision` | `\"float\"` | one of float\\|bf16 |"), std::string::npos);
+  // --print-config: the options after --mode and --set, a --config file that gives them back.
+  testing::TempDir dir;
+  const RunResult full = RunD3vo("vo x --mode full --set vo.window.virtual_stereo_weight=0.5 --print-config");
+  ASSERT_EQ(full.exit_code, 0) << full.output;
+  const Json config = Json::parse(full.output);
+  EXPECT_EQ(config["vo"]["window"]["virtual_stereo_weight"], 0.5);
+  EXPECT_EQ(config["vo"]["window"]["pose_factor_weight"], 1.0);
+  const std::string file = dir.Write("vo.json", full.output);
+  const RunResult again = RunD3vo("vo x --config " + file + " --print-config");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_EQ(Json::parse(again.output), config);
+  // Nothing ran, nothing was written.
+  EXPECT_EQ(RunD3vo("synth --print-config --out " + dir.File("s")).exit_code, 0);
+  EXPECT_FALSE(fs::exists(dir.File("s")));
+}
+
 TEST(Cli, InfoDescribesTheRealSampleAndRecordsItsConfig) {
   D3VO_REQUIRE_SAMPLE_DATA();
   testing::TempDir dir;
@@ -211,7 +250,7 @@ TEST(Cli, ConfigErrorsNameTheKey) {
   EXPECT_FALSE(fs::exists(dir.File("vo")));
 
   result = RunD3vo("train --set scene.name=road");
-  EXPECT_EQ(result.exit_code, 2) << "config is checked before 'not built yet'";
+  EXPECT_EQ(result.exit_code, 2) << "the config is checked first";
   EXPECT_NE(result.output.find("unknown config key 'scene'"), std::string::npos) << result.output;
 }
 
