@@ -4,5 +4,8 @@
 # (a finished one prints its summary again); --force starts over.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh >/dev/null
+# Only the binaries (not the tests and benchmarks): on a fresh 2-core machine 10-15 minutes,
+# then a second or two when nothing changed. The build's progress lines are shown.
+echo "demo: building d3vo (the first time: 10-15 minutes on 2 cores)"
+TARGETS="d3vo d3vo-torch" scripts/setup.sh | { grep --line-buffered -E '^\[ *[0-9]+%\] (Building|Linking)' || true; }
 exec build/tools/d3vo demo "$@"

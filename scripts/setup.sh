@@ -4,6 +4,7 @@
 #
 #   scripts/setup.sh            # Release build
 #   BUILD_TYPE=Debug scripts/setup.sh
+#   TARGETS="d3vo d3vo-torch" scripts/setup.sh   # only the binary
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -32,4 +33,5 @@ jobs="${JOBS:-$(nproc)}"
 if [ ! -f build/CMakeCache.txt ]; then
   cmake -S . -B build -DCMAKE_BUILD_TYPE="$build_type" >/dev/null
 fi
-cmake --build build -j "$jobs"
+# TARGETS="d3vo d3vo-torch" builds only those (the demo needs no tests or benchmarks).
+cmake --build build -j "$jobs" ${TARGETS:+--target $TARGETS}
