@@ -259,7 +259,9 @@ int RunBench(const CommonFlags& flags, const BenchFlags& bench) {
       row["baseline"] = {{"what", r.baseline}, {"values", r.baseline_values}, {"median", base}};
       row["speedup"] = speedup;
       baseline = Num(base) + " " + r.unit + " (" + r.baseline + ")";
-      ratio = Num(speedup) + "x";
+      std::ostringstream r2;
+      r2 << std::fixed << std::setprecision(2) << speedup << "x";  // Always two decimals.
+      ratio = r2.str();
     }
     rows.push_back(row);
     table << "| " << r.stage << " | " << r.what << " | " << Num(median) << " " << r.unit << " | " << Num(*lo) << " - "

@@ -149,19 +149,6 @@ SequenceResult EvaluateSequence(const SequenceInput& input, const EvalOdomOption
 void WriteSequencePlots(const SequenceResult& r, Alignment alignment, const std::string& out_dir) {
   const AteResult& ate = r.ate.at(alignment);
   const std::vector<SE3> est = TransformPoses(ate.gt_from_est, r.pairs.estimate);
-  const auto series = [](const std::vector<SE3>& poses, int a, int b, double sign_b, std::string label,
-                         std::array<int, 3> rgb, bool dashed) {
-    PlotSeries s;
-    s.label = std::move(label);
-    s.rgb = rgb;
-    s.dashed = dashed;
-    s.mark_start = true;
-    for (const SE3& p : poses) {
-      s.x.push_back(p.translation()(a));
-      s.y.push_back(sign_b * p.translation()(b));
-    }
-    return s;
-  };
   const std::string align_text = std::string(" (") + AlignmentName(alignment) + " aligned)";
   const std::array<int, 3> gt_colour = {40, 40, 40}, est_colour = {214, 39, 40};
   // Camera frames: x right, y down, z forward. Top view: x-z; side view: z against height (-y).
@@ -171,8 +158,8 @@ void WriteSequencePlots(const SequenceResult& r, Alignment alignment, const std:
                true,
                900,
                640,
-               {series(r.pairs.ground_truth, 0, 2, 1, "ground truth", gt_colour, true),
-                series(est, 0, 2, 1, "estimate", est_colour, false)}};
+               {TrajectorySeries(r.pairs.ground_truth, true, "ground truth", gt_colour, true),
+                TrajectorySeries(est, true, "estimate", est_colour, false)}};
   WritePlot(top, (fs::path(out_dir) / (r.name + "_top")).string());
   PlotSpec side{r.name + ": side view" + align_text,
                 "z [m]",
@@ -180,8 +167,8 @@ void WriteSequencePlots(const SequenceResult& r, Alignment alignment, const std:
                 false,
                 900,
                 400,
-                {series(r.pairs.ground_truth, 2, 1, -1, "ground truth", gt_colour, true),
-                 series(est, 2, 1, -1, "estimate", est_colour, false)}};
+                {TrajectorySeries(r.pairs.ground_truth, false, "ground truth", gt_colour, true),
+                 TrajectorySeries(est, false, "estimate", est_colour, false)}};
   WritePlot(side, (fs::path(out_dir) / (r.name + "_side")).string());
   PlotSeries error;
   error.label = "position error";

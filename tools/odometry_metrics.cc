@@ -205,6 +205,18 @@ Sim3 AlignTrajectory(const PosePairs& pairs, Alignment alignment, size_t first_n
   return AlignUmeyama(est, gt, alignment == Alignment::kSim3, /*allow_collinear=*/true);
 }
 
+PlotSeries TrajectorySeries(const std::vector<SE3>& poses, bool top, std::string label, std::array<int, 3> rgb,
+                            bool dashed) {
+  PlotSeries s = Series(std::move(label), rgb);
+  s.dashed = dashed;
+  s.mark_start = true;
+  for (const SE3& p : poses) {
+    s.x.push_back(top ? p.translation()(0) : p.translation()(2));
+    s.y.push_back(top ? p.translation()(2) : -p.translation()(1));
+  }
+  return s;
+}
+
 std::vector<SE3> TransformPoses(const Sim3& gt_from_est, const std::vector<SE3>& poses) {
   std::vector<SE3> out;
   out.reserve(poses.size());

@@ -8,6 +8,7 @@
 
 #include "common/lie.h"
 #include "common/trajectory.h"
+#include "tools/plot.h"
 
 namespace d3vo {
 
@@ -98,6 +99,11 @@ RpeResult EvaluateRpeFrames(const PosePairs& pairs, size_t delta_frames);
 // Relative pose error over pairs (i, j) where j is the first pose >= delta_metres of ground-truth
 // path after i.
 RpeResult EvaluateRpeMetres(const PosePairs& pairs, double delta_metres);
+
+// A trajectory's positions as a plot series (camera frames x right, y down, z forward): the top view
+// (x against z) or the side view (z against height, -y); the start marked.
+PlotSeries TrajectorySeries(const std::vector<SE3>& poses, bool top, std::string label, std::array<int, 3> rgb,
+                            bool dashed);
 
 // Applies gt_from_est to every estimated pose.
 std::vector<SE3> TransformPoses(const Sim3& gt_from_est, const std::vector<SE3>& poses);

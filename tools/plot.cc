@@ -64,21 +64,6 @@ std::string TickLabel(double v, double step) {
   return out.str();
 }
 
-std::string Escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '<')
-      out += "&lt;";
-    else if (c == '>')
-      out += "&gt;";
-    else if (c == '&')
-      out += "&amp;";
-    else
-      out += c;
-  }
-  return out;
-}
-
 std::string Rgb(const std::array<int, 3>& c) {
   return "rgb(" + std::to_string(c[0]) + "," + std::to_string(c[1]) + "," + std::to_string(c[2]) + ")";
 }
@@ -161,6 +146,23 @@ PlotSeries Series(std::string label, std::array<int, 3> rgb) {
   s.label = std::move(label);
   s.rgb = rgb;
   return s;
+}
+
+std::string EscapeMarkup(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    if (c == '<')
+      out += "&lt;";
+    else if (c == '>')
+      out += "&gt;";
+    else if (c == '&')
+      out += "&amp;";
+    else if (c == '"')
+      out += "&quot;";
+    else
+      out += c;
+  }
+  return out;
 }
 
 std::array<int, 3> ScaleColour(double value) {
@@ -247,25 +249,26 @@ std::string RenderSvg(const PlotSpec& spec) {
           << "\"/>\n";
     }
   }
-  svg << "<text x=\"" << kLeft << "\" y=\"" << kTop - 18 << "\" font-size=\"16\">" << Escape(spec.title) << "</text>\n"
+  svg << "<text x=\"" << kLeft << "\" y=\"" << kTop - 18 << "\" font-size=\"16\">" << EscapeMarkup(spec.title)
+      << "</text>\n"
       << "<text x=\"" << spec.width / 2 << "\" y=\"" << spec.height - 18
-      << "\" font-size=\"13\" text-anchor=\"middle\">" << Escape(spec.x_label) << "</text>\n"
+      << "\" font-size=\"13\" text-anchor=\"middle\">" << EscapeMarkup(spec.x_label) << "</text>\n"
       << "<text transform=\"translate(20," << spec.height / 2
-      << ") rotate(-90)\" font-size=\"13\" text-anchor=\"middle\">" << Escape(spec.y_label) << "</text>\n";
+      << ") rotate(-90)\" font-size=\"13\" text-anchor=\"middle\">" << EscapeMarkup(spec.y_label) << "</text>\n";
   int legend_y = kTop + 22;
   for (const PlotSeries& s : spec.series) {
     if (s.label.empty()) continue;
     const int x0 = spec.width - kRight - 220;
     if (s.markers) {
       svg << "<circle cx=\"" << x0 + 15 << "\" cy=\"" << legend_y - 5 << "\" r=\"3\" fill=\"" << Rgb(s.rgb)
-          << "\"/>\n<text x=\"" << x0 + 38 << "\" y=\"" << legend_y << "\" font-size=\"13\">" << Escape(s.label)
+          << "\"/>\n<text x=\"" << x0 + 38 << "\" y=\"" << legend_y << "\" font-size=\"13\">" << EscapeMarkup(s.label)
           << "</text>\n";
       legend_y += 20;
       continue;
     }
     svg << "<line x1=\"" << x0 << "\" y1=\"" << legend_y - 5 << "\" x2=\"" << x0 + 30 << "\" y2=\"" << legend_y - 5
         << "\" stroke=\"" << Rgb(s.rgb) << "\" stroke-width=\"2\"" << (s.dashed ? " stroke-dasharray=\"6 4\"" : "")
-        << "/>\n<text x=\"" << x0 + 38 << "\" y=\"" << legend_y << "\" font-size=\"13\">" << Escape(s.label)
+        << "/>\n<text x=\"" << x0 + 38 << "\" y=\"" << legend_y << "\" font-size=\"13\">" << EscapeMarkup(s.label)
         << "</text>\n";
     legend_y += 20;
   }

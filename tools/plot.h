@@ -39,6 +39,9 @@ void WritePlot(const PlotSpec& spec, const std::string& path_stem);
 // A colour for `value` in [0, 1] on a blue - yellow - red scale (clamped): errors, uncertainty.
 std::array<int, 3> ScaleColour(double value);
 
+// Text for SVG and HTML: <, >, & and " escaped.
+std::string EscapeMarkup(const std::string& text);
+
 // Tick positions covering [lo, hi] with a 1-2-5 step (about `target` ticks).
 std::vector<double> NiceTicks(double lo, double hi, int target = 6);
 

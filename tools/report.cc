@@ -38,23 +38,6 @@ const std::array<std::array<int, 3>, 8> kPalette = {{{214, 39, 40},
 const std::array<int, 3> kTruthColour = {60, 60, 60};
 constexpr int kPictureWidth = 1400;
 
-std::string Escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '<')
-      out += "&lt;";
-    else if (c == '>')
-      out += "&gt;";
-    else if (c == '&')
-      out += "&amp;";
-    else if (c == '"')
-      out += "&quot;";
-    else
-      out += c;
-  }
-  return out;
-}
-
 // A JSON file's content, or why there is none.
 struct Loaded {
   Json json;
@@ -118,9 +101,9 @@ std::string Fixed(const Json& value, int precision, const std::string& unit = ""
 }
 
 std::string Text(const Json& value) {
-  if (value.is_string()) return Escape(value.get<std::string>());
+  if (value.is_string()) return EscapeMarkup(value.get<std::string>());
   if (value.is_null()) return "<span class=\"na\">n/a</span>";
-  return Escape(value.dump());
+  return EscapeMarkup(value.dump());
 }
 
 std::string ReadBytes(const fs::path& path) {
@@ -148,7 +131,7 @@ class Page {
   std::ostringstream& html() { return html_; }
 
   void Plot(const PlotSpec& spec, const std::string& id) {
-    html_ << "<img class=\"plot\" id=\"" << Escape(id) << "\" alt=\"" << Escape(spec.title)
+    html_ << "<img class=\"plot\" id=\"" << EscapeMarkup(id) << "\" alt=\"" << EscapeMarkup(spec.title)
           << "\" src=\"data:image/svg+xml;base64," << Base64(RenderSvg(spec)) << "\">\n";
     ++report_->plots;
   }
@@ -170,14 +153,15 @@ class Page {
     std::vector<uchar> jpeg;
     cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85});
     html_ << "<figure><img class=\"picture\" src=\"data:image/jpeg;base64,"
-          << Base64(std::string(jpeg.begin(), jpeg.end())) << "\"><figcaption>" << Escape(caption)
+          << Base64(std::string(jpeg.begin(), jpeg.end())) << "\"><figcaption>" << EscapeMarkup(caption)
           << "</figcaption></figure>\n";
     ++report_->images;
   }
 
   // A part the inputs do not hold: said where it would be, and listed.
   void Absent(const std::string& what, const std::string& how = "") {
-    html_ << "<p class=\"absent\">Absent: " << Escape(what) << (how.empty() ? "" : ". " + Escape(how)) << "</p>\n";
+    html_ << "<p class=\"absent\">Absent: " << EscapeMarkup(what) << (how.empty() ? "" : ". " + EscapeMarkup(how))
+          << "</p>\n";
     report_->absent.push_back(what);
   }
 
@@ -278,24 +262,10 @@ EvaluatedTrajectory EvaluateTrajectory(const Json& sequence, const Json& config,
   return t;
 }
 
-// Camera frames: x right, y down, z forward. Top view: x-z; side view: z against height (-y).
-PlotSeries PathSeries(const std::vector<SE3>& poses, bool top, std::string label, std::array<int, 3> rgb, bool dashed) {
-  PlotSeries s;
-  s.label = std::move(label);
-  s.rgb = rgb;
-  s.dashed = dashed;
-  s.mark_start = true;
-  for (const SE3& p : poses) {
-    s.x.push_back(top ? p.translation()(0) : p.translation()(2));
-    s.y.push_back(top ? p.translation()(2) : -p.translation()(1));
-  }
-  return s;
-}
-
 void WriteTrajectoryPlots(Page* page, const EvaluatedTrajectory& t, int index) {
   const std::string align = " (" + t.alignment + " aligned)";
   const double max_error = std::max(1e-9, *std::max_element(t.errors.begin(), t.errors.end()));
-  PlotSeries coloured = PathSeries(t.estimate, true, "", kPalette[0], false);
+  PlotSeries coloured = TrajectorySeries(t.estimate, true, "", kPalette[0], false);
   for (double e : t.errors) coloured.colours.push_back(ScaleColour(e / max_error));
   std::ostringstream label;
   label << "estimate: error 0 (blue) .. " << std::setprecision(3) << max_error << " m (red)";
@@ -314,7 +284,7 @@ void WriteTrajectoryPlots(Page* page, const EvaluatedTrajectory& t, int index) {
                true,
                900,
                640,
-               {PathSeries(t.truth, true, "ground truth", kTruthColour, true)}};
+               {TrajectorySeries(t.truth, true, "ground truth", kTruthColour, true)}};
   if (!t.keyframes.empty()) top.series.push_back(keyframes);  // Under the estimate.
   top.series.push_back(coloured);
   page->Plot(top, "trajectory-top-" + std::to_string(index));
@@ -324,8 +294,8 @@ void WriteTrajectoryPlots(Page* page, const EvaluatedTrajectory& t, int index) {
                 false,
                 900,
                 360,
-                {PathSeries(t.truth, false, "ground truth", kTruthColour, true),
-                 PathSeries(t.estimate, false, "estimate", kPalette[0], false)}};
+                {TrajectorySeries(t.truth, false, "ground truth", kTruthColour, true),
+                 TrajectorySeries(t.estimate, false, "estimate", kPalette[0], false)}};
   page->Plot(side, "trajectory-side-" + std::to_string(index));
   PlotSeries error;
   error.label = "position error";
@@ -384,10 +354,10 @@ void WriteOdometry(Page* page, const std::vector<ReportRun>& runs, const ReportO
                   {"ms_per_frame_median", Get(vo, {"ms_per_frame", "median"})},
                   {"path_m", Get(sequence, {"path_length_m"})}};
       report->odometry.push_back(row);
-      rows.push_back({Escape(label), Text(row["mode"]), Text(row["depth"]), Text(row["frames"]), Text(row["lost"]),
-                      Fixed(row["t_rel_percent"], 2), Fixed(row["r_rel_deg_per_100m"], 3), Fixed(row["ate_se3_m"], 3),
-                      Fixed(row["ate_sim3_m"], 3), Fixed(row["sim3_scale"], 4), Fixed(row["scale_error_percent"], 1),
-                      Fixed(row["ms_per_frame_median"], 1)});
+      rows.push_back({EscapeMarkup(label), Text(row["mode"]), Text(row["depth"]), Text(row["frames"]),
+                      Text(row["lost"]), Fixed(row["t_rel_percent"], 2), Fixed(row["r_rel_deg_per_100m"], 3),
+                      Fixed(row["ate_se3_m"], 3), Fixed(row["ate_sim3_m"], 3), Fixed(row["sim3_scale"], 4),
+                      Fixed(row["scale_error_percent"], 1), Fixed(row["ms_per_frame_median"], 1)});
       trajectories.push_back(EvaluateTrajectory(sequence, config.json, options.align, label));
     }
   }
@@ -413,11 +383,11 @@ void WriteOdometry(Page* page, const std::vector<ReportRun>& runs, const ReportO
                     top,
                     900,
                     top ? 640 : 360,
-                    {PathSeries(group_runs.front()->truth, top, "ground truth", kTruthColour, true)}};
+                    {TrajectorySeries(group_runs.front()->truth, top, "ground truth", kTruthColour, true)}};
       for (size_t i = 0; i < group_runs.size(); ++i) {
-        spec.series.push_back(PathSeries(group_runs[i]->estimate, top,
-                                         group_runs[i]->label + " (" + group_runs[i]->alignment + ")",
-                                         kPalette[i % kPalette.size()], false));
+        spec.series.push_back(TrajectorySeries(group_runs[i]->estimate, top,
+                                               group_runs[i]->label + " (" + group_runs[i]->alignment + ")",
+                                               kPalette[i % kPalette.size()], false));
       }
       page->Plot(spec, "overlay-" + std::string(top ? "top-" : "side-") + std::to_string(group));
     }
@@ -425,7 +395,7 @@ void WriteOdometry(Page* page, const std::vector<ReportRun>& runs, const ReportO
   }
   for (size_t i = 0; i < trajectories.size(); ++i) {
     const EvaluatedTrajectory& t = trajectories[i];
-    page->html() << "<h3>" << Escape(t.label) << "</h3>\n";
+    page->html() << "<h3>" << EscapeMarkup(t.label) << "</h3>\n";
     if (!t.problem.empty()) {
       page->Absent(t.label + ": trajectory plots (" + t.problem + ")");
       continue;
@@ -445,18 +415,18 @@ void WriteTracking(Page* page, const std::vector<ReportRun>& runs) {
   }
   for (size_t v = 0; v < vos.size(); ++v) {
     const ReportRun& run = *vos[v];
-    page->html() << "<h3>" << Escape(run.label) << "</h3>\n";
+    page->html() << "<h3>" << EscapeMarkup(run.label) << "</h3>\n";
     const Loaded summary = TryLoadJson(fs::path(run.path) / "summary.json");
     if (summary.ok()) {
       const Json& s = summary.json;
       std::ostringstream terms;
       if (Get(s, {"terms"}).is_object()) {
-        for (const auto& [key, value] : s["terms"].items()) terms << Escape(key) << " " << Text(value) << "<br>";
+        for (const auto& [key, value] : s["terms"].items()) terms << EscapeMarkup(key) << " " << Text(value) << "<br>";
       }
       std::ostringstream stages;
       if (Get(s, {"ms_per_frame"}).is_object()) {
         for (const auto& [key, value] : s["ms_per_frame"].items())
-          stages << Escape(key) << " " << Fixed(value, 1) << "<br>";
+          stages << EscapeMarkup(key) << " " << Fixed(value, 1) << "<br>";
       }
       page->Table(
           {"mode", "depth", "model", "frames", "keyframes", "lost", "points", "ms per frame", "terms applied"},
@@ -527,7 +497,7 @@ void WriteTraining(Page* page, const std::vector<ReportRun>& runs) {
   }
   for (size_t i = 0; i < trains.size(); ++i) {
     const ReportRun& run = *trains[i];
-    page->html() << "<h3>" << Escape(run.label) << "</h3>\n";
+    page->html() << "<h3>" << EscapeMarkup(run.label) << "</h3>\n";
     const std::vector<Json> steps = LoadJsonLines(fs::path(run.path) / "train.jsonl", nullptr);
     if (steps.empty()) {
       page->Absent(run.label + ": train.jsonl (the training log)");
@@ -634,7 +604,7 @@ void WriteDepth(Page* page, const std::vector<ReportRun>& runs, const ReportOpti
   if (evals.empty()) page->Absent("depth metrics (no eval-depth folder among the inputs)");
   for (size_t i = 0; i < evals.size(); ++i) {
     const ReportRun& run = *evals[i];
-    page->html() << "<h3>" << Escape(run.label) << "</h3>\n";
+    page->html() << "<h3>" << EscapeMarkup(run.label) << "</h3>\n";
     const Loaded loaded = TryLoadJson(fs::path(run.path) / "metrics.json");
     if (!loaded.ok()) {
       page->Absent(run.label + ": " + loaded.problem);
@@ -716,7 +686,7 @@ void WritePictures(Page* page, const std::vector<ReportRun>& runs, const ReportO
   const std::vector<const ReportRun*> synths = RunsOf(runs, "synth");
   if (infers.empty()) page->Absent("predicted depth and uncertainty maps (no infer folder among the inputs)");
   for (const ReportRun* run : infers) {
-    page->html() << "<h3>" << Escape(run->label) << "</h3>\n";
+    page->html() << "<h3>" << EscapeMarkup(run->label) << "</h3>\n";
     std::error_code ec;
     const fs::path preview = fs::path(run->path) / "preview";
     if (!fs::is_directory(preview, ec)) {
@@ -728,7 +698,7 @@ void WritePictures(Page* page, const std::vector<ReportRun>& runs, const ReportO
       page->Picture(files[k], fs::path(files[k]).stem().string() + ": image | depth | uncertainty");
   }
   for (const ReportRun* run : synths) {
-    page->html() << "<h3>" << Escape(run->label) << " (rendered)</h3>\n";
+    page->html() << "<h3>" << EscapeMarkup(run->label) << " (rendered)</h3>\n";
     const Loaded manifest = TryLoadJson(fs::path(run->path) / "manifest.json");
     if (manifest.ok()) {
       const Json& m = manifest.json;
@@ -764,15 +734,15 @@ void WriteDemo(Page* page, const std::vector<ReportRun>& runs) {
       continue;
     }
     const Json& s = summary.json;
-    page->html() << "<p>" << Escape(run->label) << ": test drive seed " << Text(Get(s, {"settings", "seed"})) << ", "
-                 << Text(Get(s, {"settings", "frames"})) << " frames, " << Fixed(Get(s, {"drive", "length_m"}), 0)
-                 << " m.</p>\n";
+    page->html() << "<p>" << EscapeMarkup(run->label) << ": test drive seed " << Text(Get(s, {"settings", "seed"}))
+                 << ", " << Text(Get(s, {"settings", "frames"})) << " frames, "
+                 << Fixed(Get(s, {"drive", "length_m"}), 0) << " m.</p>\n";
     std::vector<std::vector<std::string>> rows;
     for (const Json& model : Get(s, {"models"}).is_array() ? s["models"] : Json::array()) {
       const Json vo = Get(model, {"vo"});
       if (!vo.is_object()) continue;
       for (const auto& [mode, r] : vo.items()) {
-        rows.push_back({Text(Get(model, {"model"})), Fixed(Get(model, {"depth", "abs_rel"}), 3), Escape(mode),
+        rows.push_back({Text(Get(model, {"model"})), Fixed(Get(model, {"depth", "abs_rel"}), 3), EscapeMarkup(mode),
                         Fixed(Get(r, {"t_rel_percent"}), 2), Fixed(Get(r, {"ate_se3_m"}), 2),
                         Fixed(Get(r, {"sim3_scale"}), 3), Fixed(Get(r, {"ms_per_frame_median"}), 1)});
       }
@@ -787,9 +757,10 @@ void WriteConfigs(Page* page, const std::vector<ReportRun>& runs) {
   for (const ReportRun& run : runs) {
     const Loaded config = TryLoadJson(fs::path(run.path) / "config.json");
     const Loaded meta = TryLoadJson(fs::path(run.path) / "run.json");
-    page->html() << "<details><summary>" << Escape(run.label) << " (" << Escape(run.kind) << ")</summary>\n<pre>"
-                 << Escape(config.ok() ? DumpJson(config.json, 2) : config.problem) << "\n"
-                 << Escape(meta.ok() ? "run.json: " + DumpJson(meta.json) : "") << "</pre></details>\n";
+    page->html() << "<details><summary>" << EscapeMarkup(run.label) << " (" << EscapeMarkup(run.kind)
+                 << ")</summary>\n<pre>" << EscapeMarkup(config.ok() ? DumpJson(config.json, 2) : config.problem)
+                 << "\n"
+                 << EscapeMarkup(meta.ok() ? "run.json: " + DumpJson(meta.json) : "") << "</pre></details>\n";
   }
 }
 
@@ -883,14 +854,15 @@ Report BuildReport(const std::vector<ReportRun>& runs, const ReportOptions& opti
   report.runs = runs;
   Page page(&report);
   std::ostringstream body;
-  page.html() << "<h1>" << Escape(options.title) << "</h1>\n<p>Written " << FormatUtcNow() << " by d3vo report from "
-              << runs.size() << " folder" << (runs.size() == 1 ? "" : "s") << ".</p>\n"
+  page.html() << "<h1>" << EscapeMarkup(options.title) << "</h1>\n<p>Written " << FormatUtcNow()
+              << " by d3vo report from " << runs.size() << " folder" << (runs.size() == 1 ? "" : "s") << ".</p>\n"
               << "<nav><a href=\"#demo\">demo</a><a href=\"#odometry\">odometry</a><a href=\"#tracking\">tracking</a>"
                  "<a href=\"#training\">training</a><a href=\"#depth\">depth</a><a href=\"#images\">images</a>"
                  "<a href=\"#configs\">configs</a></nav>\n";
   std::vector<std::vector<std::string>> rows;
   for (const ReportRun& run : runs)
-    rows.push_back({Escape(run.label), Escape(run.kind.empty() ? "unknown" : run.kind), Escape(run.path)});
+    rows.push_back(
+        {EscapeMarkup(run.label), EscapeMarkup(run.kind.empty() ? "unknown" : run.kind), EscapeMarkup(run.path)});
   page.Table({"folder", "written by", "path"}, rows, "runs");
   WriteDemo(&page, runs);
   WriteOdometry(&page, runs, options, &report);
@@ -899,8 +871,9 @@ Report BuildReport(const std::vector<ReportRun>& runs, const ReportOptions& opti
   WriteDepth(&page, runs, options);
   WritePictures(&page, runs, options);
   WriteConfigs(&page, runs);
-  report.html = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" + Escape(options.title) +
-                "</title>\n<style>" + kStyle + "</style></head>\n<body>\n" + page.html().str() + "</body></html>\n";
+  report.html = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" +
+                EscapeMarkup(options.title) + "</title>\n<style>" + kStyle + "</style></head>\n<body>\n" +
+                page.html().str() + "</body></html>\n";
   return report;
 }
 

@@ -235,10 +235,31 @@ TEST(Plot, TicksAndSvg) {
   EXPECT_NEAR(ticks[2], 0.04, 1e-12);
   PlotSpec spec;
   spec.title = "a <b>";
-  spec.series.push_back({"line", {0, 1, 2}, {0, 1, 4}});
+  PlotSeries line = Series("line", {31, 119, 180});
+  line.x = {0, 1, 2};
+  line.y = {0, 1, 4};
+  spec.series.push_back(line);
+  // Coloured per point and markers: a line per segment, a dot per point.
+  PlotSeries coloured = Series("coloured", {0, 0, 0});
+  coloured.x = {0, 1, 2};
+  coloured.y = {1, 2, 3};
+  coloured.colours = {ScaleColour(0), ScaleColour(0.5), ScaleColour(1)};
+  PlotSeries dots = Series("dots", {9, 9, 9});
+  dots.markers = true;
+  dots.x = {0, 2};
+  dots.y = {0, 4};
+  spec.series.push_back(coloured);
+  spec.series.push_back(dots);
   const std::string svg = RenderSvg(spec);
   EXPECT_NE(svg.find("<polyline"), std::string::npos);
   EXPECT_NE(svg.find("a &lt;b&gt;"), std::string::npos);
+  EXPECT_NE(svg.find("stroke=\"rgb(254,224,144)\""), std::string::npos);  // Segment 1: ScaleColour(0.5).
+  EXPECT_NE(svg.find("stroke=\"rgb(165,0,38)\""), std::string::npos);     // ScaleColour(1): red.
+  size_t circles = 0;
+  for (size_t at = svg.find("fill=\"rgb(9,9,9)\""); at != std::string::npos;
+       at = svg.find("fill=\"rgb(9,9,9)\"", at + 1))
+    ++circles;
+  EXPECT_EQ(circles, 3u);  // Two dots and the legend's.
   testing::TempDir dir;
   WritePlot(spec, dir.File("p"));
   EXPECT_TRUE(std::filesystem::file_size(dir.File("p.png")) > 1000);
