@@ -84,7 +84,7 @@ std::string Num(double v) {
 class Bench {
  public:
   Bench(const CommonFlags& flags, const BenchFlags& bench, std::string out)
-      : flags_(flags), bench_(bench), out_(std::move(out)) {
+      : bench_(bench), out_(std::move(out)) {
     repeats_ = bench.repeats > 0 ? bench.repeats : (bench.quick ? 2 : 3);
     threads_ = std::to_string(flags.threads);
   }
@@ -208,7 +208,6 @@ class Bench {
     if (full) rows_.push_back(networks);
   }
 
-  const CommonFlags& flags_;
   const BenchFlags& bench_;
   std::string out_;
   int repeats_ = 3;

@@ -853,7 +853,6 @@ Report BuildReport(const std::vector<ReportRun>& runs, const ReportOptions& opti
   Report report;
   report.runs = runs;
   Page page(&report);
-  std::ostringstream body;
   page.html() << "<h1>" << EscapeMarkup(options.title) << "</h1>\n<p>Written " << FormatUtcNow()
               << " by d3vo report from " << runs.size() << " folder" << (runs.size() == 1 ? "" : "s") << ".</p>\n"
               << "<nav><a href=\"#demo\">demo</a><a href=\"#odometry\">odometry</a><a href=\"#tracking\">tracking</a>"
