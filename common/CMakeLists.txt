@@ -17,6 +17,7 @@ add_library(d3vo_common
   logging.cc
   png_decode.cc
   trajectory.cc
+  zip_check.cc
 )
 target_include_directories(d3vo_common PUBLIC ${D3VO_ROOT})
 target_link_libraries(d3vo_common

@@ -1,6 +1,7 @@
 #include "common/files.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -144,28 +145,62 @@ long long ParseInteger(const std::string& field, const std::string& path, int li
   return value;
 }
 
+namespace {
+std::string TemporaryPrefix(const fs::path& target) { return "." + target.filename().string() + ".tmp"; }
+}  // namespace
+
 void WriteFileAtomically(const std::string& path, const std::string& contents) {
   const fs::path target(path);
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  const fs::path tmp = dir / ("." + target.filename().string() + ".tmp" + std::to_string(getpid()));
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    D3VO_CHECK_AS(IoError, out.good(), "cannot write " << path << " (cannot create a file in " << dir.string() << ")");
-    out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
-    out.close();
-    if (!out.good()) {
-      std::error_code ignored;
-      fs::remove(tmp, ignored);
-      D3VO_THROW(IoError, "cannot write " << path << " (disk full?)");
+  const fs::path tmp = dir / (TemporaryPrefix(target) + std::to_string(getpid()));
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  D3VO_CHECK_AS(IoError, fd >= 0,
+                "cannot write " << path << " (cannot create a file in " << dir.string() << ": " << std::strerror(errno)
+                                << ")");
+  // Every byte, then fsync: the rename must never publish a file whose data is not on the disk.
+  int error = 0;
+  for (size_t done = 0; done < contents.size() && error == 0;) {
+    const ssize_t n = ::write(fd, contents.data() + done, contents.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      error = n < 0 ? errno : EIO;
+    } else {
+      done += static_cast<size_t>(n);
     }
+  }
+  if (error == 0 && ::fsync(fd) != 0 && errno != EINVAL && errno != EROFS) error = errno;
+  if (::close(fd) != 0 && error == 0) error = errno;
+  std::error_code ignored;
+  if (error != 0) {
+    fs::remove(tmp, ignored);
+    D3VO_THROW(IoError, "cannot write " << path << ": " << std::strerror(error));
   }
   std::error_code ec;
   fs::rename(tmp, target, ec);
   if (ec) {
-    std::error_code ignored;
     fs::remove(tmp, ignored);
     D3VO_THROW(IoError, "cannot write " << path << ": " << ec.message());
   }
+}
+
+int RemoveStaleTemporaries(const std::string& path) {
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const std::string prefix = TemporaryPrefix(target);
+  std::error_code ec;
+  int removed = 0;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string digits = name.substr(prefix.size());
+    if (digits.find_first_not_of("0123456789") != std::string::npos || digits.size() > 9) continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(digits));
+    // A writer that is still alive (another process on the same folder) keeps its file.
+    if (pid == getpid() || (::kill(pid, 0) == 0 || errno == EPERM)) continue;
+    std::error_code removal;
+    if (fs::remove(it->path(), removal)) ++removed;
+  }
+  return removed;
 }
 
 LineFile::LineFile(const std::string& path) : path_(path) {

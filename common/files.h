@@ -45,6 +45,9 @@ long long ParseInteger(const std::string& field, const std::string& path, int li
 // Writes `contents` through a temporary file and a rename, so a reader never sees a half-written
 // file and an existing file is replaced only when the write succeeded. Throws IoError.
 void WriteFileAtomically(const std::string& path, const std::string& contents);
+// Removes the temporary files that WriteFileAtomically(path, ...) left behind in processes that were
+// killed mid-write (those of live processes stay). Returns how many were removed.
+int RemoveStaleTemporaries(const std::string& path);
 
 // A file written line by line as work finishes: each line reaches the kernel in one write() before
 // AppendLine returns, so a killed process leaves whole lines only. A failed or short write (disk

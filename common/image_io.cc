@@ -1,5 +1,6 @@
 #include "common/image_io.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -25,6 +26,7 @@ cv::Mat ReadMat(const std::string& path) {
   D3VO_CHECK_AS(IoError, !bytes.empty(), "image file " << path << " is empty");
   // A PNG states its size in the header: check it before the decoder allocates for it.
   static const uchar kPngSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  static const uchar kPlte[4] = {'P', 'L', 'T', 'E'};  // A suggested palette: left to OpenCV.
   if (bytes.size() >= 24 && std::equal(kPngSignature, kPngSignature + 8, bytes.begin())) {
     D3VO_CHECK_AS(IoError, std::string(bytes.begin() + 12, bytes.begin() + 16) == "IHDR",
                   "image file " << path << " is corrupt (a PNG signature without an IHDR header)");
@@ -36,14 +38,30 @@ cv::Mat ReadMat(const std::string& path) {
     D3VO_CHECK_AS(DataError, width > 0 && height > 0 && width * height <= kMaxImagePixels,
                   "image file " << path << ": its PNG header claims " << width << "x" << height << " pixels (at most "
                                 << kMaxImagePixels << " are read)");
+    // Deflate packs at most about 1032 bytes into one: a file too short for the pixels its header
+    // claims is cut or forged, and is refused before anything is allocated for them.
+    const int bit_depth = bytes[24], colour_type = bytes[25];
+    const int samples = colour_type == 2 ? 3 : colour_type == 4 ? 2 : colour_type == 6 ? 4 : 1;
+    const uint64_t pixel_bytes = height * ((width * samples * std::max(bit_depth, 1) + 7) / 8);
+    D3VO_CHECK_AS(IoError, static_cast<uint64_t>(bytes.size()) * 1032 >= pixel_bytes,
+                  "image file " << path << " is corrupt: its PNG header claims " << width << "x" << height
+                                << " pixels, more than its " << bytes.size() << " bytes can hold (truncated?)");
+    // The usual dataset PNGs (non-interlaced 8/16-bit grey, RGB, RGBA) are the fast decoder's: when
+    // it refuses one, the file is damaged (and libpng would only print its own lines about it).
+    const bool fast_kind = bytes.size() >= 29 && bytes[28] == 0 && (bit_depth == 8 || bit_depth == 16) &&
+                           (colour_type == 0 || colour_type == 2 || colour_type == 6) &&
+                           std::search(bytes.begin(), bytes.end(), kPlte, kPlte + 4) == bytes.end();
+    DecodedPng png;
+    if (DecodePngFast(bytes.data(), bytes.size(), &png)) {
+      const int depth = png.bit_depth == 16 ? CV_16U : CV_8U;
+      return cv::Mat(png.height, png.width, CV_MAKETYPE(depth, png.channels), png.pixels.data()).clone();
+    }
+    D3VO_CHECK_AS(IoError, !fast_kind,
+                  "image file " << path << " is corrupt (a chunk fails its CRC, the compressed data is damaged, or "
+                                << "the file is cut short)");
   }
-  // The usual dataset PNGs (non-interlaced 8/16-bit grey, RGB, RGBA) by the fast decoder; the
-  // rest, and anything it finds damaged, by OpenCV's (which says what is wrong).
-  DecodedPng png;
-  if (DecodePngFast(bytes.data(), bytes.size(), &png)) {
-    const int depth = png.bit_depth == 16 ? CV_16U : CV_8U;
-    return cv::Mat(png.height, png.width, CV_MAKETYPE(depth, png.channels), png.pixels.data()).clone();
-  }
+  // The other PNG kinds (palette, grey + alpha, interlaced, below 8 bits) and the other formats by
+  // OpenCV's decoders (which say what is wrong).
   cv::Mat mat;
   try {
     mat = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);

@@ -1,6 +1,10 @@
 #include "common/interrupt.h"
 
+#include <unistd.h>
+
+#include <algorithm>
 #include <atomic>
+#include <cstring>
 #include <csignal>
 
 #include "common/error.h"
@@ -10,8 +14,18 @@ namespace {
 
 std::atomic<int> pending_signal{0};
 static_assert(std::atomic<int>::is_always_lock_free, "the signal handler needs a lock-free flag");
+// The notice and its length; the handler reads them (write(2) is async-signal-safe).
+char notice[512];
+std::atomic<size_t> notice_length{0};
 
-extern "C" void OnInterrupt(int signal) { pending_signal.store(signal); }
+extern "C" void OnInterrupt(int signal) {
+  pending_signal.store(signal);
+  const size_t n = notice_length.load();
+  if (n > 0) {
+    const ssize_t ignored = ::write(STDERR_FILENO, notice, n);
+    (void)ignored;
+  }
+}
 
 }  // namespace
 
@@ -22,6 +36,13 @@ void InstallInterruptHandler() {
   action.sa_flags = SA_RESETHAND;  // A second signal takes the default action: the process ends.
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
+}
+
+void SetInterruptNotice(const std::string& text) {
+  notice_length.store(0);
+  const size_t n = std::min(text.size(), sizeof(notice) - 1);
+  std::memcpy(notice, text.data(), n);
+  notice_length.store(n);
 }
 
 int PendingInterrupt() { return pending_signal.load(); }

@@ -9,6 +9,10 @@ namespace d3vo {
 
 // Installs the handlers (idempotent).
 void InstallInterruptHandler();
+// A line written to stderr the moment the first signal arrives (from the handler itself, so that a
+// user who pressed Ctrl-C during a long step learns at once what the command is waiting for).
+// "" (the default) writes nothing. Longer texts are cut at 511 bytes.
+void SetInterruptNotice(const std::string& text);
 // 0, or the number of the signal that asked to stop.
 int PendingInterrupt();
 // Throws InterruptedError("<what>: stopped by SIGINT") when a signal arrived.

@@ -204,21 +204,40 @@ KittiRawDrive::KittiRawDrive(const std::string& drive_folder, const std::string&
     return (fs::path(drive_folder) / ("image_0" + std::to_string(cam))).string();
   };
   left_images_ = RequireImages(cam_folder(left_camera_) + "/data", "KITTI raw image folder");
-  right_images_ = RequireImages(cam_folder(left_camera_ + 1) + "/data", "KITTI raw image folder");
-  D3VO_CHECK_AS(DataError, left_images_.size() == right_images_.size(),
-                "KITTI raw drive " << drive_folder << ": " << left_images_.size() << " left but "
-                                   << right_images_.size() << " right images");
-  for (size_t i = 0; i < left_images_.size(); ++i) {
-    D3VO_CHECK_AS(DataError, FrameName(left_images_[i]) == FrameName(right_images_[i]),
-                  "KITTI raw drive " << drive_folder << ": left image " << left_images_[i]
-                                     << " has no right twin (found " << right_images_[i] << ")");
+  // A left-only drive (the KITTI object-detection frames, a left-only split) is read as one: its
+  // right images are where they would be, and reading one says it is missing.
+  std::error_code ec;
+  const std::string right_folder = cam_folder(left_camera_ + 1) + "/data";
+  if (fs::is_directory(right_folder, ec)) {
+    right_images_ = RequireImages(right_folder, "KITTI raw image folder");
+    D3VO_CHECK_AS(DataError, left_images_.size() == right_images_.size(),
+                  "KITTI raw drive " << drive_folder << ": " << left_images_.size() << " left but "
+                                     << right_images_.size() << " right images");
+    for (size_t i = 0; i < left_images_.size(); ++i) {
+      D3VO_CHECK_AS(DataError, FrameName(left_images_[i]) == FrameName(right_images_[i]),
+                    "KITTI raw drive " << drive_folder << ": left image " << left_images_[i]
+                                       << " has no right twin (found " << right_images_[i] << ")");
+    }
+  } else {
+    for (const std::string& left : left_images_) {
+      right_images_.push_back((fs::path(right_folder) / fs::path(left).filename()).string());
+    }
+    D3VO_LOG(Info) << "KITTI raw drive " << drive_folder << ": no " << right_folder << " (left images only)";
   }
 
   const std::string times_path = cam_folder(left_camera_) + "/timestamps.txt";
-  RequireFile(times_path, "KITTI raw timestamps");
-  for (const TextLine& line : ReadTextLines(times_path)) {
-    if (Trim(line.text).empty()) continue;
-    timestamps_.push_back(ParseKittiDateTime(Trim(line.text), times_path, line.number));
+  if (!fs::exists(times_path, ec)) {
+    // What reads only images and scans needs no clock; the VO gets KITTI's 10 Hz.
+    D3VO_LOG(Warning) << "KITTI raw drive " << drive_folder << ": no " << times_path
+                      << "; frames are taken 0.1 s apart (KITTI's 10 Hz)";
+    for (size_t i = 0; i < left_images_.size(); ++i) timestamps_.push_back(0.1 * static_cast<double>(i));
+  }
+  if (timestamps_.empty()) {
+    RequireFile(times_path, "KITTI raw timestamps");
+    for (const TextLine& line : ReadTextLines(times_path)) {
+      if (Trim(line.text).empty()) continue;
+      timestamps_.push_back(ParseKittiDateTime(Trim(line.text), times_path, line.number));
+    }
   }
   D3VO_CHECK_AS(DataError, timestamps_.size() == left_images_.size(),
                 times_path << " has " << timestamps_.size() << " timestamps for " << left_images_.size() << " images");

@@ -118,6 +118,9 @@ std::vector<DepthMaps> DepthModel::Predict(const std::vector<const RgbImage*>& i
   const at::Tensor left = DisparityToDepth(out.disparity[0], s.min_depth, s.max_depth);
   const at::Tensor right = DisparityToDepth(out.right_disparity[0], s.min_depth, s.max_depth);
   const at::Tensor all = at::cat({left, right, out.uncertainty[0]}, 1).to(at::kCPU);  // [B, 3, H, W]
+  // Finite weights (checked on load) can still give NaN on a hostile input: never hand it on.
+  D3VO_CHECK_AS(DataError, at::isfinite(all).all().item<bool>(),
+                s.path << ": the model gives NaN or infinite depth or uncertainty for this image");
   for (size_t i = 0; i < images.size(); ++i) {
     const int64_t k = static_cast<int64_t>(i);
     const at::Tensor item = ResizeMaps(all.narrow(0, k, 1), images[i]->height(), images[i]->width());
@@ -149,6 +152,10 @@ PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& se
   at::NoGradGuard no_grad;
   const PoseOutput out = s.model.pose_net->forward(ImagesToTensor({&a}, s.device), ImagesToTensor({&b}, s.device));
   const at::Tensor m = PoseMatrix(out.axis_angle, out.translation).to(at::kCPU, at::kDouble).contiguous();
+  D3VO_CHECK_AS(DataError,
+                at::isfinite(m).all().item<bool>() && std::isfinite(out.a.item<double>()) &&
+                    std::isfinite(out.b.item<double>()),
+                s.path << ": the model's PoseNet gives a NaN or infinite pose or brightness for this pair");
   const auto values = m.accessor<double, 3>();
   Mat4 matrix;
   for (int r = 0; r < 4; ++r) {
@@ -259,9 +266,30 @@ PredictorCapabilities ModelPredictor::Capabilities() const {
   return c;
 }
 
+namespace {
+// Out of memory in the networks: a ConfigError naming the size they run at and the option to lower.
+template <class Work>
+auto WithMemoryNamed(const DepthModel& model, Work work) {
+  try {
+    return work();
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    double bytes = 0;
+    if (!IsOutOfMemory(e, &bytes)) throw;
+    D3VO_THROW(ConfigError, "out of memory running the model " << model.path() << " at " << model.input_width()
+                                                              << "x" << model.input_height()
+                                                              << (bytes > 0 ? " (an allocation of " +
+                                                                                  FormatBytes(bytes) + ")"
+                                                                            : std::string())
+                                                              << ": lower model_input_size, or free memory");
+  }
+}
+}  // namespace
+
 KeyframePrediction ModelPredictor::PredictKeyframe(const PredictorFrame& frame) {
   const RgbImage rgb = NetworkImage(frame);
-  DepthMaps maps = std::move(model_.Predict({&rgb}, {fx_}).front());
+  DepthMaps maps = WithMemoryNamed(model_, [&] { return std::move(model_.Predict({&rgb}, {fx_}).front()); });
   KeyframePrediction p;
   p.depth = std::move(maps.depth);
   p.right_depth = std::move(maps.right_depth);
@@ -271,7 +299,8 @@ KeyframePrediction ModelPredictor::PredictKeyframe(const PredictorFrame& frame) 
 }
 
 std::optional<PairPrediction> ModelPredictor::PredictPair(const PredictorFrame& first, const PredictorFrame& second) {
-  return model_.PredictPair(NetworkImage(first), NetworkImage(second));
+  const RgbImage a = NetworkImage(first), b = NetworkImage(second);
+  return WithMemoryNamed(model_, [&] { return model_.PredictPair(a, b); });
 }
 
 }  // namespace d3vo

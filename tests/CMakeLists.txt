@@ -20,6 +20,7 @@ add_executable(common_tests
   common/logging_test.cc
   common/png_decode_test.cc
   common/trajectory_test.cc
+  common/zip_check_test.cc
 )
 target_link_libraries(common_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main ${D3VO_YAML_TARGET}
   ${OpenCV_LIBS} ${DEFLATE_LIBRARY})
@@ -27,7 +28,8 @@ target_include_directories(common_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${
 gtest_discover_tests(common_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS common)
 
 # The d3vo binary end to end: exit codes and messages on good and bad input.
-add_executable(tools_tests tools/cli_test.cc tools/cli_util.cc tools/cli_robustness_test.cc tools/report_test.cc)
+add_executable(tools_tests tools/cli_test.cc tools/cli_util.cc tools/cli_robustness_test.cc
+  tools/cli_learning_robustness_test.cc tools/report_test.cc)
 target_compile_definitions(tools_tests PRIVATE D3VO_BINARY="$<TARGET_FILE:d3vo>" D3VO_SOURCE_DIR="${D3VO_ROOT}")
 target_link_libraries(tools_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main)
 add_dependencies(tools_tests d3vo)

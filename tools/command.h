@@ -62,7 +62,16 @@ CLI::Validator FiniteNumber(double min, double max);
 void AddCommonFlags(CLI::App* app, CommonFlags* flags);
 
 // "key=<value as JSON>": an override for a command flag, with strings quoted and escaped.
-inline std::string Override(const std::string& key, const Json& value) { return key + "=" + value.dump(); }
+// A string that is not UTF-8 (a path, say) goes as a bare word: JSON cannot carry its bytes, and
+// ApplyOverride takes any text that does not parse as JSON as the string itself.
+inline std::string Override(const std::string& key, const Json& value) {
+  try {
+    return key + "=" + value.dump();
+  } catch (const Json::type_error&) {
+    if (value.is_string()) return key + "=" + value.get<std::string>();
+    throw;
+  }
+}
 
 // Options of a command that has none: any config key is unknown.
 struct NoOptions {

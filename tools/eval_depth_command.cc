@@ -201,8 +201,9 @@ class GroundTruthCache {
     return true;
   }
 
-  void Save(const std::vector<GreyImage>& maps) const {
-    if (path_.empty()) return;
+  // True when the maps were written.
+  bool Save(const std::vector<GreyImage>& maps) const {
+    if (path_.empty()) return false;
     std::string bytes(kMagic, 8);
     const auto put = [&](const void* p, size_t n) { bytes.append(static_cast<const char*>(p), n); };
     const uint64_t n = maps.size();
@@ -220,8 +221,10 @@ class GroundTruthCache {
     try {
       CreateDirectories(fs::path(path_).parent_path().string());
       WriteFileAtomically(path_, bytes);
+      return true;
     } catch (const Error& e) {
-      D3VO_LOG(Warning) << "eval-depth: the ground truth could not be cached (" << e.what() << ")";
+      D3VO_LOG(Warning) << "eval-depth: the ground truth could not be cached (" << WithoutLocation(e) << ")";
+      return false;
     }
   }
 
@@ -492,9 +495,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
         progress.Advance();
       }
       progress.Finish();
-      if (complete) {
-        cache.Save(*list.velodyne);
-        if (!cache.path().empty()) D3VO_LOG(Info) << "eval-depth: ground truth cached in " << cache.path();
+      if (complete && cache.Save(*list.velodyne)) {
+        D3VO_LOG(Info) << "eval-depth: ground truth cached in " << cache.path();
       }
     }
   }
@@ -750,7 +752,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
     }
     result["worst_frames"] = list_json;
   }
-  WriteFileAtomically((out / "metrics.json").string(), result.dump(2) + "\n");
+  WriteFileAtomically((out / "metrics.json").string(), DumpJson(result, 2) + "\n");
 
   std::cout << "eval-depth: " << metrics.size() << " frames, " << list.source << "; " << prediction_source << "; "
             << (e.median_scaling ? "median scaling" : "metric") << ", depth " << o.min_depth << ".." << o.max_depth

@@ -88,7 +88,7 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   RefuseUnusedFlags(flags, "infer", false, true);
   const InferCommandOptions options = ResolveCommandOptions<InferCommandOptions>(flags);
   if (PrintOptions(flags, OptionsToJson(options))) return 0;
-  const InferOptions& o = options.infer;
+  InferOptions o = options.infer;
   D3VO_CHECK_AS(ConfigError, !flags.out.empty(), "d3vo infer needs --out DIR");
   const std::string model_path = infer_flags.model.empty() ? DefaultModel("infer") : infer_flags.model;
   std::string description;
@@ -101,6 +101,14 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   DepthModel model(model_path, flags.device);
   if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
   model.SetPrecision(o.precision);
+  // Maps of a head the model was never trained for are noise: not written.
+  std::vector<std::string> untrained;
+  if (o.right_depth && !model.TrainedRightDepth()) untrained.push_back("right_depth"), o.right_depth = false;
+  if (o.uncertainty && !model.TrainedUncertainty()) untrained.push_back("uncertainty"), o.uncertainty = false;
+  for (const std::string& head : untrained) {
+    D3VO_LOG(Warning) << "infer: no " << head << "/ maps: " << model_path << " was trained without that term (loss_terms."
+                      << head << " false)";
+  }
   PrepareOutputFolder(flags);
   WriteResolvedConfig(flags, "infer", OptionsToJson(options));
   const fs::path out(flags.out);
@@ -125,9 +133,9 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
         if (o.right_depth) WritePfm((out / "right_depth" / (name + ".pfm")).string(), maps.right_depth);
         if (o.uncertainty) WritePfm((out / "uncertainty" / (name + ".pfm")).string(), maps.uncertainty);
         if (o.preview) {
-          WriteRgb((out / "preview" / (name + ".jpg")).string(),
-                   SideBySide({image, ColourizeDepth(maps.depth),
-                               ColourMap(maps.uncertainty, Percentile99(maps.uncertainty))}));
+          std::vector<RgbImage> panels = {image, ColourizeDepth(maps.depth)};
+          if (model.TrainedUncertainty()) panels.push_back(ColourMap(maps.uncertainty, Percentile99(maps.uncertainty)));
+          WriteRgb((out / "preview" / (name + ".jpg")).string(), SideBySide(panels));
         }
         min_scale = std::min(min_scale, maps.focal_scale);
         max_scale = std::max(max_scale, maps.focal_scale);
@@ -150,8 +158,11 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
                       {{"depth", "depth/NAME.png (KITTI 16-bit: metres x 256) and depth/NAME.pfm (float metres)"},
                        {"right_depth", o.right_depth ? "right_depth/NAME.pfm" : ""},
                        {"uncertainty", o.uncertainty ? "uncertainty/NAME.pfm" : ""},
-                       {"preview", o.preview ? "preview/NAME.jpg (input | depth | uncertainty)" : ""}}}};
-  WriteFileAtomically((out / "infer.json").string(), summary.dump(2) + "\n");
+                       {"preview", !o.preview                     ? ""
+                                   : model.TrainedUncertainty() ? "preview/NAME.jpg (input | depth | uncertainty)"
+                                                                : "preview/NAME.jpg (input | depth)"}}},
+                     {"untrained_heads_not_written", untrained}};
+  WriteFileAtomically((out / "infer.json").string(), DumpJson(summary, 2) + "\n");
   std::cout << std::fixed << std::setprecision(2) << "infer: " << written << " images in " << FormatDuration(seconds)
             << " (" << rate << " images/s including reading and writing); focal scale " << std::setprecision(3)
             << min_scale;

@@ -104,6 +104,8 @@ int main(int argc, char** argv) {
   flags.seed_given = subcommands[chosen]->get_option("--seed")->count() > 0;
   flags.threads_given = subcommands[chosen]->get_option("--threads")->count() > 0;
   if (flags.verbose) d3vo::SetLogLevel(d3vo::LogLevel::kDebug);
+  // A user's error is said without the source location; --verbose (and an internal error) keep it.
+  const auto Message = [&](const std::exception& e) { return flags.verbose ? std::string(e.what()) : d3vo::WithoutLocation(e); };
   try {
 #ifndef D3VO_LITE
     d3vo::ConfigureTorchThreads(flags.threads);
@@ -111,22 +113,25 @@ int main(int argc, char** argv) {
 #endif
     return command.run(flags);
   } catch (const d3vo::InterruptedError& e) {
-    std::cerr << "d3vo " << command.name << ": " << d3vo::WithoutLocation(e) << "\n";
+    std::string message = d3vo::WithoutLocation(e);
+    const std::string own = command.name + ": ";  // Said once.
+    if (message.compare(0, own.size(), own) == 0) message = message.substr(own.size());
+    std::cerr << "d3vo " << command.name << ": " << message << "\n";
     return 128 + e.signal();
   } catch (const d3vo::ConfigError& e) {
-    std::cerr << "d3vo " << command.name << ": config error: " << e.what() << "\n";
+    std::cerr << "d3vo " << command.name << ": config error: " << Message(e) << "\n";
     return kExitUsage;
   } catch (const d3vo::NotImplementedError& e) {
-    std::cerr << "d3vo " << command.name << ": " << e.what() << "\n";
+    std::cerr << "d3vo " << command.name << ": " << Message(e) << "\n";
     return kExitNotBuilt;
   } catch (const d3vo::IoError& e) {
-    std::cerr << "d3vo " << command.name << ": input/output error: " << e.what() << "\n";
+    std::cerr << "d3vo " << command.name << ": input/output error: " << Message(e) << "\n";
     return kExitInput;
   } catch (const d3vo::CalibrationError& e) {
-    std::cerr << "d3vo " << command.name << ": calibration error: " << e.what() << "\n";
+    std::cerr << "d3vo " << command.name << ": calibration error: " << Message(e) << "\n";
     return kExitInput;
   } catch (const d3vo::DataError& e) {
-    std::cerr << "d3vo " << command.name << ": data error: " << e.what() << "\n";
+    std::cerr << "d3vo " << command.name << ": data error: " << Message(e) << "\n";
     return kExitInput;
   } catch (const std::exception& e) {
     std::cerr << "d3vo " << command.name << ": internal error: " << e.what() << "\n";

@@ -110,6 +110,12 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
                   "--resume continues in its own folder; leave out --out");
     f.out = train_flags.resume;
     run.data = train_flags.data.empty() ? info.data : train_flags.data;
+    // The seed decides the sample order and augmentation of every step: another one would make the
+    // resumed run a different run under the same name.
+    D3VO_CHECK_AS(ConfigError, !flags.seed_given || flags.seed == info.seed,
+                  "--resume continues " << train_flags.resume << " with its own seed " << info.seed << "; --seed "
+                                        << flags.seed << " would change its sample order (leave --seed out, or "
+                                        << "start a new run)");
     run.seed = info.seed;
     run.resume = true;
   } else {
@@ -129,13 +135,32 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   const TrainCommandOptions options = ResolveOptions<TrainCommandOptions>(flags.config, overrides);
   if (PrintOptions(flags, OptionsToJson(options))) return 0;
   D3VO_CHECK_AS(ConfigError, !run.data.empty(), "d3vo train needs a DATA folder (or --resume RUN)");
-  if (!run.resume) PrepareOutputFolder(f);
-  WriteResolvedConfig(f, "train", OptionsToJson(options));
+  if (!run.resume) PrepareOutputFolder(f);  // Refuses a folder holding files without --force.
+  run.prepare_out = [&f, &options, resume = run.resume] {
+    if (!resume) {
+      // --force over an earlier run: its checkpoint goes with its logs, so that neither a later
+      // --resume nor `export` can take the old weights for this run's.
+      for (const char* file : {"checkpoint.pt", "train.jsonl", "val.jsonl", "loss_curve.png", "loss_curve.svg",
+                               "loss_curve_abs_rel.png", "loss_curve_abs_rel.svg"}) {
+        std::error_code ec;
+        fs::remove(fs::path(f.out) / file, ec);
+        D3VO_CHECK_AS(IoError, !ec, "--force: cannot remove the earlier run's " << (fs::path(f.out) / file).string()
+                                                                             << ": " << ec.message());
+      }
+    }
+    WriteResolvedConfig(f, "train", OptionsToJson(options));
+  };
   run.out = f.out;
   run.device = flags.device;
   run.on_validation = [](const std::string& out) { WriteLossCurves(out); };
   const TrainSummary summary = RunTraining(options.train, run);
   WriteLossCurves(run.out);
+  if (summary.steps == summary.first_step) {
+    std::cout << "train: nothing to do: " << run.out << " already has " << summary.steps
+              << " steps, as many as it is configured for (raise train.steps or train.epochs with --set to go on)\n"
+              << "  checkpoint " << summary.checkpoint << "\n";
+    return 0;
+  }
   std::cout << std::fixed << std::setprecision(4) << "train: " << summary.steps << " steps in "
             << FormatDuration(summary.seconds) << " (" << std::setprecision(2) << summary.samples_per_second
             << " samples/s), last loss " << std::setprecision(4) << summary.last_loss;

@@ -390,7 +390,10 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
     tum_stream.AppendLine(TumTrajectoryLine({timestamp, world_from_cam}));
   };
   const auto write_outputs = [&] {
-    const Trajectory poses = WithSkippedFrames(vo.Poses(), processed, skips);
+    Trajectory poses = vo.Poses();
+    // A frame whose AddFrame threw (its depth unreadable, say) may have a pose but is not processed.
+    if (poses.size() == processed.size() + 1) poses.pop_back();
+    poses = WithSkippedFrames(poses, processed, skips);
     WriteKittiTrajectory((out / "poses.txt").string(), poses);
     WriteTumTrajectory((out / "poses_tum.txt").string(), poses);
     cloud.Write((out / "points.ply").string());
@@ -466,8 +469,14 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
     }
     vo.Finish();
   } catch (...) {
-    write_outputs();
-    D3VO_LOG(Error) << "stopped; the poses of the frames processed so far are in " << (out / "poses.txt").string();
+    // What was computed is written; a failure there never hides the error that stopped the run.
+    try {
+      write_outputs();
+      D3VO_LOG(Error) << "stopped; the poses of the frames processed so far are in " << (out / "poses.txt").string();
+    } catch (const std::exception& e) {
+      D3VO_LOG(Error) << "stopped; the poses could not be rewritten (" << WithoutLocation(e)
+                      << "); the lines streamed to " << (out / "poses.txt").string() << " stay";
+    }
     throw;
   }
   progress.Finish();

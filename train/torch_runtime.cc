@@ -9,6 +9,9 @@
 #include <torch/version.h>
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <new>
 #include <chrono>
 #include <thread>
 
@@ -84,6 +87,35 @@ double ConvolutionGflop(const std::function<void()>& work) {
   }
   at::removeCallback(handle);
   return 2.0 * conv_multiply_adds * 1e-9;
+}
+
+bool IsOutOfMemory(const std::exception& error, double* bytes) {
+  if (bytes != nullptr) *bytes = 0;
+  if (dynamic_cast<const std::bad_alloc*>(&error) != nullptr) return true;
+  const std::string text = error.what();
+  // libtorch: "DefaultCPUAllocator: can't allocate memory: you tried to allocate 123 bytes", and
+  // CUDA's "CUDA out of memory. Tried to allocate 2.00 GiB".
+  const bool cpu = text.find("can't allocate memory") != std::string::npos;
+  const bool cuda = text.find("out of memory") != std::string::npos;
+  // oneDNN (the inference path) when it cannot allocate a tensor's buffer.
+  const bool onednn = text.find("could not create a memory object") != std::string::npos;
+  if (!cpu && !cuda && !onednn) return false;
+  if (bytes != nullptr && cpu) {
+    const std::string marker = "you tried to allocate ";
+    const size_t at = text.find(marker);
+    if (at != std::string::npos) *bytes = std::strtod(text.c_str() + at + marker.size(), nullptr);
+  }
+  return true;
+}
+
+std::string FormatBytes(double bytes) {
+  char text[32];
+  if (bytes >= 1e9) {
+    std::snprintf(text, sizeof(text), "%.1f GB", bytes / 1e9);
+  } else {
+    std::snprintf(text, sizeof(text), "%.0f MB", std::max(1.0, bytes / 1e6));
+  }
+  return text;
 }
 
 std::string TorchDescription() {

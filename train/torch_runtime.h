@@ -1,6 +1,7 @@
 // Process-wide libtorch settings: thread count and device selection.
 #pragma once
 
+#include <exception>
 #include <functional>
 #include <string>
 
@@ -27,6 +28,13 @@ double MeasureMatmulGflops(int size = 2048, int repeats = 5);
 // supported), in GFLOP. Other operators, and convolutions called below conv2d (oneDNN directly),
 // are not counted.
 double ConvolutionGflop(const std::function<void()>& work);
+
+// True when `error` is libtorch's (or the C++ library's) out-of-memory failure; `bytes`, when given,
+// receives the size of the allocation that failed (0 when the message does not say).
+bool IsOutOfMemory(const std::exception& error, double* bytes = nullptr);
+
+// "1.2 GB" / "340 MB" for a message.
+std::string FormatBytes(double bytes);
 
 // "libtorch 1.13.1 (CPU)" or "... (CUDA, 2 GPUs)".
 std::string TorchDescription();

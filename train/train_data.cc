@@ -293,7 +293,9 @@ void BatchLoader::Work() {
     long step;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [&] { return stop_ || (!error_ && next_to_make_ < next_to_give_ + ahead); });
+      changed_.wait(lock, [&] {
+        return stop_ || (next_to_make_ < next_to_give_ + ahead && (error_step_ < 0 || next_to_make_ < error_step_));
+      });
       if (stop_) return;
       step = next_to_make_++;
     }
@@ -303,7 +305,10 @@ void BatchLoader::Work() {
       ready_[step] = std::move(batch);
     } catch (...) {
       std::lock_guard<std::mutex> lock(mutex_);
-      if (!error_) error_ = std::current_exception();
+      if (error_step_ < 0 || step < error_step_) {
+        error_ = std::current_exception();
+        error_step_ = step;
+      }
     }
     changed_.notify_all();
   }
@@ -312,8 +317,8 @@ void BatchLoader::Work() {
 std::vector<TrainingSample> BatchLoader::Next() {
   std::unique_lock<std::mutex> lock(mutex_);
   const long step = next_to_give_;
-  changed_.wait(lock, [&] { return error_ || ready_.count(step) > 0; });
-  if (ready_.count(step) == 0 && error_) std::rethrow_exception(error_);
+  changed_.wait(lock, [&] { return ready_.count(step) > 0 || (error_ && step >= error_step_); });
+  if (ready_.count(step) == 0) std::rethrow_exception(error_);
   std::vector<TrainingSample> batch = std::move(ready_[step]);
   ready_.erase(step);
   ++next_to_give_;

@@ -133,7 +133,10 @@ class BatchLoader {
   mutable std::mutex mutex_;
   std::condition_variable changed_;
   std::map<long, std::vector<TrainingSample>> ready_;
+  // The error of the earliest step whose batch could not be made (a damaged image, say), and that
+  // step: the batches before it are still handed out, so that training stops right at it.
   std::exception_ptr error_;
+  long error_step_ = -1;
   bool stop_ = false;
   long static_skipped_ = 0;
   std::vector<std::thread> threads_;

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <optional>
 #include <sstream>
 
 #include "common/depth_metrics.h"
@@ -18,6 +19,7 @@
 #include "common/files.h"
 #include "common/interrupt.h"
 #include "common/logging.h"
+#include "common/zip_check.h"
 #include "train/loss.h"
 #include "train/model_file.h"
 #include "train/networks.h"
@@ -30,6 +32,31 @@
 
 namespace d3vo {
 namespace fs = std::filesystem;
+
+namespace {
+// The first line of a library exception's message, short: libtorch's carry backtraces and parser
+// dumps, which say nothing to a user and hide the file's name.
+std::string BriefReason(const std::exception& e) {
+  const auto* torch_error = dynamic_cast<const c10::Error*>(&e);
+  std::string text = torch_error != nullptr ? torch_error->what_without_backtrace() : e.what();
+  const size_t newline = text.find('\n');
+  if (newline != std::string::npos) text = text.substr(0, newline);
+  return Printable(text, 160);
+}
+
+// The name of the first parameter or buffer of `module` holding a NaN or an infinity ("" when all
+// are finite).
+std::string FirstNonFiniteWeight(const torch::nn::Module& module, const std::string& prefix) {
+  at::NoGradGuard no_grad;
+  for (const auto& p : module.named_parameters()) {
+    if (!at::isfinite(p.value()).all().item<bool>()) return prefix + p.key();
+  }
+  for (const auto& b : module.named_buffers()) {
+    if (b.value().is_floating_point() && !at::isfinite(b.value()).all().item<bool>()) return prefix + b.key();
+  }
+  return "";
+}
+}  // namespace
 
 void LossOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "ssim_weight", ssim_weight, 0.0, 1.0);
@@ -172,23 +199,54 @@ class Training {
   }
 
   long Load(const std::string& path) {
+    VerifyZipArchive(path, "checkpoint");
     torch::serialize::InputArchive archive;
     try {
       archive.load_from(path, device_);
-    } catch (const c10::Error& e) {
+    } catch (const std::exception& e) {
       D3VO_THROW(IoError, "cannot read checkpoint " << path << " (truncated or not a d3vo checkpoint): "
-                                                    << std::string(e.what_without_backtrace()).substr(0, 200));
+                                                    << BriefReason(e));
     }
-    torch::serialize::InputArchive depth, pose, optimizer;
-    archive.read("depth_net", depth);
-    archive.read("pose_net", pose);
-    archive.read("optimizer", optimizer);
-    depth_net_->load(depth);
-    pose_net_->load(pose);
-    optimizer_->load(optimizer);
-    c10::IValue step;
-    archive.read("step", step);
-    return step.toInt();
+    try {
+      torch::serialize::InputArchive depth, pose, optimizer;
+      archive.read("depth_net", depth);
+      archive.read("pose_net", pose);
+      archive.read("optimizer", optimizer);
+      depth_net_->load(depth);
+      pose_net_->load(pose);
+      optimizer_->load(optimizer);
+      c10::IValue step;
+      archive.read("step", step);
+      return step.toInt();
+    } catch (const Error&) {
+      throw;
+    } catch (const std::exception& e) {
+      D3VO_THROW(DataError, path << ": the checkpoint's records do not fit this version of d3vo's networks and "
+                                    "optimizer (damaged, or written by another program): "
+                                 << BriefReason(e));
+    }
+  }
+
+  // Why these weights could not serve as a model ("" when they can): a weight that is NaN or
+  // infinite, or networks that give NaN or Inf in evaluation mode (as a model file runs them) on
+  // `batch` (finite weights that grew huge do).
+  std::string Unusable(const LossBatch* batch) {
+    std::string name = FirstNonFiniteWeight(*depth_net_, "depth_net.");
+    if (name.empty()) name = FirstNonFiniteWeight(*pose_net_, "pose_net.");
+    if (!name.empty()) return name + " holds NaN or Inf";
+    if (batch == nullptr) return "";
+    at::NoGradGuard no_grad;
+    depth_net_->eval();
+    pose_net_->eval();
+    const DepthOutput d = depth_net_->forward(batch->target, 1);
+    const PoseOutput p = pose_net_->forward(batch->target, batch->next);
+    depth_net_->train();
+    pose_net_->train();
+    for (const at::Tensor& t : {d.disparity[0], d.right_disparity[0], d.uncertainty[0], p.axis_angle, p.translation,
+                                p.a, p.b}) {
+      if (!at::isfinite(t).all().item<bool>()) return "the networks give NaN or Inf in evaluation mode";
+    }
+    return "";
   }
 
   void SetLearningRate(double lr) {
@@ -197,15 +255,21 @@ class Training {
     }
   }
 
-  StepResult Step(const LossBatch& batch, double* ms_backward, double* ms_optimizer) {
+  // `*consistent` turns false when the update is cut short by an exception inside Adam's step (some
+  // weights updated, others not).
+  StepResult Step(const LossBatch& batch, double* ms_backward, double* ms_optimizer, bool* consistent = nullptr) {
     depth_net_->train();
     pose_net_->train();
     StepResult r = Forward(depth_net_, pose_net_, options_.loss, batch);
     const auto t0 = Clock::now();
+    // A NaN or infinite loss changes nothing: its gradients would make every weight NaN.
+    if (!std::isfinite(r.terms.total.item<double>())) return r;
     optimizer_->zero_grad();
     r.terms.total.backward();
     const auto t1 = Clock::now();
+    if (consistent != nullptr) *consistent = false;
     optimizer_->step();
+    if (consistent != nullptr) *consistent = true;
     *ms_backward = Ms(t0, t1);
     *ms_optimizer = Ms(t1, Clock::now());
     return r;
@@ -276,8 +340,13 @@ Json DatasetRecord(const TrainingSet& set) {
 TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
   const TrainingSet set(run.data, options.data);
   D3VO_LOG(Info) << "train: " << set.Describe();
+  if (run.prepare_out) run.prepare_out();
   Training training(options, run);
   const std::string checkpoint = (fs::path(run.out) / "checkpoint.pt").string();
+  // What a process killed while writing its checkpoint left behind (the checkpoint itself is whole).
+  if (const int stale = RemoveStaleTemporaries(checkpoint); stale > 0) {
+    D3VO_LOG(Info) << "train: removed " << stale << " unfinished checkpoint file(s) left by a killed run";
+  }
   long first_step = 0;
   if (run.resume) {
     RequireFile(checkpoint, "checkpoint");
@@ -317,8 +386,11 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
   LineFile val_log = open_log("val.jsonl", nullptr);
 
   InstallInterruptHandler();
+  SetInterruptNotice("\ntrain: stopping: finishing this step, then writing the checkpoint (a second Ctrl-C quits at "
+                     "once; the checkpoint on disk stays whole)\n");
   TrainSummary summary;
   summary.checkpoint = checkpoint;
+  summary.first_step = first_step;
   ProgressBar progress("train", total - first_step);
   const auto start = Clock::now();
   long step = first_step;
@@ -335,65 +407,121 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
                            : std::string());
     if (run.on_validation) run.on_validation(run.out);
   };
-  while (step < total) {
-    if (PendingInterrupt() != 0) {
-      training.Save(checkpoint, step, dataset);
-      ThrowIfInterrupted("train: interrupted at step " + std::to_string(step) + "; checkpoint " + checkpoint +
-                         " (continue with --resume " + run.out + ")");
+  // The step of the checkpoint on disk (-1: none written yet), and whether the weights in memory are
+  // those after `step` whole steps (false once the run diverged or an update was cut short).
+  long saved_step = run.resume ? first_step : -1;
+  bool consistent = true;
+  const auto last_good = [&] {
+    return saved_step >= 0 ? "the last good checkpoint is " + checkpoint + " (step " + std::to_string(saved_step) +
+                                 "; continue from it with --resume " + run.out + ")"
+                           : std::string("no checkpoint was written yet");
+  };
+  // Only usable weights are ever saved: the checkpoint on disk is always one a resume and a model
+  // can use. `last_batch`: the latest batch, on which the networks are checked.
+  std::optional<LossBatch> last_batch;
+  const auto save = [&] {
+    const std::string bad = training.Unusable(last_batch ? &*last_batch : nullptr);
+    if (!bad.empty()) {
+      consistent = false;
+      D3VO_THROW(DataError, "train: the training diverged by step "
+                                << step << " (" << bad << "); nothing was saved over the checkpoint: " << last_good()
+                                << ". Lower train.learning_rate, or check the data");
     }
-    const auto t0 = Clock::now();
-    const std::vector<TrainingSample> samples = loader.Next();
-    const auto t1 = Clock::now();
-    const double lr = step < drop_at ? options.learning_rate : options.learning_rate * 0.1;
-    training.SetLearningRate(lr);
-    const LossBatch batch = ToBatch(samples, at::Device(run.device == "cuda" ? at::kCUDA : at::kCPU));
-    double ms_backward = 0, ms_optimizer = 0;
-    const StepResult r = training.Step(batch, &ms_backward, &ms_optimizer);
-    const double loss = r.terms.total.item<double>();
-    const auto t2 = Clock::now();
-    D3VO_CHECK_AS(DataError, std::isfinite(loss),
-                  "the loss became " << loss << " at step " << step << "; the last good checkpoint is " << checkpoint
-                                     << " (lower train.learning_rate, or check the data)");
-    ++step;
-    const double step_s = std::chrono::duration<double>(t2 - t0).count();
-    Json line{{"step", step},
-              {"epoch", static_cast<double>(step) / loader.steps_per_epoch()},
-              {"lr", lr},
-              {"loss", TermsJson(r.terms)},
-              {"samples_per_s", options.batch_size / std::max(step_s, 1e-9)},
-              {"ms",
-               {{"data_wait", Ms(t0, t1)},
-                {"networks", r.ms_networks},
-                {"loss", r.ms_loss},
-                {"backward", ms_backward},
-                {"optimizer", ms_optimizer},
-                {"step", step_s * 1000}}},
-              {"elapsed_s", elapsed_before + std::chrono::duration<double>(t2 - start).count()}};
-    train_log.AppendLine(line.dump() + "\n");
-    summary.last_loss = loss;
-    std::ostringstream status;
-    status << std::fixed << std::setprecision(4) << "loss " << loss << " photo " << r.terms.reprojection
-           << std::setprecision(1) << ", " << options.batch_size / std::max(step_s, 1e-9) << " samples/s";
-    progress.SetStatus(status.str());
-    progress.Advance();
-    const bool epoch_end = step % loader.steps_per_epoch() == 0;
-    const bool out_of_time = options.max_minutes > 0 &&
-                             std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
-    if (step % options.checkpoint_every == 0 || epoch_end || step == total || out_of_time) {
-      training.Save(checkpoint, step, dataset);
+    training.Save(checkpoint, step, dataset);
+    saved_step = step;
+  };
+  try {
+    while (step < total) {
+      if (PendingInterrupt() != 0) {
+        save();
+        ThrowIfInterrupted("train: interrupted at step " + std::to_string(step) + "; checkpoint " + checkpoint +
+                           " (continue with --resume " + run.out + ")");
+      }
+      const auto t0 = Clock::now();
+      const std::vector<TrainingSample> samples = loader.Next();
+      const auto t1 = Clock::now();
+      const double lr = step < drop_at ? options.learning_rate : options.learning_rate * 0.1;
+      training.SetLearningRate(lr);
+      const LossBatch batch = ToBatch(samples, at::Device(run.device == "cuda" ? at::kCUDA : at::kCPU));
+      double ms_backward = 0, ms_optimizer = 0;
+      const StepResult r = training.Step(batch, &ms_backward, &ms_optimizer, &consistent);
+      last_batch = batch;
+      const double loss = r.terms.total.item<double>();
+      const auto t2 = Clock::now();
+      if (!std::isfinite(loss)) {
+        // Not applied (Training::Step): the weights are still those after `step` steps, but they lead
+        // to a NaN; they are not saved over a good checkpoint.
+        consistent = false;
+        D3VO_THROW(DataError, "train: the loss became " << loss << " at step " << step + 1 << " (not applied); "
+                                                        << last_good()
+                                                        << ". Lower train.learning_rate, or check the data");
+      }
+      ++step;
+      const double step_s = std::chrono::duration<double>(t2 - t0).count();
+      Json line{{"step", step},
+                {"epoch", static_cast<double>(step) / loader.steps_per_epoch()},
+                {"lr", lr},
+                {"loss", TermsJson(r.terms)},
+                {"samples_per_s", options.batch_size / std::max(step_s, 1e-9)},
+                {"ms",
+                 {{"data_wait", Ms(t0, t1)},
+                  {"networks", r.ms_networks},
+                  {"loss", r.ms_loss},
+                  {"backward", ms_backward},
+                  {"optimizer", ms_optimizer},
+                  {"step", step_s * 1000}}},
+                {"elapsed_s", elapsed_before + std::chrono::duration<double>(t2 - start).count()}};
+      train_log.AppendLine(line.dump() + "\n");
+      summary.last_loss = loss;
+      std::ostringstream status;
+      status << std::fixed << std::setprecision(4) << "loss " << loss << " photo " << r.terms.reprojection
+             << std::setprecision(1) << ", " << options.batch_size / std::max(step_s, 1e-9) << " samples/s";
+      progress.SetStatus(status.str());
+      progress.Advance();
+      const bool epoch_end = step % loader.steps_per_epoch() == 0;
+      const bool out_of_time = options.max_minutes > 0 &&
+                               std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
+      if (step % options.checkpoint_every == 0 || epoch_end || step == total || out_of_time) {
+        save();
+      }
+      const bool validation_due = options.validate_every > 0 ? step % options.validate_every == 0 : epoch_end;
+      if (options.val_frames > 0 && (validation_due || step == total || out_of_time)) validate();
+      const bool stop_here = run.stop_at_step > 0 && step >= run.stop_at_step;
+      if (stop_here && step % options.checkpoint_every != 0 && !epoch_end && step != total) {
+        save();
+      }
+      if (stop_here) break;
+      if (out_of_time) {
+        D3VO_LOG(Info) << "train: stopping after " << options.max_minutes << " minutes (train.max_minutes) at step "
+                       << step;
+        break;
+      }
     }
-    const bool validation_due = options.validate_every > 0 ? step % options.validate_every == 0 : epoch_end;
-    if (options.val_frames > 0 && (validation_due || step == total || out_of_time)) validate();
-    const bool stop_here = run.stop_at_step > 0 && step >= run.stop_at_step;
-    if (stop_here && step % options.checkpoint_every != 0 && !epoch_end && step != total) {
-      training.Save(checkpoint, step, dataset);
+  } catch (const InterruptedError&) {
+    throw;
+  } catch (const std::exception& e) {
+    // A data, disk or library error between or inside steps: the steps done so far are kept.
+    if (consistent && step > 0 && step > saved_step) {
+      try {
+        save();
+        D3VO_LOG(Warning) << "train: stopped by an error after step " << step << "; the checkpoint " << checkpoint
+                          << " holds the steps done (continue with --resume " << run.out
+                          << " once the cause is fixed)";
+      } catch (const std::exception& again) {
+        D3VO_LOG(Warning) << "train: no checkpoint could be written after the error (" << WithoutLocation(again)
+                          << ")";
+      }
     }
-    if (stop_here) break;
-    if (out_of_time) {
-      D3VO_LOG(Info) << "train: stopping after " << options.max_minutes << " minutes (train.max_minutes) at step "
-                     << step;
-      break;
+    double bytes = 0;
+    if (IsOutOfMemory(e, &bytes)) {
+      D3VO_THROW(ConfigError, "train: out of memory at step "
+                                  << step + 1 << (bytes > 0 ? " (an allocation of " + FormatBytes(bytes) + ")" : "")
+                                  << " training at " << options.data.width << "x" << options.data.height
+                                  << ", batch " << options.batch_size
+                                  << ": lower train.batch_size or train.data.width / train.data.height"
+                                  << (saved_step >= 0 ? "; " + last_good() : std::string()));
     }
+    throw;
   }
   progress.Finish();
   summary.steps = step;
@@ -409,12 +537,13 @@ namespace {
 
 torch::serialize::InputArchive OpenArchive(const std::string& path, const char* what) {
   RequireFile(path, what);
+  VerifyZipArchive(path, what);
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(path, at::Device(at::kCPU));
-  } catch (const c10::Error& e) {
+  } catch (const std::exception& e) {
     D3VO_THROW(IoError, path << " is not a readable " << what << " (truncated, or another kind of file): "
-                             << std::string(e.what_without_backtrace()).substr(0, 160));
+                             << BriefReason(e));
   }
   return archive;
 }
@@ -422,8 +551,14 @@ torch::serialize::InputArchive OpenArchive(const std::string& path, const char* 
 std::string ReadString(torch::serialize::InputArchive& archive, const char* key, const std::string& path,
                        const char* what) {
   c10::IValue value;
-  D3VO_CHECK_AS(IoError, archive.try_read(key, value) && value.isString(),
-                path << " is not a d3vo " << what << " (no '" << key << "' record)");
+  bool found = false;
+  try {
+    found = archive.try_read(key, value) && value.isString();
+  } catch (const std::exception& e) {
+    D3VO_THROW(DataError, path << ": the " << what << "'s '" << key << "' record is unreadable (" << BriefReason(e)
+                               << ")");
+  }
+  D3VO_CHECK_AS(IoError, found, path << " is not a d3vo " << what << " (no '" << key << "' record)");
   return value.toStringRef();
 }
 
@@ -438,7 +573,14 @@ namespace {
 CheckpointInfo InfoFromArchive(torch::serialize::InputArchive& archive, const std::string& path) {
   D3VO_CHECK_AS(IoError, ReadString(archive, "format", path, "checkpoint") == kCheckpointFormat,
                 path << " is not a d3vo checkpoint");
-  const Json info = Json::parse(ReadString(archive, "info", path, "checkpoint"));
+  Json info;
+  try {
+    info = Json::parse(ReadString(archive, "info", path, "checkpoint"));
+  } catch (const Json::exception& e) {
+    D3VO_THROW(DataError, path << ": the checkpoint's info record is not readable JSON (" << BriefReason(e) << ")");
+  }
+  D3VO_CHECK_AS(DataError, info.is_object() && info.contains("options") && info["options"].is_object(),
+                path << ": the checkpoint's info record has no options");
   CheckpointInfo result;
   OptionsFromJson(info["options"], &result.options);
   if (!info["options"].contains("posenet")) {  // Written before the scales were options.
@@ -516,10 +658,16 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
     archive.read("pose_net", pose_in);
     depth_net->load(depth_in);
     pose_net->load(pose_in);
-  } catch (const c10::Error& e) {
-    D3VO_THROW(DataError, path << ": the networks do not match this version of d3vo: "
-                               << std::string(e.what_without_backtrace()).substr(0, 200));
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    D3VO_THROW(DataError, path << ": the networks do not match this version of d3vo: " << BriefReason(e));
   }
+  std::string bad = FirstNonFiniteWeight(*depth_net, "depth_net.");
+  if (bad.empty()) bad = FirstNonFiniteWeight(*pose_net, "pose_net.");
+  D3VO_CHECK_AS(DataError, bad.empty(),
+                path << " holds NaN or infinite weights (" << bad
+                     << "): the training diverged before it was written; a model from it would give no depth");
   Json metadata{
       {"format", kModelFormat},
       {"format_version", kModelFormatVersion},
@@ -556,9 +704,10 @@ Json MetadataFromArchive(torch::serialize::InputArchive& archive, const std::str
   Json metadata;
   try {
     metadata = Json::parse(ReadString(archive, "metadata", model_path, "model file"));
-  } catch (const Json::parse_error&) {
-    D3VO_THROW(IoError, model_path << ": the model's metadata record is not JSON");
+  } catch (const Json::exception& e) {
+    D3VO_THROW(DataError, model_path << ": the model's metadata record is not readable JSON (" << BriefReason(e) << ")");
   }
+  D3VO_CHECK_AS(DataError, metadata.is_object(), model_path << ": the model's metadata record is not a JSON object");
   D3VO_CHECK_AS(IoError, metadata.value("format", "") == kModelFormat,
                 model_path << " is not a d3vo model file (format '" << metadata.value("format", "") << "')");
   const int version = metadata.value("format_version", 0);
@@ -599,10 +748,18 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
     archive.read("pose_net", pose);
     LoadModule(*model.depth_net, depth, path);
     LoadModule(*model.pose_net, pose, path);
-  } catch (const c10::Error& e) {
-    D3VO_THROW(DataError, path << ": the weights do not fit this version's networks: "
-                               << std::string(e.what_without_backtrace()).substr(0, 200));
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    D3VO_THROW(DataError, path << ": the weights do not fit this version's networks (a damaged or foreign model "
+                                  "file): "
+                               << BriefReason(e));
   }
+  std::string bad = FirstNonFiniteWeight(*model.depth_net, "depth_net.");
+  if (bad.empty()) bad = FirstNonFiniteWeight(*model.pose_net, "pose_net.");
+  D3VO_CHECK_AS(DataError, bad.empty(),
+                path << " holds NaN or infinite weights (" << bad << "): it would give no depth; export the model "
+                     << "again from a checkpoint of a training that did not diverge");
   const at::Device target(device == "cuda" ? at::kCUDA : at::kCPU);
   model.depth_net->to(target);
   model.pose_net->to(target);

@@ -17,12 +17,16 @@ struct TrainRun {
   std::string device = "cpu";
   bool resume = false;    // Continue from out/checkpoint.pt (exactly as an uninterrupted run would).
   long stop_at_step = 0;  // Stop (with a checkpoint) once this step is done (0: run to the end).
+  // Called once the training data is open, before anything is written to `out` (the command
+  // prepares the folder there, so that bad data leaves an earlier run in it untouched).
+  std::function<void()> prepare_out;
   // Called after every validation with the run folder (the command draws the loss curves).
   std::function<void(const std::string& out)> on_validation;
 };
 
 struct TrainSummary {
-  long steps = 0;      // Steps done in total (after resuming, including the earlier ones).
+  long steps = 0;       // Steps done in total (after resuming, including the earlier ones).
+  long first_step = 0;  // The step this process started at (the checkpoint's when resuming).
   double seconds = 0;  // Training time of this process.
   double samples_per_second = 0;
   double last_loss = 0;
@@ -34,7 +38,10 @@ struct TrainSummary {
 // at each epoch's end and at the end; out/train.jsonl (a line per step: losses, learning rate,
 // samples/s, ms per part) and out/val.jsonl (a line per validation: loss and depth metrics against
 // the synthetic ground truth where the data has it). SIGINT/SIGTERM write a checkpoint and throw
-// InterruptedError. A NaN/Inf loss throws DataError naming the step; the last checkpoint stays.
+// InterruptedError. A NaN/Inf loss is not applied and throws DataError naming the step and the last
+// good checkpoint; weights are checked finite before every checkpoint (never saved otherwise). Any
+// other error (a damaged image, a full disk, out of memory: ConfigError naming the size) first
+// writes a checkpoint of the steps done. Stale temporary checkpoints of killed runs are removed.
 TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run);
 
 // The options and progress recorded in a checkpoint (without loading the weights).

@@ -20,8 +20,8 @@ void RenderTinyDrive(const TempDir& dir, int frames) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
 }
 
-RunResult RunD3vo(const std::string& args) {
-  const std::string command = std::string(D3VO_BINARY) + " " + args + " 2>&1";
+RunResult RunD3vo(const std::string& args, const std::string& shell_prefix) {
+  const std::string command = shell_prefix + " " + std::string(D3VO_BINARY) + " " + args + " 2>&1";
   FILE* pipe = popen(command.c_str(), "r");
   RunResult result;
   if (!pipe) return result;

@@ -18,8 +18,9 @@ struct RunResult {
   std::string output;  // stdout and stderr together.
 };
 
-// Runs `d3vo ARGS` (a shell word list) to completion.
-RunResult RunD3vo(const std::string& args);
+// Runs `d3vo ARGS` (a shell word list) to completion; `shell_prefix`, when given, runs first in the
+// same shell (limits such as "ulimit -v 4000000;").
+RunResult RunD3vo(const std::string& args, const std::string& shell_prefix = "");
 
 // `d3vo ARGS` started in the background, its output going to a file.
 class BackgroundD3vo {

@@ -1027,6 +1027,47 @@ TEST(Training, AResumedRunEndsWithTheWeightsOfAnUninterruptedOne) {
   }
   EXPECT_THROW_WITH(LoadModel(rewrite("negative.d3vo", [](Json& m) { m["pose_output_scale"]["translation"] = -1; })),
                     DataError, "pose_output_scale.translation");
+  // Openable but damaged (the archive's checksums agree): named errors, never a library's text.
+  {  // A number JSON cannot hold, as a hand edit would leave it.
+    torch::serialize::OutputArchive archive;
+    archive.write("metadata", c10::IValue(std::string(R"({"format": "d3vo-model", "baseline": 1e999})")));
+    archive.save_to(dir.File("huge.d3vo"));
+  }
+  EXPECT_THROW_WITH(ReadModelMetadata(dir.File("huge.d3vo")), DataError, "huge.d3vo: the model's metadata record");
+  {  // A record under another name.
+    torch::serialize::OutputArchive archive, depth;
+    loaded.depth_net->save(depth);
+    archive.write("depth_nett", depth);
+    archive.write("metadata", c10::IValue(metadata.dump()));
+    archive.save_to(dir.File("renamed.d3vo"));
+  }
+  EXPECT_THROW_WITH(LoadModel(dir.File("renamed.d3vo")), DataError, "renamed.d3vo: the weights do not fit");
+  {  // NaN weights: a model refuses to load, a checkpoint to be exported; both name the tensor.
+    at::NoGradGuard no_grad;
+    const auto named = loaded.depth_net->named_parameters();
+    const std::string key = named.begin()->key();
+    at::Tensor weight = named.begin()->value();
+    const at::Tensor kept = weight.clone();
+    weight.view(-1)[3].fill_(std::nan(""));
+    EXPECT_THROW_WITH(LoadModel(rewrite("nan.d3vo", [](Json&) {})), DataError, "NaN or infinite weights (depth_net." + key);
+    torch::serialize::InputArchive from;
+    from.load_from(straight.out + "/checkpoint.pt");
+    c10::IValue info, step;
+    from.read("info", info);
+    from.read("step", step);
+    torch::serialize::OutputArchive checkpoint, depth, pose;
+    loaded.depth_net->save(depth);
+    loaded.pose_net->save(pose);
+    checkpoint.write("depth_net", depth);
+    checkpoint.write("pose_net", pose);
+    checkpoint.write("format", c10::IValue(std::string(kCheckpointFormat)));
+    checkpoint.write("step", step);
+    checkpoint.write("info", info);
+    checkpoint.save_to(dir.File("nan.pt"));
+    weight.copy_(kept);
+    EXPECT_THROW_WITH(ExportModel(dir.File("nan.pt"), dir.File("from_nan.d3vo")), DataError, "NaN or infinite weights");
+    EXPECT_FALSE(fs::exists(dir.File("from_nan.d3vo")));
+  }
   EXPECT_THROW_WITH(ExportModel(dir.File("foreign.d3vo"), dir.File("x.d3vo")), IoError, "foreign.d3vo");
 }
 
