@@ -345,6 +345,19 @@ GreyImage ReadMap(const std::string& path) {
   return fs::path(path).extension() == ".pfm" ? ReadPfm(path) : ReadDepthPng(path);
 }
 
+// A predicted map: NaN or infinite depths are refused (clamped they would score as the depth cap,
+// and median scaling would turn them into a scale of 0).
+GreyImage ReadPrediction(const std::string& path) {
+  GreyImage map = ReadMap(path);
+  size_t bad = 0;
+  const size_t n = static_cast<size_t>(map.width()) * map.height();
+  for (size_t i = 0; i < n; ++i) bad += !std::isfinite(map.data()[i]);
+  D3VO_CHECK_AS(DataError, bad == 0,
+                "predicted map " << path << ": " << bad << " of " << n
+                                 << " depths are NaN or infinite (a prediction from a diverged model?)");
+  return map;
+}
+
 // ---------------------------------------------------------------- evaluation
 
 struct Worst {
@@ -673,7 +686,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
     ProgressBar progress("eval-depth", static_cast<long>(frames.size()));
     for (const EvalFrame& f : frames) {
       const RgbImage image = f.image && o.worst_frames > 0 ? f.image->load() : RgbImage();
-      evaluate(f, image.empty() ? nullptr : &image, ReadMap(FindMap(e.pred, f.name)));
+      evaluate(f, image.empty() ? nullptr : &image, ReadPrediction(FindMap(e.pred, f.name)));
       progress.Advance();
     }
     progress.Finish();

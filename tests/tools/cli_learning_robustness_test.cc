@@ -114,6 +114,17 @@ TEST(CliLearningHardening, ADivergingTrainingNeverSavesNonFiniteWeights) {
   ASSERT_EQ(infer.exit_code, 0) << infer.output;
   EXPECT_TRUE(AllFinite(dir.File("maps/depth/0000000003.pfm")));
   EXPECT_TRUE(AllFinite(dir.File("maps/uncertainty/0000000003.pfm")));
+  // Predicted maps holding NaN, from wherever they came, are refused by eval-depth, not scored.
+  ASSERT_EQ(RunD3vo("infer " + dir.File(kDrive) + " --model " + dir.File("good.d3vo") + " --out " + dir.File("all"))
+                .exit_code,
+            0);
+  GreyImage map = ReadPfm(dir.File("all/depth/000003.pfm"));
+  map.data()[100] = std::nanf("");
+  WritePfm(dir.File("all/depth/000003.pfm"), map);
+  const RunResult scored = RunD3vo("eval-depth " + dir.File(kDrive) + " --pred " + dir.File("all") + " --out " +
+                                   dir.File("ev"));
+  EXPECT_EQ(scored.exit_code, 3) << scored.output;
+  EXPECT_TRUE(Has(scored, "000003.pfm: 1 of")) << scored.output;
 }
 
 // 2 and 5. Model files and checkpoints are verified on load: a flipped bit anywhere (a weight, the
