@@ -45,6 +45,10 @@ struct EvalDepthOptions {
   // Where the ground truth built from velodyne scans is kept between runs: "auto" =
   // $XDG_CACHE_HOME/d3vo or ~/.cache/d3vo; "" = no cache.
   std::string cache_dir = "auto";
+  // Several velodyne points on one pixel of the KITTI split's ground truth: "as_published" (the maps
+  // the literature's figures are computed on, Monodepth2's export with its index collision at the
+  // image's left edge) or "nearest" (the nearest point everywhere). common/kitti_depth.h.
+  std::string velodyne_duplicates = "as_published";
   std::vector<int> input_size;      // As `d3vo infer`'s: the networks' [width, height]; empty: the model's.
   std::string precision = "float";  // As `d3vo infer`'s: DepthNet's arithmetic, float | bf16.
   // With --model on a render: also what the VO's deep terms are fed: the right-depth head against
@@ -64,6 +68,7 @@ struct EvalDepthOptions {
     v("loader_threads", loader_threads);
     v("focal_scaling", focal_scaling);
     v("cache_dir", cache_dir);
+    v("velodyne_duplicates", velodyne_duplicates);
     v("input_size", input_size);
     v("precision", precision);
     v("term_inputs", term_inputs);
@@ -71,6 +76,7 @@ struct EvalDepthOptions {
   void Check(const std::string& prefix) const {
     CheckModelInputSize(prefix, "input_size", input_size);
     CheckOneOf(prefix, "precision", precision, {"float", "bf16"});
+    CheckOneOf(prefix, "velodyne_duplicates", velodyne_duplicates, {"as_published", "nearest"});
     CheckRange(prefix, "min_depth", min_depth, 0.0, 1e6);
     CheckRange(prefix, "max_depth", max_depth, min_depth, 1e7);
     CheckRange(prefix, "worst_frames", worst_frames, 0, 1000);
@@ -288,7 +294,10 @@ FrameList SplitFrames(const std::string& root, const std::string& split, const E
     list.frames.push_back(std::move(f));
   }
   list.source =
-      "KITTI split " + split + " under " + root + ": velodyne ground truth" + (o.garg_crop ? ", Garg crop" : "");
+      "KITTI split " + split + " under " + root + ": velodyne ground truth (" +
+      (o.velodyne_duplicates == "nearest" ? std::string("nearest point per pixel")
+                                          : std::string("as published: Monodepth2's export")) +
+      ")" + (o.garg_crop ? ", Garg crop" : "");
   return list;
 }
 
@@ -481,7 +490,10 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
   // Velodyne ground truth: from the cache, or built once and cached.
   if (list.velodyne && e.gt.empty()) {
     std::ostringstream key;
-    key << "v1\n" << fs::absolute(e.data).lexically_normal().string() << "\n" << ReadTextFile(e.split) << "\n";
+    const VelodyneDuplicates rule =
+        o.velodyne_duplicates == "nearest" ? VelodyneDuplicates::kNearest : VelodyneDuplicates::kAsPublished;
+    key << "v1\n" << o.velodyne_duplicates << "\n"
+        << fs::absolute(e.data).lexically_normal().string() << "\n" << ReadTextFile(e.split) << "\n";
     const std::vector<SplitEntry>& entries = list.entries;
     for (const SplitEntry& s : entries) {
       std::error_code ec;
@@ -501,7 +513,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
       for (size_t i = 0; i < entries.size(); ++i) {
         std::error_code ec;
         if (fs::is_regular_file(SplitEntryVelodynePath(e.data, entries[i]), ec)) {
-          (*list.velodyne)[i] = SplitEntryGroundTruth(e.data, entries[i], &calibrations);
+          (*list.velodyne)[i] = SplitEntryGroundTruth(e.data, entries[i], &calibrations, rule);
         } else {
           complete = false;  // Skipped above (--skip-missing); not cached.
         }

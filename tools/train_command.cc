@@ -30,6 +30,7 @@ struct TrainFlags {
   std::string data;
   std::string loss;    // Preset name, "" = as configured.
   std::string resume;  // Run folder to continue.
+  std::string init;    // Model file to start from (train.init).
 };
 
 std::vector<Json> ReadJsonLines(const std::string& path) {
@@ -131,6 +132,12 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
       overrides.push_back(Override(std::string("train.loss.") + key, preset.at(key)));
     }
   }
+  if (!train_flags.init.empty()) {
+    D3VO_CHECK_AS(ConfigError, train_flags.resume.empty(),
+                  "--init starts a new run from a model; --resume continues one from its checkpoint (not both)");
+    RequireFile(train_flags.init, "--init model file");
+    overrides.push_back(Override("train.init", train_flags.init));
+  }
   overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
   const TrainCommandOptions options = ResolveOptions<TrainCommandOptions>(flags.config, overrides);
   if (PrintOptions(flags, OptionsToJson(options))) return 0;
@@ -218,6 +225,8 @@ Command TrainCommand() {
     app->add_option("--loss", train->loss, "Loss preset: baseline | ab | uncer | full (default: full)")
         ->check(CLI::IsMember(LossOptions::PresetNames()));
     app->add_option("--resume", train->resume, "Continue the run in this folder from its checkpoint");
+    app->add_option("--init", train->init,
+                    "Start from this model's weights (fine-tuning; a d3vo export, e.g. models/d3vo_road.d3vo)");
   };
   command.run = [train](const CommonFlags& flags) { return RunTrain(flags, *train); };
   return command;

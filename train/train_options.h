@@ -113,6 +113,10 @@ struct TrainOptions {
   double learning_rate = 3e-4;  // Adam's step size (the paper's 1e-4: configs/train_kitti.json) ...
   double lr_drop_at = 0.75;     // ... divided by 10 after this fraction of the steps.
   std::string encoder_weights;  // A torchvision ResNet-18 state dict (scripts/export_torchvision_resnet18.py).
+  // A model file (d3vo export) whose DepthNet and PoseNet weights the training starts from instead of
+  // a fresh initialization: fine-tuning (`d3vo train DATA --init MODEL.d3vo`). Its depth range and
+  // PoseNet output scales must be the run's (they give the weights their meaning).
+  std::string init;
   long checkpoint_every = 500;  // Steps between checkpoints (also at the end of each epoch and of the run).
   long validate_every = 0;      // Steps between validations (0: at the end of each epoch).
   int val_frames = 100;         // Validation frames per validation (0: no validation).
@@ -129,6 +133,7 @@ struct TrainOptions {
     v("learning_rate", learning_rate);
     v("lr_drop_at", lr_drop_at);
     v("encoder_weights", encoder_weights);
+    v("init", init);
     v("checkpoint_every", checkpoint_every);
     v("validate_every", validate_every);
     v("val_frames", val_frames);

@@ -164,10 +164,13 @@ class Training {
     torch::manual_seed(run.seed);
     depth_net_ = DepthNet();
     pose_net_ = PoseNet(options.posenet.rotation_scale, options.posenet.translation_scale);
+    D3VO_CHECK_AS(ConfigError, options.encoder_weights.empty() || options.init.empty(),
+                  "train.init and train.encoder_weights both give starting weights; choose one");
     if (!options.encoder_weights.empty()) {
       const int n = ImportTorchvisionResNet18(options.encoder_weights, depth_net_->encoder());
       D3VO_LOG(Info) << "encoder: " << n << " tensors from " << options.encoder_weights;
     }
+    if (!options.init.empty() && !run.resume) InitializeFrom(options.init);  // A resume loads its checkpoint.
     depth_net_->to(device_);
     pose_net_->to(device_);
     std::vector<at::Tensor> params = depth_net_->parameters();
@@ -225,6 +228,39 @@ class Training {
                                     "optimizer (damaged, or written by another program): "
                                  << BriefReason(e));
     }
+  }
+
+  // Every weight of both networks from the model file `path` (fine-tuning).
+  void InitializeFrom(const std::string& path) {
+    const LoadedModel model = LoadModel(path);
+    const Json& m = model.metadata;
+    const Json range = m.value("depth_range", Json::array());
+    D3VO_CHECK_AS(ConfigError,
+                  range.size() == 2 && range[0].is_number() && range[1].is_number() &&
+                      std::abs(range[0].get<double>() - options_.loss.min_depth) <= 1e-9 &&
+                      std::abs(range[1].get<double>() - options_.loss.max_depth) <= 1e-9,
+                  "train.init " << path << " predicts depth in " << range.dump() << " m; this run's range is ["
+                                << options_.loss.min_depth << ", " << options_.loss.max_depth
+                                << "] (set train.loss.min_depth / max_depth to the model's)");
+    D3VO_CHECK_AS(ConfigError,
+                  model.pose_net->rotation_scale() == options_.posenet.rotation_scale &&
+                      model.pose_net->translation_scale() == options_.posenet.translation_scale,
+                  "train.init " << path << " has PoseNet output scales " << model.pose_net->rotation_scale() << " / "
+                                << model.pose_net->translation_scale() << "; this run's are "
+                                << options_.posenet.rotation_scale << " / " << options_.posenet.translation_scale
+                                << " (set train.posenet to the model's)");
+    at::NoGradGuard no_grad;
+    const auto copy = [&](torch::nn::Module& into, const torch::nn::Module& from) {
+      auto params = into.named_parameters();
+      for (const auto& p : from.named_parameters()) params[p.key()].copy_(p.value());
+      auto buffers = into.named_buffers();
+      for (const auto& b : from.named_buffers()) buffers[b.key()].copy_(b.value());
+    };
+    copy(*depth_net_, *model.depth_net);
+    copy(*pose_net_, *model.pose_net);
+    const Json steps = m.value("trained_steps", Json()), data = m.value("training_data", Json());
+    D3VO_LOG(Info) << "train: starting from the weights of " << path << " (" << (steps.is_number() ? steps.dump() : "?")
+                   << " steps on " << (data.is_string() ? data.get<std::string>() : std::string("?")) << ")";
   }
 
   // Why these weights could not serve as a model ("" when they can): a weight that is NaN or
@@ -685,6 +721,7 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
       {"training_data", info.dataset.value("root", info.data)},
       {"seed", info.seed},
       {"weights", weights}};
+  if (!o.init.empty()) metadata["initialized_from"] = o.init;  // Fine-tuned from this model file.
   if (export_options.about.is_object()) metadata["about"] = export_options.about;
   torch::serialize::OutputArchive out, depth_out, pose_out;
   const at::ScalarType dtype = weights == "float16" ? at::kHalf : at::kFloat;

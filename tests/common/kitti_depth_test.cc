@@ -87,6 +87,45 @@ TEST(VelodyneDepth, PixelsRoundHalfToEvenAndShiftByOneAsTheStandardExport) {
     for (int x = 0; x < 121; ++x) EXPECT_EQ(none.at(x, y), 0.0f);
 }
 
+// A velodyne point that lands on pixel (column, row) of SmallCalibration's camera at depth `x`.
+Eigen::Vector3f PointOnPixel(int column, int row, float x) {
+  const float z_cam = x + 0.25f;
+  return {x, -(column + 1 - 50.5f) * z_cam / 100.0f, -(row + 1 - 20.5f) * z_cam / 100.0f};
+}
+
+// Monodepth2's export, which the published Eigen-split ground truth comes from, resolves several
+// points on one pixel through the index row * (W - 1) + col - 1: pixel (0, 5) and (W - 1, 4) share
+// one, so the first point's pixel takes the smallest depth of both pixels and the other keeps its
+// last point. Reproduced by default; kNearest gives the nearest point on every pixel.
+TEST(VelodyneDepth, DuplicatesAreResolvedAsThePublishedGroundTruthOrByTheNearestPoint) {
+  const std::vector<Eigen::Vector3f> scan = {
+      PointOnPixel(0, 5, 8.0f),     // Alone on its pixel, but first of the colliding index.
+      PointOnPixel(120, 4, 3.0f),   // (W - 1, 4): the same index as (0, 5).
+      PointOnPixel(120, 4, 6.0f),   // The last point of (W - 1, 4).
+      PointOnPixel(50, 20, 7.0f),   // An ordinary duplicate: the nearest wins under both rules.
+      PointOnPixel(50, 20, 5.0f),
+      PointOnPixel(60, 10, 5.0f),   // ... whatever the order.
+      PointOnPixel(60, 10, 7.0f),
+      PointOnPixel(0, 0, 4.0f),     // Index -1, alone.
+  };
+  for (const auto& p : scan) ASSERT_GT(p.x(), 0);
+  const GreyImage published = VelodyneDepthMap(Points(scan), SmallCalibration(), 2);
+  const GreyImage nearest = VelodyneDepthMap(Points(scan), SmallCalibration(), 2, VelodyneDuplicates::kNearest);
+  EXPECT_FLOAT_EQ(published.at(0, 5), 3.0f);    // Its neighbour's depth across the image.
+  EXPECT_FLOAT_EQ(published.at(120, 4), 6.0f);  // Its last point, not its nearest.
+  EXPECT_FLOAT_EQ(nearest.at(0, 5), 8.0f);
+  EXPECT_FLOAT_EQ(nearest.at(120, 4), 3.0f);
+  for (const GreyImage* map : {&published, &nearest}) {
+    EXPECT_FLOAT_EQ(map->at(50, 20), 5.0f);
+    EXPECT_FLOAT_EQ(map->at(60, 10), 5.0f);
+    EXPECT_FLOAT_EQ(map->at(0, 0), 4.0f);
+    int filled = 0;
+    for (int y = 0; y < 41; ++y)
+      for (int x = 0; x < 121; ++x) filled += map->at(x, y) > 0;
+    EXPECT_EQ(filled, 5);
+  }
+}
+
 TEST(VelodyneDepth, GargCropBoundsAtKittiSize) {
   const CropBounds c = GargCrop(1242, 375);
   EXPECT_EQ(c.top, 153);     // 0.40810811 * 375 = 153.04

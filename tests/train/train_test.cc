@@ -1087,6 +1087,46 @@ std::string TinyModel(const testing::TempDir& dir, const std::string& drive, uin
   return path;
 }
 
+// Fine-tuning: train.init starts from a model file's weights (both networks); a model whose depth
+// range or PoseNet scales differ from the run's is refused, and so is init with encoder weights.
+TEST(Training, InitStartsFromTheWeightsOfAModel) {
+  testing::TempDir dir;
+  const std::string drive = RenderDrive(dir, 6);
+  const std::string model = TinyModel(dir, drive, 3);
+  const LoadedModel start = LoadModel(model);
+  TrainOptions options = TinyTraining();
+  options.init = model;
+  options.learning_rate = 1e-9;  // One step that changes the weights by about 1e-9.
+  const auto run_in = [&](const std::string& name, const TrainOptions& o) {
+    TrainRun run;
+    run.data = drive, run.out = dir.File(name), run.seed = 8, run.stop_at_step = 1;
+    CreateDirectories(run.out);
+    RunTraining(o, run);
+    return CheckpointTensors(run.out + "/checkpoint.pt");
+  };
+  const auto tuned = run_in("tuned", options);
+  TrainOptions fresh_options = options;
+  fresh_options.init.clear();
+  const auto fresh = run_in("fresh", fresh_options);
+  double tuned_gap = 0, fresh_gap = 0;
+  for (const auto& p : start.depth_net->named_parameters()) {
+    tuned_gap = std::max(tuned_gap, (tuned.at(p.key()) - p.value()).abs().max().item<double>());
+    fresh_gap = std::max(fresh_gap, (fresh.at(p.key()) - p.value()).abs().max().item<double>());
+  }
+  EXPECT_LT(tuned_gap, 1e-6);
+  EXPECT_GT(fresh_gap, 1e-2);  // Another initialization: the check can tell.
+  EXPECT_EQ(ExportModel(dir.File("tuned"), dir.File("tuned.d3vo"))["initialized_from"], model);
+  TrainOptions other_range = options;
+  other_range.loss.max_depth = 50;
+  EXPECT_THROW_WITH(run_in("range", other_range), ConfigError, "train.loss.min_depth / max_depth");
+  TrainOptions other_scale = options;
+  other_scale.posenet.translation_scale *= 2;
+  EXPECT_THROW_WITH(run_in("scale", other_scale), ConfigError, "PoseNet output scales");
+  TrainOptions both = options;
+  both.encoder_weights = dir.File("resnet18.pt");
+  EXPECT_THROW_WITH(run_in("both", both), ConfigError, "choose one");
+}
+
 // The depth of the network as trained (DisparityToDepth of scale 0) for an input of its size.
 GreyImage NetworkDepth(LoadedModel& loaded, const RgbImage& input) {
   at::NoGradGuard no_grad;
