@@ -46,6 +46,13 @@ std::string BriefReason(const std::exception& e) {
 
 // The name of the first parameter or buffer of `module` holding a NaN or an infinity ("" when all
 // are finite).
+std::string FirstNonFiniteWeight(const torch::nn::Module& module, const std::string& prefix);
+// The same over both networks, named "depth_net.*" / "pose_net.*".
+std::string FirstNonFiniteWeight(const torch::nn::Module& depth_net, const torch::nn::Module& pose_net) {
+  const std::string name = FirstNonFiniteWeight(depth_net, "depth_net.");
+  return name.empty() ? FirstNonFiniteWeight(pose_net, "pose_net.") : name;
+}
+
 std::string FirstNonFiniteWeight(const torch::nn::Module& module, const std::string& prefix) {
   at::NoGradGuard no_grad;
   for (const auto& p : module.named_parameters()) {
@@ -267,8 +274,7 @@ class Training {
   // infinite, or networks that give NaN or Inf in evaluation mode (as a model file runs them) on
   // `batch` (finite weights that grew huge do).
   std::string Unusable(const LossBatch* batch) {
-    std::string name = FirstNonFiniteWeight(*depth_net_, "depth_net.");
-    if (name.empty()) name = FirstNonFiniteWeight(*pose_net_, "pose_net.");
+    const std::string name = FirstNonFiniteWeight(*depth_net_, *pose_net_);
     if (!name.empty()) return name + " holds NaN or Inf";
     if (batch == nullptr) return "";
     at::NoGradGuard no_grad;
@@ -699,8 +705,7 @@ Json ExportModel(const std::string& checkpoint_or_run, const std::string& model_
   } catch (const std::exception& e) {
     D3VO_THROW(DataError, path << ": the networks do not match this version of d3vo: " << BriefReason(e));
   }
-  std::string bad = FirstNonFiniteWeight(*depth_net, "depth_net.");
-  if (bad.empty()) bad = FirstNonFiniteWeight(*pose_net, "pose_net.");
+  const std::string bad = FirstNonFiniteWeight(*depth_net, *pose_net);
   D3VO_CHECK_AS(DataError, bad.empty(),
                 path << " holds NaN or infinite weights (" << bad
                      << "): the training diverged before it was written; a model from it would give no depth");
@@ -792,8 +797,7 @@ LoadedModel LoadModel(const std::string& path, const std::string& device) {
                                   "file): "
                                << BriefReason(e));
   }
-  std::string bad = FirstNonFiniteWeight(*model.depth_net, "depth_net.");
-  if (bad.empty()) bad = FirstNonFiniteWeight(*model.pose_net, "pose_net.");
+  const std::string bad = FirstNonFiniteWeight(*model.depth_net, *model.pose_net);
   D3VO_CHECK_AS(DataError, bad.empty(),
                 path << " holds NaN or infinite weights (" << bad << "): it would give no depth; export the model "
                      << "again from a checkpoint of a training that did not diverge");
