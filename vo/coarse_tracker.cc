@@ -160,10 +160,10 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
       a.ray_y.push_back(static_cast<float>(ray.y() / ray.z()));
       a.idepth.push_back(static_cast<float>(idepth / ray.z()));
       a.host_intensity.push_back(sample[0]);
-      a.weight.push_back(deep_weight ? static_cast<float>(deep)
-                         : options_.gradient_weight > 0
-                             ? static_cast<float>(GradientWeight(sample[1], sample[2], options_.gradient_weight))
-                             : 1.0f);
+      const double gradient =
+          options_.gradient_weight > 0 ? GradientWeight(sample[1], sample[2], options_.gradient_weight) : 1.0;
+      a.weight.push_back(static_cast<float>(
+          !deep_weight ? gradient : options_.uncertainty_with_gradient_weight ? deep * gradient : deep));
     };
     if (l == 0 || !options_.merge_coarse_pixels) {
       for (const auto& [key, cell] : cells) {

@@ -28,6 +28,14 @@ struct TrackerOptions {
   // > 0: points with the predictor's uncertainty Sigma are weighted alpha^2 / (alpha^2 + Sigma^2)
   // instead (D3VO's Du; alpha in Sigma's units); 0: off.
   double uncertainty_alpha = 0.0;
+  // With uncertainty_alpha > 0: true weights those points by the product of the uncertainty weight
+  // and the gradient weight; false replaces the gradient weight (as the paper's Eq. 11 does).
+  // Measured with the default model on 12 tuning roads (docs/trained_model_terms.md): in place of
+  // the gradient weight the uncertainty lets tracking collapse on a low-texture stretch (a road
+  // where the motion shrank to a fifth for seven frames); the product keeps it and lowers dd+du's
+  // mean t_rel from 1.13% to 0.93% on ten of them. The window keeps the paper's replacement (the
+  // product was not measured there).
+  bool uncertainty_with_gradient_weight = true;
   double lambda = 0.01;  // Initial Levenberg-Marquardt damping.
   // At the levels above the finest, the points' patterns overlap (at the coarsest several times
   // over each pixel): sample each pixel they cover once, with the mean inverse depth of the points
@@ -65,6 +73,7 @@ struct TrackerOptions {
     v("outlier_threshold", outlier_threshold);
     v("gradient_weight", gradient_weight);
     v("uncertainty_alpha", uncertainty_alpha);
+    v("uncertainty_with_gradient_weight", uncertainty_with_gradient_weight);
     v("lambda", lambda);
     v("merge_coarse_pixels", merge_coarse_pixels);
     v("coarse_pattern_pixels", coarse_pattern_pixels);

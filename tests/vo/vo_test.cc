@@ -473,6 +473,44 @@ TEST(CoarseTracker, UncertaintyWeightsDiscountPointsWithWrongDepth) {
   EXPECT_LT(weighted, 0.02);
 }
 
+// With the uncertainty weight the gradient weight stays (tracker.uncertainty_with_gradient_weight):
+// points on the strongest edges with depth 15% too far and a Sigma as small as everyone's pull the
+// pose off when the uncertainty weight replaces the gradient weight; multiplied by it they matter
+// little (a network's depth is least reliable on edges, which its uncertainty does not always say).
+TEST(CoarseTracker, UncertaintyWeightKeepsTheGradientWeight) {
+  const RenderedPair p = Render("road", 10, 12, 4);
+  std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
+  std::vector<double> gradient;
+  for (TrackPoint& tp : points) {
+    Vec3f sample;
+    ASSERT_TRUE(SampleIntensityAndGradient(p.ref->level(0), tp.uv.x(), tp.uv.y(), &sample));
+    gradient.push_back(std::hypot(sample[1], sample[2]));
+    tp.uncertainty = 0.02f;
+  }
+  std::vector<double> sorted = gradient;
+  std::nth_element(sorted.begin(), sorted.begin() + 2 * sorted.size() / 3, sorted.end());
+  const double strong = sorted[2 * sorted.size() / 3];
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (gradient[i] >= strong) points[i].idepth /= 1.15;
+  }
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  const auto error = [&](bool with_gradient) {
+    TrackerOptions o;
+    o.uncertainty_alpha = 0.05;
+    o.uncertainty_with_gradient_weight = with_gradient;
+    CoarseTracker tracker(o);
+    tracker.SetReference(p.ref, points);
+    const TrackResult r = tracker.Track(*p.cur, {SE3()});
+    EXPECT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
+    return (r.cur_from_ref * truth.inverse()).translation().norm();
+  };
+  // Measured: 1.9 cm replaced, 1.5 cm multiplied (the selected pixels all have strong gradients,
+  // so the gradient weight varies among them only about fourfold).
+  const double replaced = error(false), product = error(true);
+  EXPECT_LT(product, 0.85 * replaced) << "moved " << truth.translation().norm() << " m";
+  EXPECT_TRUE(TrackerOptions{}.uncertainty_with_gradient_weight);
+}
+
 TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
   const RenderedPair p = Render("road", 20, 22, 4);
   CoarseTracker tracker(TrackerOptions{});
