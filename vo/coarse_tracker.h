@@ -26,7 +26,7 @@ struct TrackerOptions {
   double outlier_threshold = 60.0;  // Residuals above this are outliers (no weight, capped cost).
   double gradient_weight = 50.0;    // c of the gradient weight c^2 / (c^2 + |grad I|^2); 0: off.
   // > 0: points with the predictor's uncertainty Sigma are weighted alpha^2 / (alpha^2 + Sigma^2)
-  // instead (D3VO's Du; alpha in Sigma's units); 0: off.
+  // (D3VO's Du; alpha in Sigma's units), times the gradient weight or in its place (below); 0: off.
   double uncertainty_alpha = 0.0;
   // With uncertainty_alpha > 0: true weights those points by the product of the uncertainty weight
   // and the gradient weight; false replaces the gradient weight (as the paper's Eq. 11 does).
