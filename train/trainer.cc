@@ -46,13 +46,6 @@ std::string BriefReason(const std::exception& e) {
 
 // The name of the first parameter or buffer of `module` holding a NaN or an infinity ("" when all
 // are finite).
-std::string FirstNonFiniteWeight(const torch::nn::Module& module, const std::string& prefix);
-// The same over both networks, named "depth_net.*" / "pose_net.*".
-std::string FirstNonFiniteWeight(const torch::nn::Module& depth_net, const torch::nn::Module& pose_net) {
-  const std::string name = FirstNonFiniteWeight(depth_net, "depth_net.");
-  return name.empty() ? FirstNonFiniteWeight(pose_net, "pose_net.") : name;
-}
-
 std::string FirstNonFiniteWeight(const torch::nn::Module& module, const std::string& prefix) {
   at::NoGradGuard no_grad;
   for (const auto& p : module.named_parameters()) {
@@ -62,6 +55,12 @@ std::string FirstNonFiniteWeight(const torch::nn::Module& module, const std::str
     if (b.value().is_floating_point() && !at::isfinite(b.value()).all().item<bool>()) return prefix + b.key();
   }
   return "";
+}
+
+// The same over both networks, named "depth_net.*" / "pose_net.*".
+std::string FirstNonFiniteWeight(const torch::nn::Module& depth_net, const torch::nn::Module& pose_net) {
+  const std::string name = FirstNonFiniteWeight(depth_net, "depth_net.");
+  return name.empty() ? FirstNonFiniteWeight(pose_net, "pose_net.") : name;
 }
 }  // namespace
 

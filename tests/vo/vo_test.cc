@@ -447,6 +447,16 @@ TEST(CoarseTracker, TheDefaultCoarsePatternKeepsTheConvergenceBasin) {
 TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks("road", 10, 11, 0.01, 0.05); }
 TEST(CoarseTracker, RecoversRoomMotionFromRest) { ExpectTracks("room", 10, 12, 0.005, 0.1); }
 
+// How far (metres) tracking from rest lands from p's true motion with these points and options.
+double TrackingErrorFromRest(const RenderedPair& p, const std::vector<TrackPoint>& points, const TrackerOptions& o) {
+  CoarseTracker tracker(o);
+  tracker.SetReference(p.ref, points);
+  const TrackResult r = tracker.Track(*p.cur, {SE3()});
+  EXPECT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  return (r.cur_from_ref * truth.inverse()).translation().norm();
+}
+
 // D3VO's deep-uncertainty weight: a third of the points with depth 15% too far (too little for the
 // robust weights to reject) but a large Sigma (as a network's uncertainty marks its mistakes) pull
 // the pose off; weighted by alpha^2 / (alpha^2 + Sigma^2) they barely matter.
@@ -462,11 +472,7 @@ TEST(CoarseTracker, UncertaintyWeightsDiscountPointsWithWrongDepth) {
   const auto error = [&](double alpha) {
     TrackerOptions o;
     o.uncertainty_alpha = alpha;
-    CoarseTracker tracker(o);
-    tracker.SetReference(p.ref, points);
-    const TrackResult r = tracker.Track(*p.cur, {SE3()});
-    EXPECT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
-    return (r.cur_from_ref * truth.inverse()).translation().norm();
+    return TrackingErrorFromRest(p, points, o);
   };
   const double plain = error(0.0), weighted = error(0.05);
   EXPECT_LT(weighted, 0.5 * plain) << "moved " << truth.translation().norm() << " m";
@@ -498,11 +504,7 @@ TEST(CoarseTracker, UncertaintyWeightKeepsTheGradientWeight) {
     TrackerOptions o;
     o.uncertainty_alpha = 0.05;
     o.uncertainty_with_gradient_weight = with_gradient;
-    CoarseTracker tracker(o);
-    tracker.SetReference(p.ref, points);
-    const TrackResult r = tracker.Track(*p.cur, {SE3()});
-    EXPECT_EQ(r.status, TrackResult::Status::kOk) << r.reason;
-    return (r.cur_from_ref * truth.inverse()).translation().norm();
+    return TrackingErrorFromRest(p, points, o);
   };
   // Measured: 1.9 cm replaced, 1.5 cm multiplied (the selected pixels all have strong gradients,
   // so the gradient weight varies among them only about fourfold).
