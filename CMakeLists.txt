@@ -28,6 +28,7 @@ add_subdirectory(common)
 add_subdirectory(train)
 add_subdirectory(infer)
 add_subdirectory(vo)
+add_subdirectory(predictors)
 add_subdirectory(tools)
 
 if(D3VO_BUILD_TESTS)

@@ -1,5 +1,6 @@
 #include "common/alignment.h"
 
+#include <Eigen/Geometry>
 #include <Eigen/SVD>
 
 #include "common/error.h"
@@ -23,19 +24,14 @@ Sim3 AlignUmeyama(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst, bool
   D3VO_CHECK_AS(DataError, src_var > 1e-24 * spread * spread && dst_var > 1e-24 * spread * spread,
                 "alignment is degenerate: all " << n << " points coincide");
 
-  const Mat3 covariance = dst_c * src_c.transpose() / n;
-  Eigen::JacobiSVD<Mat3> svd(covariance, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Vec3 sv = svd.singularValues();
   // Rank < 2 (collinear points) leaves the rotation about the line undetermined.
+  const Vec3 sv = Eigen::JacobiSVD<Mat3>(dst_c * src_c.transpose() / n).singularValues();
   D3VO_CHECK_AS(DataError, allow_collinear || sv(1) > 1e-12 * sv(0),
                 "alignment is degenerate: the " << n << " points are collinear, the rotation is undetermined");
-  Vec3 signs = Vec3::Ones();
-  if (svd.matrixU().determinant() * svd.matrixV().determinant() < 0) signs(2) = -1;
-  const Mat3 R = svd.matrixU() * signs.asDiagonal() * svd.matrixV().transpose();
-  const double scale = with_scale ? sv.dot(signs) / src_var : 1.0;
+  const Eigen::Matrix4d T = Eigen::umeyama(src, dst, with_scale);  // Umeyama's solution, reflection excluded.
+  const double scale = with_scale ? T.block<3, 1>(0, 0).norm() : 1.0;  // T's block is c R.
   D3VO_CHECK_AS(DataError, scale > 0, "alignment produced a non-positive scale " << scale);
-  const Vec3 t = dst_mean - scale * R * src_mean;
-  return Sim3(scale, SO3::FromMatrix(R), t);
+  return Sim3(scale, SO3::FromMatrix(T.block<3, 3>(0, 0) / scale), T.block<3, 1>(0, 3));
 }
 
 }  // namespace d3vo

@@ -171,6 +171,10 @@ void CheckOneOf(const std::string& prefix, const char* key, const std::string& v
   CheckOption(ok, prefix, key, "'" + value + "'", "one of " + list);
 }
 
+void CheckEnumValue(bool ok, const std::string& key, const std::string& value, const std::string& list) {
+  CheckOption(ok, "", key.c_str(), "'" + value + "'", "one of " + list);
+}
+
 void CheckModelInputSize(const std::string& prefix, const char* key, const std::vector<int>& size) {
   const bool ok = size.empty() || (size.size() == 2 && size[0] > 0 && size[1] > 0 && size[0] % 32 == 0 &&
                                    size[1] % 32 == 0 && size[0] <= 8192 && size[1] <= 8192);

@@ -15,13 +15,27 @@
 // and that one list drives reading (unknown keys and wrong types are errors naming the full key
 // path), writing the resolved config, and `--set key.path=value` overrides. Nested option structs
 // are fields too. Supported field types: bool, int, long, double, std::string, std::vector<double>,
-// std::vector<int>, std::vector<std::string>, and structs with VisitFields.
+// std::vector<int>, std::vector<std::string>, structs with VisitFields, and enums with choices:
+//
+// A closed set of choices is an enum. Beside it, in its namespace, a function found by
+// argument-dependent lookup names each value:
+//
+//   enum class Threading { kSingle, kSplit };
+//   constexpr std::array<EnumChoice<Threading>, 2> EnumChoices(Threading) {
+//     return {{{Threading::kSingle, "single"}, {Threading::kSplit, "split"}}};
+//   }
+//
+// The field is then read and written as its name; any other text is a ConfigError that names the
+// key and lists the choices, and the options reference says "one of single|split".
 #pragma once
 
+#include <array>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "common/error.h"
@@ -29,6 +43,39 @@
 namespace d3vo {
 
 using Json = nlohmann::ordered_json;
+
+template <class E>
+using EnumChoice = std::pair<E, const char*>;
+
+// The name of an enum value (its EnumChoices entry; "?" for a value outside them).
+template <class E>
+const char* EnumName(E value) {
+  for (const auto& [v, name] : EnumChoices(E{})) {
+    if (v == value) return name;
+  }
+  return "?";
+}
+
+// The value named `name`, if it is one of the choices.
+template <class E>
+std::optional<E> EnumFromName(const std::string& name) {
+  for (const auto& [v, n] : EnumChoices(E{})) {
+    if (name == n) return v;
+  }
+  return std::nullopt;
+}
+
+// "single|split".
+template <class E>
+std::string EnumChoiceList() {
+  std::string list;
+  for (const auto& choice : EnumChoices(E{})) list += (list.empty() ? "" : "|") + std::string(choice.second);
+  return list;
+}
+
+// Records "one of LIST" as what `key` must be (the options reference) and throws ConfigError when
+// `ok` is false.
+void CheckEnumValue(bool ok, const std::string& key, const std::string& value, const std::string& list);
 
 namespace config_internal {
 
@@ -68,6 +115,8 @@ Json ToJsonValue(const T& value) {
     Writer writer(&object);
     const_cast<T&>(value).VisitFields(writer);  // VisitFields does not modify through a Writer.
     return object;
+  } else if constexpr (std::is_enum_v<T>) {
+    return Json(EnumName(value));
   } else {
     return Json(value);
   }
@@ -101,6 +150,12 @@ void FromJsonValue(const Json& value, const std::string& key, T* field) {
     Reader reader(value, key);
     field->VisitFields(reader);
     reader.CheckNoUnknownKeys();
+  } else if constexpr (std::is_enum_v<T>) {
+    const std::string list = EnumChoiceList<T>();
+    if (!value.is_string()) ThrowWrongType(key, ("one of " + list).c_str(), value);
+    const std::optional<T> parsed = EnumFromName<T>(value.get<std::string>());
+    CheckEnumValue(parsed.has_value(), key, value.get<std::string>(), list);
+    *field = *parsed;
   } else if constexpr (std::is_same_v<T, bool>) {
     if (!value.is_boolean()) ThrowWrongType(key, "true or false", value);
     *field = value.get<bool>();
@@ -208,6 +263,7 @@ T ResolveOptions(const std::string& config_file, const std::vector<std::string>&
       throw ConfigError(std::string(e.what()) + " (in --set " + assignment + ")");
     }
   }
+  if (config_file.empty() && overrides.empty()) OptionsFromJson(json, &options);  // Records the enums' choices.
   options.Check("");
   return options;
 }

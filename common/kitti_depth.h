@@ -9,6 +9,7 @@
 #include <map>
 #include <string>
 
+#include "common/config.h"
 #include "common/image.h"
 #include "common/kitti.h"
 
@@ -27,6 +28,9 @@ enum class VelodyneDuplicates {
   // The nearest point per pixel, everywhere (what the export meant).
   kNearest,
 };
+constexpr std::array<EnumChoice<VelodyneDuplicates>, 2> EnumChoices(VelodyneDuplicates) {
+  return {{{VelodyneDuplicates::kAsPublished, "as_published"}, {VelodyneDuplicates::kNearest, "nearest"}}};
+}
 
 // The depth map of rectified camera `camera` (0..3) at its S_rect size from one scan (columns x, y,
 // z, reflectance in the velodyne frame):

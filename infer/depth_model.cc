@@ -26,7 +26,7 @@ struct DepthModel::State {
   at::Device device{at::kCPU};
   int width = 0, height = 0;
   double min_depth = 0.1, max_depth = 100, baseline = 0, focal = 0;
-  std::string precision = "float";
+  Precision precision = Precision::kFloat;
 };
 
 DepthModel::DepthModel(const std::string& path, const std::string& device) : state_(std::make_unique<State>()) {
@@ -79,18 +79,16 @@ void DepthModel::SetInputSize(int width, int height) {
   state_->width = width, state_->height = height;
 }
 
-void DepthModel::SetPrecision(const std::string& precision) {
+void DepthModel::SetPrecision(Precision precision) {
   State& s = *state_;
-  D3VO_CHECK_AS(ConfigError, precision == "float" || precision == "bf16",
-                "precision '" << precision << "': float or bf16");
   if (precision == s.precision) return;
   D3VO_CHECK_AS(ConfigError, s.device.is_cpu(), "precision bf16 is a CPU mode (the model runs on " << s.device << ")");
-  const InferenceMode mode = precision == "bf16" ? InferenceMode::kOneDnnBf16 : kInferenceMode;
+  const InferenceMode mode = precision == Precision::kBf16 ? InferenceMode::kOneDnnBf16 : kInferenceMode;
   s.model.depth_net->PrepareForInference(mode);
   s.model.pose_net->PrepareForInference(mode);
   s.precision = precision;
 }
-const std::string& DepthModel::precision() const { return state_->precision; }
+Precision DepthModel::precision() const { return state_->precision; }
 
 bool Bfloat16InferenceOffered(std::string* why) { return OneDnnDepthNet::Bfloat16Offered(why); }
 
@@ -242,65 +240,6 @@ InferenceTiming BenchmarkInference(int width, int height, int batch, int runs, I
     t.pose_gflop = ConvolutionGflop([&] { (void)pose_net->forward(images, others); });
   }
   return t;
-}
-
-// ---------------------------------------------------------------- the VO's predictor
-
-RgbImage ModelPredictor::NetworkImage(const PredictorFrame& frame) {
-  if (frame.rgb != nullptr) return *frame.rgb;
-  D3VO_CHECK_AS(DataError, frame.grey != nullptr, "the predictor was given a frame without an image");
-  return GreyToRgb(*frame.grey, 1.0f / 255.0f);
-}
-
-PredictorCapabilities ModelPredictor::Capabilities() const {
-  PredictorCapabilities c;
-  c.name = "the model " + model_.path();
-  c.right_depth = model_.TrainedRightDepth();
-  c.uncertainty = model_.TrainedUncertainty();
-  if (!c.right_depth)
-    c.right_depth_missing = "it was trained without the right-depth term (loss_terms.right_depth false)";
-  if (!c.uncertainty)
-    c.uncertainty_missing = "it was trained without the uncertainty term (loss_terms.uncertainty false)";
-  c.pair = true;  // PoseNet is trained by every loss (the temporal warps).
-  c.colour = true;
-  return c;
-}
-
-namespace {
-// Out of memory in the networks: a ConfigError naming the size they run at and the option to lower.
-template <class Work>
-auto WithMemoryNamed(const DepthModel& model, Work work) {
-  try {
-    return work();
-  } catch (const Error&) {
-    throw;
-  } catch (const std::exception& e) {
-    double bytes = 0;
-    if (!IsOutOfMemory(e, &bytes)) throw;
-    D3VO_THROW(ConfigError, "out of memory running the model " << model.path() << " at " << model.input_width()
-                                                              << "x" << model.input_height()
-                                                              << (bytes > 0 ? " (an allocation of " +
-                                                                                  FormatBytes(bytes) + ")"
-                                                                            : std::string())
-                                                              << ": lower model_input_size, or free memory");
-  }
-}
-}  // namespace
-
-KeyframePrediction ModelPredictor::PredictKeyframe(const PredictorFrame& frame) {
-  const RgbImage rgb = NetworkImage(frame);
-  DepthMaps maps = WithMemoryNamed(model_, [&] { return std::move(model_.Predict({&rgb}, {fx_}).front()); });
-  KeyframePrediction p;
-  p.depth = std::move(maps.depth);
-  p.right_depth = std::move(maps.right_depth);
-  p.baseline = model_.baseline();
-  p.uncertainty = std::move(maps.uncertainty);
-  return p;
-}
-
-std::optional<PairPrediction> ModelPredictor::PredictPair(const PredictorFrame& first, const PredictorFrame& second) {
-  const RgbImage a = NetworkImage(first), b = NetworkImage(second);
-  return WithMemoryNamed(model_, [&] { return model_.PredictPair(a, b); });
 }
 
 }  // namespace d3vo

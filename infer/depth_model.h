@@ -11,6 +11,7 @@
 
 #include "common/config.h"
 #include "common/image.h"
+#include "infer/precision.h"
 #include "vo/predictor.h"
 
 namespace d3vo {
@@ -43,12 +44,13 @@ class DepthModel {
   // model trained at 416x128 and run at 640x192 had abs_rel 0.57 scaled, 0.29 unscaled, 0.16 at its
   // own size. A network is only as good as at the size it was trained at.) Throws ConfigError.
   void SetInputSize(int width, int height);
-  // The networks' arithmetic on the CPU: "float" (default) or "bf16" (bfloat16 activations and
+  // The networks' arithmetic on the CPU: float (default) or bf16 (bfloat16 activations and
   // weights, float accumulation: DepthNet 2.8x faster at 512x256 on a CPU with AMX; the road model's depth
   // moved by 0.12% per pixel on average, 0.44% at the 99th percentile, abs_rel 0.15851 -> 0.15857;
-  // docs/results/2026-12-20-inference.md). Throws ConfigError for another name, or bf16 on a CPU without its kernels.
-  void SetPrecision(const std::string& precision);
-  const std::string& precision() const;
+  // docs/results/2026-12-20-inference.md). Throws ConfigError for bf16 on a CPU without its kernels
+  // or a model on another device.
+  void SetPrecision(Precision precision);
+  Precision precision() const;
   double baseline() const;  // Metres, of the training rig.
   // fx of the training camera in pixels of the networks' input size (0 when the file lacks it).
   double training_focal() const;
@@ -91,31 +93,11 @@ struct InferenceTiming {
 // How the networks run: as in training (4 scales' heads, batch norm), or prepared for inference
 // (scale 0 only, batch norms folded) in one of InferenceMode's ways (kOneDnn: what DepthModel runs).
 enum class InferenceVariant { kAsTrained, kFolded, kChannelsLast, kOneDnnDirect, kOneDnn, kOneDnnBf16 };
-bool Bfloat16InferenceOffered(std::string* why = nullptr);  // kOneDnnBf16 / SetPrecision("bf16") work here.
+bool Bfloat16InferenceOffered(std::string* why = nullptr);  // kOneDnnBf16 / SetPrecision(Precision::kBf16) works here.
 // `scope`, when given, is called before the measured runs and its result released after them (a
 // profiler, say).
 InferenceTiming BenchmarkInference(int width, int height, int batch, int runs,
                                    InferenceVariant variant = InferenceVariant::kOneDnn,
                                    const std::function<std::shared_ptr<void>()>& scope = {});
-
-// The VO's predictor from a model file: keyframe depth, right depth and uncertainty at the image's
-// size (focal scaling from the VO's camera), and PoseNet's prediction for frame pairs. The networks
-// see the frame's colour image (PredictorFrame::rgb) where the caller gives it, as `d3vo infer`
-// and training do; a grey frame as three equal channels (what the networks saw in training when
-// the dataset is grey, but not otherwise: a colour-trained model is worse on grey input).
-class ModelPredictor : public Predictor {
- public:
-  ModelPredictor(const DepthModel& model, double camera_fx) : model_(model), fx_(camera_fx) {}
-  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override;
-  std::optional<PairPrediction> PredictPair(const PredictorFrame& first, const PredictorFrame& second) override;
-  // Right depth and uncertainty as the model's metadata says they were trained (loss_terms).
-  PredictorCapabilities Capabilities() const override;
-  // The image the networks are given for `frame` (before resizing to the input size).
-  static RgbImage NetworkImage(const PredictorFrame& frame);
-
- private:
-  const DepthModel& model_;
-  double fx_;
-};
 
 }  // namespace d3vo

@@ -48,9 +48,9 @@ struct EvalDepthOptions {
   // Several velodyne points on one pixel of the KITTI split's ground truth: "as_published" (the maps
   // the literature's figures are computed on, Monodepth2's export with its index collision at the
   // image's left edge) or "nearest" (the nearest point everywhere). common/kitti_depth.h.
-  std::string velodyne_duplicates = "as_published";
+  VelodyneDuplicates velodyne_duplicates = VelodyneDuplicates::kAsPublished;
   std::vector<int> input_size;      // As `d3vo infer`'s: the networks' [width, height]; empty: the model's.
-  std::string precision = "float";  // As `d3vo infer`'s: DepthNet's arithmetic, float | bf16.
+  Precision precision = Precision::kFloat;  // As `d3vo infer`'s: DepthNet's arithmetic, float | bf16.
   // With --model on a render: also what the VO's deep terms are fed: the right-depth head against
   // the right image's exact depth (virtual stereo), how the uncertainty ranks the depth errors (the
   // uncertainty weights), PoseNet's relative pose and a, b on consecutive frames against the true
@@ -75,8 +75,6 @@ struct EvalDepthOptions {
   }
   void Check(const std::string& prefix) const {
     CheckModelInputSize(prefix, "input_size", input_size);
-    CheckOneOf(prefix, "precision", precision, {"float", "bf16"});
-    CheckOneOf(prefix, "velodyne_duplicates", velodyne_duplicates, {"as_published", "nearest"});
     CheckRange(prefix, "min_depth", min_depth, 0.0, 1e6);
     CheckRange(prefix, "max_depth", max_depth, min_depth, 1e7);
     CheckRange(prefix, "worst_frames", worst_frames, 0, 1000);
@@ -295,7 +293,7 @@ FrameList SplitFrames(const std::string& root, const std::string& split, const E
   }
   list.source =
       "KITTI split " + split + " under " + root + ": velodyne ground truth (" +
-      (o.velodyne_duplicates == "nearest" ? std::string("nearest point per pixel")
+      (o.velodyne_duplicates == VelodyneDuplicates::kNearest ? std::string("nearest point per pixel")
                                           : std::string("as published: Monodepth2's export")) +
       ")" + (o.garg_crop ? ", Garg crop" : "");
   return list;
@@ -490,9 +488,8 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
   // Velodyne ground truth: from the cache, or built once and cached.
   if (list.velodyne && e.gt.empty()) {
     std::ostringstream key;
-    const VelodyneDuplicates rule =
-        o.velodyne_duplicates == "nearest" ? VelodyneDuplicates::kNearest : VelodyneDuplicates::kAsPublished;
-    key << "v1\n" << o.velodyne_duplicates << "\n"
+    const VelodyneDuplicates rule = o.velodyne_duplicates;
+    key << "v1\n" << EnumName(rule) << "\n"
         << fs::absolute(e.data).lexically_normal().string() << "\n" << ReadTextFile(e.split) << "\n";
     const std::vector<SplitEntry>& entries = list.entries;
     for (const SplitEntry& s : entries) {
@@ -650,7 +647,7 @@ int RunEvalDepth(const CommonFlags& flags, const EvalDepthFlags& given) {
     DepthModel model(e.model, flags.device);
     if (!o.input_size.empty()) model.SetInputSize(o.input_size[0], o.input_size[1]);
     model.SetPrecision(o.precision);
-    prediction_source = "model " + e.model + (o.precision == "float" ? "" : " (" + o.precision + ")");
+    prediction_source = "model " + e.model + (o.precision == Precision::kFloat ? "" : std::string(" (") + EnumName(o.precision) + ")");
     std::vector<DepthInput> inputs;
     for (const EvalFrame& f : frames) inputs.push_back(*f.image);
     // Heads the model was not trained for are not measured (their maps mean nothing).

@@ -34,7 +34,7 @@ struct InferOptions {
   std::vector<int> input_size;
   // The networks' arithmetic: float | bf16 (bfloat16: faster on CPUs with AMX, depth within 0.5% of
   // float's at the 99th percentile; DepthModel::SetPrecision; an error on CPUs without its kernels).
-  std::string precision = "float";
+  Precision precision = Precision::kFloat;
 
   template <class V>
   void VisitFields(V& v) {
@@ -51,7 +51,6 @@ struct InferOptions {
   }
   void Check(const std::string& prefix) const {
     CheckModelInputSize(prefix, "input_size", input_size);
-    CheckOneOf(prefix, "precision", precision, {"float", "bf16"});
     CheckRange(prefix, "batch", batch, 1, 256);
     CheckRange(prefix, "loader_threads", loader_threads, 1, 64);
     CheckRange(prefix, "fx", fx, 0.0, 1e7);
@@ -148,7 +147,7 @@ int RunInfer(const CommonFlags& flags, const InferFlags& infer_flags) {
   const double rate = static_cast<double>(written) / std::max(seconds, 1e-9);
   const Json summary{{"model", model.path()},
                      {"model_input_size", {model.input_width(), model.input_height()}},
-                     {"precision", model.precision()},
+                     {"precision", EnumName(model.precision())},
                      {"input", infer_flags.input},
                      {"images", written},
                      {"seconds", seconds},

@@ -1,7 +1,7 @@
-// `d3vo vo DATASET`: monocular direct sparse odometry on the left images of a dataset, with point
-// depth from a stand-in predictor until a trained model is given: the synthetic ground truth
-// (`--depth ground-truth`) or stereo matching of the right image (`--depth stereo`, tools/stereo_depth.h).
-// Writes poses (KITTI and TUM), per-frame statistics (JSONL), keyframe points (PLY).
+// `d3vo vo DATASET`: monocular direct sparse odometry on the left images of a dataset, with the
+// depth (and D3VO's network outputs) from one of predictors/registry.h's sources: a trained model,
+// the synthetic ground truth, the oracle, or stereo matching of the right image.
+// Writes poses (KITTI and TUM), per-frame and per-keyframe statistics (JSONL), keyframe points (PLY).
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
@@ -19,13 +19,13 @@
 #include "common/lie.h"
 #include "common/logging.h"
 #include "common/trajectory.h"
+#include "infer/precision.h"
 #ifndef D3VO_LITE
-#include "infer/depth_model.h"
+#include "predictors/model_predictor.h"
 #endif
+#include "predictors/registry.h"
 #include "tools/command.h"
-#include "tools/stereo_depth.h"
 #include "tools/torch_binary.h"
-#include "vo/oracle_predictor.h"
 #include "vo/system.h"
 
 namespace d3vo {
@@ -34,17 +34,18 @@ namespace {
 
 struct VoCommandOptions {
   std::string layout = "auto";  // auto | kitti-raw | kitti-odometry | euroc.
-  // auto (model when `model` is given, else ground-truth when present, else stereo) | model |
-  // ground-truth | oracle (the ground truth degraded as `oracle` says) | stereo.
-  std::string depth = "auto";
+  // auto (model when `model` is given or a D3VO term needs the network, else ground-truth when
+  // present, else stereo) | model | ground-truth | oracle (the ground truth degraded as `oracle`
+  // says) | stereo (predictors/registry.h).
+  DepthSource depth = DepthSource::kAuto;
   std::string model;                      // Model file (d3vo export) for depth = model.
   std::vector<int> model_input_size;      // The networks' [width, height]; empty: the model's training size.
-  std::string model_precision = "float";  // The networks' arithmetic, float | bf16 (as infer.precision).
+  Precision model_precision = Precision::kFloat;  // The networks' arithmetic, float | bf16 (as infer.precision).
   // The networks get the dataset's images in RGB as stored (colour, as in training and `d3vo
   // infer`); false: the grey image in three channels (only to measure what colour is worth).
   bool model_colour = true;
-  OracleOptions oracle;               // For depth = oracle (vo/oracle_predictor.h).
-  StereoMatchingOptions stereo;       // For depth = stereo (tools/stereo_depth.h).
+  OracleOptions oracle;               // For depth = oracle (predictors/oracle_predictor.h).
+  StereoMatchingOptions stereo;       // For depth = stereo (predictors/stereo_predictor.h).
   std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                // First frame to process.
   int max_frames = 0;                 // 0: all.
@@ -72,9 +73,7 @@ struct VoCommandOptions {
   }
   void Check(const std::string& prefix) const {
     CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
-    CheckOneOf(prefix, "depth", depth, {"auto", "model", "ground-truth", "oracle", "stereo"});
     CheckModelInputSize(prefix, "model_input_size", model_input_size);
-    CheckOneOf(prefix, "model_precision", model_precision, {"float", "bf16"});
     oracle.Check(prefix.empty() ? "oracle" : prefix + ".oracle");
     stereo.Check(prefix.empty() ? "stereo" : prefix + ".stereo");
     CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
@@ -85,23 +84,13 @@ struct VoCommandOptions {
   }
 };
 
-class GroundTruthDepth : public Predictor {
- public:
-  explicit GroundTruthDepth(SyntheticGroundTruth gt) : gt_(std::move(gt)) {}
-  KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override {
-    KeyframePrediction p;
-    p.depth = gt_.ReadDepth(frame.index, Side::kLeft);
-    return p;
-  }
-  PredictorCapabilities Capabilities() const override {
-    PredictorCapabilities c;
-    c.name = "ground-truth depth (depth = ground-truth)";
-    return c;
-  }
-
- private:
-  SyntheticGroundTruth gt_;
-};
+// The q-quantile (0..1) of the values, nearest rank; 0 for none.
+double Percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  const size_t k = std::min(values.size() - 1, static_cast<size_t>(q * static_cast<double>(values.size())));
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
+  return values[k];
+}
 
 // Collects the keyframe point clouds for the PLY file.
 class PointCollector : public VoObserver {
@@ -130,6 +119,60 @@ class PointCollector : public VoObserver {
 
  private:
   std::vector<std::pair<Eigen::Vector3f, uint8_t>> points_;
+};
+
+// Per keyframe, the bundle adjustment's depth of its points against the predictor's depth of the
+// same pixels (keyframes.jsonl): where the window moved the prediction, in the median and per
+// third of the predicted depths.
+class KeyframeDepths : public VoObserver {
+ public:
+  void OnFrame(const FrameStats&, const SE3&) override {}
+  void OnKeyframeMarginalized(const WindowKeyframe& kf, const std::vector<WindowPoint>& points) override {
+    std::vector<std::pair<double, double>> pairs;  // (predicted depth, BA depth / predicted).
+    for (const WindowPoint& p : points) {
+      if (p.idepth > 0 && p.idepth_prior > 0) pairs.emplace_back(1.0 / p.idepth_prior, p.idepth_prior / p.idepth);
+    }
+    Json line{{"vo_frame", kf.id}, {"points", points.size()}, {"with_prediction", pairs.size()}};
+    if (!pairs.empty()) {
+      std::sort(pairs.begin(), pairs.end());
+      std::vector<double> ratios, depths;
+      for (const auto& [z, r] : pairs) ratios.push_back(r), depths.push_back(z);
+      line["median_predicted_depth"] = Percentile(depths, 0.5);
+      line["ratio_median"] = Percentile(ratios, 0.5);
+      line["ratio_p10"] = Percentile(ratios, 0.1);
+      line["ratio_p90"] = Percentile(ratios, 0.9);
+      // Near / middle / far thirds of the predicted depths: the ratio's median in each.
+      Json thirds = Json::array();
+      for (int t = 0; t < 3; ++t) {
+        const size_t a = pairs.size() * t / 3, b = pairs.size() * (t + 1) / 3;
+        if (b <= a) continue;
+        const std::vector<double> part(ratios.begin() + static_cast<long>(a), ratios.begin() + static_cast<long>(b));
+        thirds.push_back({{"max_predicted_depth", pairs[b - 1].first}, {"ratio_median", Percentile(part, 0.5)}});
+      }
+      line["by_predicted_depth"] = thirds;
+      all_ratios_.push_back(line["ratio_median"].get<double>());
+    }
+    lines_.push_back(std::move(line));
+  }
+  // `processed`: the dataset index of each frame the VO was given (vo_frame -> frame).
+  void Write(const std::string& path, const std::vector<size_t>& processed) const {
+    std::vector<Json> lines = lines_;  // In the keyframes' order (they are marginalized in another).
+    std::sort(lines.begin(), lines.end(), [](const Json& x, const Json& y) { return x["vo_frame"] < y["vo_frame"]; });
+    std::string text;
+    for (Json line : lines) {
+      const size_t vo_frame = line["vo_frame"].get<size_t>();
+      if (vo_frame < processed.size()) line["frame"] = processed[vo_frame];
+      text += line.dump() + "\n";
+    }
+    WriteFileAtomically(path, text);
+  }
+  // The keyframes' median ratios: their median (0 for none).
+  double MedianRatio() const { return Percentile(all_ratios_, 0.5); }
+  size_t keyframes() const { return all_ratios_.size(); }
+
+ private:
+  std::vector<Json> lines_;
+  std::vector<double> all_ratios_;
 };
 
 // The pose of the newest frame, as the tracker reports it.
@@ -169,20 +212,14 @@ Trajectory WithSkippedFrames(const Trajectory& poses, const std::vector<size_t>&
   return all;
 }
 
-// The q-quantile (0..1) of the values, nearest rank; 0 for none.
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  const size_t k = std::min(values.size() - 1, static_cast<size_t>(q * static_cast<double>(values.size())));
-  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
-  return values[k];
-}
 
 Json StatsJson(const FrameStats& s) {
   return Json{{"frame", s.index},
               {"timestamp", s.timestamp},
               {"keyframe", s.keyframe},
-              {"status", s.status},
+              {"status", EnumName(s.status)},
               {"reason", s.reason},
+              {"trusted", s.trusted},
               {"rmse", s.rmse},
               {"residuals", s.residuals},
               {"inlier_ratio", s.inlier_ratio},
@@ -259,56 +296,37 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   const VoCommandOptions options = ResolveOptions<VoCommandOptions>(flags.config, sets);
   if (PrintOptions(flags, OptionsToJson(options))) return 0;
   const std::unique_ptr<StereoDataset> data = OpenDataset(dataset_path, options.layout);
-  std::unique_ptr<Predictor> predictor;
-  std::optional<SyntheticGroundTruth> gt = OpenSyntheticGroundTruth(*data);
-  std::string depth = options.depth;
-  // "auto": a model when one is named or when a D3VO term needs the network's outputs (right depth,
+  // auto: a model when one is named or when a D3VO term needs the network's outputs (right depth,
   // uncertainty, pose: the default model then), else the renderer's exact depth, else stereo.
   const VoOptions& v = options.vo;
   const bool network_terms = v.window.virtual_stereo_weight > 0 || v.window.uncertainty_alpha > 0 ||
                              v.tracker.uncertainty_alpha > 0 || v.tracker.pose_prior_weight > 0 ||
                              v.window.pose_factor_weight > 0 || v.pose_hypothesis;
-  if (depth == "auto") depth = !options.model.empty() || network_terms ? "model" : gt ? "ground-truth" : "stereo";
-  D3VO_CHECK_AS(ConfigError, depth == "model" || !flags.threads_given,
+  const DepthSource depth = ResolveDepthSource(options.depth, !options.model.empty(), network_terms,
+                                               OpenSyntheticGroundTruth(*data).has_value());
+  D3VO_CHECK_AS(ConfigError, depth == DepthSource::kModel || !flags.threads_given,
                 "--threads has no effect on `d3vo vo` without a model (it sets the networks' threads; "
                 "vo.threading splits the VO itself)");
-#ifndef D3VO_LITE
-  std::unique_ptr<DepthModel> model;
-#endif
-  std::string model_path;  // The model file the depth comes from ("" for the other sources).
-  Json stereo_record;      // depth = stereo: the disparity offset used and its estimate.
-  if (depth == "model") {
+  PredictorSettings settings;
+  if (depth == DepthSource::kModel) {
 #ifdef D3VO_LITE
     RunInTorchBinary();  // The network runs in the libtorch binary: the same command line there.
 #else
-    model_path = options.model.empty() ? DefaultModel("vo") : options.model;
-    model = std::make_unique<DepthModel>(model_path, flags.device);
-    if (!options.model_input_size.empty()) {
-      model->SetInputSize(options.model_input_size[0], options.model_input_size[1]);
-    }
-    model->SetPrecision(options.model_precision);
-    predictor = std::make_unique<ModelPredictor>(*model, data->Rig().left().fx());
+    RegisterModelPredictor();
+    settings.model = options.model.empty() ? DefaultModel("vo") : options.model;
 #endif
-  } else if (depth == "oracle") {
-    D3VO_CHECK_AS(DataError, gt.has_value(),
-                  data->root() << " has no synthetic ground_truth/ folder: the oracle is built from it");
-    predictor = std::make_unique<OraclePredictor>(*gt, data->Rig().baseline(), options.oracle);
-  } else if (depth == "ground-truth") {
-    D3VO_CHECK_AS(DataError, gt.has_value(),
-                  data->root() << " has no synthetic ground_truth/ folder; use --set depth=stereo");
-    predictor = std::make_unique<GroundTruthDepth>(*gt);
-  } else {
-    size_t right_images = 0;
-    for (size_t i = 0; i < data->NumFrames() && right_images == 0; ++i) right_images += data->HasImage(i, Side::kRight);
-    D3VO_CHECK_AS(DataError, right_images > 0,
-                  data->root() << " has no right images and no synthetic ground truth: the VO has no depth source "
-                                  "(stereo matching needs the right camera; a trained model comes with `d3vo train`)");
-    const double offset =
-        ChooseDisparityOffset(*data, static_cast<size_t>(options.first_frame), options.stereo, "vo", &stereo_record);
-    predictor = std::make_unique<StereoDepth>(*data, offset);
   }
+  settings.model_input_size = options.model_input_size;
+  settings.model_precision = options.model_precision;
+  settings.device = flags.device;
+  settings.oracle = options.oracle;
+  settings.stereo = options.stereo;
+  settings.first_frame = static_cast<size_t>(options.first_frame);
+  const MadePredictor made = MakePredictor(depth, *data, settings);
+  Predictor* predictor = made.predictor.get();
+  const std::string& model_path = made.model_path;  // The model file the depth comes from ("" otherwise).
   // Before anything is written: a term the predictor cannot feed is refused here.
-  VisualOdometry vo(data->Rig().left(), options.vo, predictor.get());
+  VisualOdometry vo(data->Rig().left(), options.vo, predictor);
   // The networks were trained on the dataset's colour images: they get them (the VO itself runs on grey).
   const bool colour = predictor->Capabilities().colour && options.model_colour;
   PrepareOutputFolder(flags);
@@ -317,13 +335,15 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
 
   PointCollector cloud;
   vo.AddObserver(&cloud);
+  KeyframeDepths keyframe_depths;
+  vo.AddObserver(&keyframe_depths);
   const size_t first = static_cast<size_t>(options.first_frame);
   D3VO_CHECK_AS(ConfigError, first < data->NumFrames(),
                 "first_frame " << first << " but the dataset has " << data->NumFrames() << " frames");
   size_t last = data->NumFrames();
   if (options.max_frames > 0) last = std::min(last, first + options.max_frames);
   D3VO_LOG(Info) << "vo: " << data->layout() << " " << data->root() << ", frames " << first << ".." << last - 1
-                 << ", depth from " << depth << "; D3VO terms: virtual stereo "
+                 << ", depth from " << EnumName(depth) << "; D3VO terms: virtual stereo "
                  << (options.vo.window.virtual_stereo_weight > 0 ? "on" : "off") << ", uncertainty weights "
                  << (options.vo.window.uncertainty_alpha > 0 || options.vo.tracker.uncertainty_alpha > 0 ? "on" : "off")
                  << ", pose prior / factors " << (options.vo.tracker.pose_prior_weight > 0 ? "on" : "off") << " / "
@@ -354,10 +374,12 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
     WriteKittiTrajectory((out / "poses.txt").string(), poses);
     WriteTumTrajectory((out / "poses_tum.txt").string(), poses);
     cloud.Write((out / "points.ply").string());
+    keyframe_depths.Write((out / "keyframes.jsonl").string(), processed);
   };
   InstallInterruptHandler();
   ProgressBar progress("vo", static_cast<long>(last - first));
   int lost = 0, keyframes = 0, reported_failures = 0;
+  std::vector<size_t> untrusted;  // Dataset indices of the frames tracked but not trusted (FrameStats::trusted).
   double ms_tracking = 0, ms_pose = 0, ms_trace = 0, ms_predict = 0, ms_backend = 0;
   std::vector<double> frame_ms;  // Per frame, all stages (what a caller waits for each frame).
   // playback_rate > 0: per frame, from the moment it is due (its timestamp) to its pose.
@@ -406,12 +428,20 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
       }
       stats.AppendLine(line.dump() + "\n");
       stream_pose(s.timestamp, last_pose.world_from_cam);
-      const bool failed = s.status == "lost" || s.status == "diverged" || s.status == "degenerate";
+      const bool failed = s.status == FrameStatus::kLost || s.status == FrameStatus::kDiverged ||
+                          s.status == FrameStatus::kDegenerate;
       lost += failed;
+      if (!s.trusted) {
+        if (untrusted.size() < 10) {
+          D3VO_LOG(Warning) << "frame " << i << ": tracked, but not trusted (" << s.reason
+                            << "); its pose is kept and the trajectory from here on may carry its error";
+        }
+        untrusted.push_back(i);
+      }
       // Each frame that did not track is said (the first ones; then only counted): it takes the
       // motion prior's pose and becomes a keyframe with new predicted depth.
       if (failed && ++reported_failures <= 10) {
-        D3VO_LOG(Warning) << "frame " << i << ": " << s.status << " (" << s.reason
+        D3VO_LOG(Warning) << "frame " << i << ": " << EnumName(s.status) << " (" << s.reason
                           << "); continuing from the motion prior's pose with a new keyframe"
                           << (reported_failures == 10 ? " (further such frames are only counted)" : "");
       }
@@ -450,6 +480,11 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                  << (out / "poses.txt").string();
   const TermUsage usage = vo.Usage();
   D3VO_LOG(Info) << "vo: D3VO's terms: " << usage.Summary(options.vo);
+  if (keyframe_depths.keyframes() > 0) {
+    D3VO_LOG(Info) << "vo: the window's depth against the prediction's, median over " << keyframe_depths.keyframes()
+                   << " keyframes: " << std::fixed << std::setprecision(3) << keyframe_depths.MedianRatio()
+                   << " (keyframes.jsonl: per keyframe, and per third of the predicted depths)";
+  }
   {
     // The run in one record (what `d3vo demo` and `d3vo report` read).
     const double per = 1.0 / static_cast<double>(std::max<size_t>(n, 1));
@@ -458,13 +493,16 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                        {"frames", n},
                        {"keyframes", keyframes},
                        {"lost", lost},
+                       {"untrusted", untrusted.size()},
+                       {"untrusted_frames", untrusted},
                        {"skipped", skipped},
                        {"interrupted", stopped_at < last},
-                       {"depth", depth},
+                       {"depth", EnumName(depth)},
                        {"model", model_path},
                        {"mode", mode},
-                       {"stereo", stereo_record},
+                       {"stereo", made.record},
                        {"points", cloud.size()},
+                       {"keyframe_depth_ratio", keyframe_depths.MedianRatio()},
                        {"ms_per_frame",
                         {{"tracking", ms_tracking * per},
                          {"pose_prediction", ms_pose * per},
@@ -502,6 +540,11 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   if (lost > 0) {
     D3VO_LOG(Warning) << "vo: " << lost << " of " << n
                       << " frames were lost, diverged or degenerate (frames.jsonl: status, reason)";
+  }
+  if (!untrusted.empty()) {
+    D3VO_LOG(Warning) << "vo: " << untrusted.size() << " frames tracked with a step the VO does not trust, from frame "
+                      << untrusted.front() << " on (frames.jsonl: trusted, reason; summary.json: untrusted_frames): "
+                      << "the trajectory after them may carry their error";
   }
   if (stopped_at < last) {
     std::ostringstream what;

@@ -40,8 +40,8 @@ Json LossOptions::Terms() const {
               {"smoothness", smoothness > 0},
               {"second_order_smoothness", smoothness2 > 0},
               {"ab_regularizer", affine && ab_weight > 0},
-              {"ab_placement", ab_placement},
-              {"pose_loss", pose_loss},
+              {"ab_placement", EnumName(ab_placement)},
+              {"pose_loss", EnumName(pose_loss)},
               {"full_resolution_scales", full_resolution_scales}};
 }
 
@@ -762,7 +762,7 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
   const double alpha = options.ssim_weight;
   // The sources' motions and brightness maps stacked by source (the fused warp's inputs).
   const at::Tensor all_transforms = at::cat(source_from_target, 0);
-  const bool pose_per_source = options.pose_loss == "per_source";
+  const bool pose_per_source = options.pose_loss == PoseLoss::kPerSource;
   // The minimum's warps: with the per-source pose term the motion reaches PoseNet only through it.
   const at::Tensor min_transforms = pose_per_source ? all_transforms.detach() : all_transforms;
   at::Tensor all_gain, all_bias, stereo_gain, stereo_bias;
@@ -905,7 +905,7 @@ LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const 
     at::Tensor ab = at::zeros({}, batch.target.options());
     for (size_t k = 0; k < 3; ++k) ab = ab + ((motion.raw_a[k] - 1).pow(2) + motion.raw_b[k].pow(2)).mean();
     double weight = options.ab_weight;
-    if (options.ab_placement == "regularizer") {  // Inside each scale's lambda^s, averaged over the scales.
+    if (options.ab_placement == AbPlacement::kRegularizer) {  // Inside each scale's lambda^s, averaged over the scales.
       double mean_lambda = 0;
       for (int s = 0; s < scales; ++s) mean_lambda += options.smoothness / std::pow(2.0, s) / scales;
       weight *= mean_lambda;

@@ -10,6 +10,15 @@
 
 namespace d3vo {
 
+enum class AbPlacement { kTotal, kRegularizer };  // LossOptions::ab_placement.
+constexpr std::array<EnumChoice<AbPlacement>, 2> EnumChoices(AbPlacement) {
+  return {{{AbPlacement::kTotal, "total"}, {AbPlacement::kRegularizer, "regularizer"}}};
+}
+enum class PoseLoss { kMin, kPerSource };  // LossOptions::pose_loss.
+constexpr std::array<EnumChoice<PoseLoss>, 2> EnumChoices(PoseLoss) {
+  return {{{PoseLoss::kMin, "min"}, {PoseLoss::kPerSource, "per_source"}}};
+}
+
 struct LossOptions {
   bool automask = true;       // Monodepth2's auto-mask: a pixel whose unwarped source matches better is ignored.
   bool affine = true;         // Map each warped source a I + b (a, b from PoseNet) before the error.
@@ -33,12 +42,12 @@ struct LossOptions {
   // abs_rel 0.162 against 0.165, the VO worse (its depth 1.2% further in the median; every mode's
   // t_rel 2.3-3.0% against 0.8-1.8%), PoseNet's a, b no better: "total" stays the default until
   // more seeds say otherwise.
-  std::string ab_placement = "total";
+  AbPlacement ab_placement = AbPlacement::kTotal;
   // What trains PoseNet's motion: "min" (the paper's: the pose's gradient comes through the minimum
   // over the sources, so only from the pixels where a temporal source wins against the stereo one)
   // or "per_source" (the minimum's temporal warps use the pose detached; PoseNet is trained by each
   // temporal source's own auto-masked error, warped with the depth detached, over all its pixels).
-  std::string pose_loss = "min";
+  PoseLoss pose_loss = PoseLoss::kMin;
   double overexposed = 0.99;  // Target pixels with a channel at or above this are masked (>= 1: off).
   double min_depth = 0.1;     // Disparity 1 maps to this depth (metres) ...
   double max_depth = 100.0;   // ... and disparity 0 to this one.

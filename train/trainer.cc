@@ -69,8 +69,6 @@ void LossOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "smoothness", smoothness, 0.0, 1.0);
   CheckRange(prefix, "smoothness2", smoothness2, 0.0, 1.0);
   CheckRange(prefix, "ab_weight", ab_weight, 0.0, 100.0);
-  CheckOneOf(prefix, "ab_placement", ab_placement, {"regularizer", "total"});
-  CheckOneOf(prefix, "pose_loss", pose_loss, {"min", "per_source"});
   CheckRange(prefix, "overexposed", overexposed, 0.0, 2.0);
   CheckRange(prefix, "min_depth", min_depth, 1e-4, 1e4);
   CheckRange(prefix, "max_depth", max_depth, 1e-3, 1e5);

@@ -35,18 +35,6 @@ void TrackerOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "min_residuals", min_residuals, 0, 1 << 30);
 }
 
-const char* StatusName(TrackResult::Status status) {
-  switch (status) {
-    case TrackResult::Status::kOk:
-      return "ok";
-    case TrackResult::Status::kLost:
-      return "lost";
-    case TrackResult::Status::kDiverged:
-      return "diverged";
-  }
-  return "?";
-}
-
 PoseErrorCalibration::PoseErrorCalibration(int window, int min_samples, double max_sigmas)
     : window_(std::max(1, window)), min_samples_(std::max(1, min_samples)), max_sigmas_(max_sigmas) {}
 

@@ -162,7 +162,6 @@ struct TrackResult {
   double weakest_sigma = 0.0;
   std::string reason;  // Why it is not kOk.
 };
-const char* StatusName(TrackResult::Status status);
 
 // The standard deviation along the least constrained direction of a pose information matrix
 // ([v; w]), rotations scaled by `depth` (metres) so that both count as displacements.

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 
 #include "common/config.h"
 #include "common/error.h"
@@ -27,7 +26,9 @@ std::vector<float> Thresholds(const GradientImage& image, const std::vector<floa
           values.push_back(magnitude[static_cast<size_t>(y) * w + x]);
         }
       }
-      median[static_cast<size_t>(ry) * nx + rx] = KthSmallest(values, values.size() / 2);
+      const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+      std::nth_element(values.begin(), middle, values.end());
+      median[static_cast<size_t>(ry) * nx + rx] = *middle;
     }
   }
   std::vector<float> smoothed(median.size());
@@ -111,47 +112,6 @@ std::vector<SelectedPixel> SelectWithBlock(const GradientImage& image, const std
 }
 
 }  // namespace
-
-float KthSmallest(const std::vector<float>& values, size_t k) {
-  D3VO_CHECK(k < values.size(), "KthSmallest: k = " << k << " of " << values.size() << " values");
-  // Keys whose unsigned order is the floats' order: negative floats with all bits flipped,
-  // non-negative ones with the sign bit set.
-  thread_local std::vector<uint32_t> keys;
-  keys.resize(values.size());
-  std::memcpy(keys.data(), values.data(), values.size() * sizeof(float));
-  for (uint32_t& key : keys) key = (key >> 31) ? ~key : (key | 0x80000000u);
-  // From the top byte down: count the candidates per byte value, keep the bin holding the k-th.
-  size_t n = keys.size();
-  uint32_t found = 0;
-  for (int shift = 24; shift >= 0; shift -= 8) {
-    // Four interleaved counts (runs of equal values would otherwise wait on one counter) and a
-    // branch-free filter (keeping a candidate is a coin flip).
-    uint32_t counts[4][256] = {};
-    size_t i = 0;
-    for (; i + 4 <= n; i += 4) {
-      for (int c = 0; c < 4; ++c) ++counts[c][(keys[i + c] >> shift) & 255];
-    }
-    for (; i < n; ++i) ++counts[0][(keys[i] >> shift) & 255];
-    uint32_t bin = 0;
-    for (;; ++bin) {
-      const size_t in_bin = size_t{counts[0][bin]} + counts[1][bin] + counts[2][bin] + counts[3][bin];
-      if (k < in_bin) break;
-      k -= in_bin;
-    }
-    found |= bin << shift;
-    size_t kept = 0;
-    for (size_t j = 0; j < n; ++j) {
-      const uint32_t key = keys[j];
-      keys[kept] = key;
-      kept += ((key >> shift) & 255) == bin;
-    }
-    n = kept;
-  }
-  const uint32_t bits = (found >> 31) ? (found & 0x7fffffffu) : ~found;
-  float out;
-  std::memcpy(&out, &bits, sizeof(out));
-  return out;
-}
 
 void PixelSelectorOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "target_points", target_points, 10, 1000000);

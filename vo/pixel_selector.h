@@ -42,9 +42,4 @@ struct SelectedPixel {
 
 std::vector<SelectedPixel> SelectPixels(const Frame& frame, const PixelSelectorOptions& options);
 
-// The k-th smallest of `values` (0-based, k < size; no NaN): the value std::nth_element puts at
-// position k, found by a radix selection on the floats' order-preserving bits (four passes of
-// 256-bin counts instead of comparison partitions: 3x faster on 32x32 regions).
-float KthSmallest(const std::vector<float>& values, size_t k);
-
 }  // namespace d3vo

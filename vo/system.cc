@@ -33,13 +33,8 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "points_per_keyframe", points_per_keyframe, 1, 100000);
   CheckRange(prefix, "candidates_factor", candidates_factor, 1.0, 100.0);
   CheckRange(prefix, "hypothesis_rmse_ratio", hypothesis_rmse_ratio, 0.0, 100.0);
-  CheckOneOf(prefix, "marginalize", marginalize, {"oldest", "distance"});
-  CheckOneOf(prefix, "threading", threading, {"single", "split"});
-  CheckOneOf(prefix, "track_against", track_against, {"prediction", "window", "both"});
-  CheckOneOf(prefix, "virtual_stereo_scale", virtual_stereo_scale, {"left", "predicted"});
   CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
   CheckRange(prefix, "untracked_hold_weight", untracked_hold_weight, 0.0, 1e15);
-  CheckOneOf(prefix, "calibrate_pose_information", calibrate_pose_information, {"auto", "on", "off"});
   CheckRange(prefix, "pose_calibration_window", pose_calibration_window, 1, 1000000);
   CheckRange(prefix, "pose_calibration_min_samples", pose_calibration_min_samples, 1, 1000000);
   CheckRange(prefix, "max_prediction_sigmas", max_prediction_sigmas, 0.0, 1e6);
@@ -48,8 +43,12 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "max_queued_frames", max_queued_frames, 1, 1000);
   selector.Check(sub("selector"));
   tracker.Check(sub("tracker"));
+  CheckOption(pyramid_levels == 0 || tracker.levels <= pyramid_levels, sub("tracker"), "levels",
+              std::to_string(tracker.levels) + " (pyramid_levels " + std::to_string(pyramid_levels) + ")",
+              "at most pyramid_levels when both are set");
   immature.Check(sub("immature"));
   window.Check(sub("window"));
+  step_check.Check(sub("step_check"));
   keyframes.Check(sub("keyframes"));
 }
 
@@ -90,7 +89,7 @@ std::string TermUsage::Summary(const VoOptions& options) const {
   if (options.window.virtual_stereo_weight > 0) {
     out << sep() << "virtual stereo on " << virtual_stereo_keyframes << " of " << keyframes << " keyframes ("
         << virtual_stereo_points << " points";
-    if (options.virtual_stereo_scale == "left" && virtual_stereo_keyframes > 0) {
+    if (options.virtual_stereo_scale == VirtualStereoScale::kLeft && virtual_stereo_keyframes > 0) {
       out << "; right depth scaled by " << virtual_stereo_scale_sum / virtual_stereo_keyframes << " on average";
     }
     out << ")";
@@ -110,7 +109,8 @@ std::string TermUsage::Summary(const VoOptions& options) const {
 }
 
 VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& options, Predictor* predictor)
-    : options_(options), predictor_(predictor), window_(options.window), tracker_(options.tracker) {
+    : options_(options), predictor_(predictor), window_(options.window), tracker_(options.tracker),
+      step_check_(options.step_check) {
   options_.Check("vo");
   D3VO_CHECK_AS(ConfigError, predictor != nullptr, "the VO needs a depth predictor");
   VerifyTermsHaveInputs(options_, predictor->Capabilities());
@@ -121,7 +121,7 @@ VisualOdometry::VisualOdometry(const PinholeCamera& camera, const VoOptions& opt
   }
   cameras_ = CameraPyramid(camera, levels);
   pose_calibration_ = PoseErrorCalibration(options_.pose_calibration_window, options_.pose_calibration_min_samples);
-  if (options_.threading == "split") mapper_ = std::thread(&VisualOdometry::MappingLoop, this);
+  if (options_.threading == Threading::kSplit) mapper_ = std::thread(&VisualOdometry::MappingLoop, this);
 }
 
 VisualOdometry::~VisualOdometry() {
@@ -277,7 +277,7 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job, double* ms_predict, doub
     CheckImageSize(prediction.right_depth, frame->camera(0).width(), frame->camera(0).height(),
                    "predicted right depth");
     double scale = 1.0;
-    if (options_.virtual_stereo_scale == "left") {
+    if (options_.virtual_stereo_scale == VirtualStereoScale::kLeft) {
       const double k = RightToLeftDepthScale(depth, prediction.right_depth, frame->camera(0).fx(), prediction.baseline);
       if (k > 0 && std::isfinite(k)) scale = k;
       float* z = prediction.right_depth.data();
@@ -318,20 +318,20 @@ int VisualOdometry::MakeKeyframe(const MappingJob& job, double* ms_predict, doub
   candidates_depth_ = std::move(depth);
   candidates_uncertainty_ = std::move(uncertainty);
   // The tracker can go on with the new reference while the window is optimized.
-  const bool from_window = options_.track_against != "prediction";
+  const bool from_window = options_.track_against != TrackAgainst::kPrediction;
   const std::vector<TrackPoint> predicted = from_window ? points : std::vector<TrackPoint>();
   Publish(frame, std::move(points), {});
   if (window_.keyframes().size() >= 2) window_.Optimize();
   if (from_window && window_.keyframes().size() >= 2) {
     std::vector<TrackPoint> reference =
-        WindowReference(options_.track_against == "both" ? predicted : std::vector<TrackPoint>());
+        WindowReference(options_.track_against == TrackAgainst::kBoth ? predicted : std::vector<TrackPoint>());
     // Too few window points (the start): the prediction stays the reference.
     if (reference.size() >= 200) Publish(frame, std::move(reference), {});
   }
   std::vector<std::pair<int, SE3>> marginalized;
   while (static_cast<int>(window_.keyframes().size()) > options_.window.max_keyframes) {
     std::vector<WindowPoint> gone;
-    const int index = options_.marginalize == "oldest" ? 0 : window_.ChooseKeyframeToMarginalize();
+    const int index = options_.marginalize == Marginalize::kOldest ? 0 : window_.ChooseKeyframeToMarginalize();
     const WindowKeyframe removed = window_.MarginalizeKeyframe(index, &gone);
     final_keyframes_.push_back({removed.id, removed.cam_from_world});
     marginalized.push_back(final_keyframes_.back());
@@ -588,7 +588,7 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     chain_valid_ = true, chain_ = SE3(), chain_information_.setZero();
     job.keyframe = true;
     stats.keyframe = true;
-    stats.status = "first";
+    stats.status = FrameStatus::kFirst;
     Submit(std::move(job));
     WaitForReference(0);  // The first keyframe is the reference of the second frame.
   } else {
@@ -611,8 +611,8 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       const auto pose_start = std::chrono::steady_clock::now();
       pair = predictor_->PredictPair(previous, current);
       stats.ms_pose = Milliseconds(pose_start, std::chrono::steady_clock::now());
-      calibrate = pair && (options_.calibrate_pose_information == "on" ||
-                           (options_.calibrate_pose_information == "auto" && pair->nominal_information));
+      calibrate = pair && (options_.calibrate_pose_information == PoseCalibration::kOn ||
+                           (options_.calibrate_pose_information == PoseCalibration::kAuto && pair->nominal_information));
       if (calibrate && pose_calibration_.ready()) {
         pair->information = pose_calibration_.Information(pair->information);
         stats.pose_calibrated = true;
@@ -659,7 +659,9 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
     tracker_usage_.pose_hypothesis_frames += stats.pose_predicted;
     tracker_usage_.uncertainty_tracked_frames += options_.tracker.uncertainty_alpha > 0 && reference_has_sigma_;
     stats.ms_tracking = Milliseconds(start, std::chrono::steady_clock::now()) - stats.ms_pose;
-    stats.status = StatusName(r.status);
+    stats.status = r.status == TrackResult::Status::kOk     ? FrameStatus::kOk
+                   : r.status == TrackResult::Status::kLost ? FrameStatus::kLost
+                                                            : FrameStatus::kDiverged;
     stats.rmse = r.rmse;
     stats.reason = r.reason;
     stats.weakest_sigma = r.weakest_sigma;
@@ -719,8 +721,11 @@ FrameStats VisualOdometry::AddFrame(const GreyImage& image, double timestamp, si
       }
       if (why.tellp() > 0) {
         ok = false;
-        stats.status = "degenerate";
+        stats.status = FrameStatus::kDegenerate;
         stats.reason = why.str();
+      } else {
+        stats.reason = step_check_.Add(tracked_motion.translation().norm(), r.rmse);
+        stats.trusted = stats.reason.empty();
       }
     }
     // The prediction's error as this frame's image alone sees it, for the calibration.

@@ -22,14 +22,48 @@
 #include <vector>
 
 #include "common/camera.h"
+#include "common/config.h"
 #include "common/trajectory.h"
 #include "vo/coarse_tracker.h"
 #include "vo/immature_point.h"
 #include "vo/pixel_selector.h"
 #include "vo/predictor.h"
+#include "vo/step_check.h"
 #include "vo/window.h"
 
 namespace d3vo {
+
+// VoOptions' closed choices (each documented at its field).
+enum class Marginalize { kDistance, kOldest };
+constexpr std::array<EnumChoice<Marginalize>, 2> EnumChoices(Marginalize) {
+  return {{{Marginalize::kDistance, "distance"}, {Marginalize::kOldest, "oldest"}}};
+}
+enum class Threading { kSingle, kSplit };
+constexpr std::array<EnumChoice<Threading>, 2> EnumChoices(Threading) {
+  return {{{Threading::kSingle, "single"}, {Threading::kSplit, "split"}}};
+}
+enum class TrackAgainst { kPrediction, kWindow, kBoth };
+constexpr std::array<EnumChoice<TrackAgainst>, 3> EnumChoices(TrackAgainst) {
+  return {{{TrackAgainst::kPrediction, "prediction"}, {TrackAgainst::kWindow, "window"}, {TrackAgainst::kBoth, "both"}}};
+}
+enum class VirtualStereoScale { kLeft, kPredicted };
+constexpr std::array<EnumChoice<VirtualStereoScale>, 2> EnumChoices(VirtualStereoScale) {
+  return {{{VirtualStereoScale::kLeft, "left"}, {VirtualStereoScale::kPredicted, "predicted"}}};
+}
+enum class PoseCalibration { kAuto, kOn, kOff };
+constexpr std::array<EnumChoice<PoseCalibration>, 3> EnumChoices(PoseCalibration) {
+  return {{{PoseCalibration::kAuto, "auto"}, {PoseCalibration::kOn, "on"}, {PoseCalibration::kOff, "off"}}};
+}
+// A frame's outcome (FrameStats::status): tracked, lost or diverged (TrackResult), tracked but
+// not trusted (degenerate: it took the motion prior's pose), or the first frame.
+enum class FrameStatus { kOk, kLost, kDiverged, kDegenerate, kFirst };
+constexpr std::array<EnumChoice<FrameStatus>, 5> EnumChoices(FrameStatus) {
+  return {{{FrameStatus::kOk, "ok"},
+           {FrameStatus::kLost, "lost"},
+           {FrameStatus::kDiverged, "diverged"},
+           {FrameStatus::kDegenerate, "degenerate"},
+           {FrameStatus::kFirst, "first"}}};
+}
 
 struct KeyframePolicyOptions {
   // DSO's criterion: a new keyframe when global_weight x (the weighted flow and exposure change
@@ -70,8 +104,8 @@ struct VoOptions {
   // lower error too; the frames' steps on the road are noisier (90th percentile of the step error 10-15 mm against 7-13
   // mm per 1 m frame), the keyframes' optimized poses departing further from the tracked ones. With stereo-matched
   // depth oldest is better on the road (t_rel 0.26-0.35% against 0.30-0.55%), distance in the room.
-  std::string marginalize = "distance";
-  std::string threading = "single";  // single (deterministic) | split (mapping in its own thread).
+  Marginalize marginalize = Marginalize::kDistance;
+  Threading threading = Threading::kSingle;  // single (deterministic) | split (mapping in its own thread).
   // split: a frame that becomes a keyframe waits until the mapper has published it as the new
   // reference (its prediction and points), so the next frame tracks against it. false: DSO's way:
   // the tracker goes on against the previous reference until the new one is published (no frame
@@ -82,12 +116,12 @@ struct VoOptions {
   // keyframe's pixels), "window" (DSO's: the window's bundle-adjusted points projected into the
   // newest keyframe, republished after every optimization) or "both" (the window's points, and the
   // prediction where none of them lands).
-  std::string track_against = "prediction";
+  TrackAgainst track_against = TrackAgainst::kPrediction;
   // The scale of the virtual stereo term's right depth: "left" (the right-depth map rescaled per
   // keyframe to agree with the left one in the median, RightToLeftDepthScale: the term then adds
   // the right head's shape, not a second, disagreeing scale) or "predicted" (as the network gives
   // it). Measured: docs/trained_model_terms.md.
-  std::string virtual_stereo_scale = "left";
+  VirtualStereoScale virtual_stereo_scale = VirtualStereoScale::kLeft;
   // D3VO's deep pose in the front end: the predictor's relative pose from the previous frame (PoseNet)
   // is the first motion hypothesis, before constant velocity and no motion (false: DSO's).
   bool pose_hypothesis = false;
@@ -119,10 +153,11 @@ struct VoOptions {
   // weighted over `pose_calibration_window` frames) instead of the predictor's stated information.
   // "auto": only predictions whose information is nominal (PairPrediction::nominal_information:
   // the model's PoseNet); "on": every prediction; "off": none.
-  std::string calibrate_pose_information = "auto";
+  PoseCalibration calibrate_pose_information = PoseCalibration::kAuto;
   int pose_calibration_window = 100;
   int pose_calibration_min_samples = 20;
   int max_queued_frames = 8;      // split: tracking waits while this many frames await mapping.
+  StepCheckOptions step_check;    // Tracked frames reported untrusted (FrameStats::trusted).
   PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
   ImmatureOptions immature;
@@ -150,6 +185,7 @@ struct VoOptions {
     v("max_motion_jump", max_motion_jump);
     v("min_motion_jump", min_motion_jump);
     v("max_queued_frames", max_queued_frames);
+    v("step_check", step_check);
     v("selector", selector);
     v("tracker", tracker);
     v("immature", immature);
@@ -164,8 +200,11 @@ struct FrameStats {
   size_t source_index = 0;  // The frame's index in its dataset (as given to AddFrame).
   double timestamp = 0.0;
   bool keyframe = false;
-  std::string status;          // ok | lost | diverged | degenerate | first
-  std::string reason;          // Why the status is not ok (empty otherwise).
+  FrameStatus status = FrameStatus::kFirst;
+  std::string reason;          // Why the status is not ok or the frame not trusted (empty otherwise).
+  // false: tracked (status ok) but with a step the VO does not believe (StepCheck): its pose is
+  // kept, and the trajectory from here on may carry its error.
+  bool trusted = true;
   double rmse = 0.0;           // Tracking RMSE (grey levels).
   double weakest_sigma = 0.0;  // The image's weakest pose constraint (TrackResult::weakest_sigma, metres).
   double motion_jump = 0.0;    // Distance of the tracked motion from the motion prior (metres; see degenerate_sigma).
@@ -355,6 +394,7 @@ class VisualOdometry {
   SE3 chain_;
   Mat6 chain_information_ = Mat6::Zero();
   PoseErrorCalibration pose_calibration_;  // vo.calibrate_pose_information.
+  StepCheck step_check_;                   // vo.step_check.
   bool UsesPredictedPoses() const {
     return options_.pose_hypothesis || options_.tracker.pose_prior_weight > 0 || options_.window.pose_factor_weight > 0;
   }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "common/checked_constraints.h"
 #include "common/error.h"
 #include "tests/test_util.h"
 
@@ -19,10 +20,15 @@ struct PyramidOptions {
   void Check(const std::string& prefix) const { CheckRange(prefix, "levels", levels, 1, 6); }
 };
 
+enum class Device { kCpu, kCuda };
+constexpr std::array<EnumChoice<Device>, 2> EnumChoices(Device) {
+  return {{{Device::kCpu, "cpu"}, {Device::kCuda, "cuda"}}};
+}
+
 struct ExampleOptions {
   double huber = 9.0;
   bool use_uncertainty = true;
-  std::string device = "cpu";
+  Device device = Device::kCpu;
   PyramidOptions pyramid;
   template <class V>
   void VisitFields(V& v) {
@@ -33,7 +39,6 @@ struct ExampleOptions {
   }
   void Check(const std::string& prefix) const {
     CheckRange(prefix, "huber", huber, 0.0, 100.0);
-    CheckOneOf(prefix, "device", device, {"cpu", "cuda"});
     pyramid.Check(prefix.empty() ? "pyramid" : prefix + ".pyramid");
   }
 };
@@ -50,7 +55,7 @@ TEST(Config, FileThenOverridesThenCheck) {
   const ExampleOptions options = ResolveOptions<ExampleOptions>(file, {"pyramid.levels=5", "device=cuda"});
   EXPECT_EQ(options.huber, 4.5);
   EXPECT_EQ(options.pyramid.levels, 5);
-  EXPECT_EQ(options.device, "cuda");
+  EXPECT_EQ(options.device, Device::kCuda);
   EXPECT_EQ(options.pyramid.weights, (std::vector<double>{1, 0.5}));
   EXPECT_TRUE(options.use_uncertainty);
   // Round trip through the resolved JSON.
@@ -79,7 +84,10 @@ TEST(Config, WrongTypesAndRangesNameTheKey) {
   EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"pyramid=3"}), ConfigError, "'pyramid' must be an object");
   EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"pyramid.levels=9"}), ConfigError,
                     "'pyramid.levels' = 9 must be in [1, 6]");
-  EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"device=tpu"}), ConfigError, "one of cpu|cuda");
+  EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"device=tpu"}), ConfigError,
+                    "config key 'device' = 'tpu' must be one of cpu|cuda");
+  EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"device=2"}), ConfigError,
+                    "'device' must be one of cpu|cuda, got");
   EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"huber"}), ConfigError, "has no '='");
   EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>("", {"huber.x=1"}), ConfigError, "not a section");
 }
@@ -91,6 +99,18 @@ TEST(Config, SyntaxErrorsNameFileLineAndColumn) {
   EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>(dir.File("absent.json"), {}), IoError, "does not exist");
   const std::string array = dir.Write("array.json", "[1, 2]");
   EXPECT_THROW_WITH(ResolveOptions<ExampleOptions>(array, {}), ConfigError, "must be an object");
+}
+
+// An enum field is read and written by its names, and the options reference learns its choices.
+TEST(Config, EnumsAreTheirNames) {
+  EXPECT_STREQ(EnumName(Device::kCuda), "cuda");
+  EXPECT_EQ(EnumFromName<Device>("cpu"), Device::kCpu);
+  EXPECT_FALSE(EnumFromName<Device>("CPU").has_value());
+  EXPECT_EQ(EnumChoiceList<Device>(), "cpu|cuda");
+  EXPECT_STREQ(EnumName(static_cast<Device>(7)), "?");
+  const ExampleOptions options = ResolveOptions<ExampleOptions>("", {"device=cuda"});
+  EXPECT_EQ(OptionsToJson(options)["device"], "cuda");
+  EXPECT_EQ(CheckedConstraints().at("device"), "one of cpu|cuda");
 }
 
 TEST(Config, BareWordsAreStrings) {

@@ -109,6 +109,13 @@ TEST(Cli, DemoMeasuresTheDefaultModelAndContinuesAfterAnInterruption) {
     EXPECT_NE(resumed.output.find(ate.str() + " m"), std::string::npos) << mode << resumed.output;
   }
   EXPECT_EQ(LoadJsonFile(out + "/vo_dd/summary.json")["depth"], "model");
+  // Every frame of the demo's drive tracks with steps the VO trusts (vo.step_check), and says so.
+  EXPECT_EQ(LoadJsonFile(out + "/vo_dd/summary.json")["untrusted"], 0);
+  EXPECT_NE(ReadTextFile(out + "/vo_dd/frames.jsonl").find("\"trusted\":true"), std::string::npos);
+  // Per keyframe, the window's depth against the prediction's (keyframes.jsonl).
+  const std::string keyframe_lines = ReadTextFile(out + "/vo_dd/keyframes.jsonl");
+  EXPECT_NE(keyframe_lines.find("\"ratio_median\":"), std::string::npos) << keyframe_lines.substr(0, 500);
+  EXPECT_GT(LoadJsonFile(out + "/vo_dd/summary.json")["keyframe_depth_ratio"].get<double>(), 0.5);
   // The report: every step's folder, its odometry table the summary's numbers, the maps' previews.
   EXPECT_NE(resumed.output.find(out + "/report/index.html"), std::string::npos) << resumed.output;
   const Json report = LoadJsonFile(out + "/report/report.json");
@@ -507,6 +514,15 @@ TEST(CliVo, RunsOnASyntheticSequenceAndWritesItsOutputs) {
   EXPECT_EQ(first["status"], "first");
   EXPECT_TRUE(first.contains("ms_tracking") && first.contains("active_points"));
   EXPECT_EQ(ReadTextFile(dir.File("vo/points.ply")).rfind("ply\nformat ascii 1.0\nelement vertex ", 0), 0u);
+  // Per keyframe, the window's depth against the prediction (the exact depth here): the same in the
+  // median, within a few percent, and said for every keyframe.
+  const Json summary = LoadJsonFile(dir.File("vo/summary.json"));
+  EXPECT_NEAR(summary["keyframe_depth_ratio"].get<double>(), 1.0, 0.03) << summary.dump();
+  EXPECT_EQ(summary["untrusted"], 0);
+  const std::vector<TextLine> keyframe_lines = ReadTextLines(dir.File("vo/keyframes.jsonl"));
+  ASSERT_FALSE(keyframe_lines.empty());
+  EXPECT_EQ(Json::parse(keyframe_lines.front().text)["frame"], 0) << keyframe_lines.front().text;
+  EXPECT_EQ(Json::parse(keyframe_lines.front().text)["by_predicted_depth"].size(), 3u) << keyframe_lines.front().text;
   // The estimate follows the truth on this short clean drive (metric: no scale correction).
   const RunResult eval =
       RunD3vo("eval-odom --est " + dir.File("vo/poses.txt") + " --gt " +

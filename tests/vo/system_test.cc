@@ -61,7 +61,7 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
   TrueDepth predictor;
   VoOptions vo;
   vo.window.depth_prior_sigma = 0.02;  // The predictor is exact.
-  vo.threading = threading;
+  vo.threading = *EnumFromName<Threading>(threading);
   vo.wait_for_keyframe = wait_for_keyframe;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   CountingObserver observer;
@@ -75,7 +75,7 @@ RunResult RunOn(const std::string& scene, int frames, int width, int height, con
     predictor.Set(i, f.left_depth);
     const FrameStats s = system.AddFrame(f.left_grey, f.time, static_cast<size_t>(i));
     result.keyframes += s.keyframe;
-    result.lost += s.status == "lost" || s.status == "diverged";
+    result.lost += s.status == FrameStatus::kLost || s.status == FrameStatus::kDiverged;
     truth.push_back({f.time, first_inv * f.world_from_left});
   }
   result.ms_per_frame =
@@ -202,7 +202,7 @@ TEST(VisualOdometry, TheKeyframePredictionIsAStageOfItsOwn) {
     SlowTrueDepth predictor(delay_ms);
     VoOptions vo;
     vo.window.depth_prior_sigma = 0.02;
-    vo.threading = threading;
+    vo.threading = *EnumFromName<Threading>(threading);
     vo.window.max_keyframes = 3;  // Keyframes are marginalized (on the mapper's thread) during the run.
     MapperThreads mapper;
     double predict = 0, backend = 0;
@@ -214,7 +214,7 @@ TEST(VisualOdometry, TheKeyframePredictionIsAStageOfItsOwn) {
         const SyntheticFrame f = seq.Render(i, false);
         predictor.Add(i, f.left_depth);
         const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
-        EXPECT_EQ(s.status == "lost", false) << i;
+        EXPECT_EQ(s.status == FrameStatus::kLost, false) << i;
         keyframes += s.keyframe;
         predict += s.ms_predict, backend += s.ms_backend;
         // Single: the frame's own mapping work, so exactly the keyframes have a prediction.
@@ -249,7 +249,7 @@ TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
   TrueDepth predictor;
   VoOptions vo;
   vo.window.depth_prior_sigma = 0.02;
-  vo.track_against = "window";
+  vo.track_against = TrackAgainst::kWindow;
   VisualOdometry system(seq.rig().left(), vo, &predictor);
   GreyImage keyframe_depth;
   bool previous_was_keyframe = false;
@@ -259,7 +259,7 @@ TEST(VisualOdometry, TheTrackerCanTrackAgainstTheWindowsPoints) {
     const SyntheticFrame f = seq.Render(i, false);
     predictor.Set(i, f.left_depth);
     const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
-    EXPECT_NE(s.status, "lost") << i;
+    EXPECT_NE(s.status, FrameStatus::kLost) << i;
     if (previous_was_keyframe && i > 6) {  // The reference adopted in this frame: keyframe i - 1's.
       ++checked;
       for (const TrackPoint& p : system.ReferencePoints()) {
@@ -327,7 +327,8 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
       const SyntheticFrame f = seq.Render(i, false);
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
       if (i == 0) continue;
-      EXPECT_EQ(s.status, "ok") << "error " << error << " frame " << i;
+      EXPECT_EQ(s.status, FrameStatus::kOk) << "error " << error << " frame " << i;
+      EXPECT_TRUE(s.trusted) << "error " << error << " frame " << i;
       EXPECT_TRUE(s.pose_predicted);
       predicted_won += s.hypothesis == 0;
       tried += s.hypotheses_tried;
@@ -365,7 +366,7 @@ TEST(VisualOdometry, EveryTrackedFrameGetsThePredictedPosePrior) {
     const SyntheticFrame f = seq.Render(i, false);
     const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
     if (i == 0) continue;
-    EXPECT_EQ(s.status, "ok") << i;
+    EXPECT_EQ(s.status, FrameStatus::kOk) << i;
     EXPECT_TRUE(s.pose_prior) << i;
     EXPECT_FALSE(s.pose_predicted) << "pose_hypothesis is off";
   }
@@ -430,7 +431,7 @@ TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
     VoOptions vo;
     vo.window.depth_prior_sigma = 0.02;
     vo.tracker.pose_prior_weight = 1.0;
-    vo.calibrate_pose_information = c.setting;
+    vo.calibrate_pose_information = *EnumFromName<PoseCalibration>(c.setting);
     vo.pose_calibration_min_samples = 8;
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     int calibrated = 0;
@@ -438,7 +439,9 @@ TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
     for (size_t i = 0; i < 30; ++i) {
       const SyntheticFrame f = seq.Render(i, false);
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
-      if (c.calibrates) EXPECT_EQ(s.status, i == 0 ? "first" : "ok") << i;
+      if (c.calibrates) {
+        EXPECT_EQ(s.status, i == 0 ? FrameStatus::kFirst : FrameStatus::kOk) << i;
+      }
       calibrated += s.pose_calibrated;
       if (s.pose_calibrated) sigma = s.calibrated_translation_sigma;
     }
@@ -489,13 +492,13 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
       if (i == 0) continue;
       if (i < 6 || !detect) {
         // Without the check the degenerate frames say "ok" too: the silent failure.
-        EXPECT_EQ(s.status, "ok") << i;
+        EXPECT_EQ(s.status, FrameStatus::kOk) << i;
         EXPECT_GT(s.inlier_ratio, 0.9) << i;
       }
       if (i >= 6) {
         EXPECT_GT(s.weakest_sigma, vo.degenerate_sigma) << i;
       }
-      if (s.status == "degenerate") {
+      if (s.status == FrameStatus::kDegenerate) {
         ++result.degenerate;
         EXPECT_NE(s.reason.find("weakest direction"), std::string::npos) << s.reason;
       }
@@ -571,7 +574,7 @@ TEST(VisualOdometry, WithoutWaitingAKeyframeFrameReturnsBeforeItsPrediction) {
     SlowTrueDepth predictor(delay_ms);
     VoOptions vo;
     vo.window.depth_prior_sigma = 0.02;
-    vo.threading = "split";
+    vo.threading = Threading::kSplit;
     vo.wait_for_keyframe = wait;
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     int checked = 0;
@@ -579,7 +582,7 @@ TEST(VisualOdometry, WithoutWaitingAKeyframeFrameReturnsBeforeItsPrediction) {
       const SyntheticFrame f = seq.Render(i, false);
       predictor.Add(i, f.left_depth);
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
-      EXPECT_EQ(s.status == "lost", false) << i;
+      EXPECT_EQ(s.status == FrameStatus::kLost, false) << i;
       if (i == 0 || !s.keyframe) continue;
       ++checked;
       if (wait) {
@@ -618,7 +621,7 @@ TEST(VisualOdometry, MappingErrorsReachTheCallerInBothModes) {
     const SyntheticSequence seq(o, 2);
     FailingDepth predictor;
     VoOptions vo;
-    vo.threading = threading;
+    vo.threading = *EnumFromName<Threading>(threading);
     vo.keyframes.max_interval = 4;
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     int added = 0;

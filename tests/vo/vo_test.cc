@@ -205,29 +205,6 @@ TEST(Frame, LevelsHoldTheImageAndComputeGradientsValues) {
   }
 }
 
-// The region medians' radix selection gives what std::nth_element gives: sizes 1-1100, every k of
-// the small ones, ties, negative values, zeros and values that differ in the lowest bits only.
-TEST(PixelSelector, KthSmallestMatchesNthElement) {
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> spread(-50.0f, 300.0f);
-  for (const size_t n : {1, 2, 3, 7, 64, 1023, 1024, 1100}) {
-    for (int kind = 0; kind < 3; ++kind) {
-      std::vector<float> v(n);
-      for (size_t i = 0; i < n; ++i) {
-        v[i] = kind == 0 ? spread(rng)                                              // Spread, both signs.
-               : kind == 1 ? static_cast<float>(rng() % 5)                          // Many ties, zeros.
-                           : std::nextafter(17.0f, 18.0f * (1 + static_cast<int>(rng() % 3)));  // Close.
-      }
-      const size_t step = n < 70 ? 1 : n / 13;
-      for (size_t k = 0; k < n; k += step) {
-        std::vector<float> sorted = v;
-        std::nth_element(sorted.begin(), sorted.begin() + k, sorted.end());
-        EXPECT_EQ(KthSmallest(v, k), sorted[k]) << "n " << n << " kind " << kind << " k " << k;
-      }
-    }
-  }
-}
-
 TEST(PixelSelector, ReachesTheTargetAndSpreadsOverTheImage) {
   const RenderedPair p = Render("road", 0, 1, 4);
   PixelSelectorOptions o;

@@ -9,12 +9,13 @@
 #include <map>
 #include <vector>
 
+#include "predictors/oracle_predictor.h"
+
 #include "common/config.h"
 #include "tests/test_util.h"
 #include "tools/odometry_metrics.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
-#include "vo/oracle_predictor.h"
 #include "vo/system.h"
 
 namespace d3vo {

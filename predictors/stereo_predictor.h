@@ -1,4 +1,4 @@
-// The VO's stereo predictor (`d3vo vo --depth stereo`): each keyframe's depth from semi-global
+// The VO's stereo predictor (`d3vo vo --set depth=stereo`): each keyframe's depth from semi-global
 // matching of its right image, with the disparity offset of common/stereo_matching.h.
 #pragma once
 
@@ -9,9 +9,9 @@
 namespace d3vo {
 
 // The VO's predictor: each keyframe's depth from matching its right image.
-class StereoDepth : public Predictor {
+class StereoPredictor : public Predictor {
  public:
-  StereoDepth(const StereoDataset& data, double disparity_offset)
+  StereoPredictor(const StereoDataset& data, double disparity_offset)
       : data_(data), rig_(data.Rig()), offset_(disparity_offset) {}
   KeyframePrediction PredictKeyframe(const PredictorFrame& frame) override;
   PredictorCapabilities Capabilities() const override;

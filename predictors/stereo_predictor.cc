@@ -1,10 +1,10 @@
-#include "tools/stereo_depth.h"
+#include "predictors/stereo_predictor.h"
 
 #include "common/logging.h"
 
 namespace d3vo {
 
-KeyframePrediction StereoDepth::PredictKeyframe(const PredictorFrame& frame) {
+KeyframePrediction StereoPredictor::PredictKeyframe(const PredictorFrame& frame) {
   KeyframePrediction p;
   if (!data_.HasImage(frame.index, Side::kRight)) {
     D3VO_LOG(Debug) << "frame " << frame.index << " has no right image: its keyframe inherits the window's depth";
@@ -14,7 +14,7 @@ KeyframePrediction StereoDepth::PredictKeyframe(const PredictorFrame& frame) {
   return p;
 }
 
-PredictorCapabilities StereoDepth::Capabilities() const {
+PredictorCapabilities StereoPredictor::Capabilities() const {
   PredictorCapabilities c;
   c.name = "stereo matching (depth = stereo)";
   return c;

@@ -1,4 +1,4 @@
-#include "vo/oracle_predictor.h"
+#include "predictors/oracle_predictor.h"
 
 #include <algorithm>
 #include <cmath>

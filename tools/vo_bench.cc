@@ -2,7 +2,7 @@
 // (8-pixel pattern each), coarse to fine, at 512x256 and 640x480; the backend; pixel selection; and
 // decoding a camera frame's PNG.
 //
-//   build/vo/vo_bench
+//   build/tools/vo_bench
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
