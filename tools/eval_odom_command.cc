@@ -16,15 +16,20 @@ namespace d3vo {
 namespace fs = std::filesystem;
 namespace {
 
+enum class RpeUnit { kFrames, kMetres };  // EvalOdomOptions::rpe_unit.
+constexpr std::array<EnumChoice<RpeUnit>, 2> EnumChoices(RpeUnit) {
+  return {{{RpeUnit::kFrames, "frames"}, {RpeUnit::kMetres, "m"}}};
+}
+
 struct EvalOdomOptions {
   std::string est_format = "auto";  // auto | kitti | tum | euroc (auto: from the file's content).
   std::string gt_format = "auto";   // auto | kitti | tum | euroc.
   double max_dt = 0.02;             // Timestamp association tolerance, seconds (TUM / EuRoC).
   double offset = 0.0;              // Added to estimate timestamps before association, seconds.
-  std::string align = "se3";        // Alignment used for the plots and the error-vs-distance curve.
+  Alignment align = Alignment::kSE3;  // Alignment used for the plots and the error-vs-distance curve.
   int align_first = 0;              // Align on the first N pairs only (0: all).
   double rpe_delta = 1;             // RPE pair spacing.
-  std::string rpe_unit = "frames";  // frames | m.
+  RpeUnit rpe_unit = RpeUnit::kFrames;  // frames | m.
   int kitti_step = 10;              // KITTI segments start every N frames (the devkit uses 10).
   std::vector<double> kitti_lengths = {100, 200, 300, 400, 500, 600, 700, 800};  // Segment lengths, metres.
   bool plots = true;                                                             // Write PNG and SVG plots.
@@ -47,11 +52,9 @@ struct EvalOdomOptions {
     CheckOneOf(prefix, "est_format", est_format, {"auto", "kitti", "tum", "euroc"});
     CheckOneOf(prefix, "gt_format", gt_format, {"auto", "kitti", "tum", "euroc"});
     CheckRange(prefix, "max_dt", max_dt, 0.0, 10.0);
-    CheckOneOf(prefix, "align", align, {"none", "se3", "sim3"});
     CheckRange(prefix, "align_first", align_first, 0, 1 << 30);
     CheckRange(prefix, "rpe_delta", rpe_delta, 1e-6, 1e9);
-    CheckOneOf(prefix, "rpe_unit", rpe_unit, {"frames", "m"});
-    CheckOption(rpe_unit != "frames" || rpe_delta == std::floor(rpe_delta), prefix, "rpe_delta", Json(rpe_delta).dump(),
+    CheckOption(rpe_unit != RpeUnit::kFrames || rpe_delta == std::floor(rpe_delta), prefix, "rpe_delta", Json(rpe_delta).dump(),
                 "a whole number of frames");
     CheckRange(prefix, "kitti_step", kitti_step, 1, 1 << 20);
     CheckOption(!kitti_lengths.empty(), prefix, "kitti_lengths", "[]", "a non-empty list of lengths");
@@ -105,7 +108,7 @@ SequenceResult EvaluateSequence(const SequenceInput& input, const EvalOdomOption
                                             << "): " << WithoutLocation(e));
     }
   }
-  r.rpe = options.rpe_unit == "frames" ? EvaluateRpeFrames(r.pairs, static_cast<size_t>(options.rpe_delta))
+  r.rpe = options.rpe_unit == RpeUnit::kFrames ? EvaluateRpeFrames(r.pairs, static_cast<size_t>(options.rpe_delta))
                                        : EvaluateRpeMetres(r.pairs, options.rpe_delta);
 
   Json kitti = nullptr;
@@ -324,7 +327,7 @@ Command EvalOdomCommand() {
       const Json metrics = {{"sequences", sequences}, {"mean", mean}};
       WriteFileAtomically((fs::path(flags.out) / "metrics.json").string(), DumpJson(metrics, 2) + "\n");
       if (options.plots) {
-        for (const SequenceResult& s : results) WriteSequencePlots(s, ParseAlignment(options.align), flags.out);
+        for (const SequenceResult& s : results) WriteSequencePlots(s, options.align, flags.out);
       }
       std::cout << "wrote " << (fs::path(flags.out) / "metrics.json").string()
                 << (options.plots ? " and plots (PNG, SVG)" : "") << "\n";

@@ -175,23 +175,11 @@ KittiResult EvaluateKitti(const PosePairs& pairs, const std::vector<double>& len
   return result;
 }
 
-const char* AlignmentName(Alignment alignment) {
-  switch (alignment) {
-    case Alignment::kNone:
-      return "none";
-    case Alignment::kSE3:
-      return "se3";
-    case Alignment::kSim3:
-      return "sim3";
-  }
-  return "?";
-}
-
 Alignment ParseAlignment(const std::string& name) {
-  if (name == "none") return Alignment::kNone;
-  if (name == "se3") return Alignment::kSE3;
-  if (name == "sim3") return Alignment::kSim3;
-  D3VO_THROW(ConfigError, "unknown alignment '" << name << "', expected none|se3|sim3");
+  const std::optional<Alignment> alignment = EnumFromName<Alignment>(name);
+  D3VO_CHECK_AS(ConfigError, alignment.has_value(),
+                "unknown alignment '" << name << "', expected " << EnumChoiceList<Alignment>());
+  return *alignment;
 }
 
 Sim3 AlignTrajectory(const PosePairs& pairs, Alignment alignment, size_t first_n) {

@@ -2,10 +2,12 @@
 // absolute trajectory error with optional SE(3) / Sim(3) alignment, and relative pose error.
 #pragma once
 
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "common/config.h"
 #include "common/lie.h"
 #include "common/trajectory.h"
 #include "tools/plot.h"
@@ -71,7 +73,10 @@ KittiResult EvaluateKitti(const PosePairs& pairs,
 // ---------------------------------------------------------------- ATE
 
 enum class Alignment { kNone, kSE3, kSim3 };
-const char* AlignmentName(Alignment alignment);
+constexpr std::array<EnumChoice<Alignment>, 3> EnumChoices(Alignment) {
+  return {{{Alignment::kNone, "none"}, {Alignment::kSE3, "se3"}, {Alignment::kSim3, "sim3"}}};
+}
+inline const char* AlignmentName(Alignment alignment) { return EnumName(alignment); }
 Alignment ParseAlignment(const std::string& name);  // none | se3 | sim3; ConfigError otherwise.
 
 // gt_from_est aligning the estimate's positions to the ground truth's (Umeyama), using the first

@@ -32,6 +32,11 @@ namespace d3vo {
 namespace fs = std::filesystem;
 namespace {
 
+enum class BadFrame { kStop, kSkip };  // VoCommandOptions::on_bad_frame.
+constexpr std::array<EnumChoice<BadFrame>, 2> EnumChoices(BadFrame) {
+  return {{{BadFrame::kStop, "stop"}, {BadFrame::kSkip, "skip"}}};
+}
+
 struct VoCommandOptions {
   std::string layout = "auto";  // auto | kitti-raw | kitti-odometry | euroc.
   // auto (model when `model` is given or a D3VO term needs the network, else ground-truth when
@@ -46,7 +51,7 @@ struct VoCommandOptions {
   bool model_colour = true;
   OracleOptions oracle;               // For depth = oracle (predictors/oracle_predictor.h).
   StereoMatchingOptions stereo;       // For depth = stereo (predictors/stereo_predictor.h).
-  std::string on_bad_frame = "stop";  // stop | skip: an unreadable frame ends the run or is skipped.
+  BadFrame on_bad_frame = BadFrame::kStop;  // stop | skip: an unreadable frame ends the run or is skipped.
   int first_frame = 0;                // First frame to process.
   int max_frames = 0;                 // 0: all.
   // 0: frames as fast as the VO takes them; r > 0: each frame is handed over no earlier than its
@@ -76,7 +81,6 @@ struct VoCommandOptions {
     CheckModelInputSize(prefix, "model_input_size", model_input_size);
     oracle.Check(prefix.empty() ? "oracle" : prefix + ".oracle");
     stereo.Check(prefix.empty() ? "stereo" : prefix + ".stereo");
-    CheckOneOf(prefix, "on_bad_frame", on_bad_frame, {"stop", "skip"});
     CheckRange(prefix, "first_frame", first_frame, 0, 1 << 30);
     CheckRange(prefix, "max_frames", max_frames, 0, 1 << 30);
     CheckRange(prefix, "playback_rate", playback_rate, 0.0, 1e6);
@@ -407,7 +411,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
         if (colour) colour_image = data->ReadRgb(i, Side::kLeft);
       } catch (const Error& e) {
         const bool bad_frame = dynamic_cast<const IoError*>(&e) || dynamic_cast<const DataError*>(&e);
-        if (!bad_frame || options.on_bad_frame == "stop") throw;
+        if (!bad_frame || options.on_bad_frame == BadFrame::kStop) throw;
         D3VO_LOG(Warning) << "skipping frame " << i << ": " << WithoutLocation(e);
         skips.push_back({i, data->Timestamp(i)});
         stream_pose(data->Timestamp(i), last_pose.world_from_cam);  // Replaced at the end.
