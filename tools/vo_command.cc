@@ -154,7 +154,6 @@ class KeyframeDepths : public VoObserver {
         thirds.push_back({{"max_predicted_depth", pairs[b - 1].first}, {"ratio_median", Percentile(part, 0.5)}});
       }
       line["by_predicted_depth"] = thirds;
-      all_ratios_.push_back(line["ratio_median"].get<double>());
     }
     lines_.push_back(std::move(line));
   }
@@ -170,13 +169,19 @@ class KeyframeDepths : public VoObserver {
     }
     WriteFileAtomically(path, text);
   }
-  // The keyframes' median ratios: their median (0 for none).
-  double MedianRatio() const { return Percentile(all_ratios_, 0.5); }
-  size_t keyframes() const { return all_ratios_.size(); }
+  // The keyframes' median ratios: their median (0 for none), and how many keyframes had one.
+  double MedianRatio() const { return Percentile(Ratios(), 0.5); }
+  size_t keyframes() const { return Ratios().size(); }
 
  private:
+  std::vector<double> Ratios() const {
+    std::vector<double> ratios;
+    for (const Json& line : lines_) {
+      if (line.contains("ratio_median")) ratios.push_back(line["ratio_median"].get<double>());
+    }
+    return ratios;
+  }
   std::vector<Json> lines_;
-  std::vector<double> all_ratios_;
 };
 
 // The pose of the newest frame, as the tracker reports it.
@@ -306,8 +311,9 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   const bool network_terms = v.window.virtual_stereo_weight > 0 || v.window.uncertainty_alpha > 0 ||
                              v.tracker.uncertainty_alpha > 0 || v.tracker.pose_prior_weight > 0 ||
                              v.window.pose_factor_weight > 0 || v.pose_hypothesis;
+  // (Whether the ground truth is there; the registry reads it only for the sources built from it.)
   const DepthSource depth = ResolveDepthSource(options.depth, !options.model.empty(), network_terms,
-                                               OpenSyntheticGroundTruth(*data).has_value());
+                                               SyntheticGroundTruth::ExistsIn(data->root()));
   D3VO_CHECK_AS(ConfigError, depth == DepthSource::kModel || !flags.threads_given,
                 "--threads has no effect on `d3vo vo` without a model (it sets the networks' threads; "
                 "vo.threading splits the VO itself)");
