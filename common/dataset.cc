@@ -195,7 +195,7 @@ std::string SingleSequenceBelow(const fs::path& folder) {
 
 }  // namespace
 
-std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::string& layout) {
+std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, DatasetLayout layout) {
   RequireDirectory(path, "dataset folder");
   const fs::path folder(path);
   std::error_code ec;
@@ -212,18 +212,18 @@ std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::s
       return OpenDataset(below, layout);
     }
   }
-  std::string chosen = layout;
-  if (layout == "auto") {
+  DatasetLayout chosen = layout;
+  if (layout == DatasetLayout::kAuto) {
     if (folder.filename() == "mav0" || has("mav0")) {
-      chosen = "euroc";
+      chosen = DatasetLayout::kEuroc;
     } else if (has("calib.txt") && (has("image_0") || has("image_2"))) {
-      chosen = "kitti-odometry";
+      chosen = DatasetLayout::kKittiOdometry;
     } else if (!has("calib.txt") && (has("image_0") || has("image_2"))) {
       D3VO_THROW(IoError, "dataset folder " << path << " looks like a KITTI odometry sequence (image_0/ or image_2/) "
                                             << "but has no calib.txt (" << (folder / "calib.txt").string()
                                             << " is missing)");
     } else if (has("image_02") || has("image_00")) {
-      chosen = "kitti-raw";
+      chosen = DatasetLayout::kKittiRaw;
     } else {
       D3VO_THROW(IoError, "dataset folder " << path
                                             << " matches no known layout: expected a KITTI raw drive "
@@ -231,10 +231,17 @@ std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::s
                                                "or image_2/) or EuRoC (mav0/)");
     }
   }
-  if (chosen == "euroc") return std::make_unique<EurocSequence>(path);
-  if (chosen == "kitti-odometry") return std::make_unique<KittiOdometrySequence>(path);
-  if (chosen == "kitti-raw") return std::make_unique<KittiRawDrive>(path, has("image_02") ? "colour" : "grey");
-  D3VO_THROW(ConfigError, "unknown dataset layout '" << layout << "', expected auto|kitti-raw|kitti-odometry|euroc");
+  switch (chosen) {
+    case DatasetLayout::kEuroc:
+      return std::make_unique<EurocSequence>(path);
+    case DatasetLayout::kKittiOdometry:
+      return std::make_unique<KittiOdometrySequence>(path);
+    case DatasetLayout::kKittiRaw:
+      return std::make_unique<KittiRawDrive>(path, has("image_02") ? "colour" : "grey");
+    case DatasetLayout::kAuto:
+      break;
+  }
+  D3VO_THROW(InternalError, "dataset layout " << EnumName(chosen) << " has no reader");
 }
 
 std::optional<SyntheticGroundTruth> OpenSyntheticGroundTruth(const StereoDataset& dataset) {

@@ -2,12 +2,14 @@
 // odometry, EuRoC, and the same layouts written by `d3vo synth`), and layout detection.
 #pragma once
 
+#include <array>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "common/camera.h"
+#include "common/config.h"
 #include "common/image.h"
 #include "common/trajectory.h"
 
@@ -94,11 +96,20 @@ class SyntheticGroundTruth {
 // still holds it is an interrupted render, which OpenDataset refuses (IoError "incomplete render").
 constexpr const char* kRenderInProgressMarker = "RENDER_IN_PROGRESS.json";
 
-// Opens a dataset folder. `layout` is "auto" (decided from the folder's content), "kitti-raw"
-// (a DATE/DATE_drive_XXXX_sync folder), "kitti-odometry" (sequences/NN) or "euroc" (a folder that
-// is or holds mav0). Throws IoError when the folder is missing or matches no layout, naming what
-// was looked for, and when it is an incomplete render.
-std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, const std::string& layout = "auto");
+// A dataset folder's layout: auto (decided from the folder's content), kitti-raw (a
+// DATE/DATE_drive_XXXX_sync folder), kitti-odometry (sequences/NN) or euroc (a folder that is or
+// holds mav0). A new reader: its class, a value here and its line in OpenDataset.
+enum class DatasetLayout { kAuto, kKittiRaw, kKittiOdometry, kEuroc };
+constexpr std::array<EnumChoice<DatasetLayout>, 4> EnumChoices(DatasetLayout) {
+  return {{{DatasetLayout::kAuto, "auto"},
+           {DatasetLayout::kKittiRaw, "kitti-raw"},
+           {DatasetLayout::kKittiOdometry, "kitti-odometry"},
+           {DatasetLayout::kEuroc, "euroc"}}};
+}
+
+// Opens a dataset folder in `layout`. Throws IoError when the folder is missing or matches no
+// layout, naming what was looked for, and when it is an incomplete render.
+std::unique_ptr<StereoDataset> OpenDataset(const std::string& path, DatasetLayout layout = DatasetLayout::kAuto);
 
 // The synthetic ground truth of an opened dataset, if its folder holds one.
 std::optional<SyntheticGroundTruth> OpenSyntheticGroundTruth(const StereoDataset& dataset);

@@ -48,23 +48,13 @@ void CheckNotEmpty(const Trajectory& trajectory, const std::string& path) {
 
 }  // namespace
 
-const char* TrajectoryFormatName(TrajectoryFormat format) {
-  switch (format) {
-    case TrajectoryFormat::kKitti:
-      return "kitti";
-    case TrajectoryFormat::kTum:
-      return "tum";
-    case TrajectoryFormat::kEuroc:
-      return "euroc";
-  }
-  return "?";
-}
+const char* TrajectoryFormatName(TrajectoryFormat format) { return EnumName(format); }
 
 TrajectoryFormat ParseTrajectoryFormat(const std::string& name) {
-  if (name == "kitti") return TrajectoryFormat::kKitti;
-  if (name == "tum") return TrajectoryFormat::kTum;
-  if (name == "euroc") return TrajectoryFormat::kEuroc;
-  D3VO_THROW(ConfigError, "unknown trajectory format '" << name << "', expected kitti|tum|euroc");
+  const std::optional<TrajectoryFormat> format = EnumFromName<TrajectoryFormat>(name);
+  D3VO_CHECK_AS(ConfigError, format.has_value(),
+                "unknown trajectory format '" << name << "', expected " << EnumChoiceList<TrajectoryFormat>());
+  return *format;
 }
 
 std::string FullPrecision(double seconds) {

@@ -4,11 +4,13 @@
 // count, non-increasing timestamp, empty file) in a DataError.
 #pragma once
 
+#include <array>
 #include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "common/config.h"
 #include "common/lie.h"
 
 namespace d3vo {
@@ -23,6 +25,9 @@ struct StampedPose {
 using Trajectory = std::vector<StampedPose>;
 
 enum class TrajectoryFormat { kKitti, kTum, kEuroc };
+constexpr std::array<EnumChoice<TrajectoryFormat>, 3> EnumChoices(TrajectoryFormat) {
+  return {{{TrajectoryFormat::kKitti, "kitti"}, {TrajectoryFormat::kTum, "tum"}, {TrajectoryFormat::kEuroc, "euroc"}}};
+}
 const char* TrajectoryFormatName(TrajectoryFormat format);
 // "kitti" | "tum" | "euroc"; throws ConfigError otherwise.
 TrajectoryFormat ParseTrajectoryFormat(const std::string& name);

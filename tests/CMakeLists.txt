@@ -22,7 +22,9 @@ add_executable(common_tests
   common/stereo_matching_test.cc
   common/trajectory_test.cc
   common/zip_check_test.cc
+  layering_test.cc
 )
+target_compile_definitions(common_tests PRIVATE D3VO_SOURCE_DIR="${D3VO_ROOT}")
 target_link_libraries(common_tests PRIVATE d3vo_common d3vo_test_util GTest::gtest_main ${D3VO_YAML_TARGET}
   ${OpenCV_LIBS} ${DEFLATE_LIBRARY})
 target_include_directories(common_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${DEFLATE_INCLUDE_DIR})
@@ -48,7 +50,7 @@ gtest_discover_tests(synth_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS synth)
 
 # The VO engine (no libtorch; Ceres as the reference solver), with frames rendered by the synthetic renderer.
 add_executable(vo_tests vo/vo_test.cc vo/schur_test.cc vo/window_test.cc vo/system_test.cc vo/immature_test.cc
-  vo/step_check_test.cc predictors/oracle_test.cc predictors/registry_test.cc)
+  vo/step_check_test.cc vo/keyframe_policy_test.cc predictors/oracle_test.cc predictors/registry_test.cc)
 target_link_libraries(vo_tests PRIVATE d3vo_vo d3vo_predictors d3vo_synth d3vo_eval d3vo_test_util Ceres::ceres
   GTest::gtest_main)
 gtest_discover_tests(vo_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS vo)

@@ -21,9 +21,28 @@ constexpr std::array<EnumChoice<RpeUnit>, 2> EnumChoices(RpeUnit) {
   return {{{RpeUnit::kFrames, "frames"}, {RpeUnit::kMetres, "m"}}};
 }
 
+// A trajectory file's format as an option: auto (from the file's content) or one of TrajectoryFormat's.
+enum class FileFormat { kAuto, kKitti, kTum, kEuroc };
+constexpr std::array<EnumChoice<FileFormat>, 4> EnumChoices(FileFormat) {
+  return {{{FileFormat::kAuto, "auto"}, {FileFormat::kKitti, "kitti"}, {FileFormat::kTum, "tum"}, {FileFormat::kEuroc, "euroc"}}};
+}
+TrajectoryFormat FormatOf(FileFormat format, const std::string& path) {
+  switch (format) {
+    case FileFormat::kKitti:
+      return TrajectoryFormat::kKitti;
+    case FileFormat::kTum:
+      return TrajectoryFormat::kTum;
+    case FileFormat::kEuroc:
+      return TrajectoryFormat::kEuroc;
+    case FileFormat::kAuto:
+      break;
+  }
+  return DetectTrajectoryFormat(path);
+}
+
 struct EvalOdomOptions {
-  std::string est_format = "auto";  // auto | kitti | tum | euroc (auto: from the file's content).
-  std::string gt_format = "auto";   // auto | kitti | tum | euroc.
+  FileFormat est_format = FileFormat::kAuto;  // auto: from the file's content.
+  FileFormat gt_format = FileFormat::kAuto;
   double max_dt = 0.02;             // Timestamp association tolerance, seconds (TUM / EuRoC).
   double offset = 0.0;              // Added to estimate timestamps before association, seconds.
   Alignment align = Alignment::kSE3;  // Alignment used for the plots and the error-vs-distance curve.
@@ -49,8 +68,6 @@ struct EvalOdomOptions {
     v("plots", plots);
   }
   void Check(const std::string& prefix) const {
-    CheckOneOf(prefix, "est_format", est_format, {"auto", "kitti", "tum", "euroc"});
-    CheckOneOf(prefix, "gt_format", gt_format, {"auto", "kitti", "tum", "euroc"});
     CheckRange(prefix, "max_dt", max_dt, 0.0, 10.0);
     CheckRange(prefix, "align_first", align_first, 0, 1 << 30);
     CheckRange(prefix, "rpe_delta", rpe_delta, 1e-6, 1e9);
@@ -84,10 +101,8 @@ struct SequenceResult {
 };
 
 SequenceResult EvaluateSequence(const SequenceInput& input, const EvalOdomOptions& options) {
-  const TrajectoryFormat est_format =
-      options.est_format == "auto" ? DetectTrajectoryFormat(input.est_path) : ParseTrajectoryFormat(options.est_format);
-  const TrajectoryFormat gt_format =
-      options.gt_format == "auto" ? DetectTrajectoryFormat(input.gt_path) : ParseTrajectoryFormat(options.gt_format);
+  const TrajectoryFormat est_format = FormatOf(options.est_format, input.est_path);
+  const TrajectoryFormat gt_format = FormatOf(options.gt_format, input.gt_path);
   const Trajectory est = ReadTrajectory(input.est_path, est_format);
   const Trajectory gt = ReadTrajectory(input.gt_path, gt_format);
   SequenceResult r;

@@ -12,7 +12,7 @@ namespace d3vo {
 namespace {
 
 struct InfoOptions {
-  std::string layout = "auto";  // auto | kitti-raw | kitti-odometry | euroc.
+  DatasetLayout layout = DatasetLayout::kAuto;
   bool read_images = false;     // Decode every image (finds corrupt files; slow on long sequences).
   template <class V>
   void VisitFields(V& v) {
@@ -20,7 +20,6 @@ struct InfoOptions {
     v("read_images", read_images);
   }
   void Check(const std::string& prefix) const {
-    CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
   }
 };
 

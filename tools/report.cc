@@ -230,7 +230,7 @@ std::vector<size_t> KeyframePairs(const std::string& vo_folder, const PosePairs&
   return keyframes;
 }
 
-EvaluatedTrajectory EvaluateTrajectory(const Json& sequence, const Json& config, const std::string& align_option,
+EvaluatedTrajectory EvaluateTrajectory(const Json& sequence, const Json& config, ReportAlignment align_option,
                                        const std::string& label) {
   EvaluatedTrajectory t;
   t.label = label;
@@ -246,8 +246,10 @@ EvaluatedTrajectory EvaluateTrajectory(const Json& sequence, const Json& config,
     const double offset = Number(Get(config, {"offset"})).value_or(0.0);
     const PosePairs pairs = by_index ? PairByIndex(est, gt, est_path, t.gt_path)
                                      : PairByTimestamp(est, gt, max_dt, offset, est_path, t.gt_path);
-    std::string align = align_option;
-    if (align.empty()) align = Get(config, {"align"}).is_string() ? Get(config, {"align"}).get<std::string>() : "se3";
+    std::string align = EnumName(align_option);
+    if (align_option == ReportAlignment::kOwn) {
+      align = Get(config, {"align"}).is_string() ? Get(config, {"align"}).get<std::string>() : "se3";
+    }
     t.alignment = align;
     const size_t first_n = static_cast<size_t>(Number(Get(config, {"align_first"})).value_or(0));
     const AteResult ate = EvaluateAte(pairs, ParseAlignment(align), first_n);
@@ -775,7 +777,6 @@ nav a{margin-right:1em})";
 }  // namespace
 
 void ReportOptions::Check(const std::string& prefix) const {
-  CheckOneOf(prefix, "align", align, {"", "none", "se3", "sim3"});
   CheckRange(prefix, "max_images", max_images, 0, 1000);
 }
 

@@ -3,6 +3,7 @@
 // eval-odom, eval-depth, infer and demo. What a folder lacks is shown as absent, never an error.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -10,11 +11,19 @@
 
 namespace d3vo {
 
+// The alignment of the report's trajectory plots: each eval-odom folder's own (its --align), or one
+// for all.
+enum class ReportAlignment { kOwn, kNone, kSE3, kSim3 };
+constexpr std::array<EnumChoice<ReportAlignment>, 4> EnumChoices(ReportAlignment) {
+  return {{{ReportAlignment::kOwn, "own"},
+           {ReportAlignment::kNone, "none"},
+           {ReportAlignment::kSE3, "se3"},
+           {ReportAlignment::kSim3, "sim3"}}};
+}
+
 struct ReportOptions {
   std::string title = "d3vo report";
-  // Alignment of the estimated trajectories in the plots: none | se3 | sim3 | "" (each eval-odom
-  // folder's own --align).
-  std::string align = "";
+  ReportAlignment align = ReportAlignment::kOwn;  // Of the estimated trajectories in the plots.
   int max_images = 6;  // Pictures per folder (error maps, previews).
 
   template <class V>

@@ -62,7 +62,7 @@ Command ReportCommand() {
                     "Output folders of synth, train, vo, eval-odom, eval-depth, infer or demo (and folders of them)")
         ->required();
     app->add_option("--title", f->title, "The page's title (default \"d3vo report\")");
-    app->add_option("--align", f->align, "Alignment of the plotted trajectories: none|se3|sim3 (default: eval-odom's)");
+    app->add_option("--align", f->align, "Alignment of the plotted trajectories: own|none|se3|sim3 (default: own, each eval-odom folder's --align)");
   };
   command.run = [f](const CommonFlags& flags) -> int {
     std::vector<std::string> sets;

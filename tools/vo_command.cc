@@ -38,7 +38,7 @@ constexpr std::array<EnumChoice<BadFrame>, 2> EnumChoices(BadFrame) {
 }
 
 struct VoCommandOptions {
-  std::string layout = "auto";  // auto | kitti-raw | kitti-odometry | euroc.
+  DatasetLayout layout = DatasetLayout::kAuto;
   // auto (model when `model` is given or a D3VO term needs the network, else ground-truth when
   // present, else stereo) | model | ground-truth | oracle (the ground truth degraded as `oracle`
   // says) | stereo (predictors/registry.h).
@@ -77,7 +77,6 @@ struct VoCommandOptions {
     v("vo", vo);
   }
   void Check(const std::string& prefix) const {
-    CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
     CheckModelInputSize(prefix, "model_input_size", model_input_size);
     oracle.Check(prefix.empty() ? "oracle" : prefix + ".oracle");
     stereo.Check(prefix.empty() ? "stereo" : prefix + ".stereo");
@@ -308,8 +307,8 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   // auto: a model when one is named or when a D3VO term needs the network's outputs (right depth,
   // uncertainty, pose: the default model then), else the renderer's exact depth, else stereo.
   const VoOptions& v = options.vo;
-  const bool network_terms = v.window.virtual_stereo_weight > 0 || v.window.uncertainty_alpha > 0 ||
-                             v.tracker.uncertainty_alpha > 0 || v.tracker.pose_prior_weight > 0 ||
+  const bool network_terms = v.window.virtual_stereo_weight > 0 || UsesUncertainty(v) ||
+                             v.tracker.pose_prior_weight > 0 ||
                              v.window.pose_factor_weight > 0 || v.pose_hypothesis;
   // (Whether the ground truth is there; the registry reads it only for the sources built from it.)
   const DepthSource depth = ResolveDepthSource(options.depth, !options.model.empty(), network_terms,
@@ -355,7 +354,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
   D3VO_LOG(Info) << "vo: " << data->layout() << " " << data->root() << ", frames " << first << ".." << last - 1
                  << ", depth from " << EnumName(depth) << "; D3VO terms: virtual stereo "
                  << (options.vo.window.virtual_stereo_weight > 0 ? "on" : "off") << ", uncertainty weights "
-                 << (options.vo.window.uncertainty_alpha > 0 || options.vo.tracker.uncertainty_alpha > 0 ? "on" : "off")
+                 << (UsesUncertainty(options.vo) ? "on" : "off")
                  << ", pose prior / factors " << (options.vo.tracker.pose_prior_weight > 0 ? "on" : "off") << " / "
                  << (options.vo.window.pose_factor_weight > 0 ? "on" : "off")
                  << (options.vo.pose_hypothesis ? ", predicted pose first" : "")

@@ -1,6 +1,8 @@
 # Everything that includes libtorch headers lives here or in infer/ (slow to compile: keep few files).
 add_library(d3vo_train
   loss.cc
+  photometric_error.cc
+  warp.cc
   networks.cc
   onednn_chain.cc
   onednn_depth.cc

@@ -12,7 +12,9 @@
 #include <vector>
 
 #include "train/networks.h"
+#include "train/photometric_error.h"
 #include "train/train_options.h"
+#include "train/warp.h"
 
 namespace d3vo {
 
@@ -52,36 +54,9 @@ struct LossTerms {
 LossTerms ComputeLoss(const LossOptions& options, const LossBatch& batch, const DepthOutput& depth,
                       const SourceMotion& motion);
 
-// ---- The parts, exposed for tests.
+// ---- The other parts, exposed for tests (the photometric error: train/photometric_error.h; the
+// warp: train/warp.h).
 
-// 1 - SSIM over 3x3 windows (reflection padding), halved and clamped to [0, 1]: [B, C, H, W].
-at::Tensor SsimDissimilarity(const at::Tensor& x, const at::Tensor& y);
-// alpha/2 (1 - SSIM) + (1 - alpha) |x - y|, averaged over channels: [B, 1, H, W].
-at::Tensor PhotometricError(const at::Tensor& x, const at::Tensor& y, double alpha);
-// The target's part of SSIM, computed once for all sources and scales.
-struct TargetStatistics {
-  explicit TargetStatistics(const at::Tensor& target);  // [B, C, H, W].
-  at::Tensor image, mean, variance;
-  at::Tensor Padded() const;  // The image with reflection padding of 1 (made when first asked for).
-
- private:
-  mutable at::Tensor padded;
-};
-// PhotometricError of K images per target ([K * B, C, H, W], grouped by k) against `target`.
-at::Tensor PhotometricErrors(const at::Tensor& x, const TargetStatistics& target, double alpha);
-// The same value with a hand-written forward and backward (CPU, float; otherwise PhotometricErrors).
-at::Tensor FusedPhotometricErrors(const at::Tensor& x, const TargetStatistics& target, double alpha);
-// The source image seen from the target camera: each target pixel back-projected with `depth`
-// [B, 1, H, W] and `intrinsics` [B, 3, 3], moved by `source_from_target` [B, 4, 4], projected and
-// sampled bilinearly (border padding): [B, C, H, W].
-at::Tensor WarpSource(const at::Tensor& source, const at::Tensor& depth, const at::Tensor& intrinsics,
-                      const at::Tensor& source_from_target);
-// K sources per target ([K * B, C, H, W], grouped by k) warped with one depth map as WarpSource does,
-// each mapped gain * I + bias (gain, bias [K * B] or [K * B, 1]); `source_from_target` [K * B, 4, 4].
-// One pass per pixel with a hand-written backward on the CPU in float (pinhole intrinsics without a
-// last-row skew); otherwise the tensor-operation version.
-at::Tensor WarpSources(const at::Tensor& sources, const at::Tensor& depth, const at::Tensor& intrinsics,
-                       const at::Tensor& source_from_target, const at::Tensor& gain, const at::Tensor& bias);
 // mean(error / sigma + log sigma) over the pixels where `mask` is 1 (all when undefined).
 at::Tensor UncertaintyLoss(const at::Tensor& error, const at::Tensor& sigma, const at::Tensor& mask = {});
 // Edge-aware smoothness of a mean-normalized disparity [B, 1, h, w] with the image [B, 3, h, w].
@@ -89,9 +64,4 @@ at::Tensor EdgeAwareSmoothness(const at::Tensor& disparity, const at::Tensor& im
 // The second-order version: mean |d_xx| e^{-|I_x|} + mean |d_yy| e^{-|I_y|} of the mean-normalized
 // disparity (central second differences; the image gradient is the mean of the two one-sided ones).
 at::Tensor EdgeAwareSmoothness2(const at::Tensor& disparity, const at::Tensor& image);
-// Inverse of rigid transforms [B, 4, 4].
-at::Tensor InvertRigid(const at::Tensor& transform);
-// [B, 4, 4] transforms of the stereo camera pair: right_from_left (sign = +1) or left_from_right (-1).
-at::Tensor StereoTransform(const at::Tensor& baseline, double sign);
-
 }  // namespace d3vo

@@ -3,9 +3,20 @@
 add_library(d3vo_vo STATIC
   coarse_tracker.cc
   schur_system.cc
+  frontend.cc
+  keyframe_policy.cc
+  mapper.cc
+  options.cc
+  report.cc
   system.cc
   window.cc
-  window_terms.cc
+  factors/factor.cc
+  factors/photometric_factor.cc
+  factors/virtual_stereo_factor.cc
+  factors/pose_factors.cc
+  factors/depth_priors.cc
+  factors/frame_priors.cc
+  factors/marginalization_prior.cc
   frame.cc
   photometric.cc
   pixel_selector.cc

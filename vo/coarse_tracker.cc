@@ -23,13 +23,10 @@ void TrackerOptions::Check(const std::string& prefix) const {
   }
   CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
   CheckRange(prefix, "min_step", min_step, 0.0, 1.0);
-  CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_threshold", outlier_threshold, huber, 1000.0);
-  CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
   CheckRange(prefix, "lambda", lambda, 0.0, 1e6);
   CheckRange(prefix, "affine_prior", affine_prior, 0.0, 1e12);
   CheckRange(prefix, "pose_prior_weight", pose_prior_weight, 0.0, 1e6);
-  CheckRange(prefix, "residual_sigma", residual_sigma, 0.01, 255.0);
   CheckRange(prefix, "max_rmse", max_rmse, 0.0, 255.0);
   CheckRange(prefix, "min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
   CheckRange(prefix, "min_residuals", min_residuals, 0, 1 << 30);
@@ -92,6 +89,35 @@ double WeakestDirectionSigma(const Mat6& information, double depth) {
 
 CoarseTracker::CoarseTracker(const TrackerOptions& options) : options_(options) { options_.Check("tracker"); }
 
+std::map<std::pair<int, int>, CoarseTracker::ReferenceCell> CoarseTracker::MergeIntoCells(
+    const std::vector<TrackPoint>& points, double scale) {
+  std::map<std::pair<int, int>, ReferenceCell> cells;
+  for (const TrackPoint& p : points) {
+    if (!(p.idepth > 0) || !std::isfinite(p.idepth)) continue;
+    const Vec2 uv = (p.uv + Vec2(0.5, 0.5)) * scale - Vec2(0.5, 0.5);
+    const std::pair<int, int> key(static_cast<int>(std::lround(uv.x())), static_cast<int>(std::lround(uv.y())));
+    ReferenceCell& cell = cells[key];
+    cell.uv += uv;
+    cell.idepth += p.idepth;
+    cell.count += 1;
+    if (p.uncertainty >= 0) cell.sigma += p.uncertainty, cell.with_sigma += 1;
+  }
+  return cells;
+}
+
+std::vector<int> CoarseTracker::LevelPattern(int l) const {
+  std::vector<int> pattern;
+  const int wanted =
+      l == 0 ? kPatternSize
+             : options_.coarse_pattern_pixels[std::min<size_t>(l - 1, options_.coarse_pattern_pixels.size() - 1)];
+  for (int k = 0; k < kPatternSize; ++k) {
+    const int dx = kPattern[k][0], dy = kPattern[k][1];
+    const bool centre = dx == 0 && dy == 0, cross = std::abs(dx) + std::abs(dy) == 2 && (dx == 0 || dy == 0);
+    if (wanted == kPatternSize || centre || (wanted == 5 && cross)) pattern.push_back(k);
+  }
+  return pattern;
+}
+
 void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const std::vector<TrackPoint>& points) {
   D3VO_CHECK(reference != nullptr, "no reference frame");
   reference_ = std::move(reference);
@@ -110,34 +136,8 @@ void CoarseTracker::SetReference(std::shared_ptr<const Frame> reference, const s
     const PinholeCamera& cam = reference_->camera(l);
     const GradientImage& image = reference_->level(l);
     const double scale = 1.0 / static_cast<double>(1 << l);
-    // At coarse levels several points fall into one pixel: merge them (mean inverse depth), so
-    // that no area is counted many times.
-    struct Cell {
-      Vec2 uv = Vec2::Zero();
-      double idepth = 0.0, sigma = 0.0;
-      int count = 0, with_sigma = 0;
-    };
-    std::map<std::pair<int, int>, Cell> cells;
-    for (const TrackPoint& p : points) {
-      if (!(p.idepth > 0) || !std::isfinite(p.idepth)) continue;
-      const Vec2 uv = (p.uv + Vec2(0.5, 0.5)) * scale - Vec2(0.5, 0.5);
-      const std::pair<int, int> key(static_cast<int>(std::lround(uv.x())), static_cast<int>(std::lround(uv.y())));
-      Cell& cell = cells[key];
-      cell.uv += uv;
-      cell.idepth += p.idepth;
-      cell.count += 1;
-      if (p.uncertainty >= 0) cell.sigma += p.uncertainty, cell.with_sigma += 1;
-    }
-    // The pattern pixels this level samples (vo/photometric.h's order; 4 is the centre).
-    std::vector<int> pattern;
-    const int wanted =
-        l == 0 ? kPatternSize
-               : options_.coarse_pattern_pixels[std::min<size_t>(l - 1, options_.coarse_pattern_pixels.size() - 1)];
-    for (int k = 0; k < kPatternSize; ++k) {
-      const int dx = kPattern[k][0], dy = kPattern[k][1];
-      const bool centre = dx == 0 && dy == 0, cross = std::abs(dx) + std::abs(dy) == 2 && (dx == 0 || dy == 0);
-      if (wanted == kPatternSize || centre || (wanted == 5 && cross)) pattern.push_back(k);
-    }
+    const std::map<std::pair<int, int>, ReferenceCell> cells = MergeIntoCells(points, scale);
+    const std::vector<int> pattern = LevelPattern(l);
     LevelArrays& a = arrays_[l];
     const auto add = [&](double x, double y, double idepth, bool deep_weight, double deep) {
       Vec3f sample;
@@ -225,6 +225,8 @@ inline D2 Abs(D2 v) { return D2{std::abs(v[0]), std::abs(v[1])}; }
 
 }  // namespace
 
+// One function on purpose (about 150 lines): the tracker's inner loop, four residuals per step in
+// SSE lanes, with the normal matrix accumulated in registers; split, the lanes would go through memory.
 CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int level, const SE3& cur_from_ref,
                                                     const AffineBrightness& affine, bool with_system) const {
   LevelSystem s;
@@ -374,6 +376,48 @@ CoarseTracker::LevelSystem CoarseTracker::Linearize(const Frame& frame, int leve
   return s;
 }
 
+Mat6 CoarseTracker::PoseInformation(const Eigen::Matrix<double, 8, 8>& h) const {
+  Mat6 info = h.topLeftCorner<6, 6>();
+  if (options_.estimate_affine) {
+    const Eigen::Matrix2d haa = h.bottomRightCorner<2, 2>();
+    if (std::abs(haa.determinant()) > 1e-12) info -= h.topRightCorner<6, 2>() * haa.inverse() * h.bottomLeftCorner<2, 6>();
+  }
+  return Mat6(info / (options_.residual_sigma * options_.residual_sigma));
+}
+
+void CoarseTracker::FinestLevel(const Frame& frame, const LevelSystem& current, const SE3& cur_from_ref,
+                                const AffineBrightness& affine, bool with_pose_prior, TrackResult* result) const {
+  result->residuals = current.residuals;
+  result->inlier_ratio = current.residuals > 0 ? static_cast<double>(current.inliers) / current.residuals : 0.0;
+  result->information = PoseInformation(current.h);
+  LevelSystem photometric = current;
+  if (with_pose_prior) photometric = Linearize(frame, 0, cur_from_ref, affine, true);
+  result->photometric_information = PoseInformation(photometric.h);
+  result->weakest_sigma = WeakestDirectionSigma(result->photometric_information, median_depth_);
+}
+
+void CoarseTracker::Classify(TrackResult* r) const {
+  TrackResult& result = *r;
+  const SE3& cur_from_ref = result.cur_from_ref;
+  const AffineBrightness& affine = result.affine;
+  const double translation = cur_from_ref.translation().norm();
+  if (!std::isfinite(result.rmse) || !std::isfinite(translation) || !std::isfinite(affine.a)) {
+    result.status = TrackResult::Status::kDiverged;
+    result.reason = "non-finite estimate";
+  } else if (result.residuals < options_.min_residuals) {
+    result.status = TrackResult::Status::kLost;
+    result.reason = "only " + std::to_string(result.residuals) + " usable residuals";
+  } else if (result.inlier_ratio < options_.min_inlier_ratio) {
+    result.status = TrackResult::Status::kLost;
+    result.reason = "inlier ratio " + std::to_string(result.inlier_ratio);
+  } else if (result.rmse > options_.max_rmse) {
+    result.status = TrackResult::Status::kLost;
+    result.reason = "RMSE " + std::to_string(result.rmse) + " above " + std::to_string(options_.max_rmse);
+  } else {
+    result.status = TrackResult::Status::kOk;
+  }
+}
+
 TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
                                  const TrackPrior* pose_prior) const {
   TrackResult result;
@@ -445,46 +489,12 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
       }
     }
     result.level_rmse[level] = current.inliers > 0 ? std::sqrt(current.squared_sum / current.inliers) : 1e9;
-    if (level == 0) {
-      result.residuals = current.residuals;
-      result.inlier_ratio = current.residuals > 0 ? static_cast<double>(current.inliers) / current.residuals : 0.0;
-      // The pose's information with the affine parameters marginalized, in normalized units.
-      const auto pose_information = [&](const Eigen::Matrix<double, 8, 8>& h) {
-        Mat6 info = h.topLeftCorner<6, 6>();
-        if (options_.estimate_affine) {
-          const Eigen::Matrix2d haa = h.bottomRightCorner<2, 2>();
-          if (std::abs(haa.determinant()) > 1e-12) {
-            info -= h.topRightCorner<6, 2>() * haa.inverse() * h.bottomLeftCorner<2, 6>();
-          }
-        }
-        return Mat6(info / (options_.residual_sigma * options_.residual_sigma));
-      };
-      result.information = pose_information(current.h);
-      LevelSystem photometric = current;
-      if (with_pose_prior) photometric = Linearize(frame, 0, cur_from_ref, affine, true);
-      result.photometric_information = pose_information(photometric.h);
-      result.weakest_sigma = WeakestDirectionSigma(result.photometric_information, median_depth_);
-    }
+    if (level == 0) FinestLevel(frame, current, cur_from_ref, affine, with_pose_prior, &result);
   }
   result.cur_from_ref = cur_from_ref;
   result.affine = affine;
   result.rmse = result.level_rmse[0];
-  const double translation = cur_from_ref.translation().norm();
-  if (!std::isfinite(result.rmse) || !std::isfinite(translation) || !std::isfinite(affine.a)) {
-    result.status = TrackResult::Status::kDiverged;
-    result.reason = "non-finite estimate";
-  } else if (result.residuals < options_.min_residuals) {
-    result.status = TrackResult::Status::kLost;
-    result.reason = "only " + std::to_string(result.residuals) + " usable residuals";
-  } else if (result.inlier_ratio < options_.min_inlier_ratio) {
-    result.status = TrackResult::Status::kLost;
-    result.reason = "inlier ratio " + std::to_string(result.inlier_ratio);
-  } else if (result.rmse > options_.max_rmse) {
-    result.status = TrackResult::Status::kLost;
-    result.reason = "RMSE " + std::to_string(result.rmse) + " above " + std::to_string(options_.max_rmse);
-  } else {
-    result.status = TrackResult::Status::kOk;
-  }
+  Classify(&result);
   return result;
 }
 

@@ -5,8 +5,10 @@
 // finest level each pixel the patterns cover once), evaluated in single precision.
 #pragma once
 
+#include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common/lie.h"
@@ -22,11 +24,10 @@ struct TrackerOptions {
   // ... or when a step, accepted or not, moves the pose less than this (metres / radians; x 2^level
   // at coarser levels, x 10 for a, x 1000 for b).
   double min_step = 5e-4;
-  double huber = 9.0;               // Huber threshold, grey levels.
+  // huber, gradient_weight, uncertainty_alpha, residual_sigma: vo.photometric's (PhotometricOptions).
+  double huber = 9.0;
   double outlier_threshold = 60.0;  // Residuals above this are outliers (no weight, capped cost).
-  double gradient_weight = 50.0;    // c of the gradient weight c^2 / (c^2 + |grad I|^2); 0: off.
-  // > 0: points with the predictor's uncertainty Sigma are weighted alpha^2 / (alpha^2 + Sigma^2)
-  // (D3VO's Du; alpha in Sigma's units), times the gradient weight or in its place (below); 0: off.
+  double gradient_weight = 50.0;
   double uncertainty_alpha = 0.0;
   // With uncertainty_alpha > 0: true weights those points by the product of the uncertainty weight
   // and the gradient weight; false replaces the gradient weight (as the paper's Eq. 11 does).
@@ -36,6 +37,9 @@ struct TrackerOptions {
   // mean t_rel from 1.13% to 0.93% on ten of them. The window keeps the paper's replacement (the
   // product was not measured there).
   bool uncertainty_with_gradient_weight = true;
+  // Whether tracking uses the uncertainty weights when vo.photometric.uncertainty_alpha > 0 (off:
+  // the window's only; measured in docs/trained_model_terms.md).
+  bool uncertainty_weights = true;
   double lambda = 0.01;  // Initial Levenberg-Marquardt damping.
   // At the levels above the finest, the points' patterns overlap (at the coarsest several times
   // over each pixel): sample each pixel they cover once, with the mean inverse depth of the points
@@ -54,7 +58,7 @@ struct TrackerOptions {
   // estimate, TrackPrior): weight of its normalized cost 1/2 e^T Lambda e against the photometric
   // cost normalized by residual_sigma^2 (0: no prior).
   double pose_prior_weight = 0.0;
-  double residual_sigma = 8.0;  // Image noise the photometric residuals are divided by (grey levels).
+  double residual_sigma = 8.0;
   // Weight pulling (a, b) to the initial guess, in the cost's units (grey levels^2: the tracker's
   // cost is the window's normalized energy times residual_sigma^2); 0: free.
   double affine_prior = 0.0;
@@ -69,16 +73,13 @@ struct TrackerOptions {
     v("max_iterations", max_iterations);
     v("min_relative_decrease", min_relative_decrease);
     v("min_step", min_step);
-    v("huber", huber);
     v("outlier_threshold", outlier_threshold);
-    v("gradient_weight", gradient_weight);
-    v("uncertainty_alpha", uncertainty_alpha);
     v("uncertainty_with_gradient_weight", uncertainty_with_gradient_weight);
+    v("uncertainty_weights", uncertainty_weights);
     v("lambda", lambda);
     v("merge_coarse_pixels", merge_coarse_pixels);
     v("coarse_pattern_pixels", coarse_pattern_pixels);
     v("pose_prior_weight", pose_prior_weight);
-    v("residual_sigma", residual_sigma);
     v("affine_prior", affine_prior);
     v("estimate_affine", estimate_affine);
     v("max_rmse", max_rmse);
@@ -196,6 +197,25 @@ class CoarseTracker {
                         bool with_system) const;
 
  private:
+  // A level's reference cell: the points that fall into one pixel of it (at coarse levels several
+  // do: merged, so that no area is counted many times), summed.
+  struct ReferenceCell {
+    Vec2 uv = Vec2::Zero();
+    double idepth = 0.0, sigma = 0.0;
+    int count = 0, with_sigma = 0;
+  };
+  // The points with depth merged per pixel of the level at `scale` (1 / 2^level), keyed (x, y).
+  static std::map<std::pair<int, int>, ReferenceCell> MergeIntoCells(const std::vector<TrackPoint>& points,
+                                                                     double scale);
+  // The pattern pixels level l samples (vo/photometric.h's order; 4 is the centre).
+  std::vector<int> LevelPattern(int l) const;
+  // The pose's information with the affine parameters marginalized, in normalized units.
+  Mat6 PoseInformation(const Eigen::Matrix<double, 8, 8>& h) const;
+  // The finest level's counts and information (without the prior: the image's own) into `result`.
+  void FinestLevel(const Frame& frame, const LevelSystem& current, const SE3& cur_from_ref,
+                   const AffineBrightness& affine, bool with_pose_prior, TrackResult* result) const;
+  // The status of a finished alignment (its pose, brightness, RMSE and counts set) and why.
+  void Classify(TrackResult* result) const;
   TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
                     const TrackPrior* prior) const;
 

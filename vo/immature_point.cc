@@ -13,7 +13,6 @@ void ImmatureOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "initial_interval", initial_interval, 1e-4, 10.0);
   CheckRange(prefix, "min_search", min_search, 0.0, 1000.0);
   CheckRange(prefix, "max_search", max_search, 1e-3, 1.0);
-  CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_rms", outlier_rms, 0.1, 255.0);
   CheckRange(prefix, "min_quality", min_quality, 1.0, 1000.0);
   CheckRange(prefix, "min_improvement", min_improvement, 0.0, 100.0);
@@ -77,6 +76,9 @@ bool MakeImmaturePoint(const Frame& host, const Vec2& uv, double idepth_prior, c
   return true;
 }
 
+// One function on purpose (about 130 lines): its stages (the interval projected into the target,
+// the short-segment check, DSO's error bound, the search, the sub-pixel refinement, the new
+// interval) share the segment's geometry and the pattern energy along it; each stage is marked.
 TraceStatus TraceImmaturePoint(const PinholeCamera& camera, const GradientImage& target, const SE3& target_from_host,
                                const AffineBrightness& affine, const ImmatureOptions& options, ImmaturePoint* point) {
   ImmaturePoint& p = *point;

@@ -24,7 +24,7 @@ struct ImmatureOptions {
   double initial_interval = 0.25;  // Half-width of the first inverse-depth interval, relative.
   double min_search = 1.5;         // Segments shorter than this (pixels) are not searched.
   double max_search = 0.027;       // Longest search, x (width + height) pixels (around the estimate).
-  double huber = 9.0;              // Huber threshold of the match energy, grey levels.
+  double huber = 9.0;              // Huber threshold of the match energy: vo.photometric's.
   double outlier_rms = 15.0;       // Best match RMS above this (grey levels): an outlier trace.
   double min_quality = 2.0;        // Second-best / best energy below this: ambiguous, interval kept.
   // DSO's bad condition: a trace is kept only when min_improvement x its error bound along the line
@@ -49,7 +49,6 @@ struct ImmatureOptions {
     v("initial_interval", initial_interval);
     v("min_search", min_search);
     v("max_search", max_search);
-    v("huber", huber);
     v("outlier_rms", outlier_rms);
     v("min_quality", min_quality);
     v("min_improvement", min_improvement);

@@ -4,6 +4,13 @@
 
 namespace d3vo {
 
+void PhotometricOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "residual_sigma", residual_sigma, 0.01, 255.0);
+  CheckRange(prefix, "huber", huber, 0.1, 255.0);
+  CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
+  CheckRange(prefix, "uncertainty_alpha", uncertainty_alpha, 0.0, 1e6);
+}
+
 AffineBrightness AffineBrightness::Relative(double a_host, double b_host, double a_target, double b_target) {
   AffineBrightness rel;
   rel.a = a_target - a_host;

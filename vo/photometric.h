@@ -12,11 +12,35 @@
 
 #include <array>
 #include <cmath>
+#include <string>
 
 #include "common/camera.h"
+#include "common/config.h"
 #include "vo/frame.h"
 
 namespace d3vo {
+
+// The photometric residual's model, one value per quantity for the tracker, the window and the
+// immature points' epipolar search alike (VoOptions::photometric; the VO copies it into their
+// options: ShareModel in vo/options.h).
+struct PhotometricOptions {
+  double residual_sigma = 8.0;    // Image noise sigma_I the residuals are divided by (grey levels).
+  double huber = 9.0;             // Huber threshold, grey levels.
+  double gradient_weight = 50.0;  // c of the gradient weight c^2 / (c^2 + |grad I|^2); 0: off.
+  // > 0: D3VO's Du: points with the predictor's uncertainty Sigma weighted alpha^2 / (alpha^2 +
+  // Sigma^2) (alpha in Sigma's units): in the window in place of the gradient weight (the paper's
+  // Eq. 11), in tracking with it or in its place (vo.tracker.uncertainty_with_gradient_weight); 0: off.
+  double uncertainty_alpha = 0.0;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("residual_sigma", residual_sigma);
+    v("huber", huber);
+    v("gradient_weight", gradient_weight);
+    v("uncertainty_alpha", uncertainty_alpha);
+  }
+  void Check(const std::string& prefix) const;
+};
 
 // DSO's residual pattern: 8 pixels in a diamond of radius 2 (pixel offsets).
 constexpr int kPatternSize = 8;

@@ -5,7 +5,13 @@
 
 #include "common/config.h"
 #include "common/error.h"
-#include "vo/window_terms.h"
+#include "vo/factors/depth_priors.h"
+#include "vo/factors/factor.h"
+#include "vo/factors/frame_priors.h"
+#include "vo/factors/marginalization_prior.h"
+#include "vo/factors/photometric_factor.h"
+#include "vo/factors/pose_factors.h"
+#include "vo/factors/virtual_stereo_factor.h"
 
 namespace d3vo {
 
@@ -14,16 +20,13 @@ void WindowOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "iterations", iterations, 0, 1000);
   CheckRange(prefix, "lambda", lambda, 0.0, 1e6);
   CheckRange(prefix, "min_relative_decrease", min_relative_decrease, 0.0, 1.0);
-  CheckRange(prefix, "huber", huber, 0.1, 255.0);
   CheckRange(prefix, "outlier_threshold", outlier_threshold, 1.0, 1000.0);
   CheckRange(prefix, "outlier_factor", outlier_factor, 0.0, 100.0);
   CheckRange(prefix, "outlier_min", outlier_min, 0.0, 1000.0);
-  CheckRange(prefix, "gradient_weight", gradient_weight, 0.0, 1e4);
   CheckRange(prefix, "virtual_stereo_weight", virtual_stereo_weight, 0.0, 1e6);
   CheckRange(prefix, "depth_prior_weight", depth_prior_weight, 0.0, 1e12);
   CheckRange(prefix, "depth_prior_sigma", depth_prior_sigma, 1e-6, 10.0);
   CheckRange(prefix, "pose_factor_weight", pose_factor_weight, 0.0, 1e6);
-  CheckRange(prefix, "residual_sigma", residual_sigma, 0.01, 255.0);
   CheckRange(prefix, "gauge_weight", gauge_weight, 0.0, 1e15);
   CheckRange(prefix, "affine_prior_weight", affine_prior_weight, 0.0, 1e15);
   CheckRange(prefix, "min_good_residuals", min_good_residuals, 0, 100);
@@ -296,6 +299,51 @@ double WindowedBundleAdjustment::EnergyAfter(int k, const Vec8& delta) const {
   return EnergyWithCurrentBlocks(moved, ActiveIdepths());
 }
 
+void WindowedBundleAdjustment::SetBlockThreshold(const std::vector<double>& idepths) {
+  block_threshold_ = 0.0;
+  std::vector<uint8_t> blocks;
+  std::vector<double> rms;
+  PhotometricPass pass = Pass(&blocks);  // block_threshold_ 0: the cap.
+  pass.block_rms = &rms;
+  factors_.front()->Evaluate(Context(keyframes_, idepths, &pass), nullptr);
+  if (!rms.empty() && options_.outlier_factor > 0) {
+    std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+    block_threshold_ =
+        std::clamp(options_.outlier_factor * rms[rms.size() / 2], options_.outlier_min, options_.outlier_threshold);
+  }
+}
+
+void WindowedBundleAdjustment::Step(const VecX& frame_step, const VecX& point_step,
+                                    std::vector<WindowKeyframe>* keyframes, std::vector<double>* idepths) {
+  for (int k = 0; k < static_cast<int>(keyframes->size()); ++k) {
+    const Vec8 s = frame_step.segment<8>(kFrameParams * k);
+    WindowKeyframe& kf = (*keyframes)[k];
+    kf.cam_from_world = SE3::Exp(Vec6(s.head<6>())) * kf.cam_from_world;
+    kf.a += s(6);
+    kf.b += s(7);
+  }
+  for (size_t i = 0; i < idepths->size(); ++i) {
+    (*idepths)[i] = std::max(1e-5, (*idepths)[i] + point_step(static_cast<Eigen::Index>(i)));
+  }
+}
+
+int WindowedBundleAdjustment::WriteBack(const std::vector<double>& idepths, const std::vector<uint8_t>& blocks) {
+  const int nk = static_cast<int>(keyframes_.size());
+  int outliers = 0, pi = 0;
+  for (WindowPoint& p : points_) {
+    if (p.state != PointState::kActive) continue;
+    p.idepth = idepths[pi];
+    int good = 0;
+    for (int k = 0; k < nk; ++k) good += blocks[static_cast<size_t>(pi) * nk + k] != 0;
+    if (good < options_.min_good_residuals) {
+      p.state = PointState::kOutlier;
+      ++outliers;
+    }
+    ++pi;
+  }
+  return outliers;
+}
+
 WindowSummary WindowedBundleAdjustment::Optimize() {
   WindowSummary summary;
   std::vector<double> idepths = ActiveIdepths();
@@ -304,20 +352,7 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
   if (nk < 2 || idepths.empty()) return summary;
   double lambda = options_.lambda;
   std::vector<uint8_t> blocks;
-  // The adaptive block threshold of this optimization, from the blocks at the current state.
-  {
-    block_threshold_ = 0.0;
-    std::vector<double> rms;
-    PhotometricPass pass = Pass(&blocks);  // block_threshold_ 0: the cap.
-    pass.block_rms = &rms;
-    factors_.front()->Evaluate(Context(keyframes_, idepths, &pass), nullptr);
-    blocks.clear();
-    if (!rms.empty() && options_.outlier_factor > 0) {
-      std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
-      block_threshold_ =
-          std::clamp(options_.outlier_factor * rms[rms.size() / 2], options_.outlier_min, options_.outlier_threshold);
-    }
-  }
+  SetBlockThreshold(idepths);
   // Each candidate is evaluated and, in the same pass, linearized over the blocks chosen at it:
   // accepted, that is the next iteration's system.
   const auto linearize_here = [&](SchurSystem* system, PhotometricPass* pass) {
@@ -346,16 +381,8 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
         continue;
       }
       std::vector<WindowKeyframe> candidate = keyframes_;
-      for (int k = 0; k < nk; ++k) {
-        const Vec8 s = frame_step.segment<8>(kFrameParams * k);
-        candidate[k].cam_from_world = SE3::Exp(Vec6(s.head<6>())) * candidate[k].cam_from_world;
-        candidate[k].a += s(6);
-        candidate[k].b += s(7);
-      }
       std::vector<double> candidate_idepths = idepths;
-      for (size_t i = 0; i < idepths.size(); ++i) {
-        candidate_idepths[i] = std::max(1e-5, idepths[i] + point_step(static_cast<Eigen::Index>(i)));
-      }
+      Step(frame_step, point_step, &candidate, &candidate_idepths);
       // The first attempt usually succeeds: linearize it in the same pass (not after the last
       // iteration); retries, mostly rejected, are evaluated only.
       const bool linearize = attempt == 0 && it + 1 < options_.iterations;
@@ -383,20 +410,7 @@ WindowSummary WindowedBundleAdjustment::Optimize() {
     }
     if (!accepted || converged) break;
   }
-  // Write back; points seen nowhere any more (blocks chosen at the final state) become outliers.
-  const std::vector<uint8_t>& final_blocks = blocks;
-  int pi = 0;
-  for (WindowPoint& p : points_) {
-    if (p.state != PointState::kActive) continue;
-    p.idepth = idepths[pi];
-    int good = 0;
-    for (int k = 0; k < nk; ++k) good += final_blocks[static_cast<size_t>(pi) * nk + k] != 0;
-    if (good < options_.min_good_residuals) {
-      p.state = PointState::kOutlier;
-      ++summary.new_outliers;
-    }
-    ++pi;
-  }
+  summary.new_outliers = WriteBack(idepths, blocks);
   return summary;
 }
 
@@ -440,52 +454,6 @@ WindowKeyframe WindowedBundleAdjustment::MarginalizeKeyframe(int index, std::vec
   // Its information (gauge, pose factors) now lives in the prior.
   for (const std::unique_ptr<WindowFactor>& f : factors_) f->RemoveKeyframe(old_id);
   return removed;
-}
-
-}  // namespace d3vo
-
-namespace d3vo {
-
-int WindowedBundleAdjustment::ChooseKeyframeToMarginalize(double min_visible_share, double max_exposure_change) const {
-  const int nk = static_cast<int>(keyframes_.size());
-  if (nk <= 2) return 0;
-  // DSO's first rules: a keyframe whose points are hardly visible in the newest one any more, or
-  // whose exposure is far from the newest one's, goes first (the oldest such).
-  const WindowKeyframe& newest_kf = keyframes_.back();
-  const PinholeCamera& cam = newest_kf.frame->camera(0);
-  for (int i = 0; i < nk - 2; ++i) {
-    if (std::abs(keyframes_[i].a - newest_kf.a) > max_exposure_change) return i;
-    const SE3 newest_from_host = newest_kf.cam_from_world * keyframes_[i].cam_from_world.inverse();
-    int hosted = 0, visible = 0;
-    for (const WindowPoint& p : points_) {
-      if (p.host_id != keyframes_[i].id) continue;
-      ++hosted;
-      if (p.state != PointState::kActive) continue;
-      const Vec3 x = newest_from_host * (p.rays[kPatternSize / 2] / std::max(p.idepth, 1e-9));
-      Vec2 uv;
-      visible += cam.Project(x, &uv) && cam.InImage(uv, kPatternRadius + 1);
-    }
-    if (hosted > 0 && visible < min_visible_share * hosted) return i;
-  }
-  // DSO's distance score: keep keyframes spread out and close to the newest one.
-  //   s(i) = sqrt(d(i, newest)) * sum over j (not i, not newest) of 1 / (d(i, j) + eps).
-  std::vector<Vec3> centre(nk);
-  for (int k = 0; k < nk; ++k) centre[k] = keyframes_[k].cam_from_world.inverse().translation();
-  const int newest = nk - 1;
-  double mean_step = 0;
-  for (int k = 1; k < nk; ++k) mean_step += (centre[k] - centre[k - 1]).norm() / (nk - 1);
-  const double eps = 1e-4 + 1e-2 * mean_step;
-  int best = 0;
-  double best_score = -1;
-  for (int i = 0; i < newest - 1; ++i) {  // Never the newest two.
-    double sum = 0;
-    for (int j = 0; j < newest; ++j) {
-      if (j != i) sum += 1.0 / ((centre[i] - centre[j]).norm() + eps);
-    }
-    const double score = std::sqrt((centre[i] - centre[newest]).norm() + eps) * sum;
-    if (score > best_score) best_score = score, best = i;
-  }
-  return best;
 }
 
 }  // namespace d3vo

@@ -4,7 +4,7 @@
 // (SchurSystem), and marginalization of old keyframes (and their points) into a prior.
 //
 // Keyframe parameters: cam_from_world T_k (left increments), a_k, b_k with DSO's model
-// (I_t - b_t) = e^(a_t - a_h) (I_h - b_h). The energy is a list of factors (vo/window_terms.h):
+// (I_t - b_t) = e^(a_t - a_h) (I_h - b_h). The energy is a list of factors (vo/factors/):
 // photometric blocks (every active point against every other keyframe, 8-pixel pattern, Huber and
 // gradient weights, vo/photometric.h), virtual stereo, pose factors, depth priors, frame priors
 // and the marginalization prior; optimization and marginalization linearize the same list.
@@ -32,23 +32,24 @@ struct WindowOptions {
   int iterations = 6;                   // Levenberg-Marquardt iterations per optimization.
   double lambda = 1e-3;                 // Initial damping.
   double min_relative_decrease = 1e-3;  // Stop when an accepted step lowers the energy less.
-  double huber = 9.0;                   // Huber threshold, grey levels.
+  // huber, gradient_weight, uncertainty_alpha, residual_sigma: vo.photometric's (PhotometricOptions).
+  double huber = 9.0;
   double outlier_threshold = 40.0;      // A point-frame block with RMS above this is always dropped.
   // Blocks are also dropped above outlier_factor x the median block RMS of the window (adapts to
   // noise and appearance change, like DSO's per-frame energy thresholds), never below outlier_min.
   double outlier_factor = 1.5;
   double outlier_min = 5.0;
-  double gradient_weight = 50.0;  // c of the gradient weight; 0: off.
-  // > 0: points with the predictor's uncertainty map get alpha^2 / (alpha^2 + Sigma^2) per pattern
-  // pixel instead of the gradient weight (D3VO's Du); 0: off.
+  double gradient_weight = 50.0;
   double uncertainty_alpha = 0.0;
   // lambda of D3VO's virtual stereo term (paper Eq. 9): each point's pattern compared with the
   // keyframe's virtual right image (vo/virtual_stereo.h), weighted and Huber-robust like the
   // photometric residuals; 0: off. Applies to keyframes given a virtual image (SetVirtualStereo).
   double virtual_stereo_weight = 0.0;
+  // Whether the window uses the uncertainty weights when vo.photometric.uncertainty_alpha > 0.
+  bool uncertainty_weights = true;
   // The energy is normalized: residuals in grey levels are divided by residual_sigma (the image
   // noise), and each prior below weighs its residual by its true standard deviation.
-  double residual_sigma = 8.0;      // Image noise sigma_I of the photometric residuals (grey levels).
+  double residual_sigma = 8.0;
   double depth_prior_weight = 1.0;  // Weight of the predictor's inverse depth per point (0: none).
   // Relative standard deviation of the predicted depth. The default is looser than a network's
   // error (10-20%) because the photometric residuals, correlated, overstate their information:
@@ -72,18 +73,15 @@ struct WindowOptions {
     v("iterations", iterations);
     v("lambda", lambda);
     v("min_relative_decrease", min_relative_decrease);
-    v("huber", huber);
     v("outlier_threshold", outlier_threshold);
     v("outlier_factor", outlier_factor);
     v("outlier_min", outlier_min);
-    v("gradient_weight", gradient_weight);
-    v("uncertainty_alpha", uncertainty_alpha);
     v("virtual_stereo_weight", virtual_stereo_weight);
+    v("uncertainty_weights", uncertainty_weights);
     v("depth_prior_weight", depth_prior_weight);
     v("depth_prior_sigma", depth_prior_sigma);
     v("gauge_weight", gauge_weight);
     v("pose_factor_weight", pose_factor_weight);
-    v("residual_sigma", residual_sigma);
     v("affine_prior_weight", affine_prior_weight);
     v("min_good_residuals", min_good_residuals);
     v("first_estimate_jacobians", first_estimate_jacobians);
@@ -180,11 +178,6 @@ class WindowedBundleAdjustment {
   WindowKeyframe MarginalizeOldest(std::vector<WindowPoint>* marginalized_points = nullptr);
   // The same for the keyframe at `index` (0 = oldest).
   WindowKeyframe MarginalizeKeyframe(int index, std::vector<WindowPoint>* marginalized_points = nullptr);
-  // DSO's choice, never one of the newest two: the oldest keyframe with fewer than
-  // `min_visible_share` of its points (active and outliers) visible in the newest keyframe, or with
-  // an exposure (a) more than `max_exposure_change` from the newest one's; else the one whose
-  // distance score is highest (far from the newest and close to the others).
-  int ChooseKeyframeToMarginalize(double min_visible_share = 0.05, double max_exposure_change = 0.7) const;
 
   const std::vector<WindowKeyframe>& keyframes() const { return keyframes_; }
   const std::vector<WindowPoint>& points() const { return points_; }
@@ -192,7 +185,7 @@ class WindowedBundleAdjustment {
   int num_active_points() const;
   // Total energy at the current state (photometric + priors).
   double Energy() const;
-  // The energy of each factor at the current state, by name (vo/window_terms.h), in list order.
+  // The energy of each factor at the current state, by name (vo/factors/), in list order.
   std::vector<std::pair<std::string, double>> EnergyTerms() const;
   // The gradient of Energy() over [keyframe params (8 each); active point inverse depths] from the
   // analytic Jacobians, with the residual blocks chosen at the current state (tests).
@@ -235,6 +228,15 @@ class WindowedBundleAdjustment {
   // A photometric pass over `masks` (empty: chosen at the state evaluated) with this
   // optimization's block threshold.
   PhotometricPass Pass(std::vector<uint8_t>* masks) const;
+  // The adaptive block threshold of this optimization, from the blocks at the state (keyframes_,
+  // idepths): outlier_factor x their median RMS, within [outlier_min, outlier_threshold].
+  void SetBlockThreshold(const std::vector<double>& idepths);
+  // Moves a state by a solved step (left increments, a and b added; inverse depths kept positive).
+  static void Step(const VecX& frame_step, const VecX& point_step, std::vector<WindowKeyframe>* keyframes,
+                   std::vector<double>* idepths);
+  // Writes the optimized inverse depths back; points seen nowhere any more (`blocks` chosen at the
+  // final state) become outliers. Returns how many.
+  int WriteBack(const std::vector<double>& idepths, const std::vector<uint8_t>& blocks);
   // Inverse depths of the active points, in order (the optimizer's point parameters).
   std::vector<double> ActiveIdepths() const;
 

@@ -258,13 +258,13 @@ TEST(Inference, TermsAModelWasNotTrainedForAreRefused) {
                     "virtual stereo (Dd) (vo.window.virtual_stereo_weight) needs a right-image depth, which the model");
   EXPECT_THROW_WITH(VisualOdometry(data->Rig().left(), dd, &predictor), ConfigError, "right-depth term");
   VoOptions du;
-  du.tracker.uncertainty_alpha = 0.1;
+  du.photometric.uncertainty_alpha = 0.1;
   EXPECT_THROW_WITH(VisualOdometry(data->Rig().left(), du, &predictor), ConfigError, "uncertainty term");
   VoOptions dp;
   dp.window.pose_factor_weight = 1.0;
   dp.tracker.pose_prior_weight = 1.0;
   EXPECT_NO_THROW(VisualOdometry(data->Rig().left(), dp, &predictor));  // PoseNet is always trained.
-  dd.window.uncertainty_alpha = dd.tracker.uncertainty_alpha = 0.1;
+  dd.photometric.uncertainty_alpha = 0.1;
   EXPECT_NO_THROW(VisualOdometry(data->Rig().left(), dd, &full_predictor));
 }
 

@@ -235,8 +235,8 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
         << r.output;
     const Json vo = LoadJsonFile(out + "/config.json")["vo"];
     EXPECT_EQ(vo["window"]["virtual_stereo_weight"].get<double>() > 0, m.vs) << m.name;
-    EXPECT_EQ(vo["window"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
-    EXPECT_EQ(vo["tracker"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
+    EXPECT_EQ(vo["photometric"]["uncertainty_alpha"].get<double>() > 0, m.du) << m.name;
+    EXPECT_TRUE(vo["window"]["uncertainty_weights"].get<bool>() && vo["tracker"]["uncertainty_weights"].get<bool>());
     EXPECT_FALSE(vo["pose_hypothesis"].get<bool>()) << m.name;  // Measured worse with a trained PoseNet.
     EXPECT_EQ(vo["calibrate_pose_information"], "auto") << m.name;
     EXPECT_EQ(vo["tracker"]["pose_prior_weight"].get<double>() > 0, m.dp) << m.name;
@@ -275,9 +275,9 @@ TEST(CliBadInput, VoWithoutADepthSourceOrWithAbsurdIntrinsicsIsAnInputError) {
     EXPECT_FALSE(fs::exists(dir.File("refused_" + mode))) << mode;
   }
   const RunResult du_only = RunD3vo(
-      "vo " + seq + " --set vo.window.uncertainty_alpha=0.1 --set depth=ground-truth --out " + dir.File("du_only"));
+      "vo " + seq + " --set vo.photometric.uncertainty_alpha=0.1 --set depth=ground-truth --out " + dir.File("du_only"));
   EXPECT_EQ(du_only.exit_code, 2) << du_only.output;
-  EXPECT_NE(du_only.output.find("uncertainty weighting (Du) (vo.window.uncertainty_alpha) needs an uncertainty map"),
+  EXPECT_NE(du_only.output.find("uncertainty weighting (Du) (vo.photometric.uncertainty_alpha) needs an uncertainty map"),
             std::string::npos)
       << du_only.output;
   // Without a depth source named, a mode whose terms need the network takes the default model (here

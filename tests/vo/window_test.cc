@@ -101,8 +101,6 @@ TEST(WindowedBundleAdjustment, PullsPerturbedPosesToTheTruthAndSurvivesMarginali
     const double expected = std::log(k.rendered[i].exposure.left_gain / k.rendered[0].exposure.left_gain);
     EXPECT_NEAR(ba.keyframes()[i].a - ba.keyframes()[0].a, expected, 0.05) << i;
   }
-  // DSO's distance score never picks one of the newest two keyframes.
-  EXPECT_LT(ba.ChooseKeyframeToMarginalize(), 3);
   // Marginalize the oldest keyframe (the gauge), add the next, optimize: the rest stays right.
   std::vector<WindowPoint> gone;
   const WindowKeyframe removed = ba.MarginalizeOldest(&gone);

@@ -1,4 +1,4 @@
-#include "vo/window_terms.h"
+#include "vo/factors/photometric_factor.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,17 +7,6 @@
 #include "vo/photometric.h"
 
 namespace d3vo {
-
-Vec8 KeyframeDelta(const WindowKeyframe& now, const WindowKeyframe& at) {
-  Vec8 d;
-  d.head<6>() = (now.cam_from_world * at.cam_from_world.inverse()).Log();
-  d(6) = now.a - at.a;
-  d(7) = now.b - at.b;
-  return d;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Photometric blocks.
 
 namespace {
 
@@ -105,6 +94,8 @@ void LinearizeBlock(const WindowPoint& p, const BlockResiduals& b, uint8_t mask,
 
 }  // namespace
 
+// One function on purpose (about 95 lines): the loop over point-frame blocks (parallel over points)
+// with each host-target pair's cache and accumulation, which the helpers above work on.
 double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
   D3VO_CHECK(c.photometric != nullptr && c.photometric->masks != nullptr, "photometric factor without a pass");
   const WindowOptions& options = *c.options;
@@ -198,191 +189,6 @@ double PhotometricFactor::Evaluate(const WindowFactorContext& c, SchurSystem* sy
   }
   pass->decided_energy = inv_variance * decided_energy;
   return inv_variance * (decide ? decided_energy : fixed_energy);
-}
-
-// ---------------------------------------------------------------------------------------------
-// Point factors.
-
-double VirtualStereoFactor::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
-  const WindowOptions& options = *c.options;
-  const double lambda = options.virtual_stereo_weight / (options.residual_sigma * options.residual_sigma);
-  if (!(lambda > 0)) return 0.0;
-  const double outlier_cost = HuberCost(options.outlier_threshold, options.huber);
-  double energy = 0.0;
-  for (size_t i = 0; i < c.points.size(); ++i) {
-    const WindowPoint& p = *c.points[i];
-    const VirtualStereoImage* v = (*c.keyframes)[c.hosts[i]].virtual_stereo.get();
-    if (v == nullptr) continue;
-    const double idepth = (*c.idepths)[i];
-    double h = 0.0, g = 0.0;
-    for (int j = 0; j < kPatternSize; ++j) {
-      const Vec2 q = p.uv + Vec2(kPattern[j][0], kPattern[j][1]);
-      double r = 0.0, jd = 0.0;
-      const double w = lambda * p.weight[j];
-      if (!EvaluateVirtualStereoResidual(*v, q, idepth * p.idepth_ratio[j], p.host_intensity[j], &r,
-                                         system ? &jd : nullptr)) {
-        energy += w * outlier_cost;  // As a photometric pixel that left its target.
-        continue;
-      }
-      energy += w * HuberCost(r, options.huber);
-      if (!system) continue;
-      jd *= p.idepth_ratio[j];
-      const double wh = w * HuberWeight(r, options.huber);
-      h += wh * jd * jd;
-      g += wh * jd * r;
-    }
-    if (system) system->AddPointOnly(static_cast<int>(i), h, g);
-  }
-  return energy;
-}
-
-double DepthPriors::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
-  const WindowOptions& options = *c.options;
-  if (!(options.depth_prior_weight > 0)) return 0.0;
-  double energy = 0.0;
-  for (size_t i = 0; i < c.points.size(); ++i) {
-    const double prior = c.points[i]->idepth_prior;
-    if (!(prior > 0)) continue;
-    const double sigma = options.depth_prior_sigma * prior;
-    const double w = options.depth_prior_weight / (sigma * sigma);
-    const double r = (*c.idepths)[i] - prior;
-    energy += 0.5 * w * r * r;
-    if (system) system->AddPointPrior(static_cast<int>(i), r, w);
-  }
-  return energy;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Frame factors.
-
-double PoseFactors::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
-  const WindowOptions& options = *c.options;
-  if (!(options.pose_factor_weight > 0) || factors_.empty()) return 0.0;
-  const std::vector<WindowKeyframe>& keyframes = *c.keyframes;
-  const double scale = options.pose_factor_weight;
-  double energy = 0.0;
-  for (const PoseFactor& f : factors_) {
-    int first = -1, second = -1;
-    for (int k = 0; k < static_cast<int>(keyframes.size()); ++k) {
-      if (keyframes[k].id == f.first_id) first = k;
-      if (keyframes[k].id == f.second_id) second = k;
-    }
-    if (first < 0 || second < 0) continue;
-    if (c.only_frame >= 0 && first != c.only_frame && second != c.only_frame) continue;
-    const SE3 relative = keyframes[second].cam_from_world * keyframes[first].cam_from_world.inverse();
-    const Vec6 e = (relative * f.second_from_first.inverse()).Log();
-    const Mat6 lambda = scale * f.information;
-    energy += 0.5 * e.dot(lambda * e);
-    if (!system) continue;
-    // e(relative') ~ e + J_l(e)^-1 d(relative), and d(relative) = M_second d(second) + M_first
-    // d(first) as for the photometric pairs (at the linearization points).
-    const WindowKeyframe& lf = *c.linearize_at[first];
-    const WindowKeyframe& ls = *c.linearize_at[second];
-    Mat8 m_first, m_second;
-    RelativeParameterMaps((ls.cam_from_world * lf.cam_from_world.inverse()).Adjoint(), 0.0, 0.0, &m_first, &m_second);
-    m_first.bottomRows<2>().setZero(), m_second.bottomRows<2>().setZero();
-    const Mat6 j = SE3::LeftJacobian(e).inverse();
-    Mat8 h_rel = Mat8::Zero();
-    Vec8 g_rel = Vec8::Zero();
-    h_rel.topLeftCorner<6, 6>() = j.transpose() * lambda * j;
-    g_rel.head<6>() = j.transpose() * lambda * e;
-    system->AddRelativePairBlock(first, second, m_first, m_second, h_rel, g_rel);
-  }
-  return energy;
-}
-
-void PoseFactors::RemoveKeyframe(int id) {
-  factors_.erase(std::remove_if(factors_.begin(), factors_.end(),
-                                [&](const PoseFactor& f) { return f.first_id == id || f.second_id == id; }),
-                 factors_.end());
-}
-
-void FramePriors::SetGaugeIfNone(const WindowKeyframe& keyframe) {
-  if (gauge_id_ >= 0) return;
-  gauge_id_ = keyframe.id;
-  gauge_at_ = keyframe;
-}
-
-void FramePriors::RemoveKeyframe(int id) {
-  if (id == gauge_id_) gauge_id_ = -1;
-}
-
-double FramePriors::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
-  const WindowOptions& options = *c.options;
-  const std::vector<WindowKeyframe>& keyframes = *c.keyframes;
-  double energy = 0.0;
-  for (int k = 0; k < static_cast<int>(keyframes.size()); ++k) {
-    if (c.only_frame >= 0 && k != c.only_frame) continue;
-    const WindowKeyframe& kf = keyframes[k];
-    if (kf.id == gauge_id_ && options.gauge_weight > 0) {
-      const Vec8 d = KeyframeDelta(kf, gauge_at_);
-      energy += 0.5 * options.gauge_weight * d.squaredNorm();
-      if (system) system->AddFrameDiagonalPrior(k, Vec8::Constant(options.gauge_weight), d);
-    }
-    if (kf.hold_weight > 0) {
-      WindowKeyframe at = kf;
-      at.cam_from_world = kf.hold_pose;
-      const Vec8 d = KeyframeDelta(kf, at);  // Affine part 0: only the pose is held.
-      Vec8 w = Vec8::Zero();
-      w.head<6>().setConstant(kf.hold_weight);
-      energy += 0.5 * kf.hold_weight * d.head<6>().squaredNorm();
-      if (system) system->AddFrameDiagonalPrior(k, w, d);
-    }
-    if (options.affine_prior_weight > 0) {
-      Vec8 w = Vec8::Zero();
-      w(6) = options.affine_prior_weight, w(7) = options.affine_prior_weight * 1e-4;
-      Vec8 d = Vec8::Zero();
-      d(6) = kf.a, d(7) = kf.b;
-      energy += 0.5 * (w(6) * d(6) * d(6) + w(7) * d(7) * d(7));
-      if (system) system->AddFrameDiagonalPrior(k, w, d);
-    }
-  }
-  return energy;
-}
-
-// ---------------------------------------------------------------------------------------------
-// The marginalization prior.
-
-void MarginalizationPrior::AddKeyframe(const WindowKeyframe& keyframe) {
-  at_.push_back(keyframe);
-  const int n = kFrameParams * static_cast<int>(at_.size());
-  MatX h = MatX::Zero(n, n);
-  VecX g = VecX::Zero(n);
-  if (h_.size() > 0) {
-    h.topLeftCorner(h_.rows(), h_.cols()) = h_;
-    g.head(g_.size()) = g_;
-  }
-  h_ = std::move(h), g_ = std::move(g);
-}
-
-bool MarginalizationPrior::Involves(int k) const {
-  if (h_.rows() < kFrameParams * (k + 1)) return false;
-  return h_.block<kFrameParams, kFrameParams>(kFrameParams * k, kFrameParams * k).cwiseAbs().maxCoeff() > 0;
-}
-
-void MarginalizationPrior::Replace(int index, const std::vector<WindowKeyframe>& keyframes, const MatX& h,
-                                   const VecX& g, bool first_estimates) {
-  std::vector<WindowKeyframe> at;
-  VecX centre(h.rows());
-  for (int k = 0; k < static_cast<int>(keyframes.size()); ++k) {
-    if (k == index) continue;
-    at.push_back(first_estimates && Involves(k) ? at_[k] : keyframes[k]);
-    centre.segment<8>(kFrameParams * (static_cast<int>(at.size()) - 1)) = KeyframeDelta(keyframes[k], at.back());
-  }
-  h_ = h;
-  g_ = g - h * centre;
-  at_ = std::move(at);
-}
-
-double MarginalizationPrior::Evaluate(const WindowFactorContext& c, SchurSystem* system) const {
-  if (h_.size() == 0 || h_.isZero(0)) return 0.0;
-  const std::vector<WindowKeyframe>& keyframes = *c.keyframes;
-  const int nk = static_cast<int>(keyframes.size());
-  D3VO_CHECK(nk == num_keyframes(), "marginalization prior over " << num_keyframes() << " keyframes, window " << nk);
-  VecX dx(kFrameParams * nk);
-  for (int k = 0; k < nk; ++k) dx.segment<8>(kFrameParams * k) = KeyframeDelta(keyframes[k], at_[k]);
-  if (system) system->AddFramePrior(h_, g_ + h_ * dx);
-  return g_.dot(dx) + 0.5 * dx.dot(h_ * dx);
 }
 
 }  // namespace d3vo

@@ -1,0 +1,158 @@
+// The VO's options (VoOptions, nested as the config's "vo" object) and their closed choices.
+#pragma once
+
+#include <array>
+#include <string>
+
+#include "common/config.h"
+#include "vo/coarse_tracker.h"
+#include "vo/immature_point.h"
+#include "vo/keyframe_policy.h"
+#include "vo/photometric.h"
+#include "vo/pixel_selector.h"
+#include "vo/predictor.h"
+#include "vo/step_check.h"
+#include "vo/window.h"
+
+namespace d3vo {
+
+// VoOptions' closed choices (each documented at its field; Marginalize in vo/keyframe_policy.h).
+enum class Threading { kSingle, kSplit };
+constexpr std::array<EnumChoice<Threading>, 2> EnumChoices(Threading) {
+  return {{{Threading::kSingle, "single"}, {Threading::kSplit, "split"}}};
+}
+enum class TrackAgainst { kPrediction, kWindow, kBoth };
+constexpr std::array<EnumChoice<TrackAgainst>, 3> EnumChoices(TrackAgainst) {
+  return {{{TrackAgainst::kPrediction, "prediction"}, {TrackAgainst::kWindow, "window"}, {TrackAgainst::kBoth, "both"}}};
+}
+enum class VirtualStereoScale { kLeft, kPredicted };
+constexpr std::array<EnumChoice<VirtualStereoScale>, 2> EnumChoices(VirtualStereoScale) {
+  return {{{VirtualStereoScale::kLeft, "left"}, {VirtualStereoScale::kPredicted, "predicted"}}};
+}
+enum class PoseCalibration { kAuto, kOn, kOff };
+constexpr std::array<EnumChoice<PoseCalibration>, 3> EnumChoices(PoseCalibration) {
+  return {{{PoseCalibration::kAuto, "auto"}, {PoseCalibration::kOn, "on"}, {PoseCalibration::kOff, "off"}}};
+}
+struct VoOptions {
+  int pyramid_levels = 0;         // 0: as many as keep the coarsest level >= 24 pixels high.
+  int points_per_keyframe = 400;  // Points each keyframe adds to the bundle adjustment.
+  // Immature candidates per keyframe, x points_per_keyframe: traced on the frames tracked against
+  // the keyframe; the next keyframe activates points_per_keyframe of those not found outliers.
+  double candidates_factor = 2.0;
+  // Motion hypotheses are tried in turn until one tracks with an RMSE within this x the previous
+  // frame's (as DSO) and the latest first RMSE on a keyframe; 0: all are tried and the best kept.
+  double hypothesis_rmse_ratio = 1.5;
+  // Which keyframe leaves a full window: distance (DSO's rules: a keyframe with under 5% of its
+  // points visible in the newest or a large exposure change, else the highest distance score), or
+  // oldest. Measured with the exact depth on 16 drives (docs/results/2026-12-20-vo.md, VO speed): distance has the
+  // lower ATE on 15 and t_rel on 7 of the 8 roads, the room's ATE about halved, and with a network-like oracle the
+  // lower error too; the frames' steps on the road are noisier (90th percentile of the step error 10-15 mm against 7-13
+  // mm per 1 m frame), the keyframes' optimized poses departing further from the tracked ones. With stereo-matched
+  // depth oldest is better on the road (t_rel 0.26-0.35% against 0.30-0.55%), distance in the room.
+  Marginalize marginalize = Marginalize::kDistance;
+  Threading threading = Threading::kSingle;  // single (deterministic) | split (mapping in its own thread).
+  // split: a frame that becomes a keyframe waits until the mapper has published it as the new
+  // reference (its prediction and points), so the next frame tracks against it. false: DSO's way:
+  // the tracker goes on against the previous reference until the new one is published (no frame
+  // waits for the keyframe's prediction or the backend; no further keyframe is decided meanwhile,
+  // but for a frame that does not track).
+  bool wait_for_keyframe = true;
+  // What the tracker's reference depth is: "prediction" (the predictor's depth of the newest
+  // keyframe's pixels), "window" (DSO's: the window's bundle-adjusted points projected into the
+  // newest keyframe, republished after every optimization) or "both" (the window's points, and the
+  // prediction where none of them lands).
+  TrackAgainst track_against = TrackAgainst::kPrediction;
+  // The scale of the virtual stereo term's right depth: "left" (the right-depth map rescaled per
+  // keyframe to agree with the left one in the median, RightToLeftDepthScale: the term then adds
+  // the right head's shape, not a second, disagreeing scale) or "predicted" (as the network gives
+  // it). Measured: docs/trained_model_terms.md.
+  VirtualStereoScale virtual_stereo_scale = VirtualStereoScale::kLeft;
+  // D3VO's deep pose in the front end: the predictor's relative pose from the previous frame (PoseNet)
+  // is the first motion hypothesis, before constant velocity and no motion (false: DSO's).
+  bool pose_hypothesis = false;
+  // Degenerate tracking: a frame whose image constrains its pose along some direction with a
+  // standard deviation above `degenerate_sigma` metres (TrackResult::weakest_sigma; 0: no check),
+  // or whose tracked motion is implausible against the motion prior, is reported "degenerate" and
+  // takes the prior's pose; then, as after a lost frame, a new keyframe starts from it with new
+  // predicted depth. Implausible: further from every motion prior there is than its limit: from
+  // the predictor's relative pose, more than `max_prediction_sigmas` of its standard deviations
+  // (Mahalanobis, with the prediction's information); from constant velocity, more than
+  // `max_motion_jump` x its motion + `min_motion_jump` metres (rotations counted at the reference
+  // points' median depth). 0: that prior is not consulted. Constant velocity (known from the
+  // third frame) is always among them: a poor pose network alone never marks a frame.
+  double degenerate_sigma = 0.02;
+  // The motion checks are off by default: on a fresh road drive with a trained model a turn's onset
+  // (rotation counted at 15-20 m) looked like a jump, and the recovery from the poor pose network
+  // then cascaded (199 of 500 frames). Suggested when used: 10 standard deviations, 0.5.
+  double max_prediction_sigmas = 0.0;
+  double max_motion_jump = 0.0;
+  double min_motion_jump = 0.05;
+  // A keyframe made from a frame that did not track (lost or degenerate) keeps the motion prior's
+  // pose in the bundle adjustment: held there by a prior of this weight (per squared tangent unit,
+  // as the gauge's), so its photometric terms cannot slide it where its image leaves it free.
+  // 0: such keyframes are optimized like the others.
+  double untracked_hold_weight = 1e10;
+  // Calibrates the predictor's relative-pose information online (PoseErrorCalibration): after
+  // `pose_calibration_min_samples` frames that tracked well, the Dp priors and factors use the
+  // per-axis variance of the prediction's error as the images alone see it (exponentially
+  // weighted over `pose_calibration_window` frames) instead of the predictor's stated information.
+  // "auto": only predictions whose information is nominal (PairPrediction::nominal_information:
+  // the model's PoseNet); "on": every prediction; "off": none.
+  PoseCalibration calibrate_pose_information = PoseCalibration::kAuto;
+  int pose_calibration_window = 100;
+  int pose_calibration_min_samples = 20;
+  int max_queued_frames = 8;      // split: tracking waits while this many frames await mapping.
+  // The photometric residual (sigma, Huber, gradient and uncertainty weights): one value for the
+  // tracker, the window and the epipolar search (ShareModel).
+  PhotometricOptions photometric;
+  StepCheckOptions step_check;    // Tracked frames reported untrusted (FrameStats::trusted).
+  PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
+  TrackerOptions tracker;
+  ImmatureOptions immature;
+  WindowOptions window;
+  KeyframePolicyOptions keyframes;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("pyramid_levels", pyramid_levels);
+    v("points_per_keyframe", points_per_keyframe);
+    v("candidates_factor", candidates_factor);
+    v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
+    v("marginalize", marginalize);
+    v("threading", threading);
+    v("wait_for_keyframe", wait_for_keyframe);
+    v("track_against", track_against);
+    v("pose_hypothesis", pose_hypothesis);
+    v("virtual_stereo_scale", virtual_stereo_scale);
+    v("degenerate_sigma", degenerate_sigma);
+    v("untracked_hold_weight", untracked_hold_weight);
+    v("calibrate_pose_information", calibrate_pose_information);
+    v("pose_calibration_window", pose_calibration_window);
+    v("pose_calibration_min_samples", pose_calibration_min_samples);
+    v("max_prediction_sigmas", max_prediction_sigmas);
+    v("max_motion_jump", max_motion_jump);
+    v("min_motion_jump", min_motion_jump);
+    v("max_queued_frames", max_queued_frames);
+    v("photometric", photometric);
+    v("step_check", step_check);
+    v("selector", selector);
+    v("tracker", tracker);
+    v("immature", immature);
+    v("window", window);
+    v("keyframes", keyframes);
+  }
+  void Check(const std::string& prefix) const;
+};
+
+// Copies `photometric` into the tracker's, the window's and the immature points' options (where
+// their code reads it). VisualOdometry does it to its own copy.
+void ShareModel(VoOptions* options);
+// D3VO's uncertainty weights are on (alpha > 0, in tracking or the window).
+bool UsesUncertainty(const VoOptions& options);
+
+// Throws ConfigError naming the term and its option when a term is on that the predictor cannot
+// feed (virtual stereo without a right depth, uncertainty weights without an uncertainty, pose
+// priors, factors or hypotheses without pair predictions).
+void VerifyTermsHaveInputs(const VoOptions& options, const PredictorCapabilities& predictor);
+
+}  // namespace d3vo
