@@ -90,7 +90,7 @@ void WritePreviews(const LayoutWriter& writer, const std::vector<SyntheticFrame>
     std::ostringstream name;
     name << std::setw(6) << std::setfill('0') << f.index;
     const std::string frame_path = (fs::path(folder) / ("frame_" + name.str() + ".png")).string();
-    if (writer.layout() == "euroc") {
+    if (writer.layout() == DatasetLayout::kEuroc) {
       WriteGrey(frame_path, f.left_grey);  // As the layout stores it.
     } else {
       WriteRgb(frame_path, f.left_rgb);
@@ -142,7 +142,7 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
              {"ground_truth", Relative(writer.GroundTruthFolder(), flags.out)},
              {"preview", "preview"}};
   if (!writer.SplitsFolder().empty()) paths["splits"] = Relative(writer.SplitsFolder(), flags.out);
-  if (writer.layout() == "kitti-odometry") paths["poses"] = "poses";
+  if (writer.layout() == DatasetLayout::kKittiOdometry) paths["poses"] = "poses";
   // Marked before anything is written, so that an interrupted run is recognised and cleaned.
   const Json marker{{"generator", "d3vo synth"},
                     {"state", "rendering; an interrupted render: rerun `d3vo synth` with --force"},
@@ -232,9 +232,9 @@ int RunSynth(const CommonFlags& flags, const SynthFlags& synth) {
       {"generator", "d3vo synth"},
       {"version", D3VO_VERSION},
       {"seed", flags.seed},
-      {"scene", options.scene},
-      {"variant", options.variant},
-      {"layout", writer.layout()},
+      {"scene", EnumName(options.scene)},
+      {"variant", EnumName(options.variant)},
+      {"layout", EnumName(writer.layout())},
       {"frames", n},
       {"fps", options.ResolvedFps()},
       {"image_size", {cam.width(), cam.height()}},

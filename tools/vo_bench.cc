@@ -35,7 +35,7 @@ const Setup& Get(int width, int height) {
   if (s) return *s;
   s = std::make_unique<Setup>();
   SynthOptions o;
-  o.scene = "road";
+  o.scene = SynthScene::kRoad;
   o.frames = 20;
   o.width = width, o.height = height;
   o.phenomena = Phenomena::Preset("none");
@@ -198,7 +198,7 @@ const std::vector<uint8_t>& RoomFramePng() {
   static std::vector<uint8_t> bytes;
   if (!bytes.empty()) return bytes;
   SynthOptions o;
-  o.scene = "room";
+  o.scene = SynthScene::kRoom;
   o.frames = 3;
   o.width = 752, o.height = 480;
   const SyntheticSequence seq(o, 2);

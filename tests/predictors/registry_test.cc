@@ -32,7 +32,7 @@ std::string RenderDrive(const testing::TempDir& dir) {
   options.height = 96;
   options.velodyne = false;
   options.phenomena = Phenomena::Preset("none");
-  options.layout = "kitti-odometry";
+  options.layout = DatasetLayout::kKittiOdometry;
   const SyntheticSequence sequence(options, 2);
   const LayoutWriter writer(sequence, dir.File("data"));
   writer.WriteSequenceFiles();

@@ -77,12 +77,12 @@ WarpStats Warp(const PinholeCamera& camera, const GreyImage& depth, const GreyIm
   return stats;
 }
 
-SynthOptions SmallOptions(const std::string& scene) {
+SynthOptions SmallOptions(SynthScene scene) {
   SynthOptions o;
   o.scene = scene;
   o.frames = 12;
   o.phenomena = Phenomena::Preset("none");
-  if (scene == "road") {
+  if (scene == SynthScene::kRoad) {
     o.width = 320, o.height = 128;
   } else {
     o.width = 240, o.height = 160;
@@ -242,10 +242,10 @@ TEST(Renderer, DepthOfAPlaneIsExact) {
 class SynthSequences : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    SynthOptions road = SmallOptions("road");
+    SynthOptions road = SmallOptions(SynthScene::kRoad);
     road.phenomena.exposure = 1.0;  // The exposure model is part of the exact ground truth.
     road_ = new SyntheticSequence(road, 3);
-    room_ = new SyntheticSequence(SmallOptions("room"), 3);
+    room_ = new SyntheticSequence(SmallOptions(SynthScene::kRoom), 3);
   }
   static void TearDownTestSuite() {
     delete road_;
@@ -444,9 +444,9 @@ void ExpectPosesMatch(const Trajectory& read, const Trajectory& expected, double
 }
 
 TEST(SynthLayouts, SplitEntriesOfAKittiRawRenderGiveItsVelodyneGroundTruth) {
-  SynthOptions o = SmallOptions("road");
+  SynthOptions o = SmallOptions(SynthScene::kRoad);
   o.frames = 4;
-  o.layout = "kitti-raw";
+  o.layout = DatasetLayout::kKittiRaw;
   const SyntheticSequence seq(o, 11);
   TempDir dir;
   const LayoutWriter writer(seq, dir.path());
@@ -484,12 +484,13 @@ TEST(SynthLayouts, SplitEntriesOfAKittiRawRenderGiveItsVelodyneGroundTruth) {
 }
 
 TEST(SynthLayouts, ReadersLoadEveryLayout) {
-  for (const std::string layout : {"kitti-raw", "kitti-odometry", "euroc"}) {
+  for (const DatasetLayout layout_value : {DatasetLayout::kKittiRaw, DatasetLayout::kKittiOdometry, DatasetLayout::kEuroc}) {
+    const std::string layout = EnumName(layout_value);
     SCOPED_TRACE(layout);
-    SynthOptions o = SmallOptions(layout == "euroc" ? "room" : "road");
+    SynthOptions o = SmallOptions(layout == "euroc" ? SynthScene::kRoom : SynthScene::kRoad);
     o.frames = 4;
     o.width = 96, o.height = 64;
-    o.layout = layout;
+    o.layout = layout_value;
     o.phenomena = Phenomena::Preset("mild");
     const SyntheticSequence seq(o, 11);
     TempDir dir;
@@ -542,18 +543,16 @@ TEST(SynthLayouts, ReadersLoadEveryLayout) {
 }
 
 TEST(SynthOptions, BadOptionsAreClearErrors) {
+  EXPECT_THROW_WITH(ResolveOptions<SynthOptions>("", {"scene=\"forest\""}), ConfigError, "road|room");
   SynthOptions o;
-  o.scene = "forest";
-  EXPECT_THROW_WITH(o.Check(""), ConfigError, "scene");
-  o = SynthOptions();
   o.frames = 0;
   EXPECT_THROW_WITH(o.Check(""), ConfigError, "frames");
   o = SynthOptions();
   o.baseline = -0.5;
   EXPECT_THROW_WITH(o.Check(""), ConfigError, "baseline");
   o = SynthOptions();
-  o.scene = "road";
-  o.variant = "difficult";
+  o.scene = SynthScene::kRoad;
+  o.variant = SceneVariant::kDifficult;
   EXPECT_THROW_WITH(o.Check(""), ConfigError, "variant");
   o = SynthOptions();
   o.phenomena.exposure = 2;

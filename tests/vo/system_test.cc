@@ -50,7 +50,7 @@ class CountingObserver : public VoObserver {
   std::atomic<int> frames{0}, keyframes{0}, points_seen{0};
 };
 
-RunResult RunOn(const std::string& scene, int frames, int width, int height, const std::string& phenomena = "none",
+RunResult RunOn(SynthScene scene, int frames, int width, int height, const std::string& phenomena = "none",
                 const std::string& threading = "single", bool wait_for_keyframe = true) {
   SynthOptions o;
   o.scene = scene;
@@ -127,7 +127,7 @@ class IndexCheckingDepth : public Predictor {
 // A short road drive at 320x160 without phenomena.
 SynthOptions ShortRoad(int frames) {
   SynthOptions o;
-  o.scene = "road";
+  o.scene = SynthScene::kRoad;
   o.frames = frames;
   o.width = 320, o.height = 160;
   o.phenomena = Phenomena::Preset("none");
@@ -523,7 +523,7 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
 }
 
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
-  const RunResult r = RunOn("road", 500, 320, 160);
+  const RunResult r = RunOn(SynthScene::kRoad, 500, 320, 160);
   Report("road", r);
   EXPECT_EQ(r.lost, 0);
   EXPECT_LT(r.ate_rmse, 0.005 * r.length);
@@ -532,7 +532,7 @@ TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
 }
 
 TEST(VisualOdometry, RoomOf500FramesMeetsTheAccuracyTarget) {
-  const RunResult r = RunOn("room", 500, 240, 160);
+  const RunResult r = RunOn(SynthScene::kRoom, 500, 240, 160);
   Report("room", r);
   EXPECT_EQ(r.lost, 0);
   EXPECT_LT(r.ate_rmse, 0.005 * r.length);
@@ -540,8 +540,9 @@ TEST(VisualOdometry, RoomOf500FramesMeetsTheAccuracyTarget) {
 
 // With exposure changes, speculars, mirrors, moving objects, noise: the whole sequence is tracked.
 TEST(VisualOdometry, TracksThroughThePhenomena) {
-  for (const std::string scene : {"road", "room"}) {
-    const RunResult r = RunOn(scene, 150, 240, 160, "strong");
+  for (const SynthScene s : {SynthScene::kRoad, SynthScene::kRoom}) {
+    const std::string scene = EnumName(s);
+    const RunResult r = RunOn(s, 150, 240, 160, "strong");
     Report(scene + " (strong phenomena)", r);
     EXPECT_EQ(r.lost, 0) << scene;
     EXPECT_LT(r.ate_rmse, 0.02 * r.length) << scene;
@@ -551,9 +552,9 @@ TEST(VisualOdometry, TracksThroughThePhenomena) {
 // The mapping in a thread of its own: the same accuracy (the tracker waits for each new
 // reference, the optimization overlaps with tracking), every keyframe reaches the observer.
 TEST(VisualOdometry, SplitThreadsTrackAsWell) {
-  const RunResult single = RunOn("room", 150, 240, 160, "none", "single");
-  const RunResult split = RunOn("room", 150, 240, 160, "none", "split");
-  const RunResult no_wait = RunOn("room", 150, 240, 160, "none", "split", false);
+  const RunResult single = RunOn(SynthScene::kRoom, 150, 240, 160, "none", "single");
+  const RunResult split = RunOn(SynthScene::kRoom, 150, 240, 160, "none", "split");
+  const RunResult no_wait = RunOn(SynthScene::kRoom, 150, 240, 160, "none", "split", false);
   Report("room (single thread)", single);
   Report("room (tracking and mapping threads)", split);
   Report("room (tracking and mapping threads, not waiting for keyframes)", no_wait);
@@ -614,7 +615,7 @@ TEST(VisualOdometry, MappingErrorsReachTheCallerInBothModes) {
   for (const std::string threading : {"single", "split"}) {
     SCOPED_TRACE(threading);
     SynthOptions o;
-    o.scene = "room";
+    o.scene = SynthScene::kRoom;
     o.frames = 40;
     o.width = 240, o.height = 160;
     o.phenomena = Phenomena::Preset("none");

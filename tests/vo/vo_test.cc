@@ -153,14 +153,14 @@ struct RenderedPair {
   std::vector<PinholeCamera> cameras;
 };
 
-RenderedPair Render(const std::string& scene, size_t ref, size_t cur, int levels) {
+RenderedPair Render(SynthScene scene, size_t ref, size_t cur, int levels) {
   SynthOptions o;
   o.scene = scene;
   o.frames = static_cast<int>(cur) + 1;
   o.phenomena = Phenomena::Preset("none");
   o.phenomena.exposure = 1.0;
-  o.width = scene == "road" ? 512 : 320;
-  o.height = scene == "road" ? 256 : 240;
+  o.width = scene == SynthScene::kRoad ? 512 : 320;
+  o.height = scene == SynthScene::kRoad ? 256 : 240;
   RenderedPair p;
   p.seq = std::make_unique<SyntheticSequence>(o, 7);
   p.cameras = CameraPyramid(p.seq->rig().left(), levels);
@@ -206,7 +206,7 @@ TEST(Frame, LevelsHoldTheImageAndComputeGradientsValues) {
 }
 
 TEST(PixelSelector, ReachesTheTargetAndSpreadsOverTheImage) {
-  const RenderedPair p = Render("road", 0, 1, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 0, 1, 4);
   PixelSelectorOptions o;
   o.target_points = 2000;
   const std::vector<SelectedPixel> picks = SelectPixels(*p.ref, o);
@@ -241,9 +241,10 @@ TEST(PixelSelector, ReachesTheTargetAndSpreadsOverTheImage) {
   EXPECT_NEAR(static_cast<double>(SelectPixels(*p.ref, o).size()), 500.0, 125.0);
 }
 
-void ExpectTracks(const std::string& scene, size_t ref, size_t cur, double max_translation_error,
+void ExpectTracks(SynthScene s, size_t ref, size_t cur, double max_translation_error,
                   double max_rotation_error_deg) {
-  const RenderedPair p = Render(scene, ref, cur, 4);
+  const std::string scene = EnumName(s);
+  const RenderedPair p = Render(s, ref, cur, 4);
   CoarseTracker tracker(TrackerOptions{});
   tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
   const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
@@ -274,7 +275,7 @@ void ExpectTracks(const std::string& scene, size_t ref, size_t cur, double max_t
 // matrix, at a pose off the optimum (Huber and outlier residuals among them), with a point at the
 // image edge so that the residual count is not a multiple of four.
 TEST(CoarseTracker, NormalEquationsMatchADoubleSum) {
-  const RenderedPair p = Render("road", 10, 11, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 10, 11, 4);
   // Points of the image's middle (the last group of four, the right-most point's, lands inside the
   // next image), and one whose pattern has a pixel left of the image: 7 entries, so that the count
   // is not a multiple of four.
@@ -345,7 +346,7 @@ TEST(CoarseTracker, NormalEquationsMatchADoubleSum) {
 // at the coarsest level there are no more residuals than pixels, where 8 per point would count
 // each pixel several times; the finest level keeps every point's pattern.
 TEST(CoarseTracker, CoarseLevelsSampleEachCoveredPixelOnce) {
-  const RenderedPair p = Render("road", 10, 11, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 10, 11, 4);
   const std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
   const int coarsest = p.ref->num_levels() - 1;
   const int pixels = p.ref->level(coarsest).width() * p.ref->level(coarsest).height();
@@ -369,7 +370,7 @@ TEST(CoarseTracker, CoarseLevelsSampleEachCoveredPixelOnce) {
 // finest (unmerged, the counts are exactly in that ratio but for pixels that fall off the image);
 // the finest level keeps the whole pattern whatever it says.
 TEST(CoarseTracker, CoarseLevelsSampleTheConfiguredPartOfThePattern) {
-  const RenderedPair p = Render("road", 10, 11, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 10, 11, 4);
   const std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
   std::map<int, std::vector<int>> counts;  // Pixels per point -> residuals per level.
   for (const int n : {8, 5, 1}) {
@@ -405,7 +406,7 @@ TEST(CoarseTracker, CoarseLevelsSampleTheConfiguredPartOfThePattern) {
 // finds a road motion of 2.7 m and a room motion of 13 cm, as 8 pixels do. (With the centre alone
 // at level 2 and above, measured: the basin ends below 2.7 m on the road and at 11 cm in the room.)
 TEST(CoarseTracker, TheDefaultCoarsePatternKeepsTheConvergenceBasin) {
-  for (const auto& [scene, cur] : {std::pair<std::string, size_t>{"road", 13}, {"room", 18}}) {
+  for (const auto& [scene, cur] : {std::pair<SynthScene, size_t>{SynthScene::kRoad, 13}, {SynthScene::kRoom, 18}}) {
     const RenderedPair p = Render(scene, 10, cur, 4);
     const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
     for (const std::vector<int>& pattern : {std::vector<int>{8}, TrackerOptions().coarse_pattern_pixels}) {
@@ -414,15 +415,15 @@ TEST(CoarseTracker, TheDefaultCoarsePatternKeepsTheConvergenceBasin) {
       CoarseTracker tracker(o);
       tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
       const TrackResult r = tracker.Track(*p.cur, {SE3()});
-      ASSERT_EQ(r.status, TrackResult::Status::kOk) << scene << ": " << r.reason;
+      ASSERT_EQ(r.status, TrackResult::Status::kOk) << EnumName(scene) << ": " << r.reason;
       EXPECT_LT((r.cur_from_ref * truth.inverse()).translation().norm(), 0.05 * truth.translation().norm())
-          << scene << ", " << pattern.front() << " pixels, moved " << truth.translation().norm() << " m";
+          << EnumName(scene) << ", " << pattern.front() << " pixels, moved " << truth.translation().norm() << " m";
     }
   }
 }
 
-TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks("road", 10, 11, 0.01, 0.05); }
-TEST(CoarseTracker, RecoversRoomMotionFromRest) { ExpectTracks("room", 10, 12, 0.005, 0.1); }
+TEST(CoarseTracker, RecoversRoadMotionFromRest) { ExpectTracks(SynthScene::kRoad, 10, 11, 0.01, 0.05); }
+TEST(CoarseTracker, RecoversRoomMotionFromRest) { ExpectTracks(SynthScene::kRoom, 10, 12, 0.005, 0.1); }
 
 // How far (metres) tracking from rest lands from p's true motion with these points and options.
 double TrackingErrorFromRest(const RenderedPair& p, const std::vector<TrackPoint>& points, const TrackerOptions& o) {
@@ -438,7 +439,7 @@ double TrackingErrorFromRest(const RenderedPair& p, const std::vector<TrackPoint
 // robust weights to reject) but a large Sigma (as a network's uncertainty marks its mistakes) pull
 // the pose off; weighted by alpha^2 / (alpha^2 + Sigma^2) they barely matter.
 TEST(CoarseTracker, UncertaintyWeightsDiscountPointsWithWrongDepth) {
-  const RenderedPair p = Render("road", 10, 12, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 10, 12, 4);
   std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
   for (size_t i = 0; i < points.size(); ++i) {
     const bool wrong = i % 3 == 0;
@@ -461,7 +462,7 @@ TEST(CoarseTracker, UncertaintyWeightsDiscountPointsWithWrongDepth) {
 // pose off when the uncertainty weight replaces the gradient weight; multiplied by it they matter
 // little (a network's depth is least reliable on edges, which its uncertainty does not always say).
 TEST(CoarseTracker, UncertaintyWeightKeepsTheGradientWeight) {
-  const RenderedPair p = Render("road", 10, 12, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 10, 12, 4);
   std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
   std::vector<double> gradient;
   for (TrackPoint& tp : points) {
@@ -491,7 +492,7 @@ TEST(CoarseTracker, UncertaintyWeightKeepsTheGradientWeight) {
 }
 
 TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
-  const RenderedPair p = Render("road", 20, 22, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 20, 22, 4);
   CoarseTracker tracker(TrackerOptions{});
   tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
   const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
@@ -592,7 +593,7 @@ TEST(CoarseTracker, TheComposedPosePriorPropagatesTheCovariance) {
 // The prior pulls the estimate towards its mean as its weight grows, weight 0 changes nothing, and
 // the reported information is the image's plus the prior's.
 TEST(CoarseTracker, APosePriorPullsTowardsItsMeanByItsWeight) {
-  const RenderedPair p = Render("road", 10, 11, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 10, 11, 4);
   const std::vector<TrackPoint> points = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
   const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
   TrackPrior prior;
@@ -631,7 +632,7 @@ TEST(CoarseTracker, APosePriorPullsTowardsItsMeanByItsWeight) {
 // points of one small patch only. The patch's fit can be good (low RMSE, every residual an inlier)
 // while the pose is barely constrained; weakest_sigma says so.
 TEST(CoarseTracker, TheWeakestDirectionTellsADegenerateView) {
-  const RenderedPair p = Render("room", 10, 11, 4);
+  const RenderedPair p = Render(SynthScene::kRoom, 10, 11, 4);
   const std::vector<TrackPoint> all = PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000);
   Vec2 centre = Vec2::Zero();
   for (const TrackPoint& t : all) centre += t.uv / static_cast<double>(all.size());
@@ -661,7 +662,7 @@ TEST(CoarseTracker, TheWeakestDirectionTellsADegenerateView) {
 }
 
 TEST(CoarseTracker, ReportsLossOnAnUnrelatedImage) {
-  const RenderedPair p = Render("road", 0, 1, 4);
+  const RenderedPair p = Render(SynthScene::kRoad, 0, 1, 4);
   CoarseTracker tracker(TrackerOptions{});
   tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
   GreyImage noise(p.cameras[0].width(), p.cameras[0].height());

@@ -25,7 +25,7 @@ struct Keyframes {
 
 Keyframes RenderKeyframes(const std::vector<size_t>& indices) {
   SynthOptions o;
-  o.scene = "room";
+  o.scene = SynthScene::kRoom;
   o.frames = static_cast<int>(indices.back()) + 1;
   o.width = 320, o.height = 240;
   o.phenomena = Phenomena::Preset("none");
@@ -405,7 +405,7 @@ namespace {
 // right depth 5% too far gives 1 / 1.05; maps of other sizes are refused.
 TEST(VirtualStereo, RightToLeftDepthScaleMeasuresHowTheTwoMapsDisagree) {
   SynthOptions o;
-  o.scene = "room";
+  o.scene = SynthScene::kRoom;
   o.frames = 1;
   o.width = 320, o.height = 240;
   o.phenomena = Phenomena::Preset("none");
@@ -424,7 +424,7 @@ TEST(VirtualStereo, RightToLeftDepthScaleMeasuresHowTheTwoMapsDisagree) {
 // virtual stereo residuals vanish at the true depth (the term's geometry and signs).
 TEST(VirtualStereo, VirtualRightImageFromTheTrueRightDepthIsTheRightImage) {
   SynthOptions o;
-  o.scene = "room";
+  o.scene = SynthScene::kRoom;
   o.frames = 1;
   o.width = 320, o.height = 240;
   o.phenomena = Phenomena::Preset("none");

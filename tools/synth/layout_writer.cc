@@ -79,11 +79,11 @@ LayoutWriter::LayoutWriter(const SyntheticSequence& sequence, const std::string&
 
 std::string LayoutWriter::DatasetFolder() const {
   const SynthOptions& o = sequence_.options();
-  if (layout_ == "kitti-raw") {
+  if (layout_ == DatasetLayout::kKittiRaw) {
     return (fs::path(root_) / o.date / (o.date + "_drive_" + Padded(static_cast<size_t>(o.drive), 4) + "_sync"))
         .string();
   }
-  if (layout_ == "kitti-odometry") return (fs::path(root_) / "sequences" / o.sequence).string();
+  if (layout_ == DatasetLayout::kKittiOdometry) return (fs::path(root_) / "sequences" / o.sequence).string();
   return (fs::path(root_) / "mav0").string();
 }
 
@@ -92,26 +92,26 @@ std::string LayoutWriter::GroundTruthFolder() const {
 }
 
 std::string LayoutWriter::SplitsFolder() const {
-  return layout_ == "kitti-raw" ? (fs::path(root_) / "splits" / "synth").string() : std::string();
+  return layout_ == DatasetLayout::kKittiRaw ? (fs::path(root_) / "splits" / "synth").string() : std::string();
 }
 
 double LayoutWriter::Timestamp(size_t frame) const {
-  if (layout_ == "kitti-raw") {
+  if (layout_ == DatasetLayout::kKittiRaw) {
     const std::string& d = sequence_.options().date;
     const std::string text = d.substr(0, 4) + "-" + d.substr(5, 2) + "-" + d.substr(8, 2) + " 12:00:00.000000000";
     return ParseKittiDateTime(text, "synth", 0) + sequence_.Time(frame);
   }
-  if (layout_ == "kitti-odometry") return sequence_.Time(frame);
+  if (layout_ == DatasetLayout::kKittiOdometry) return sequence_.Time(frame);
   return static_cast<double>(FrameNs(sequence_, frame)) * 1e-9;
 }
 
 std::string LayoutWriter::ImagePath(size_t frame, Side side) const {
   const fs::path folder(DatasetFolder());
   const bool left = side == Side::kLeft;
-  if (layout_ == "kitti-raw") {
+  if (layout_ == DatasetLayout::kKittiRaw) {
     return (folder / (left ? "image_02" : "image_03") / "data" / (Padded(frame, 10) + ".png")).string();
   }
-  if (layout_ == "kitti-odometry")
+  if (layout_ == DatasetLayout::kKittiOdometry)
     return (folder / (left ? "image_2" : "image_3") / (Padded(frame, 6) + ".png")).string();
   return (folder / (left ? "cam0" : "cam1") / "data" / (std::to_string(FrameNs(sequence_, frame)) + ".png")).string();
 }
@@ -130,9 +130,9 @@ void LayoutWriter::WriteSequenceFiles() const {
   std::vector<FrameExposure> exposures;
   for (size_t i = 0; i < sequence_.NumFrames(); ++i) exposures.push_back(sequence_.Exposure(i));
   SyntheticGroundTruth::WritePosesAndExposures(GroundTruthFolder(), LeftPoses(), exposures);
-  if (layout_ == "kitti-raw") WriteKittiRawFiles();
-  if (layout_ == "kitti-odometry") WriteKittiOdometryFiles();
-  if (layout_ == "euroc") WriteEurocFiles();
+  if (layout_ == DatasetLayout::kKittiRaw) WriteKittiRawFiles();
+  if (layout_ == DatasetLayout::kKittiOdometry) WriteKittiOdometryFiles();
+  if (layout_ == DatasetLayout::kEuroc) WriteEurocFiles();
 }
 
 void LayoutWriter::WriteKittiRawFiles() const {
@@ -290,7 +290,7 @@ void LayoutWriter::WriteFrame(const SyntheticFrame& frame) const {
   const int level = sequence_.options().png_compression;
   for (const Side side : {Side::kLeft, Side::kRight}) {
     const bool left = side == Side::kLeft;
-    if (layout_ == "euroc") {
+    if (layout_ == DatasetLayout::kEuroc) {
       WriteGrey(ImagePath(frame.index, side), left ? frame.left_grey : frame.right_grey, false, level);
     } else {
       WriteRgb(ImagePath(frame.index, side), left ? frame.left_rgb : frame.right_rgb, level);
@@ -300,7 +300,7 @@ void LayoutWriter::WriteFrame(const SyntheticFrame& frame) const {
     const GreyImage& flags = left ? frame.left_flags : frame.right_flags;
     if (!flags.empty()) SyntheticGroundTruth::WriteFlags(GroundTruthFolder(), frame.index, side, flags, level);
   }
-  if (layout_ == "kitti-raw" && sequence_.options().velodyne) {
+  if (layout_ == DatasetLayout::kKittiRaw && sequence_.options().velodyne) {
     const fs::path path = fs::path(DatasetFolder()) / "velodyne_points" / "data" / (Padded(frame.index, 10) + ".bin");
     WriteVelodyneScan(path.string(), Scan(frame.index));
   }

@@ -16,7 +16,7 @@ class LayoutWriter {
   // `root` is the output folder (created by the caller).
   LayoutWriter(const SyntheticSequence& sequence, const std::string& root);
 
-  const std::string& layout() const { return layout_; }
+  DatasetLayout layout() const { return layout_; }
   // The folder that OpenDataset() opens (the drive, sequence or mav0 folder).
   std::string DatasetFolder() const;
   std::string GroundTruthFolder() const;
@@ -45,7 +45,7 @@ class LayoutWriter {
 
   const SyntheticSequence& sequence_;
   std::string root_;
-  std::string layout_;
+  DatasetLayout layout_;
   KittiRawCalibration calibration_;  // The rig as KITTI's files describe it (also used for odometry).
   SE3 body_from_cam0_;               // EuRoC: T_BS of cam0.
 };

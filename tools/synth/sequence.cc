@@ -11,7 +11,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-bool IsRoad(const SynthOptions& o) { return o.scene == "road"; }
+bool IsRoad(const SynthOptions& o) { return o.scene == SynthScene::kRoad; }
 
 // Box-filters an image rendered at `factor` times the size down to the target size.
 RgbImage BoxDownsample(const RgbImage& big, int factor) {
@@ -87,13 +87,8 @@ void BlurInPlace(RgbImage* image, double sigma) {
 }  // namespace
 
 void SynthOptions::Check(const std::string& prefix) const {
-  CheckOneOf(prefix, "scene", scene, {"road", "room"});
-  if (scene == "road") {
-    CheckOneOf(prefix, "variant", variant, {"default"});
-  } else {
-    CheckOneOf(prefix, "variant", variant, {"default", "difficult"});
-  }
-  CheckOneOf(prefix, "layout", layout, {"auto", "kitti-raw", "kitti-odometry", "euroc"});
+  CheckOption(scene == SynthScene::kRoom || variant == SceneVariant::kDefault, prefix, "variant", EnumName(variant),
+              "default for the road (difficult is the room's)");
   CheckRange(prefix, "frames", frames, 1, 1000000);
   CheckOption(width == 0 || (width >= 32 && width <= 8192), prefix, "width", Json(width).dump(),
               "0 (scene default) or in [32, 8192]");
@@ -122,9 +117,9 @@ void SynthOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "png_compression", png_compression, 0, 9);
 }
 
-std::string SynthOptions::ResolvedLayout() const {
-  if (layout != "auto") return layout;
-  return IsRoad(*this) ? "kitti-raw" : "euroc";
+DatasetLayout SynthOptions::ResolvedLayout() const {
+  if (layout != DatasetLayout::kAuto) return layout;
+  return IsRoad(*this) ? DatasetLayout::kKittiRaw : DatasetLayout::kEuroc;
 }
 int SynthOptions::ResolvedWidth() const { return width > 0 ? width : (IsRoad(*this) ? 640 : 752); }
 int SynthOptions::ResolvedHeight() const { return height > 0 ? height : (IsRoad(*this) ? 192 : 480); }

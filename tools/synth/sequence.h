@@ -22,9 +22,9 @@
 namespace d3vo {
 
 struct SynthOptions {
-  std::string scene = "road";       // road (KITTI-like) | room (EuRoC-like).
-  std::string variant = "default";  // room: default | difficult.
-  std::string layout = "auto";      // auto (road: kitti-raw, room: euroc) | kitti-raw | kitti-odometry | euroc.
+  SynthScene scene = SynthScene::kRoad;            // road (KITTI-like) | room (EuRoC-like).
+  SceneVariant variant = SceneVariant::kDefault;   // room: default | difficult.
+  DatasetLayout layout = DatasetLayout::kAuto;     // auto: road kitti-raw, room euroc.
   int frames = 200;                 // Number of stereo frames.
   int width = 0, height = 0;        // Image size; 0: the scene's default (road 640x192, room 752x480).
   double fps = 0;                   // Frame rate; 0: road 10 Hz, room 20 Hz.
@@ -72,7 +72,7 @@ struct SynthOptions {
   void Check(const std::string& prefix) const;
 
   // The option with scene defaults filled in.
-  std::string ResolvedLayout() const;
+  DatasetLayout ResolvedLayout() const;
   int ResolvedWidth() const;
   int ResolvedHeight() const;
   double ResolvedFps() const;

@@ -14,7 +14,7 @@
 namespace d3vo {
 namespace {
 
-SynthOptions Options(const std::string& scene, const std::string& phenomena, int width, int height) {
+SynthOptions Options(SynthScene scene, const std::string& phenomena, int width, int height) {
   SynthOptions o;
   o.scene = scene;
   o.frames = 2000;
@@ -24,15 +24,15 @@ SynthOptions Options(const std::string& scene, const std::string& phenomena, int
 }
 
 // One sequence per configuration, built once (texture synthesis is not what is timed).
-const SyntheticSequence& Sequence(const std::string& scene, const std::string& phenomena, int width, int height) {
+const SyntheticSequence& Sequence(SynthScene scene, const std::string& phenomena, int width, int height) {
   static std::map<std::string, std::unique_ptr<SyntheticSequence>> cache;
-  const std::string key = scene + phenomena + std::to_string(width) + "x" + std::to_string(height);
+  const std::string key = EnumName(scene) + phenomena + std::to_string(width) + "x" + std::to_string(height);
   auto& seq = cache[key];
   if (!seq) seq = std::make_unique<SyntheticSequence>(Options(scene, phenomena, width, height), 1);
   return *seq;
 }
 
-void RenderFrames(benchmark::State& state, const std::string& scene, const std::string& phenomena, int width,
+void RenderFrames(benchmark::State& state, SynthScene scene, const std::string& phenomena, int width,
                   int height) {
   const SyntheticSequence& seq = Sequence(scene, phenomena, width, height);
   size_t frame = 0;
@@ -43,11 +43,11 @@ void RenderFrames(benchmark::State& state, const std::string& scene, const std::
   state.SetItemsProcessed(state.iterations());  // items/s = stereo frames per second.
 }
 
-void BM_RoadClean512x256(benchmark::State& s) { RenderFrames(s, "road", "none", 512, 256); }
-void BM_RoadMild512x256(benchmark::State& s) { RenderFrames(s, "road", "mild", 512, 256); }
-void BM_RoadClean640x192(benchmark::State& s) { RenderFrames(s, "road", "none", 640, 192); }
-void BM_RoomClean752x480(benchmark::State& s) { RenderFrames(s, "room", "none", 752, 480); }
-void BM_RoomMild752x480(benchmark::State& s) { RenderFrames(s, "room", "mild", 752, 480); }
+void BM_RoadClean512x256(benchmark::State& s) { RenderFrames(s, SynthScene::kRoad, "none", 512, 256); }
+void BM_RoadMild512x256(benchmark::State& s) { RenderFrames(s, SynthScene::kRoad, "mild", 512, 256); }
+void BM_RoadClean640x192(benchmark::State& s) { RenderFrames(s, SynthScene::kRoad, "none", 640, 192); }
+void BM_RoomClean752x480(benchmark::State& s) { RenderFrames(s, SynthScene::kRoom, "none", 752, 480); }
+void BM_RoomMild752x480(benchmark::State& s) { RenderFrames(s, SynthScene::kRoom, "mild", 752, 480); }
 BENCHMARK(BM_RoadClean512x256)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 BENCHMARK(BM_RoadMild512x256)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 BENCHMARK(BM_RoadClean640x192)->Unit(benchmark::kMillisecond)->MinTime(3.0);
@@ -55,7 +55,7 @@ BENCHMARK(BM_RoomClean752x480)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 BENCHMARK(BM_RoomMild752x480)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 
 void BM_VelodyneScan(benchmark::State& state) {
-  const SyntheticSequence& seq = Sequence("road", "none", 512, 256);
+  const SyntheticSequence& seq = Sequence(SynthScene::kRoad, "none", 512, 256);
   const std::string folder = (std::filesystem::temp_directory_path() / "d3vo_synth_bench").string();
   const LayoutWriter writer(seq, folder);
   size_t frame = 0;
@@ -69,7 +69,7 @@ BENCHMARK(BM_VelodyneScan)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 
 // Encoding and writing one frame's files (two PNG images, PFM + PNG depth of both cameras).
 void BM_WriteFrameKittiRaw512x256(benchmark::State& state) {
-  SynthOptions o = Options("road", "none", 512, 256);
+  SynthOptions o = Options(SynthScene::kRoad, "none", 512, 256);
   o.velodyne = false;  // Scans are timed on their own above.
   const SyntheticSequence seq(o, 1);
   const std::string folder = (std::filesystem::temp_directory_path() / "d3vo_synth_bench").string();

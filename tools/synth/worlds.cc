@@ -552,7 +552,7 @@ World BuildRoom(const WorldSpec& spec) {
   Scene& scene = world.scene;
   Rng rng(Hash(spec.seed, 0x800A));
   const Phenomena& ph = spec.phenomena;
-  const bool difficult = spec.variant == "difficult";
+  const bool difficult = spec.variant == SceneVariant::kDifficult;
   const double hx = 5.0, hy = 4.0, hz = 3.5;  // Half length, half width, height.
   scene.has_sky = false;
   scene.light_direction = Vec3(0.25, 0.35, 0.9).normalized();
@@ -743,16 +743,12 @@ Phenomena Phenomena::Preset(const std::string& name) {
 
 World BuildWorld(const WorldSpec& spec) {
   spec.phenomena.Check("phenomena");
-  if (spec.scene == "road") {
-    D3VO_CHECK_AS(ConfigError, spec.variant == "default", "scene road has no variant '" << spec.variant << "'");
+  if (spec.scene == SynthScene::kRoad) {
+    D3VO_CHECK_AS(ConfigError, spec.variant == SceneVariant::kDefault,
+                  "scene road has no variant '" << EnumName(spec.variant) << "'");
     return BuildRoad(spec);
   }
-  if (spec.scene == "room") {
-    D3VO_CHECK_AS(ConfigError, spec.variant == "default" || spec.variant == "difficult",
-                  "scene room variant '" << spec.variant << "' must be default|difficult");
-    return BuildRoom(spec);
-  }
-  D3VO_THROW(ConfigError, "unknown scene '" << spec.scene << "': expected road|room");
+  return BuildRoom(spec);
 }
 
 }  // namespace d3vo

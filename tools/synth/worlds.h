@@ -2,6 +2,7 @@
 // and `room` (EuRoC-like indoor hall flown by a drone), each with its camera trajectory.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -39,9 +40,19 @@ struct Phenomena {
   bool AnyViewDependent() const { return specular > 0 || mirrors > 0; }
 };
 
+// The renderer's scenes and the room's variants.
+enum class SynthScene { kRoad, kRoom };  // road (KITTI-like) | room (EuRoC-like)
+constexpr std::array<EnumChoice<SynthScene>, 2> EnumChoices(SynthScene) {
+  return {{{SynthScene::kRoad, "road"}, {SynthScene::kRoom, "room"}}};
+}
+enum class SceneVariant { kDefault, kDifficult };  // difficult: the room only
+constexpr std::array<EnumChoice<SceneVariant>, 2> EnumChoices(SceneVariant) {
+  return {{{SceneVariant::kDefault, "default"}, {SceneVariant::kDifficult, "difficult"}}};
+}
+
 struct WorldSpec {
-  std::string scene = "road";                // road | room
-  std::string variant = "default";           // room: default | difficult
+  SynthScene scene = SynthScene::kRoad;
+  SceneVariant variant = SceneVariant::kDefault;
   double duration = 10.0;                    // Seconds of trajectory needed.
   double speed_min = 5.0, speed_max = 15.0;  // Road: vehicle speed range, m/s.
   uint64_t seed = 1;
@@ -55,7 +66,7 @@ struct World {
   std::string summary;  // One line for the log.
 };
 
-// Throws ConfigError for an unknown scene or variant.
+// Throws ConfigError for a variant the scene does not have.
 World BuildWorld(const WorldSpec& spec);
 
 }  // namespace d3vo
