@@ -13,10 +13,6 @@
 namespace d3vo {
 namespace {
 
-double Milliseconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
-}
-
 FrameStatus StatusOf(TrackResult::Status s) {
   return s == TrackResult::Status::kOk     ? FrameStatus::kOk
          : s == TrackResult::Status::kLost ? FrameStatus::kLost

@@ -13,14 +13,6 @@
 #include "vo/virtual_stereo.h"
 
 namespace d3vo {
-namespace {
-
-double Milliseconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
-}
-
-}  // namespace
-
 Mapper::Mapper(const VoOptions& options, Predictor* predictor, const std::vector<VoObserver*>* observers,
                bool threaded)
     : options_(options), predictor_(predictor), observers_(observers), window_(options.window) {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <chrono>
 #include <cstddef>
 #include <string>
 #include <vector>
@@ -23,6 +24,11 @@ constexpr std::array<EnumChoice<FrameStatus>, 5> EnumChoices(FrameStatus) {
            {FrameStatus::kDiverged, "diverged"},
            {FrameStatus::kDegenerate, "degenerate"},
            {FrameStatus::kFirst, "first"}}};
+}
+
+// b - a in milliseconds (the stats' ms_ fields).
+inline double Milliseconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
 struct FrameStats {
