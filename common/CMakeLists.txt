@@ -1,6 +1,7 @@
 add_library(d3vo_common
   alignment.cc
   camera.cc
+  colour_maps.cc
   config.cc
   dataset.cc
   depth_metrics.cc

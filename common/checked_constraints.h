@@ -7,7 +7,7 @@
 
 namespace d3vo {
 
-// Key path ("vo.window.huber") -> what CheckOption / CheckRange / CheckOneOf require of it ("in
+// Key path ("vo.photometric.huber") -> what CheckOption / CheckRange / CheckOneOf require of it ("in
 // [0, 10]", "one of a|b"; several joined by "; "), for every check that ran in this thread so far.
 const std::map<std::string, std::string>& CheckedConstraints();
 

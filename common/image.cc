@@ -1,6 +1,8 @@
 #include "common/image.h"
 
 #include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 namespace d3vo {
 
@@ -104,6 +106,15 @@ RgbImage GreyToRgb(const GreyImage& grey, float scale) {
     for (int x = 0; x < grey.width(); ++x) dst[3 * x] = dst[3 * x + 1] = dst[3 * x + 2] = scale * src[x];
   }
   return rgb;
+}
+
+RgbImage ResizeRgb(const RgbImage& image, int width, int height) {
+  if (image.width() == width && image.height() == height) return image;
+  cv::Mat src(image.height(), image.width(), CV_32FC3, const_cast<float*>(image.data()));
+  RgbImage out(width, height);
+  cv::Mat dst(height, width, CV_32FC3, out.data());
+  cv::resize(src, dst, dst.size(), 0, 0, width < image.width() ? cv::INTER_AREA : cv::INTER_LINEAR);
+  return out;
 }
 
 }  // namespace d3vo

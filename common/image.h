@@ -67,4 +67,8 @@ GreyImage RgbToGrey(const RgbImage& rgb, float scale = 1.0f);
 // Copies the grey channel to R, G and B, scaled by `scale`.
 RgbImage GreyToRgb(const GreyImage& grey, float scale = 1.0f);
 
+// `image` at width x height: area averaging when it shrinks (by width), bilinear when it grows. How
+// the networks' inputs are made, in training (train/train_data.cc) and at inference alike.
+RgbImage ResizeRgb(const RgbImage& image, int width, int height);
+
 }  // namespace d3vo

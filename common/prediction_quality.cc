@@ -142,10 +142,11 @@ Json UncertaintyCalibration::ToJson() const {
   return out;
 }
 
-std::string UncertaintyCalibration::Table() const {
+std::string UncertaintyCalibration::Table(const Json& record) {
   std::ostringstream out;
   out << std::fixed;
-  for (const Json& b : all_.ToJson()) {
+  const long pixels = record["pixels"].get<long>();
+  for (const Json& b : record["bins"]) {
     out << "    sigma " << std::setprecision(4) << b["sigma_from"].get<double>() << "-";
     if (b["sigma_to"].is_string()) {
       out << "inf   ";
@@ -153,7 +154,7 @@ std::string UncertaintyCalibration::Table() const {
       out << b["sigma_to"].get<double>();
     }
     out << ": abs_rel " << b["abs_rel"].get<double>() << "  (" << std::setprecision(1)
-        << 100.0 * b["pixels"].get<double>() / std::max<long>(pixels(), 1) << "% of the pixels)\n";
+        << 100.0 * b["pixels"].get<double>() / std::max<long>(pixels, 1) << "% of the pixels)\n";
   }
   return out.str();
 }

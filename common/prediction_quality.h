@@ -38,8 +38,8 @@ class UncertaintyCalibration {
   // {"bins": [...], "rank_correlation", "by_depth_range": [...], "by_surface": [...]}; each bin:
   // sigma range, pixels, mean sigma, abs_rel, mean |log error|.
   Json ToJson() const;
-  // A few lines for a terminal: the overall bins.
-  std::string Table() const;
+  // A few lines for a terminal: the overall bins of a record ToJson wrote.
+  static std::string Table(const Json& record);
 
  private:
   struct Bins {

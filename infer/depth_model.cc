@@ -9,11 +9,11 @@
 #include <cmath>
 
 #include "common/error.h"
-#include "train/model_file.h"
-#include "train/networks.h"
-#include "train/onednn_depth.h"
-#include "train/torch_runtime.h"
-#include "train/train_data.h"
+#include "infer/model_file.h"
+#include "infer/networks.h"
+#include "infer/onednn_depth.h"
+#include "infer/torch_runtime.h"
+
 
 namespace d3vo {
 
@@ -108,7 +108,7 @@ std::vector<DepthMaps> DepthModel::Predict(const std::vector<const RgbImage*>& i
   for (const RgbImage* image : images) {
     D3VO_CHECK_AS(DataError, image != nullptr && image->width() > 0 && image->height() > 0,
                   "DepthModel::Predict: an empty image");
-    resized.push_back(ResizeToNetwork(*image, s.width, s.height));
+    resized.push_back(ResizeRgb(*image, s.width, s.height));
     inputs.push_back(&resized.back());
   }
   at::NoGradGuard no_grad;
@@ -145,8 +145,8 @@ std::vector<DepthMaps> DepthModel::Predict(const std::vector<const RgbImage*>& i
 PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& second, double translation_sigma,
                                        double rotation_sigma) const {
   State& s = *state_;  // The modules are not const-callable; inference changes nothing.
-  const RgbImage a = ResizeToNetwork(first, s.width, s.height);
-  const RgbImage b = ResizeToNetwork(second, s.width, s.height);
+  const RgbImage a = ResizeRgb(first, s.width, s.height);
+  const RgbImage b = ResizeRgb(second, s.width, s.height);
   at::NoGradGuard no_grad;
   const PoseOutput out = s.model.pose_net->forward(ImagesToTensor({&a}, s.device), ImagesToTensor({&b}, s.device));
   const at::Tensor m = PoseMatrix(out.axis_angle, out.translation).to(at::kCPU, at::kDouble).contiguous();
@@ -173,7 +173,7 @@ PairPrediction DepthModel::PredictPair(const RgbImage& first, const RgbImage& se
 
 std::vector<float> DepthModel::InputTensor(const RgbImage& image) const {
   const State& s = *state_;
-  const RgbImage resized = ResizeToNetwork(image, s.width, s.height);
+  const RgbImage resized = ResizeRgb(image, s.width, s.height);
   const at::Tensor t = ImagesToTensor({&resized}, at::kCPU).contiguous();
   return std::vector<float>(t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
 }

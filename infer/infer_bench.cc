@@ -19,7 +19,7 @@
 
 #include "common/malloc_tuning.h"
 #include "infer/depth_model.h"
-#include "train/torch_runtime.h"
+#include "infer/torch_runtime.h"
 
 int main(int argc, char** argv) {
   d3vo::KeepLargeAllocationsMapped();

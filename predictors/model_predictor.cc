@@ -2,7 +2,7 @@
 
 #include "common/error.h"
 #include "predictors/registry.h"
-#include "train/torch_runtime.h"
+#include "infer/torch_runtime.h"
 
 namespace d3vo {
 

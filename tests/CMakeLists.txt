@@ -50,14 +50,18 @@ gtest_discover_tests(synth_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS synth)
 
 # The VO engine (no libtorch; Ceres as the reference solver), with frames rendered by the synthetic renderer.
 add_executable(vo_tests vo/vo_test.cc vo/schur_test.cc vo/window_test.cc vo/system_test.cc vo/immature_test.cc
-  vo/step_check_test.cc vo/keyframe_policy_test.cc predictors/oracle_test.cc predictors/registry_test.cc)
+  vo/step_check_test.cc vo/keyframe_policy_test.cc vo/virtual_stereo_test.cc
+  vo/factors/depth_priors_test.cc vo/factors/frame_priors_test.cc vo/factors/marginalization_prior_test.cc
+  vo/factors/photometric_factor_test.cc vo/factors/pose_factors_test.cc vo/factors/virtual_stereo_factor_test.cc
+  predictors/oracle_test.cc predictors/registry_test.cc)
 target_link_libraries(vo_tests PRIVATE d3vo_vo d3vo_predictors d3vo_synth d3vo_eval d3vo_test_util Ceres::ceres
   GTest::gtest_main)
 gtest_discover_tests(vo_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS vo)
 
-# Training: networks, loss, data, trainer, export (one libtorch binary: each starts slowly).
-# The learning half and the model at run time in one binary (each libtorch test binary costs a start).
-add_executable(train_tests train/train_test.cc train/fixtures.cc infer/infer_test.cc)
+# The learning half and the model at run time in one binary (each libtorch test binary costs a start):
+# the networks, the model file, inference; the loss, the training data, the trainer and export.
+add_executable(train_tests train/fixtures.cc train/loss_test.cc train/train_data_test.cc train/trainer_test.cc
+  infer/infer_test.cc infer/model_file_test.cc infer/networks_test.cc)
 target_compile_definitions(train_tests PRIVATE D3VO_SOURCE_DIR="${D3VO_ROOT}")
 target_link_libraries(train_tests PRIVATE d3vo_model_predictor d3vo_infer d3vo_train d3vo_vo d3vo_synth d3vo_test_util GTest::gtest_main)
 gtest_discover_tests(train_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS train)

@@ -24,10 +24,10 @@ using Graph = std::map<std::string, std::vector<std::string>>;  // File (from th
 const std::map<std::string, std::vector<std::string>>& AllowedIncludes() {
   static const std::map<std::string, std::vector<std::string>> allowed = {
       {"common/", {"common/"}},
-      {"train/", {"common/", "train/"}},
       {"vo/", {"common/", "vo/"}},
-      {"infer/", {"common/", "train/", "infer/", "vo/predictor.h"}},
-      {"predictors/", {"common/", "vo/", "train/", "infer/", "predictors/"}},
+      {"infer/", {"common/", "infer/", "vo/predictor.h"}},
+      {"train/", {"common/", "infer/", "train/"}},
+      {"predictors/", {"common/", "vo/", "infer/", "predictors/"}},
       {"tools/", {"common/", "vo/", "train/", "infer/", "predictors/", "tools/"}},
   };
   return allowed;

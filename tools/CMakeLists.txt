@@ -12,11 +12,9 @@ target_link_libraries(d3vo_eval PUBLIC d3vo_common PRIVATE ${OpenCV_LIBS})
 
 add_library(d3vo_tools STATIC
   bench_command.cc
-  colour_maps.cc
   command.cc
   commands.cc
   demo_command.cc
-  depth_maps.cc
   eval_depth_command.cc
   eval_odom_command.cc
   infer_command.cc
@@ -35,7 +33,6 @@ target_link_libraries(d3vo_tools PUBLIC d3vo_common d3vo_eval d3vo_predictors d3
 # `d3vo` without libtorch (it starts 4x faster); the commands that need libtorch run in d3vo-torch,
 # built beside it, which `d3vo` hands their command lines to (torch_binary.h).
 add_library(d3vo_tools_lite STATIC
-  colour_maps.cc
   command.cc
   commands.cc
   eval_odom_command.cc

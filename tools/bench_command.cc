@@ -21,7 +21,7 @@
 #include "common/logging.h"
 #include "infer/depth_model.h"
 #include "tools/command.h"
-#include "train/torch_runtime.h"
+#include "infer/torch_runtime.h"
 #include "train/trainer.h"
 
 namespace d3vo {

@@ -6,14 +6,15 @@
 #include <iostream>
 #include <memory>
 
+#include "common/colour_maps.h"
 #include "common/error.h"
 #include "common/files.h"
 #include "common/image_io.h"
 #include "common/interrupt.h"
 #include "common/logging.h"
 #include "infer/depth_model.h"
+#include "infer/image_batches.h"
 #include "tools/command.h"
-#include "tools/depth_maps.h"
 
 namespace d3vo {
 namespace fs = std::filesystem;

@@ -13,7 +13,7 @@
 #ifdef D3VO_LITE
 #include "tools/torch_binary.h"
 #else
-#include "train/torch_runtime.h"
+#include "infer/torch_runtime.h"
 #endif
 
 namespace {

@@ -17,7 +17,7 @@
 #include "common/interrupt.h"
 #include "common/logging.h"
 #include "tools/command.h"
-#include "tools/colour_maps.h"
+#include "common/colour_maps.h"
 #include "tools/plot.h"
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"

@@ -1,20 +1,16 @@
-# Everything that includes libtorch headers lives here or in infer/ (slow to compile: keep few files).
+# Training DepthNet and PoseNet (infer/ holds the networks and their model file): the training
+# data and augmentation, the losses, the trainer with its checkpoints, the model export.
 add_library(d3vo_train
   loss.cc
   photometric_error.cc
   warp.cc
-  networks.cc
-  onednn_chain.cc
-  onednn_depth.cc
-  torch_runtime.cc
   train_data.cc
   trainer.cc
 )
 target_include_directories(d3vo_train PUBLIC ${D3VO_ROOT})
-target_link_libraries(d3vo_train PUBLIC d3vo_common ${TORCH_LIBRARIES} OpenMP::OpenMP_CXX PRIVATE ${OpenCV_LIBS})
+target_link_libraries(d3vo_train PUBLIC d3vo_common d3vo_infer OpenMP::OpenMP_CXX PRIVATE ${OpenCV_LIBS})
 target_compile_definitions(d3vo_train PRIVATE D3VO_VERSION="${PROJECT_VERSION}")
-target_include_directories(d3vo_train SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS} ${DNNL_INCLUDE_DIR})
-target_link_libraries(d3vo_train PRIVATE ${DNNL_LIBRARY})
+target_include_directories(d3vo_train SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # Speed of one full training step per part (512x256 and 416x128, batch 4): build/train/train_bench
 add_executable(train_bench train_bench.cc)

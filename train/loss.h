@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "train/networks.h"
+#include "infer/networks.h"
 #include "train/photometric_error.h"
 #include "train/train_options.h"
 #include "train/warp.h"

@@ -1,6 +1,6 @@
 // The photometric error of the loss: alpha/2 (1 - SSIM) + (1 - alpha) |x - y| (Monodepth2's, D3VO's
 // eq. 2), as tensor operations and as a fused CPU kernel with a hand-written backward (the same
-// values: tests/train).
+// values: tests/train/loss_test.cc).
 #pragma once
 
 #include <ATen/ATen.h>

@@ -15,7 +15,7 @@
 #include <torch/csrc/autograd/profiler_legacy.h>
 
 #include "common/malloc_tuning.h"
-#include "train/torch_runtime.h"
+#include "infer/torch_runtime.h"
 #include "train/trainer.h"
 
 int main(int argc, char** argv) {

@@ -179,15 +179,6 @@ TrainingSet::TrainingSet(const std::string& data, const TrainDataOptions& option
   }
 }
 
-RgbImage ResizeToNetwork(const RgbImage& image, int width, int height) {
-  if (image.width() == width && image.height() == height) return image;
-  cv::Mat src(image.height(), image.width(), CV_32FC3, const_cast<float*>(image.data()));
-  RgbImage out(width, height);
-  cv::Mat dst(height, width, CV_32FC3, out.data());
-  cv::resize(src, dst, dst.size(), 0, 0, width < image.width() ? cv::INTER_AREA : cv::INTER_LINEAR);
-  return out;
-}
-
 TrainingSample TrainingSet::Load(const TrainingItem& item, std::optional<uint64_t> augmentation_seed) const {
   const StereoDataset& data = *datasets_[static_cast<size_t>(item.dataset)];
   std::mt19937_64 rng(augmentation_seed.value_or(0));
@@ -202,7 +193,7 @@ TrainingSample TrainingSet::Load(const TrainingItem& item, std::optional<uint64_
   const auto load = [&](size_t frame, Side side) {
     RgbImage image = data.ReadRgb(frame, side);
     if (side == Side::kRight && offset != 0) image = ShiftedLeft(image, offset);
-    image = ResizeToNetwork(image, w, h);
+    image = ResizeRgb(image, w, h);
     return flip ? FlipHorizontally(image) : image;
   };
   TrainingSample s;

@@ -63,10 +63,6 @@ struct TrainDataOptions {
   void Check(const std::string& prefix) const;
 };
 
-// An image resized to the networks' input size as training does it (area averaging when shrinking,
-// bilinear when enlarging); inference resizes the same way.
-RgbImage ResizeToNetwork(const RgbImage& image, int width, int height);
-
 // One sample, images RGB interleaved [0, 1] at the training size.
 struct TrainingSample {
   RgbImage target, prev, next, stereo;

@@ -68,10 +68,6 @@ struct ExportOptions {
 Json ExportModel(const std::string& checkpoint, const std::string& model_path,
                  const ExportOptions& export_options = {});
 
-// The metadata of a model file. Throws IoError for a truncated or foreign file and DataError for
-// an unsupported format version.
-Json ReadModelMetadata(const std::string& model_path);
-
 // One full training step (DepthNet, PoseNet for the 3 pairs, every enabled loss term, backward,
 // Adam) on synthetic inputs, timed per part: the median over `steps` after 2 warm-up steps.
 struct StepTiming {
@@ -89,9 +85,7 @@ StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, co
                                  const std::function<std::shared_ptr<void>()>& scope = {},
                                  bool count_arithmetic = false);
 
-// Model file format.
-constexpr const char* kModelFormat = "d3vo-model";
-constexpr int kModelFormatVersion = 1;
+// Checkpoint format (the model file's: infer/model_file.h).
 constexpr const char* kCheckpointFormat = "d3vo-checkpoint";
 
 }  // namespace d3vo

@@ -104,8 +104,9 @@ AffineBrightness Frontend::StartBrightness(const std::optional<PairPrediction>& 
   return start;
 }
 
-std::string Frontend::DegenerateReason(const TrackResult& r, const std::optional<PairPrediction>& pair,
-                                       const Motion& m, FrameStats* stats) const {
+std::string Frontend::DegenerateReason(const TrackResult& r, const SE3& tracked_motion,
+                                       const std::optional<PairPrediction>& pair, const Motion& m,
+                                       FrameStats* stats) const {
   const double depth = tracker_.reference_median_depth();
   const auto displacement = [&](const SE3& motion) {
     return motion.translation().norm() + depth * RotationAngle(motion.rotation());
@@ -114,7 +115,6 @@ std::string Frontend::DegenerateReason(const TrackResult& r, const std::optional
   // Implausible only when the tracked motion disagrees with every motion prior there is: a
   // network's pose may be poor where tracking is fine, and constant velocity fails on sharp
   // turns, but a track that slides away disagrees with both.
-  const SE3 tracked_motion = r.cur_from_ref * m.last_from_ref.inverse();
   bool implausible = true;  // By every prior consulted (constant velocity always among them).
   std::ostringstream against;
   if (pair && options_.max_prediction_sigmas > 0) {
@@ -199,13 +199,14 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   stats->affine_a = r.affine.a, stats->affine_b = r.affine.b;
   bool ok = r.status == TrackResult::Status::kOk;
   if (ok) {
-    const std::string why = DegenerateReason(r, pair, m, stats);
+    const SE3 tracked_motion = r.cur_from_ref * m.last_from_ref.inverse();
+    const std::string why = DegenerateReason(r, tracked_motion, pair, m, stats);
     if (!why.empty()) {
       ok = false;
       stats->status = FrameStatus::kDegenerate;
       stats->reason = why;
     } else {
-      stats->reason = step_check_.Add((r.cur_from_ref * m.last_from_ref.inverse()).translation().norm(), r.rmse);
+      stats->reason = step_check_.Add(tracked_motion.translation().norm(), r.rmse);
       stats->trusted = stats->reason.empty();
     }
   }
@@ -269,11 +270,17 @@ void Frontend::SubmitTracked(const std::shared_ptr<Frame>& frame, size_t source_
   // depth and points; the optimization runs on in the background). Threaded without waiting: the
   // next frames track against the previous reference until then (not after a failed frame: that
   // reference did not hold).
+  int reference = -1;
   if (keyframe && (!mapper_->threaded() || options_.wait_for_keyframe || !ok)) {
-    if (reference_id_ != id) mapper_->WaitForReference(id);
+    reference = id;
   } else if (keyframe) {
     pending_keyframe_ = id;
   }
+  AfterSubmit(reference);
+}
+
+void Frontend::AfterSubmit(int reference) {
+  if (reference >= 0 && reference_id_ != reference) mapper_->WaitForReference(reference);
   mapper_->RethrowError();
   AdoptPublication();
 }
@@ -313,10 +320,7 @@ FrameStats Frontend::AddFrame(const GreyImage& image, double timestamp, size_t s
     stats.keyframe = true;
     stats.status = FrameStatus::kFirst;
     mapper_->Submit(std::move(job));
-    // The first keyframe is the reference of the second frame.
-    if (reference_id_ != 0) mapper_->WaitForReference(0);
-    mapper_->RethrowError();
-    AdoptPublication();
+    AfterSubmit(0);  // The first keyframe is the reference of the second frame.
   } else {
     TrackFrame(frame, image, colour, source_index, start, &stats);
   }

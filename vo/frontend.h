@@ -68,10 +68,11 @@ class Frontend {
   // The brightness tracking starts from: where the previous frame ended when it was tracked against
   // the same keyframe, then the predicted a, b on top.
   AffineBrightness StartBrightness(const std::optional<PairPrediction>& pair, const Motion& m) const;
-  // Why a tracked frame is degenerate (its weakest constraint, its motion against every motion
-  // prior there is); empty when it is not. Fills stats' motion_jump and prediction_sigmas.
-  std::string DegenerateReason(const TrackResult& r, const std::optional<PairPrediction>& pair, const Motion& m,
-                               FrameStats* stats) const;
+  // Why a tracked frame is degenerate (its weakest constraint, its motion `tracked_motion` from the
+  // previous frame against every motion prior there is); empty when it is not. Fills stats'
+  // motion_jump and prediction_sigmas.
+  std::string DegenerateReason(const TrackResult& r, const SE3& tracked_motion,
+                               const std::optional<PairPrediction>& pair, const Motion& m, FrameStats* stats) const;
   // Every frame but the first: tracks it, checks it, decides the keyframe and submits it.
   void TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& image, const RgbImage* colour,
                   size_t source_index, std::chrono::steady_clock::time_point start, FrameStats* stats);
@@ -79,6 +80,9 @@ class Frontend {
   // next reference when it must.
   void SubmitTracked(const std::shared_ptr<Frame>& frame, size_t source_index, bool ok, const SE3& cur_from_ref,
                      const AffineBrightness& affine, const SE3& ref_cw, FrameStats* stats);
+  // After a job went to the mapper: waits until keyframe `reference` (>= 0) is the reference, then
+  // rethrows a mapper error and adopts what the mapper published.
+  void AfterSubmit(int reference);
   // The pose factor from the latest keyframe decided to this new one, when the chain holds.
   std::optional<PoseFactor> ChainFactor(bool pending, int id) const;
   void FillMappingStats(FrameStats* stats);

@@ -15,8 +15,8 @@
 #include "tests/test_util.h"
 #include "tests/train/fixtures.h"
 #include "train/loss.h"
-#include "train/model_file.h"
-#include "train/networks.h"
+#include "infer/model_file.h"
+#include "infer/networks.h"
 #include "train/train_data.h"
 #include "train/trainer.h"
 #include "vo/system.h"
@@ -57,7 +57,7 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   EXPECT_NEAR(model.training_focal(), fx * 128 / 192, 1e-9);
 
   const RgbImage frame = data->ReadRgb(2, Side::kLeft);  // 192x96, the training camera.
-  const RgbImage small = ResizeToNetwork(frame, 57, 33), large = ResizeToNetwork(frame, 300, 150);
+  const RgbImage small = ResizeRgb(frame, 57, 33), large = ResizeRgb(frame, 300, 150);
   const std::vector<DepthMaps> maps = model.Predict({&frame, &small, &large}, {fx, 0.0, 2 * fx * 300 / 192});
   ASSERT_EQ(maps.size(), 3u);
   const int sizes[3][2] = {{192, 96}, {57, 33}, {300, 150}};
@@ -85,7 +85,7 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   }
   EXPECT_LT(worst, 1e-4);
   // At the input size the depth is the network's own map, DisparityToDepth of scale 0.
-  const RgbImage input = ResizeToNetwork(frame, 128, 64);
+  const RgbImage input = ResizeRgb(frame, 128, 64);
   const DepthMaps direct = model.Predict({&input}).front();
   LoadedModel loaded = LoadModel(path);
   at::NoGradGuard no_grad;
@@ -94,7 +94,7 @@ TEST(Inference, MapsHaveTheInputsSizeAndDepthScalesWithTheFocalLength) {
   EXPECT_LT(largest, 1e-4);
   EXPECT_GT(largest, 0.0);  // Not the same computation.
   // PoseNet prepared likewise gives the pose of the network as trained.
-  const RgbImage previous = ResizeToNetwork(data->ReadRgb(1, Side::kLeft), 128, 64);
+  const RgbImage previous = ResizeRgb(data->ReadRgb(1, Side::kLeft), 128, 64);
   const PoseOutput trained =
       loaded.pose_net->forward(ImagesToTensor({&previous}, at::kCPU), ImagesToTensor({&input}, at::kCPU));
   const PairPrediction prepared = model.PredictPair(data->ReadRgb(1, Side::kLeft), frame);
@@ -148,7 +148,7 @@ TEST(Inference, TheNetworksRunAtAnotherInputSize) {
   EXPECT_EQ(scaled.uncertainty.height(), 96);
   EXPECT_NEAR(scaled.focal_scale, 2.0, 1e-12);
   // At exactly the new input size the unscaled depth is the network's map at that size.
-  const RgbImage input = ResizeToNetwork(frame, 256, 128);
+  const RgbImage input = ResizeRgb(frame, 256, 128);
   const DepthMaps direct = model.Predict({&input}).front();
   LoadedModel loaded = LoadModel(path);
   const double largest = LargestRelativeDifference(direct.depth, NetworkDepth(loaded, input));

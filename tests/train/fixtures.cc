@@ -4,7 +4,7 @@
 #include "tools/synth/layout_writer.h"
 #include "tools/synth/sequence.h"
 #include "train/loss.h"
-#include "train/model_file.h"
+#include "infer/model_file.h"
 #include "train/trainer.h"
 
 namespace d3vo {

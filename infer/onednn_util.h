@@ -1,4 +1,4 @@
-// What the oneDNN graphs of train/ share (train/onednn_chain.cc, train/onednn_depth.cc).
+// What the oneDNN graphs of train/ share (infer/onednn_chain.cc, infer/onednn_depth.cc).
 #pragma once
 
 #include <oneapi/dnnl/dnnl.hpp>

@@ -1,4 +1,4 @@
-#include "train/onednn_chain.h"
+#include "infer/onednn_chain.h"
 
 #include <ATen/Parallel.h>
 
@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "common/error.h"
-#include "train/onednn_util.h"
+#include "infer/onednn_util.h"
 
 namespace d3vo {
 

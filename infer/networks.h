@@ -25,8 +25,8 @@ struct OneDnnDepthWeights;
 // How a network prepared for inference runs its convolutions (all with batch norms folded):
 // kFolded as training's tensors (oneDNN reorders inputs and weights at every call), kChannelsLast
 // in NHWC layout, kOneDnn as one oneDNN graph with weights reordered once, activations in oneDNN's
-// blocked layout throughout and Winograd convolutions where oneDNN offers them (train/onednn_depth.h;
-// PoseNet: train/onednn_chain.h); kOneDnnDirect the same without Winograd; kOneDnnBf16 DepthNet's
+// blocked layout throughout and Winograd convolutions where oneDNN offers them (infer/onednn_depth.h;
+// PoseNet: infer/onednn_chain.h); kOneDnnDirect the same without Winograd; kOneDnnBf16 DepthNet's
 // graph and PoseNet's chain in bfloat16 (CPUs with AVX-512, fast with AMX). build/infer/infer_bench
 // measures them.
 enum class InferenceMode { kFolded, kChannelsLast, kOneDnn, kOneDnnDirect, kOneDnnBf16 };

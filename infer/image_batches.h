@@ -1,5 +1,5 @@
-// What `d3vo infer` and `d3vo eval-depth` share: colour maps a person can look at, the list of
-// images an input names, and the model run over such a list in batches with images loaded ahead.
+// The images an input names, and the model run over such a list in batches with images loaded
+// ahead (what `d3vo infer` and the depth evaluation share).
 #pragma once
 
 #include <functional>
@@ -8,10 +8,8 @@
 
 #include "common/image.h"
 #include "infer/depth_model.h"
-#include "tools/colour_maps.h"
 
 namespace d3vo {
-
 
 // One image to predict: a name for its output files, how to load it (RGB [0, 1]) and its camera's
 // fx in its own pixels (0: unknown).

@@ -1,4 +1,4 @@
-#include "tools/depth_maps.h"
+#include "infer/image_batches.h"
 
 #include <algorithm>
 #include <condition_variable>

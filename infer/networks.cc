@@ -1,4 +1,4 @@
-#include "train/networks.h"
+#include "infer/networks.h"
 
 #include <ATen/ATen.h>
 #include <torch/nn/functional/activation.h>
@@ -14,8 +14,8 @@
 #include <map>
 
 #include "common/error.h"
-#include "train/onednn_chain.h"
-#include "train/onednn_depth.h"
+#include "infer/onednn_chain.h"
+#include "infer/onednn_depth.h"
 
 namespace d3vo {
 namespace nn = torch::nn;

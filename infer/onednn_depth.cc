@@ -1,4 +1,4 @@
-#include "train/onednn_depth.h"
+#include "infer/onednn_depth.h"
 
 #include <ATen/Parallel.h>
 
@@ -12,7 +12,7 @@
 #include <utility>
 
 #include "common/error.h"
-#include "train/onednn_util.h"
+#include "infer/onednn_util.h"
 
 namespace d3vo {
 

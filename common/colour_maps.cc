@@ -1,4 +1,4 @@
-#include "tools/colour_maps.h"
+#include "common/colour_maps.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "train/torch_runtime.h"
+#include "infer/torch_runtime.h"
 
 #include <ATen/Context.h>
 #include <ATen/Parallel.h>

@@ -5,7 +5,7 @@
 // kept in oneDNN's blocked layout (16 channels per block with AVX-512, 8 otherwise) from the first
 // convolution to the head. The 3x3 stride-1 convolutions with at least 64 channels in and out use
 // Winograd transforms where oneDNN offers them (AVX-512): 2.25-4x fewer multiplications, outputs
-// within 1e-5 of the network as trained (tests/train: every inference mode against it; the road
+// within 1e-5 of the network as trained (tests/infer/networks_test.cc: every inference mode; the road
 // model's eval-depth metrics moved by less than 3e-7). Options::bf16 runs the same graph in
 // bfloat16 (NHWC). build/infer/infer_bench measures it against the other modes.
 #pragma once

@@ -1,5 +1,5 @@
 // Colour maps a person can look at (depth, uncertainty, errors), shared by synth, infer and
-// eval-depth; no libtorch.
+// the depth evaluation.
 #pragma once
 
 #include <vector>
