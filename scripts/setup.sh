@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 
 packages=(cmake g++ make pkg-config ccache libtorch-dev libeigen3-dev libceres-dev libopencv-dev
           nlohmann-json3-dev libyaml-cpp-dev libcli11-dev libgtest-dev libbenchmark-dev
-          libopenblas0-pthread libdnnl-dev libdeflate-dev)
+          libopenblas0-pthread libdnnl-dev libdeflate-dev libgloo-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -60,8 +60,11 @@ gtest_discover_tests(vo_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS vo)
 
 # The learning half and the model at run time in one binary (each libtorch test binary costs a start):
 # the networks, the model file, inference; the loss, the training data, the trainer and export.
+# Data-parallel training runs the d3vo binary (two ranks as two processes).
 add_executable(train_tests train/fixtures.cc train/loss_test.cc train/train_data_test.cc train/trainer_test.cc
+  train/distributed_test.cc tools/cli_util.cc
   infer/infer_test.cc infer/model_file_test.cc infer/networks_test.cc)
-target_compile_definitions(train_tests PRIVATE D3VO_SOURCE_DIR="${D3VO_ROOT}")
+target_compile_definitions(train_tests PRIVATE D3VO_SOURCE_DIR="${D3VO_ROOT}" D3VO_BINARY="$<TARGET_FILE:d3vo>")
+add_dependencies(train_tests d3vo)
 target_link_libraries(train_tests PRIVATE d3vo_model_predictor d3vo_infer d3vo_train d3vo_vo d3vo_synth d3vo_test_util GTest::gtest_main)
 gtest_discover_tests(train_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS train)

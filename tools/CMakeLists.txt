@@ -19,6 +19,7 @@ add_library(d3vo_tools STATIC
   eval_odom_command.cc
   infer_command.cc
   info_command.cc
+  launch.cc
   report_command.cc
   synth_command.cc
   train_command.cc

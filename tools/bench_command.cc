@@ -1,12 +1,18 @@
 // `d3vo bench`: the stages' speed on this machine in one command — the renderer, a training step
-// and its parts, DepthNet / PoseNet inference, the VO engine's tracking and backend, the VO end to
+// and its parts, data-parallel training in two processes, DepthNet / PoseNet inference, the VO engine's tracking and backend, the VO end to
 // end with the networks — each repeated, as median and spread, with the baseline the repository
 // has for it measured in the same run and the ratio. One table and OUT/bench.json; the CPU model
 // and its vector extensions head both (results differ by 3x between AVX2-only and AMX CPUs).
+#include <fcntl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iomanip>
 #include <iostream>
 #include <memory>
@@ -30,7 +36,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-const std::vector<std::string> kStages = {"render", "train", "infer", "vo", "vo_full"};
+const std::vector<std::string> kStages = {"render", "train", "train_dist", "infer", "vo", "vo_full"};
 
 struct BenchFlags {
   bool quick = false;
@@ -97,6 +103,7 @@ class Bench {
       std::cout << "\nbench: " << stage << " (" << repeats_ << " repeats)\n" << std::flush;
       if (stage == "render") Render();
       if (stage == "train") Train();
+      if (stage == "train_dist") TrainDistributed();
       if (stage == "infer") Infer();
       if (stage == "vo") Vo(false);
       if (stage == "vo_full") Vo(true);
@@ -161,6 +168,77 @@ class Bench {
     for (Row* row : {&total, &networks, &loss, &backward, &optimizer}) rows_.push_back(*row);
   }
 
+  // Data-parallel training on this machine: samples/s of `d3vo train --nproc 2 --threads 1` against
+  // one process with both threads (416x128 on the rendered drive, a global batch of 4, the full
+  // loss), and the share of a step that rank 0 waits for the gradients' all-reduce after its own
+  // backward pass. From each run's train.jsonl: the median over the steps after the first two.
+  void TrainDistributed() {
+    const std::string drive = Drive();
+    const int steps = bench_.quick ? 5 : 12;
+    Row rate{"train_dist", "2 processes x 1 thread, 416x128, global batch 4", "samples/s"};
+    rate.baseline = "1 process x 2 threads";
+    rate.higher_is_better = true;
+    Row wait{"train_dist", "  all-reduce wait after the backward pass (share of a step)", "%"};
+    const std::string folder = out_ + "/train_dist";
+    CreateDirectories(folder);
+    const auto median_of = [&](const std::string& run, const std::function<double(const Json&)>& value) {
+      std::vector<double> v;
+      for (const TextLine& line : ReadTextLines(folder + "/" + run + "/train.jsonl")) {
+        const Json j = Json::parse(line.text);
+        if (j["step"].get<long>() > 2) v.push_back(value(j));
+      }
+      return Median(v);
+    };
+    for (int r = 0; r < repeats_; ++r) {
+      const std::vector<std::string> common = {
+          "train", drive, "--force", "--set", "train.data.width=416", "--set", "train.data.height=128", "--set",
+          "train.batch_size=4", "--set", "train.val_frames=0", "--set", "train.steps=" + std::to_string(steps)};
+      for (const bool distributed : {false, true}) {
+        const std::string run = distributed ? "two_processes" : "one_process";
+        std::vector<std::string> args = common;
+        args.insert(args.end(), {"--out", folder + "/" + run, "--threads", distributed ? "1" : "2"});
+        if (distributed) args.insert(args.end(), {"--nproc", "2"});
+        RunSubprocess(args, folder + "/" + run + ".log");
+      }
+      const double one = median_of("one_process", [](const Json& j) { return j["samples_per_s"].get<double>(); });
+      const double two = median_of("two_processes", [](const Json& j) { return j["samples_per_s"].get<double>(); });
+      const double share = median_of("two_processes", [](const Json& j) {
+        return 100.0 * j["ms"]["allreduce_wait"].get<double>() / j["ms"]["step"].get<double>();
+      });
+      rate.values.push_back(two);
+      rate.baseline_values.push_back(one);
+      wait.values.push_back(share);
+      std::cout << "  repeat " << r + 1 << ": " << Num(two) << " samples/s (one process " << Num(one)
+                << "); all-reduce wait " << Num(share) << "% of a step\n";
+    }
+    rows_.push_back(rate);
+    rows_.push_back(wait);
+  }
+
+  // `d3vo ARGS` as a child process (the launcher of --nproc reads its own command line), its output
+  // in `log`. Throws IoError naming the log when it fails.
+  static void RunSubprocess(const std::vector<std::string>& args, const std::string& log) {
+    std::vector<std::string> all = {"/proc/self/exe"};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (std::string& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    std::cout.flush();
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+      const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (fd >= 0) ::dup2(fd, 1), ::dup2(fd, 2);
+      ::execv("/proc/self/exe", argv.data());
+      ::_exit(127);
+    }
+    D3VO_CHECK_AS(IoError, pid > 0, "bench: cannot start d3vo train");
+    int status = 0;
+    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    D3VO_CHECK_AS(IoError, WIFEXITED(status) && WEXITSTATUS(status) == 0,
+                  "bench: d3vo " << args[0] << " failed; its output: " << log);
+  }
+
   // DepthNet and PoseNet at 416x128, batch 1, as `d3vo infer` and the VO run them; baseline: the
   // networks as training runs them.
   void Infer() {
@@ -222,7 +300,7 @@ int RunBench(const CommonFlags& flags, const BenchFlags& bench) {
   if (PrintOptions(flags, Json::object())) return 0;
   for (const std::string& stage : bench.only) {
     D3VO_CHECK_AS(ConfigError, std::find(kStages.begin(), kStages.end(), stage) != kStages.end(),
-                  "--only " << stage << ": the stages are render, train, infer, vo, vo_full");
+                  "--only " << stage << ": the stages are render, train, train_dist, infer, vo, vo_full");
   }
   const std::string out = flags.out.empty() ? "runs/bench" : flags.out;
   CommonFlags out_flags = flags;
@@ -287,7 +365,7 @@ Command BenchCommand() {
   command.summary = kBenchSummary;
   command.add_flags = [bench](CLI::App* app) {
     app->add_flag("--quick", bench->quick, "About a minute: fewer frames, steps and repeats");
-    app->add_option("--only", bench->only, "Only these stages: render, train, infer, vo, vo_full (repeatable)");
+    app->add_option("--only", bench->only, "Only these stages: render, train, train_dist, infer, vo, vo_full (repeatable)");
     app->add_option("--repeats", bench->repeats, "Repeats of each stage (default 3, --quick 2)")
         ->check(CLI::Range(1, 100));
     app->add_option("--model", bench->model, "vo_full's model (default: the default model, models/README.md)");

@@ -51,7 +51,7 @@ inline constexpr char kExportSummary[] = "Export a checkpoint as a model file";
 inline constexpr char kInferSummary[] = "Predict depth and uncertainty maps for images";
 inline constexpr char kEvalDepthSummary[] = "Evaluate predicted depth against ground truth";
 inline constexpr char kBenchSummary[] =
-    "Benchmark the stages on this machine (render, train, infer, vo, vo_full) against their baselines";
+    "Benchmark the stages on this machine (render, train, train_dist, infer, vo, vo_full) against their baselines";
 inline constexpr char kDemoSummary[] =
     "D3VO end to end on a rendered test drive: the default model's depth, VO in full / dd / dso, a summary";
 

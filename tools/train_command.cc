@@ -1,5 +1,6 @@
 // `d3vo train DATA --out RUN` (self-supervised DepthNet + PoseNet from stereo video) and
 // `d3vo export RUN --out MODEL.d3vo` (one model file).
+#include <cstdlib>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
@@ -10,6 +11,7 @@
 #include "common/files.h"
 #include "common/logging.h"
 #include "tools/command.h"
+#include "tools/launch.h"
 #include "tools/plot.h"
 #include "train/trainer.h"
 
@@ -31,7 +33,44 @@ struct TrainFlags {
   std::string loss;    // Preset name, "" = as configured.
   std::string resume;  // Run folder to continue.
   std::string init;    // Model file to start from (train.init).
+  // Data-parallel: --nproc N local ranks, or this process as one rank of a job (the environment's
+  // RANK / WORLD_SIZE / MASTER_ADDR / MASTER_PORT / LOCAL_RANK where a flag is not given).
+  int nproc = 0;
+  int rank = -1;
+  int world_size = 0;
+  std::string master_addr;
+  int master_port = 0;
 };
+
+// The rank flags, completed from the environment (as torchrun and mpirun-style launchers set it).
+DistributedRun DistributedFromFlags(const TrainFlags& flags) {
+  const auto env = [](const char* name) -> std::string {
+    const char* v = std::getenv(name);
+    return v == nullptr ? std::string() : std::string(v);
+  };
+  const auto number = [&](const char* name, const std::string& text) {
+    try {
+      size_t used = 0;
+      const int value = std::stoi(text, &used);
+      if (used == text.size()) return value;
+    } catch (const std::exception&) {
+    }
+    D3VO_THROW(ConfigError, "the environment variable " << name << "='" << text << "' is not an integer");
+  };
+  DistributedRun d;
+  d.rank = flags.rank >= 0 ? flags.rank : (env("RANK").empty() ? 0 : number("RANK", env("RANK")));
+  d.world_size =
+      flags.world_size > 0 ? flags.world_size : (env("WORLD_SIZE").empty() ? 1 : number("WORLD_SIZE", env("WORLD_SIZE")));
+  d.master_addr = !flags.master_addr.empty() ? flags.master_addr
+                                             : (env("MASTER_ADDR").empty() ? "127.0.0.1" : env("MASTER_ADDR"));
+  d.master_port = flags.master_port > 0 ? flags.master_port
+                                        : (env("MASTER_PORT").empty() ? 29500 : number("MASTER_PORT", env("MASTER_PORT")));
+  d.local_rank = env("LOCAL_RANK").empty() ? 0 : number("LOCAL_RANK", env("LOCAL_RANK"));
+  D3VO_CHECK_AS(ConfigError, d.world_size >= 1 && d.rank >= 0 && d.rank < d.world_size,
+                "rank " << d.rank << " does not fit a world size of " << d.world_size
+                        << " (--rank 0 .. --world-size - 1)");
+  return d;
+}
 
 std::vector<Json> ReadJsonLines(const std::string& path) {
   std::vector<Json> lines;
@@ -100,7 +139,16 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   CommonFlags f = flags;
   std::vector<std::string> overrides;
   TrainRun run;
-  if (!train_flags.resume.empty()) {
+  D3VO_CHECK_AS(ConfigError, train_flags.nproc <= 1 || (train_flags.rank < 0 && train_flags.world_size == 0),
+                "--nproc starts its ranks itself; --rank and --world-size join a job started otherwise (not both)");
+  run.dist = DistributedFromFlags(train_flags);
+  // A rank other than 0 takes the job from rank 0 (options, seed, data, the resumed step): it needs
+  // no run folder of its own, and on another machine there may be none.
+  const bool follower = run.dist.rank != 0 && train_flags.nproc <= 1;
+  if (!train_flags.resume.empty() && follower) {
+    run.resume = true;
+    run.data = train_flags.data;
+  } else if (!train_flags.resume.empty()) {
     // The recorded options, then the user's --config and --set (e.g. more steps).
     const CheckpointInfo info = ReadCheckpointInfo((fs::path(train_flags.resume) / "checkpoint.pt").string());
     const Json recorded = OptionsToJson(info.options);  // Outlives the loop.
@@ -141,7 +189,29 @@ int RunTrain(const CommonFlags& flags, const TrainFlags& train_flags) {
   overrides.insert(overrides.end(), flags.sets.begin(), flags.sets.end());
   const TrainCommandOptions options = ResolveOptions<TrainCommandOptions>(flags.config, overrides);
   if (PrintOptions(flags, OptionsToJson(options))) return 0;
-  D3VO_CHECK_AS(ConfigError, !run.data.empty(), "d3vo train needs a DATA folder (or --resume RUN)");
+  D3VO_CHECK_AS(ConfigError, !run.data.empty() || follower, "d3vo train needs a DATA folder (or --resume RUN)");
+  if (train_flags.nproc > 1) {
+    // The launcher: the checks above once here, then the ranks (each runs this command again).
+    const int batch = options.train.batch_size, parts = train_flags.nproc * options.train.micro_batches;
+    D3VO_CHECK_AS(ConfigError, batch % parts == 0,
+                  "train.batch_size " << batch << " (the batch of a step over all ranks) does not split over --nproc "
+                                      << train_flags.nproc << " x train.micro_batches "
+                                      << options.train.micro_batches << ": make it a multiple of " << parts);
+    if (!run.resume) PrepareOutputFolder(f);
+    LaunchOptions launch;
+    launch.processes = train_flags.nproc;
+    launch.threads_given = flags.threads_given;
+    launch.grace_s = options.train.dist.timeout_s + 15;
+    return LaunchLocalRanks(launch);
+  }
+  if (follower) {
+    if (!flags.verbose) SetLogLevel(LogLevel::kWarning);  // Rank 0 speaks for the job.
+    run.device = flags.device;
+    const TrainSummary summary = RunTraining(options.train, run);
+    std::cout << "train: rank " << run.dist.rank << " of " << run.dist.world_size << " done at step "
+              << summary.steps << "\n";
+    return 0;
+  }
   if (!run.resume) PrepareOutputFolder(f);  // Refuses a folder holding files without --force.
   run.prepare_out = [&f, &options, resume = run.resume] {
     if (!resume) {
@@ -227,6 +297,18 @@ Command TrainCommand() {
     app->add_option("--resume", train->resume, "Continue the run in this folder from its checkpoint");
     app->add_option("--init", train->init,
                     "Start from this model's weights (fine-tuning; a d3vo export, e.g. models/d3vo_road.d3vo)");
+    app->add_option("--nproc", train->nproc,
+                    "Train data-parallel in this many processes on this machine (--threads is per process; "
+                    "default: the cores shared out)")
+        ->check(CLI::Range(1, 1024));
+    app->add_option("--rank", train->rank, "This process's rank in a job over several machines (env RANK)")
+        ->check(CLI::Range(0, 1 << 20));
+    app->add_option("--world-size", train->world_size, "Processes in the job, all machines (env WORLD_SIZE)")
+        ->check(CLI::Range(1, 1 << 20));
+    app->add_option("--master-addr", train->master_addr,
+                    "Host of rank 0, where the job meets (env MASTER_ADDR; default 127.0.0.1)");
+    app->add_option("--master-port", train->master_port, "Port of the meeting point (env MASTER_PORT; default 29500)")
+        ->check(CLI::Range(1, 65535));
   };
   command.run = [train](const CommonFlags& flags) { return RunTrain(flags, *train); };
   return command;

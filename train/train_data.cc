@@ -246,8 +246,17 @@ std::string TrainingSet::Describe() const {
 
 // ---------------------------------------------------------------- BatchLoader
 
-BatchLoader::BatchLoader(const TrainingSet& set, int batch_size, uint64_t seed, long first_step)
-    : set_(set), batch_size_(batch_size), seed_(seed), next_to_make_(first_step), next_to_give_(first_step) {
+BatchLoader::BatchLoader(const TrainingSet& set, int batch_size, uint64_t seed, long first_step, int rank,
+                         int world_size)
+    : set_(set),
+      batch_size_(batch_size),
+      rank_(rank),
+      world_size_(world_size),
+      seed_(seed),
+      next_to_make_(first_step),
+      next_to_give_(first_step) {
+  D3VO_CHECK_AS(ConfigError, world_size >= 1 && rank >= 0 && rank < world_size && batch_size % world_size == 0,
+                "a batch of " << batch_size << " does not split over " << world_size << " ranks");
   const long n = static_cast<long>(set.train_items().size());
   D3VO_CHECK_AS(DataError, n >= batch_size,
                 "the training set has " << n << " frames, fewer than one batch of " << batch_size);
@@ -282,9 +291,10 @@ std::vector<size_t> BatchLoader::PlannedItems(long step) const {
 std::vector<TrainingSample> BatchLoader::MakeBatch(long step) {
   const std::vector<size_t> order = PlannedItems(step);
   std::vector<TrainingSample> batch;
-  size_t spare = static_cast<size_t>(batch_size_);
+  const int share = batch_size_ / world_size_;
+  size_t spare = static_cast<size_t>(batch_size_ + rank_);
   long skipped = 0;
-  for (int j = 0; j < batch_size_; ++j) {
+  for (int j = rank_ * share; j < (rank_ + 1) * share; ++j) {
     size_t item = order[static_cast<size_t>(j)];
     for (int attempt = 0;; ++attempt) {
       const uint64_t aug = Mix(Mix(seed_, static_cast<uint64_t>(step)), static_cast<uint64_t>(j * 64 + attempt));
@@ -296,7 +306,8 @@ std::vector<TrainingSample> BatchLoader::MakeBatch(long step) {
         break;
       }
       ++skipped;
-      item = order[spare++];
+      item = order[spare];
+      spare += static_cast<size_t>(world_size_);
     }
   }
   std::lock_guard<std::mutex> lock(mutex_);

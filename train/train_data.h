@@ -113,9 +113,14 @@ class TrainingSet {
 // Batches for steps 0, 1, 2, ... prepared by loader threads: batch k holds the items at positions
 // k*B .. k*B+B-1 of epoch (k / steps_per_epoch)'s permutation (seeded by seed and epoch); a static
 // sample is replaced by the next non-static one of the permutation. Deterministic in (seed, step).
+// As rank R of W (data-parallel training), it makes slots R*B/W .. (R+1)*B/W-1 of each batch (the
+// same samples and augmentation as those slots of one process's batch: the ranks' shards are
+// disjoint and together the batch), and takes its replacements for static samples from every W-th
+// spare item of the permutation, starting at its own rank's.
 class BatchLoader {
  public:
-  BatchLoader(const TrainingSet& set, int batch_size, uint64_t seed, long first_step);
+  BatchLoader(const TrainingSet& set, int batch_size, uint64_t seed, long first_step, int rank = 0,
+              int world_size = 1);
   ~BatchLoader();
   BatchLoader(const BatchLoader&) = delete;
   BatchLoader& operator=(const BatchLoader&) = delete;
@@ -123,7 +128,7 @@ class BatchLoader {
   long steps_per_epoch() const { return steps_per_epoch_; }
   // The batch of `step` (steps must be asked for in increasing order). Rethrows a loader error.
   std::vector<TrainingSample> Next();
-  // Which items batch `step` uses (before static replacement), for tests.
+  // Which items batch `step` uses (before static replacement: the whole batch, then the spares), for tests.
   std::vector<size_t> PlannedItems(long step) const;
   // Samples skipped as static so far.
   long static_skipped() const;
@@ -134,6 +139,7 @@ class BatchLoader {
 
   const TrainingSet& set_;
   int batch_size_;
+  int rank_, world_size_;
   uint64_t seed_;
   long steps_per_epoch_;
   long next_to_make_, next_to_give_;

@@ -112,11 +112,37 @@ struct PoseHeadOptions {
   }
 };
 
+// Data-parallel training over processes and machines (`d3vo train --nproc N`, or --rank R
+// --world-size W --master-addr HOST --master-port P on each machine): c10d's Gloo (CPU) or NCCL
+// (a CUDA libtorch) all-reduce of the gradients (train/distributed.h).
+struct DistOptions {
+  // A rank that exits or is killed ends the job at once (its connections close); one that hangs or
+  // does not join ends it after this many seconds. Rank 0 validates and writes checkpoints while the
+  // others wait in the next step's all-reduce: those pauses must fit in it too.
+  double timeout_s = 300;
+  // The gradients travel in buckets of about this many megabytes, each sent as soon as the
+  // backward pass has computed all of its gradients (overlapped with the rest of the pass).
+  double bucket_mb = 25;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("timeout_s", timeout_s);
+    v("bucket_mb", bucket_mb);
+  }
+};
+
 struct TrainOptions {
   TrainDataOptions data;
   LossOptions loss;
   PoseHeadOptions posenet;
-  int batch_size = 4;           // Samples per step.
+  // Samples per step over all ranks (the global batch: each of W ranks computes batch_size / W of
+  // them; the sample order and the schedule do not depend on W).
+  int batch_size = 4;
+  // Each rank's share of a step computed in this many parts, the gradients summed (gradient
+  // accumulation: the step's arithmetic in a fraction of the memory; batch norm sees each part
+  // alone, as it sees each rank's share alone). A single process with micro_batches W computes the
+  // step of W ranks.
+  int micro_batches = 1;
   int epochs = 20;              // Passes over the training frames (when steps is 0).
   long steps = 0;               // Total steps (0: epochs x steps per epoch).
   double learning_rate = 3e-4;  // Adam's step size (the paper's 1e-4: configs/train_kitti.json) ...
@@ -130,6 +156,7 @@ struct TrainOptions {
   long validate_every = 0;      // Steps between validations (0: at the end of each epoch).
   int val_frames = 100;         // Validation frames per validation (0: no validation).
   double max_minutes = 0;       // Stop (with a checkpoint) after this much training time (0: no limit).
+  DistOptions dist;
 
   template <class V>
   void VisitFields(V& v) {
@@ -137,6 +164,7 @@ struct TrainOptions {
     v("loss", loss);
     v("posenet", posenet);
     v("batch_size", batch_size);
+    v("micro_batches", micro_batches);
     v("epochs", epochs);
     v("steps", steps);
     v("learning_rate", learning_rate);
@@ -147,6 +175,7 @@ struct TrainOptions {
     v("validate_every", validate_every);
     v("val_frames", val_frames);
     v("max_minutes", max_minutes);
+    v("dist", dist);
   }
   void Check(const std::string& prefix) const;
 };

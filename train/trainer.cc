@@ -6,11 +6,14 @@
 #include <torch/serialize/archive.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <csignal>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <optional>
 #include <sstream>
 
@@ -20,10 +23,11 @@
 #include "common/interrupt.h"
 #include "common/logging.h"
 #include "common/zip_check.h"
-#include "train/loss.h"
 #include "infer/model_file.h"
 #include "infer/networks.h"
 #include "infer/torch_runtime.h"
+#include "train/distributed.h"
+#include "train/loss.h"
 #include "train/train_data.h"
 
 #ifndef D3VO_VERSION
@@ -50,6 +54,11 @@ void TrainOptions::Check(const std::string& prefix) const {
   data.Check(sub("data"));
   loss.Check(sub("loss"));
   CheckRange(prefix, "batch_size", batch_size, 1, 1024);
+  CheckRange(prefix, "micro_batches", micro_batches, 1, 1024);
+  CheckOption(batch_size % micro_batches == 0, prefix, "micro_batches", std::to_string(micro_batches),
+              "a divisor of batch_size (" + std::to_string(batch_size) + ")");
+  CheckRange(sub("dist"), "timeout_s", dist.timeout_s, 1.0, 1e6);
+  CheckRange(sub("dist"), "bucket_mb", dist.bucket_mb, 0.01, 1e5);
   CheckRange(prefix, "epochs", epochs, 1, 100000);
   CheckRange(prefix, "steps", steps, 0L, 1L << 40);
   CheckRange(prefix, "learning_rate", learning_rate, 1e-9, 1.0);
@@ -94,6 +103,33 @@ struct StepResult {
   double ms_networks = 0, ms_loss = 0;
 };
 
+// A step's loss values, averaged over its micro-batches (and, in a data-parallel job, over the
+// ranks: they travel as one small all-reduce with the stop flags).
+struct StepStats {
+  static constexpr int kValues = 11;
+  std::array<double, kValues> values{};  // total, photometric, ..., wins (the order of TermsJson).
+  double ms_networks = 0, ms_loss = 0, ms_backward = 0;
+  double total() const { return values[0]; }
+  void Add(const LossTerms& t, double weight) {
+    const double v[kValues] = {t.total.item<double>(), t.photometric, t.reprojection, t.right,
+                               t.smoothness, t.ab, t.automasked, t.pose, t.source_wins[0], t.source_wins[1],
+                               t.source_wins[2]};
+    for (int k = 0; k < kValues; ++k) values[static_cast<size_t>(k)] += weight * v[k];
+  }
+};
+
+// Rows k*n .. k*n+n-1 of every tensor of `batch`.
+LossBatch Part(const LossBatch& batch, int64_t k, int64_t n) {
+  LossBatch p;
+  p.target = batch.target.narrow(0, k * n, n);
+  p.prev = batch.prev.narrow(0, k * n, n);
+  p.next = batch.next.narrow(0, k * n, n);
+  p.stereo = batch.stereo.narrow(0, k * n, n);
+  p.intrinsics = batch.intrinsics.narrow(0, k * n, n);
+  p.baseline = batch.baseline.narrow(0, k * n, n);
+  return p;
+}
+
 StepResult Forward(DepthNet& depth_net, PoseNet& pose_net, const LossOptions& options, const LossBatch& batch) {
   const auto t0 = Clock::now();
   const DepthOutput depth = depth_net->forward(batch.target);
@@ -118,32 +154,58 @@ StepResult Forward(DepthNet& depth_net, PoseNet& pose_net, const LossOptions& op
   return r;
 }
 
-Json TermsJson(const LossTerms& t) {
-  return Json{{"total", t.total.item<double>()},
-              {"photometric", t.photometric},
-              {"reprojection", t.reprojection},
-              {"right", t.right},
-              {"smoothness", t.smoothness},
-              {"ab", t.ab},
-              {"automasked", t.automasked},
-              {"pose", t.pose},
-              {"wins", Json{{"prev", t.source_wins[0]}, {"next", t.source_wins[1]}, {"stereo", t.source_wins[2]}}}};
+Json TermsJson(const StepStats& stats) {
+  const auto& v = stats.values;
+  return Json{{"total", v[0]},
+              {"photometric", v[1]},
+              {"reprojection", v[2]},
+              {"right", v[3]},
+              {"smoothness", v[4]},
+              {"ab", v[5]},
+              {"automasked", v[6]},
+              {"pose", v[7]},
+              {"wins", Json{{"prev", v[8]}, {"next", v[9]}, {"stereo", v[10]}}}};
+}
+
+// A collective of a data-parallel job failed (another rank is gone): said as IoError naming it.
+class LostRankError : public IoError {
+ public:
+  using IoError::IoError;
+};
+
+// Runs `collective`; a failure becomes LostRankError saying which rank was lost (`step`: the steps
+// this rank completed).
+template <class F>
+auto Collective(DistributedGroup& group, long step, F&& collective) -> decltype(collective()) {
+  try {
+    return collective();
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw LostRankError("train: " + group.DescribeFailure(e, step));
+  }
 }
 
 class Training {
  public:
   Training(const TrainOptions& options, const TrainRun& run)
-      : options_(options), run_(run), device_(run.device == "cuda" ? at::kCUDA : at::kCPU) {
+      : options_(options),
+        run_(run),
+        device_(run.device == "cuda" ? at::Device(at::kCUDA, static_cast<c10::DeviceIndex>(run.dist.local_rank))
+                                     : at::Device(at::kCPU)) {
     torch::manual_seed(run.seed);
     depth_net_ = DepthNet();
     pose_net_ = PoseNet(options.posenet.rotation_scale, options.posenet.translation_scale);
     D3VO_CHECK_AS(ConfigError, options.encoder_weights.empty() || options.init.empty(),
                   "train.init and train.encoder_weights both give starting weights; choose one");
-    if (!options.encoder_weights.empty()) {
+    // The other ranks of a job receive rank 0's starting weights (RunTraining).
+    const bool starts = run.dist.rank == 0;
+    if (!options.encoder_weights.empty() && starts) {
       const int n = ImportTorchvisionResNet18(options.encoder_weights, depth_net_->encoder());
       D3VO_LOG(Info) << "encoder: " << n << " tensors from " << options.encoder_weights;
     }
-    if (!options.init.empty() && !run.resume) InitializeFrom(options.init);  // A resume loads its checkpoint.
+    // A resume loads its checkpoint.
+    if (!options.init.empty() && !run.resume && starts) InitializeFrom(options.init);
     depth_net_->to(device_);
     pose_net_->to(device_);
     std::vector<at::Tensor> params = depth_net_->parameters();
@@ -152,6 +214,11 @@ class Training {
   }
 
   void Save(const std::string& path, long step, const Json& dataset) {
+    WriteFileAtomically(path, Serialize(step, dataset));
+  }
+
+  // The checkpoint's bytes: the networks, Adam's state, the step and the info record.
+  std::string Serialize(long step, const Json& dataset) {
     torch::serialize::OutputArchive archive;
     torch::serialize::OutputArchive depth, pose, optimizer;
     depth_net_->save(depth);
@@ -171,7 +238,7 @@ class Training {
     archive.write("info", c10::IValue(DumpJson(info)));
     std::ostringstream bytes;
     archive.save_to(bytes);
-    WriteFileAtomically(path, bytes.str());
+    return bytes.str();
   }
 
   long Load(const std::string& path) {
@@ -183,6 +250,17 @@ class Training {
       D3VO_THROW(IoError, "cannot read checkpoint " << path << " (truncated or not a d3vo checkpoint): "
                                                     << BriefReason(e));
     }
+    return Load(archive, path);
+  }
+
+  // From Serialize's bytes (rank 0's state on the other ranks of a job).
+  long LoadBytes(const std::string& bytes) {
+    torch::serialize::InputArchive archive;
+    archive.load_from(bytes.data(), bytes.size(), device_);
+    return Load(archive, "rank 0's training state");
+  }
+
+  long Load(torch::serialize::InputArchive& archive, const std::string& path) {
     try {
       torch::serialize::InputArchive depth, pose, optimizer;
       archive.read("depth_net", depth);
@@ -257,30 +335,64 @@ class Training {
     return "";
   }
 
+  const at::Device& device() const { return device_; }
+
   void SetLearningRate(double lr) {
     for (auto& group : optimizer_->param_groups()) {
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
     }
   }
 
-  // `*consistent` turns false when the update is cut short by an exception inside Adam's step (some
-  // weights updated, others not).
-  StepResult Step(const LossBatch& batch, double* ms_backward, double* ms_optimizer, bool* consistent = nullptr) {
+  std::vector<at::Tensor> Parameters() const {
+    std::vector<at::Tensor> params = depth_net_->parameters();
+    for (const at::Tensor& p : pose_net_->parameters()) params.push_back(p);
+    return params;
+  }
+
+  // The gradients of this rank's share of a step: `batch` in options().micro_batches parts, each
+  // part's loss divided by their number (the gradients are those of the mean). With `reducer`, the
+  // last part's backward pass sends them to the other ranks as they come (GradientReducer::Finish
+  // completes the average). A part whose loss is not finite ends the backward passes: the step will
+  // not be applied (a NaN gradient would make every weight NaN).
+  StepStats Gradients(const LossBatch& batch, GradientReducer* reducer) {
     depth_net_->train();
     pose_net_->train();
-    StepResult r = Forward(depth_net_, pose_net_, options_.loss, batch);
-    const auto t0 = Clock::now();
-    // A NaN or infinite loss changes nothing: its gradients would make every weight NaN.
-    if (!std::isfinite(r.terms.total.item<double>())) return r;
     optimizer_->zero_grad();
-    r.terms.total.backward();
-    const auto t1 = Clock::now();
+    const int64_t parts = options_.micro_batches;
+    const int64_t n = batch.target.size(0) / parts;
+    StepStats stats;
+    bool finite = true;
+    for (int64_t k = 0; k < parts; ++k) {
+      StepResult r = Forward(depth_net_, pose_net_, options_.loss, parts == 1 ? batch : Part(batch, k, n));
+      stats.Add(r.terms, 1.0 / static_cast<double>(parts));
+      stats.ms_networks += r.ms_networks;
+      stats.ms_loss += r.ms_loss;
+      finite = finite && std::isfinite(r.terms.total.item<double>());
+      if (!finite) continue;
+      const auto t0 = Clock::now();
+      if (reducer != nullptr && k == parts - 1) reducer->Arm();
+      (parts == 1 ? r.terms.total : r.terms.total / static_cast<double>(parts)).backward();
+      stats.ms_backward += Ms(t0, Clock::now());
+    }
+    if (!finite) stats.values[0] = std::numeric_limits<double>::quiet_NaN();
+    return stats;
+  }
+
+  // Adam's step with the gradients in place. `*consistent` turns false when the update is cut short
+  // by an exception inside it (some weights updated, others not).
+  double Apply(bool* consistent = nullptr) {
+    const auto t0 = Clock::now();
     if (consistent != nullptr) *consistent = false;
     optimizer_->step();
     if (consistent != nullptr) *consistent = true;
-    *ms_backward = Ms(t0, t1);
-    *ms_optimizer = Ms(t1, Clock::now());
-    return r;
+    return Ms(t0, Clock::now());
+  }
+
+  // One whole step in one process (no reducer); a loss that is not finite is not applied.
+  StepStats Step(const LossBatch& batch, double* ms_optimizer, bool* consistent = nullptr) {
+    StepStats stats = Gradients(batch, nullptr);
+    *ms_optimizer = std::isfinite(stats.total()) ? Apply(consistent) : 0.0;
+    return stats;
   }
 
   Json Validate(const TrainingSet& set) {
@@ -344,71 +456,158 @@ Json DatasetRecord(const TrainingSet& set) {
       {"val_frames", set.val_items().size()}};
 }
 
+
+// Logs continue after a resume (lines of later steps than `first_step` are dropped). `last_kept`,
+// when given, receives the last line kept.
+LineFile OpenLog(const TrainRun& run, const std::string& name, long first_step, Json* last_kept) {
+  const std::string path = (fs::path(run.out) / name).string();
+  std::string kept;
+  std::error_code ec;
+  if (run.resume && fs::exists(path, ec)) {
+    for (const TextLine& line : ReadTextLines(path)) {
+      try {
+        Json j = Json::parse(line.text);
+        if (j.value("step", 0L) > first_step) continue;
+        kept += line.text + "\n";
+        if (last_kept) *last_kept = std::move(j);
+      } catch (const std::exception&) {
+        break;  // A line cut by a killed process: the rest is dropped.
+      }
+    }
+  }
+  LineFile file(path);
+  if (!kept.empty()) file.AppendLine(kept);
+  return file;
+}
+
+// The job of a data-parallel run as rank 0 has it: its options, seed, data, resume and stop step
+// replace the other ranks' own (a rank that names its own data folder keeps it: on another machine
+// the same drives may live elsewhere).
+void ShareJob(DistributedGroup& group, TrainOptions* options, TrainRun* run) {
+  const Json mine{{"options", OptionsToJson(*options)},
+                  {"seed", run->seed},
+                  {"data", run->data},
+                  {"resume", run->resume},
+                  {"stop_at_step", run->stop_at_step},
+                  {"device", run->device}};
+  const Json job = Json::parse(group.ShareFromRankZero("job", group.rank() == 0 ? mine.dump() : std::string()));
+  if (group.rank() != 0) {
+    *options = TrainOptions();
+    OptionsFromJson(job["options"], options);
+    run->seed = job["seed"].get<uint64_t>();
+    if (run->data.empty()) run->data = job["data"].get<std::string>();
+    run->resume = job["resume"].get<bool>();
+    run->stop_at_step = job["stop_at_step"].get<long>();
+    D3VO_CHECK_AS(ConfigError, job["device"].get<std::string>() == run->device,
+                  "rank " << group.rank() << " runs on --device " << run->device << ", rank 0 on "
+                          << job["device"].get<std::string>() << ": every rank of a job uses the same device kind");
+  }
+  const int parts = group.size() * options->micro_batches;
+  D3VO_CHECK_AS(ConfigError, options->batch_size % parts == 0,
+                "train.batch_size " << options->batch_size << " (the batch of a step over all ranks) does not split "
+                                    << "over " << group.size() << " ranks x " << options->micro_batches
+                                    << " micro-batches: make it a multiple of " << parts);
+}
+
+// The stop flags that travel with a step's loss values: every rank stops at the same step.
+enum StepFlag { kInterrupted = StepStats::kValues, kOutOfTime, kSignal, kFlagCount };
+
+TrainSummary Train(const TrainOptions& options, const TrainRun& run, DistributedGroup* group);
+
 }  // namespace
 
-TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
+TrainSummary RunTraining(const TrainOptions& given_options, const TrainRun& given_run) {
+  if (given_run.dist.world_size <= 1) return Train(given_options, given_run, nullptr);
+  TrainOptions options = given_options;
+  TrainRun run = given_run;
+  DistributedGroup group(run.dist, options.dist.timeout_s, run.device);
+  try {
+    Collective(group, 0, [&] { ShareJob(group, &options, &run); });
+    if (group.rank() == 0) {
+      D3VO_LOG(Info) << "train: " << group.Describe() << ": " << group.size() << " ranks x "
+                     << options.batch_size / group.size() << " samples = a global batch of " << options.batch_size;
+    }
+    return Train(options, run, &group);
+  } catch (const LostRankError&) {
+    throw;
+  } catch (const InterruptedError&) {
+    throw;
+  } catch (const std::exception& e) {
+    // This rank's own failure: the others hear of it and stop now instead of at the timeout.
+    group.Leave(WithoutLocation(e));
+    throw;
+  }
+}
+
+namespace {
+
+TrainSummary Train(const TrainOptions& options, const TrainRun& run, DistributedGroup* group) {
+  const bool writer = group == nullptr || group->rank() == 0;  // Rank 0 alone writes.
+  const int world = group == nullptr ? 1 : group->size();
+  const int rank = group == nullptr ? 0 : group->rank();
   const TrainingSet set(run.data, options.data);
-  D3VO_LOG(Info) << "train: " << set.Describe();
-  if (run.prepare_out) run.prepare_out();
+  if (writer) D3VO_LOG(Info) << "train: " << set.Describe();
+  if (run.prepare_out && writer) run.prepare_out();
   Training training(options, run);
   const std::string checkpoint = (fs::path(run.out) / "checkpoint.pt").string();
   // What a process killed while writing its checkpoint left behind (the checkpoint itself is whole).
-  if (const int stale = RemoveStaleTemporaries(checkpoint); stale > 0) {
-    D3VO_LOG(Info) << "train: removed " << stale << " unfinished checkpoint file(s) left by a killed run";
+  if (writer) {
+    if (const int stale = RemoveStaleTemporaries(checkpoint); stale > 0) {
+      D3VO_LOG(Info) << "train: removed " << stale << " unfinished checkpoint file(s) left by a killed run";
+    }
   }
   long first_step = 0;
-  if (run.resume) {
+  if (run.resume && writer) {
     RequireFile(checkpoint, "checkpoint");
     first_step = training.Load(checkpoint);
     D3VO_LOG(Info) << "resuming " << checkpoint << " at step " << first_step;
   }
-  BatchLoader loader(set, options.batch_size, run.seed, first_step);
+  std::unique_ptr<GradientReducer> reducer;
+  if (group != nullptr) {
+    // Rank 0's weights and optimizer state (fresh, fine-tuned or resumed) on every rank.
+    const Json none = Json::object();
+    const std::string state =
+        Collective(*group, 0, [&] { return group->Broadcast(writer ? training.Serialize(first_step, none) : ""); });
+    if (!writer) first_step = training.LoadBytes(state);
+    reducer = std::make_unique<GradientReducer>(*group, training.Parameters(), options.dist.bucket_mb);
+    if (writer) {
+      D3VO_LOG(Info) << "train: gradients of " << reducer->megabytes() * 1e6 / sizeof(float) / 1e6 << " M parameters ("
+                     << FormatBytes(reducer->megabytes() * 1e6) << ") per step in " << reducer->buckets()
+                     << " buckets of up to " << options.dist.bucket_mb << " MB";
+    }
+  }
+  BatchLoader loader(set, options.batch_size, run.seed, first_step, rank, world);
   const long total = options.steps > 0 ? options.steps : options.epochs * loader.steps_per_epoch();
   const long drop_at = static_cast<long>(std::llround(options.lr_drop_at * static_cast<double>(total)));
   const Json dataset = DatasetRecord(set);
-  // Logs continue after a resume (lines of later steps than the checkpoint are dropped).
-  // `last_kept`, when given, receives the last line kept.
-  const auto open_log = [&](const std::string& name, Json* last_kept) {
-    const std::string path = (fs::path(run.out) / name).string();
-    std::string kept;
-    std::error_code ec;
-    if (run.resume && fs::exists(path, ec)) {
-      for (const TextLine& line : ReadTextLines(path)) {
-        try {
-          Json j = Json::parse(line.text);
-          if (j.value("step", 0L) > first_step) continue;
-          kept += line.text + "\n";
-          if (last_kept) *last_kept = std::move(j);
-        } catch (const std::exception&) {
-          break;  // A line cut by a killed process: the rest is dropped.
-        }
-      }
-    }
-    LineFile file(path);
-    if (!kept.empty()) file.AppendLine(kept);
-    return file;
-  };
   // elapsed_s counts on from the training time of the last step kept from before a resume.
   Json last_train_line;
-  LineFile train_log = open_log("train.jsonl", &last_train_line);
+  std::optional<LineFile> train_log, val_log;
+  if (writer) {
+    train_log.emplace(OpenLog(run, "train.jsonl", first_step, &last_train_line));
+    val_log.emplace(OpenLog(run, "val.jsonl", first_step, nullptr));
+  }
   const double elapsed_before = last_train_line.is_object() ? last_train_line.value("elapsed_s", 0.0) : 0.0;
-  LineFile val_log = open_log("val.jsonl", nullptr);
 
   InstallInterruptHandler();
-  SetInterruptNotice("\ntrain: stopping: finishing this step, then writing the checkpoint (a second Ctrl-C quits at "
-                     "once; the checkpoint on disk stays whole)\n");
+  if (writer) {
+    SetInterruptNotice("\ntrain: stopping: finishing this step, then writing the checkpoint (a second Ctrl-C quits "
+                       "at once; the checkpoint on disk stays whole)\n");
+  }
   TrainSummary summary;
   summary.checkpoint = checkpoint;
   summary.first_step = first_step;
-  ProgressBar progress("train", total - first_step);
+  std::optional<ProgressBar> progress;
+  if (writer) progress.emplace("train", total - first_step);
   const auto start = Clock::now();
   long step = first_step;
   const auto validate = [&] {
+    if (!writer) return;
     const Json record = training.Validate(set);
     if (record.empty()) return;
     Json line{{"step", step}, {"epoch", static_cast<double>(step) / loader.steps_per_epoch()}};
     line.update(record);
-    val_log.AppendLine(line.dump() + "\n");
+    val_log->AppendLine(line.dump() + "\n");
     summary.last_validation = line;
     D3VO_LOG(Info) << "validation at step " << step << ": loss " << record["loss"].get<double>()
                    << (record.contains("depth")
@@ -429,6 +628,7 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
   // can use. `last_batch`: the latest batch, on which the networks are checked.
   std::optional<LossBatch> last_batch;
   const auto save = [&] {
+    if (!writer) return;
     const std::string bad = training.Unusable(last_batch ? &*last_batch : nullptr);
     if (!bad.empty()) {
       consistent = false;
@@ -439,78 +639,111 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
     training.Save(checkpoint, step, dataset);
     saved_step = step;
   };
+  const std::string resume_hint = writer ? "; checkpoint " + checkpoint + " (continue with --resume " + run.out + ")"
+                                        : " with the job (rank 0 wrote the checkpoint)";
   try {
     while (step < total) {
-      if (PendingInterrupt() != 0) {
+      if (group == nullptr && PendingInterrupt() != 0) {
         save();
-        ThrowIfInterrupted("train: interrupted at step " + std::to_string(step) + "; checkpoint " + checkpoint +
-                           " (continue with --resume " + run.out + ")");
+        ThrowIfInterrupted("train: interrupted at step " + std::to_string(step) + resume_hint);
       }
       const auto t0 = Clock::now();
       const std::vector<TrainingSample> samples = loader.Next();
       const auto t1 = Clock::now();
       const double lr = step < drop_at ? options.learning_rate : options.learning_rate * 0.1;
       training.SetLearningRate(lr);
-      const LossBatch batch = ToBatch(samples, at::Device(run.device == "cuda" ? at::kCUDA : at::kCPU));
-      double ms_backward = 0, ms_optimizer = 0;
-      const StepResult r = training.Step(batch, &ms_backward, &ms_optimizer, &consistent);
+      const LossBatch batch = ToBatch(samples, training.device());
+      StepStats stats = training.Gradients(batch, reducer.get());
       last_batch = batch;
-      const double loss = r.terms.total.item<double>();
+      double ms_allreduce = 0, ms_optimizer = 0;
+      std::array<double, kFlagCount> flags{};
+      if (group != nullptr) {
+        // The gradients' mean over the ranks, then the step's loss values and stop flags: every rank
+        // applies the same update and stops at the same step.
+        const auto t_reduce = Clock::now();
+        Collective(*group, step, [&] { reducer->Finish(world); });
+        std::copy(stats.values.begin(), stats.values.end(), flags.begin());
+        flags[kInterrupted] = PendingInterrupt() != 0 ? 1.0 : 0.0;
+        flags[kSignal] = static_cast<double>(PendingInterrupt());
+        flags[kOutOfTime] = writer && options.max_minutes > 0 &&
+                                    std::chrono::duration<double>(Clock::now() - start).count() >
+                                        options.max_minutes * 60
+                                ? 1.0
+                                : 0.0;
+        at::Tensor shared = at::from_blob(flags.data(), {kFlagCount}, at::kDouble).clone().to(training.device());
+        Collective(*group, step, [&] { group->AllReduceSum(shared); });
+        shared = shared.cpu();
+        std::copy(shared.data_ptr<double>(), shared.data_ptr<double>() + kFlagCount, flags.begin());
+        for (int k = 0; k < StepStats::kValues; ++k) stats.values[static_cast<size_t>(k)] = flags[k] / world;
+        ms_allreduce = Ms(t_reduce, Clock::now());
+      }
+      const double loss = stats.total();
+      if (std::isfinite(loss)) ms_optimizer = training.Apply(&consistent);
       const auto t2 = Clock::now();
       if (!std::isfinite(loss)) {
-        // Not applied (Training::Step): the weights are still those after `step` steps, but they lead
-        // to a NaN; they are not saved over a good checkpoint.
+        // Not applied: the weights are still those after `step` steps, but they lead to a NaN; they
+        // are not saved over a good checkpoint.
         consistent = false;
-        D3VO_THROW(DataError, "train: the loss became " << loss << " at step " << step + 1 << " (not applied); "
-                                                        << last_good()
+        D3VO_THROW(DataError, "train: the loss became " << loss << " at step " << step + 1 << " (not applied"
+                                                        << (world > 1 ? " on any rank" : "") << "); " << last_good()
                                                         << ". Lower train.learning_rate, or check the data");
       }
       ++step;
+      if (group != nullptr) group->Heartbeat(step);
       const double step_s = std::chrono::duration<double>(t2 - t0).count();
-      Json line{{"step", step},
-                {"epoch", static_cast<double>(step) / loader.steps_per_epoch()},
-                {"lr", lr},
-                {"loss", TermsJson(r.terms)},
-                {"samples_per_s", options.batch_size / std::max(step_s, 1e-9)},
-                {"ms",
-                 {{"data_wait", Ms(t0, t1)},
-                  {"networks", r.ms_networks},
-                  {"loss", r.ms_loss},
-                  {"backward", ms_backward},
-                  {"optimizer", ms_optimizer},
-                  {"step", step_s * 1000}}},
-                {"elapsed_s", elapsed_before + std::chrono::duration<double>(t2 - start).count()}};
-      train_log.AppendLine(line.dump() + "\n");
-      summary.last_loss = loss;
-      std::ostringstream status;
-      status << std::fixed << std::setprecision(4) << "loss " << loss << " photo " << r.terms.reprojection
-             << std::setprecision(1) << ", " << options.batch_size / std::max(step_s, 1e-9) << " samples/s";
-      progress.SetStatus(status.str());
-      progress.Advance();
       const bool epoch_end = step % loader.steps_per_epoch() == 0;
-      const bool out_of_time = options.max_minutes > 0 &&
-                               std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
-      if (step % options.checkpoint_every == 0 || epoch_end || step == total || out_of_time) {
+      const bool out_of_time =
+          group != nullptr ? flags[kOutOfTime] > 0
+                           : options.max_minutes > 0 &&
+                                 std::chrono::duration<double>(Clock::now() - start).count() > options.max_minutes * 60;
+      if (writer) {
+        Json ms{{"data_wait", Ms(t0, t1)}, {"networks", stats.ms_networks}, {"loss", stats.ms_loss},
+                {"backward", stats.ms_backward}, {"optimizer", ms_optimizer}, {"step", step_s * 1000}};
+        if (group != nullptr) ms["allreduce_wait"] = ms_allreduce;  // Not hidden behind the backward pass.
+        Json line{{"step", step},
+                  {"epoch", static_cast<double>(step) / loader.steps_per_epoch()},
+                  {"lr", lr},
+                  {"loss", TermsJson(stats)},
+                  {"samples_per_s", options.batch_size / std::max(step_s, 1e-9)},
+                  {"ms", ms},
+                  {"elapsed_s", elapsed_before + std::chrono::duration<double>(t2 - start).count()}};
+        if (group != nullptr) line["world_size"] = world, line["global_batch"] = options.batch_size;
+        train_log->AppendLine(line.dump() + "\n");
+        std::ostringstream status;
+        status << std::fixed << std::setprecision(4) << "loss " << loss << " photo " << stats.values[2]
+               << std::setprecision(1) << ", " << options.batch_size / std::max(step_s, 1e-9) << " samples/s";
+        progress->SetStatus(status.str());
+        progress->Advance();
+      }
+      summary.last_loss = loss;
+      const bool stop_here = run.stop_at_step > 0 && step >= run.stop_at_step;
+      const bool interrupted = group != nullptr && flags[kInterrupted] > 0;
+      if (step % options.checkpoint_every == 0 || epoch_end || step == total || out_of_time ||
+          (stop_here || interrupted)) {
         save();
+      }
+      if (interrupted) {
+        // Another rank (or this one) was asked to stop: all stop here, with rank 0's checkpoint.
+        const int signal = PendingInterrupt() != 0 ? PendingInterrupt() : SIGINT;
+        throw InterruptedError("train: interrupted at step " + std::to_string(step) + resume_hint, signal);
       }
       const bool validation_due = options.validate_every > 0 ? step % options.validate_every == 0 : epoch_end;
       if (options.val_frames > 0 && (validation_due || step == total || out_of_time)) validate();
-      const bool stop_here = run.stop_at_step > 0 && step >= run.stop_at_step;
-      if (stop_here && step % options.checkpoint_every != 0 && !epoch_end && step != total) {
-        save();
-      }
       if (stop_here) break;
       if (out_of_time) {
-        D3VO_LOG(Info) << "train: stopping after " << options.max_minutes << " minutes (train.max_minutes) at step "
-                       << step;
+        if (writer) {
+          D3VO_LOG(Info) << "train: stopping after " << options.max_minutes
+                         << " minutes (train.max_minutes) at step " << step;
+        }
         break;
       }
     }
   } catch (const InterruptedError&) {
     throw;
   } catch (const std::exception& e) {
-    // A data, disk or library error between or inside steps: the steps done so far are kept.
-    if (consistent && step > 0 && step > saved_step) {
+    // A data, disk or library error between or inside steps, or a lost rank: the steps done so far
+    // are kept.
+    if (consistent && step > 0 && step > saved_step && writer) {
       try {
         save();
         D3VO_LOG(Warning) << "train: stopped by an error after step " << step << "; the checkpoint " << checkpoint
@@ -521,24 +754,34 @@ TrainSummary RunTraining(const TrainOptions& options, const TrainRun& run) {
                           << ")";
       }
     }
+    if (dynamic_cast<const LostRankError*>(&e) != nullptr) {
+      throw LostRankError(std::string(WithoutLocation(e)) + "; the job stopped" +
+                          (writer ? "; " + last_good() : std::string()));
+    }
     double bytes = 0;
     if (IsOutOfMemory(e, &bytes)) {
       D3VO_THROW(ConfigError, "train: out of memory at step "
                                   << step + 1 << (bytes > 0 ? " (an allocation of " + FormatBytes(bytes) + ")" : "")
                                   << " training at " << options.data.width << "x" << options.data.height
-                                  << ", batch " << options.batch_size
-                                  << ": lower train.batch_size or train.data.width / train.data.height"
+                                  << ", batch " << options.batch_size / world
+                                  << (world > 1 ? " on this rank" : "")
+                                  << ": lower train.batch_size (or raise train.micro_batches) or "
+                                     "train.data.width / train.data.height"
                                   << (saved_step >= 0 ? "; " + last_good() : std::string()));
     }
     throw;
   }
-  progress.Finish();
+  if (progress) progress->Finish();
   summary.steps = step;
   summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   summary.samples_per_second = (step - first_step) * options.batch_size / std::max(summary.seconds, 1e-9);
-  if (loader.static_skipped() > 0) D3VO_LOG(Info) << "train: " << loader.static_skipped() << " static samples skipped";
+  if (loader.static_skipped() > 0 && writer) {
+    D3VO_LOG(Info) << "train: " << loader.static_skipped() << " static samples skipped";
+  }
   return summary;
 }
+
+}  // namespace
 
 // ---------------------------------------------------------------- checkpoint info, export
 
@@ -657,16 +900,16 @@ StepTiming BenchmarkTrainingStep(int width, int height, int batch, int steps, co
   for (int i = 0; i < steps + 2; ++i) {
     if (i == 2 && scope) scoped = scope();
     const auto t0 = Clock::now();
-    double backward = 0, optimizer = 0;
-    const StepResult r = training.Step(b, &backward, &optimizer);
+    double optimizer = 0;
+    const StepStats r = training.Step(b, &optimizer);
     const double total = Ms(t0, Clock::now());
-    if (i >= 2) times.push_back({r.ms_networks, r.ms_loss, backward, optimizer, total});
+    if (i >= 2) times.push_back({r.ms_networks, r.ms_loss, r.ms_backward, optimizer, total});
   }
   scoped.reset();
   StepTiming t;
   if (count_arithmetic) {
-    double unused_backward = 0, unused_optimizer = 0;
-    t.forward_conv_gflop = ConvolutionGflop([&] { (void)training.Step(b, &unused_backward, &unused_optimizer); });
+    double unused_optimizer = 0;
+    t.forward_conv_gflop = ConvolutionGflop([&] { (void)training.Step(b, &unused_optimizer); });
   }
   const auto median = [&](int k) {
     std::vector<double> v;

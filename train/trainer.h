@@ -10,6 +10,15 @@
 
 namespace d3vo {
 
+// Where this process stands in a data-parallel job (train/distributed.h). world_size 1: alone.
+struct DistributedRun {
+  int rank = 0;
+  int world_size = 1;
+  std::string master_addr = "127.0.0.1";  // Rank 0's host, where the rendezvous (a TCP store) listens ...
+  int master_port = 29500;                // ... on this port.
+  int local_rank = 0;                     // This rank's GPU on its machine (--device cuda).
+};
+
 struct TrainRun {
   std::string data;   // Dataset folder (or the root of a split file's folders).
   std::string out;    // Run folder: checkpoint.pt, train.jsonl, val.jsonl.
@@ -22,6 +31,9 @@ struct TrainRun {
   std::function<void()> prepare_out;
   // Called after every validation with the run folder (the command draws the loss curves).
   std::function<void(const std::string& out)> on_validation;
+  // A rank other than 0 takes rank 0's options, seed, data (unless it names its own), resume and
+  // stop step, and writes nothing: rank 0 alone writes the logs, validations, checkpoints.
+  DistributedRun dist;
 };
 
 struct TrainSummary {
@@ -34,7 +46,9 @@ struct TrainSummary {
   std::string checkpoint;  // The last checkpoint written.
 };
 
-// Trains DepthNet and PoseNet. Writes out/checkpoint.pt (atomically) every checkpoint_every steps,
+// Trains DepthNet and PoseNet (with dist.world_size > 1 as one rank of a data-parallel job: the
+// gradients averaged over the ranks before each Adam step; a rank that is lost ends the job with an
+// IoError naming it, after rank 0 saved the steps every rank completed). Writes out/checkpoint.pt (atomically) every checkpoint_every steps,
 // at each epoch's end and at the end; out/train.jsonl (a line per step: losses, learning rate,
 // samples/s, ms per part) and out/val.jsonl (a line per validation: loss and depth metrics against
 // the synthetic ground truth where the data has it). SIGINT/SIGTERM write a checkpoint and throw

@@ -191,15 +191,15 @@ TEST(CliBench, QuickMeasuresEveryStageAgainstItsBaselines) {
       EXPECT_NE(r.output.find(ratio.str()), std::string::npos) << ratio.str() << "\n" << r.output;
     }
   }
-  EXPECT_EQ(stages, (std::set<std::string>{"render", "train", "infer", "vo", "vo_full"}));
-  EXPECT_EQ(with_baseline, (std::set<std::string>{"train", "infer"}));
+  EXPECT_EQ(stages, (std::set<std::string>{"render", "train", "train_dist", "infer", "vo", "vo_full"}));
+  EXPECT_EQ(with_baseline, (std::set<std::string>{"train", "train_dist", "infer"}));
   // --only one stage; again into the same folder; an unknown stage is a usage error.
   const RunResult only = RunD3vo("bench --quick --repeats 1 --only infer --out " + dir.File("bench"));
   ASSERT_EQ(only.exit_code, 0) << only.output;
   for (const Json& row : LoadJsonFile(dir.File("bench/bench.json"))["rows"]) EXPECT_EQ(row["stage"], "infer");
   const RunResult bad = RunD3vo("bench --only warp --out " + dir.File("bench2"));
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
-  EXPECT_NE(bad.output.find("render, train, infer, vo, vo_full"), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("render, train, train_dist, infer, vo, vo_full"), std::string::npos) << bad.output;
 }
 
 }  // namespace
