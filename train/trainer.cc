@@ -573,7 +573,8 @@ TrainSummary Train(const TrainOptions& options, const TrainRun& run, Distributed
     if (writer) {
       D3VO_LOG(Info) << "train: gradients of " << reducer->megabytes() * 1e6 / sizeof(float) / 1e6 << " M parameters ("
                      << FormatBytes(reducer->megabytes() * 1e6) << ") per step in " << reducer->buckets()
-                     << " buckets of up to " << options.dist.bucket_mb << " MB";
+                     << (reducer->buckets() == 1 ? " bucket" : " buckets") << " of up to "
+                     << options.dist.bucket_mb << " MB";
     }
   }
   BatchLoader loader(set, options.batch_size, run.seed, first_step, rank, world);

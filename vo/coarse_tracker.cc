@@ -498,8 +498,20 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
   return result;
 }
 
+bool TrackResultRanksAbove(const TrackResult& a, const TrackResult& b, bool prefer_near) {
+  const bool a_ok = a.status == TrackResult::Status::kOk, b_ok = b.status == TrackResult::Status::kOk;
+  if (a_ok != b_ok) return a_ok;
+  if (prefer_near && a.near_start != b.near_start) return a.near_start;
+  return a.rmse < b.rmse;
+}
+
+double CoarseTracker::Displacement(const SE3& motion) const {
+  return motion.translation().norm() + median_depth_ * RotationAngle(motion.rotation());
+}
+
 TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hypotheses, const AffineBrightness& affine,
-                                 double good_enough_rmse, const TrackPrior* prior) const {
+                                 double good_enough_rmse, const TrackPrior* prior, double max_jump,
+                                 bool prefer_near) const {
   D3VO_CHECK(reference_ != nullptr, "Track() before SetReference()");
   D3VO_CHECK_AS(DataError,
                 frame.camera(0).width() == reference_->camera(0).width() &&
@@ -515,11 +527,19 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
     TrackResult r = Align(frame, hypotheses[i], affine, levels, prior);
     ++tried;
     r.hypothesis = static_cast<int>(i);
-    const bool better =
-        (r.status == TrackResult::Status::kOk && best.status != TrackResult::Status::kOk) ||
-        ((r.status == TrackResult::Status::kOk) == (best.status == TrackResult::Status::kOk) && r.rmse < best.rmse);
-    if (best.hypothesis < 0 || better) best = r;
-    if (best.status == TrackResult::Status::kOk && best.rmse < good_enough_rmse) break;
+    // Where the camera ended against where the nearest hypothesis put it (camera centres in the
+    // reference's frame: a rotation's change alone moves no camera, however far the reference
+    // keyframe is). The nearest, not its own: a poor network pose that converges onto constant
+    // velocity's is a sound result.
+    r.start_distance = 1e300;
+    for (const SE3& h : hypotheses) {
+      r.start_distance =
+          std::min(r.start_distance, (r.cur_from_ref.inverse().translation() - h.inverse().translation()).norm());
+    }
+    r.near_start = max_jump <= 0 || r.start_distance <= max_jump;
+    if (best.hypothesis < 0 || TrackResultRanksAbove(r, best, prefer_near)) best = r;
+    if (best.status == TrackResult::Status::kOk && best.rmse < good_enough_rmse && (!prefer_near || best.near_start))
+      break;
   }
   if (hypotheses.empty()) best.reason = "no motion hypothesis";
   best.hypotheses_tried = tried;

@@ -151,6 +151,10 @@ struct TrackResult {
   int iterations = 0;   // Over all levels.
   int hypothesis = -1;  // Which initial guess won.
   int hypotheses_tried = 0;
+  // How far the result put the camera from where the nearest hypothesis put it (metres, camera
+  // centres), and whether that was within Track's max_jump (always, without one).
+  double start_distance = 0.0;
+  bool near_start = true;
   // Information of cur_from_ref at the estimate (finest level, affine marginalized, residuals
   // divided by residual_sigma; with the prior when one was given): the next frame's prior starts here.
   Mat6 information = Mat6::Zero();
@@ -168,6 +172,11 @@ struct TrackResult {
 // ([v; w]), rotations scaled by `depth` (metres) so that both count as displacements.
 double WeakestDirectionSigma(const Mat6& information, double depth);
 
+// The order in which Track keeps its results: tracked before not tracked; then, with
+// `prefer_near`, one near a start before one far from every start (TrackResult::near_start);
+// then the lower RMSE.
+bool TrackResultRanksAbove(const TrackResult& a, const TrackResult& b, bool prefer_near = false);
+
 class CoarseTracker {
  public:
   explicit CoarseTracker(const TrackerOptions& options);
@@ -179,10 +188,17 @@ class CoarseTracker {
 
   // Aligns `frame` from each hypothesis (cur_from_ref) in turn and keeps the best (lowest RMSE);
   // stops at the first that tracks with an RMSE below `good_enough_rmse` (0: tries them all).
-  // `prior` (may be null) enters with options().pose_prior_weight.
+  // With `max_jump` > 0 a result whose camera ended more than `max_jump` metres from where every
+  // hypothesis put it is marked far (near_start false: a minimum far from every start may be a
+  // wrong one, a zero-motion start sliding metres along a plain wall to a slightly lower RMSE than
+  // the constant-velocity start's); with `prefer_near` too it ranks below every result near a
+  // start, whatever their RMSE, and does not stop the search. `prior` (may be null) enters with
+  // options().pose_prior_weight.
   TrackResult Track(const Frame& frame, const std::vector<SE3>& hypotheses,
                     const AffineBrightness& affine = AffineBrightness(), double good_enough_rmse = 0.0,
-                    const TrackPrior* prior = nullptr) const;
+                    const TrackPrior* prior = nullptr, double max_jump = 0.0, bool prefer_near = false) const;
+  // |t| + median depth x rotation angle of `motion`: how far it moves the reference's points.
+  double Displacement(const SE3& motion) const;
   const TrackerOptions& options() const { return options_; }
 
   // Energy and (when given) the 8x8 normal equations at a state, level `level` (tests, benchmarks).

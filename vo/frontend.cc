@@ -107,10 +107,7 @@ AffineBrightness Frontend::StartBrightness(const std::optional<PairPrediction>& 
 std::string Frontend::DegenerateReason(const TrackResult& r, const SE3& tracked_motion,
                                        const std::optional<PairPrediction>& pair, const Motion& m,
                                        FrameStats* stats) const {
-  const double depth = tracker_.reference_median_depth();
-  const auto displacement = [&](const SE3& motion) {
-    return motion.translation().norm() + depth * RotationAngle(motion.rotation());
-  };
+  const auto displacement = [&](const SE3& motion) { return tracker_.Displacement(motion); };
   std::ostringstream why;
   // Implausible only when the tracked motion disagrees with every motion prior there is: a
   // network's pose may be poor where tracking is fine, and constant velocity fails on sharp
@@ -186,8 +183,12 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
                              pair->second_from_first, pair->information);
     stats->pose_prior = true;
   }
+  const double max_jump = m.have_velocity && options_.hypothesis_max_jump > 0
+                              ? options_.hypothesis_max_jump * m.velocity.translation().norm() + options_.min_motion_jump
+                              : 0.0;
   const TrackResult r =
-      tracker_.Track(*frame, hypotheses, StartBrightness(pair, m), good_enough, prior ? &*prior : nullptr);
+      tracker_.Track(*frame, hypotheses, StartBrightness(pair, m), good_enough, prior ? &*prior : nullptr, max_jump,
+                     options_.prefer_near_hypothesis);
   usage_.pose_prior_frames += stats->pose_prior;
   usage_.pose_hypothesis_frames += stats->pose_predicted;
   usage_.uncertainty_tracked_frames += options_.tracker.uncertainty_alpha > 0 && reference_has_sigma_;
@@ -207,6 +208,12 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
       stats->reason = why;
     } else {
       stats->reason = step_check_.Add(tracked_motion.translation().norm(), r.rmse);
+      if (stats->reason.empty() && !r.near_start) {
+        std::ostringstream why;
+        why << "tracking ended far from every motion hypothesis (" << r.start_distance << " m from the nearest, limit "
+            << max_jump << " m)";
+        stats->reason = why.str();
+      }
       stats->trusted = stats->reason.empty();
     }
   }

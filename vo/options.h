@@ -42,6 +42,20 @@ struct VoOptions {
   // Motion hypotheses are tried in turn until one tracks with an RMSE within this x the previous
   // frame's (as DSO) and the latest first RMSE on a keyframe; 0: all are tried and the best kept.
   double hypothesis_rmse_ratio = 1.5;
+  // A tracking result that put the camera further from where every motion hypothesis put it than
+  // this x the constant-velocity step + min_motion_jump (camera centres: a turn's onset changes the
+  // rotation, not where the camera goes) is reported untrusted ("tracking ended far from every
+  // motion hypothesis"; its pose is kept): a minimum far from every start may be a wrong one (a
+  // no-motion start sliding metres along a plain wall). 0: off. On difficult rooms 616-635 with the
+  // exact depth it flags each drive over 1% of the path; on roads 607-610 with the default model
+  // in `full` 7 frames of one, each after a wrong step (docs/results/2026-12-21-blind-stretch.md).
+  double hypothesis_max_jump = 0.5;
+  // A result near a start ranks above every one far from all starts, whatever their RMSE, and a
+  // far one does not stop the search (CoarseTracker::Track). Off by default: with the exact depth
+  // it turns rooms 617, 622 and 624 from 23.6 / 1.31 / 1.39% of the path into 15.2 / 0.48 / 0.02%
+  // (632 3.36 -> 3.55%), but it made the noisy oracle's dd+du on a road nearly twice as far off
+  // (0.97 -> 1.74 m) and `full` 0.43 -> 0.54 m: for exact or stereo depth in plain rooms.
+  bool prefer_near_hypothesis = false;
   // Which keyframe leaves a full window: distance (DSO's rules: a keyframe with under 5% of its
   // points visible in the newest or a large exposure change, else the highest distance score), or
   // oldest. Measured with the exact depth on 16 drives (docs/results/2026-12-20-vo.md, VO speed): distance has the
@@ -118,6 +132,8 @@ struct VoOptions {
     v("points_per_keyframe", points_per_keyframe);
     v("candidates_factor", candidates_factor);
     v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
+    v("hypothesis_max_jump", hypothesis_max_jump);
+    v("prefer_near_hypothesis", prefer_near_hypothesis);
     v("marginalize", marginalize);
     v("threading", threading);
     v("wait_for_keyframe", wait_for_keyframe);

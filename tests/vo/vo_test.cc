@@ -508,6 +508,66 @@ TEST(CoarseTracker, RecoversAPerturbedStartAndPicksTheBestHypothesis) {
   EXPECT_EQ(again.cur_from_ref.matrix(), r.cur_from_ref.matrix());
 }
 
+// Track's order: tracked first; then, preferring near results, one near a start before one far
+// from every start whatever their RMSE; then the lower RMSE (without the preference, always).
+TEST(CoarseTracker, AResultFarFromEveryStartRanksBelowOneNearAStartWhenPreferred) {
+  TrackResult ok_far, ok_near, lost;
+  ok_far.status = ok_near.status = TrackResult::Status::kOk;
+  lost.status = TrackResult::Status::kLost;
+  ok_far.near_start = false, ok_far.rmse = 6.47;  // The zero-motion start slid along the wall ...
+  ok_near.near_start = true, ok_near.rmse = 7.04;  // ... below constant velocity's RMSE.
+  lost.near_start = true, lost.rmse = 1.0;
+  EXPECT_TRUE(TrackResultRanksAbove(ok_near, ok_far, true));
+  EXPECT_FALSE(TrackResultRanksAbove(ok_far, ok_near, true));
+  EXPECT_TRUE(TrackResultRanksAbove(ok_far, ok_near, false));
+  EXPECT_FALSE(TrackResultRanksAbove(ok_near, ok_far, false));
+  EXPECT_TRUE(TrackResultRanksAbove(ok_far, lost, true));
+  EXPECT_TRUE(TrackResultRanksAbove(ok_far, lost, false));
+  TrackResult ok_near_lower = ok_near;
+  ok_near_lower.rmse = 7.0;
+  EXPECT_TRUE(TrackResultRanksAbove(ok_near_lower, ok_near, true));
+  EXPECT_FALSE(TrackResultRanksAbove(ok_near, ok_near, true));
+}
+
+// The distance is to the nearest start, camera centres: a start 39 cm off that converges onto the
+// truth, 1 cm from the other start, is near (a poor network pose converging onto constant
+// velocity's is sound), so it stops the search as without a limit; when the truth is far from
+// every start, the result is reported as far.
+TEST(CoarseTracker, AResultNearAnyStartIsNearAndOneFarFromAllIsReported) {
+  const RenderedPair p = Render(SynthScene::kRoad, 20, 22, 4);
+  CoarseTracker tracker(TrackerOptions{});
+  tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  const SE3 far = SE3::Exp((Vec6() << 0.2, -0.1, 0.3, 0.02, -0.015, 0.01).finished()) * truth;
+  const SE3 near = SE3::Exp((Vec6() << 0.005, 0.003, -0.006, 0.0005, 0, 0).finished()) * truth;
+  const SE3 other = SE3::Exp((Vec6() << -0.25, 0.1, -0.2, -0.01, 0.02, 0).finished()) * truth;
+  const TrackResult plain = tracker.Track(*p.cur, {far, near}, AffineBrightness(), 1e9);
+  ASSERT_EQ(plain.status, TrackResult::Status::kOk) << plain.reason;
+  EXPECT_EQ(plain.hypotheses_tried, 1);
+  EXPECT_TRUE(plain.near_start);  // No limit: every result counts as near.
+  const TrackResult limited = tracker.Track(*p.cur, {far, near}, AffineBrightness(), 1e9, nullptr, 0.1);
+  ASSERT_EQ(limited.status, TrackResult::Status::kOk) << limited.reason;
+  EXPECT_EQ(limited.hypotheses_tried, 1);
+  EXPECT_EQ(limited.hypothesis, 0);
+  EXPECT_TRUE(limited.near_start);
+  EXPECT_LT(limited.start_distance, 0.03);
+  EXPECT_LT((limited.cur_from_ref * truth.inverse()).translation().norm(), 0.01);
+  // Both starts 30-40 cm from the truth: every result far. Reported, and the search stops at the
+  // first good-enough one as without the limit; preferring near results it goes on through all,
+  // then keeps the lowest RMSE as without the limit.
+  const TrackResult first_far = tracker.Track(*p.cur, {far, other}, AffineBrightness(), 1e9, nullptr, 0.1);
+  EXPECT_EQ(first_far.hypotheses_tried, 1);
+  EXPECT_FALSE(first_far.near_start);
+  EXPECT_GT(first_far.start_distance, 0.1);
+  const TrackResult all_far = tracker.Track(*p.cur, {far, other}, AffineBrightness(), 1e9, nullptr, 0.1, true);
+  const TrackResult unlimited = tracker.Track(*p.cur, {far, other}, AffineBrightness(), 0.0);
+  EXPECT_EQ(all_far.hypotheses_tried, 2);
+  EXPECT_EQ(all_far.hypothesis, unlimited.hypothesis);
+  EXPECT_EQ(all_far.cur_from_ref.matrix(), unlimited.cur_from_ref.matrix());
+  EXPECT_FALSE(all_far.near_start);
+  EXPECT_GT(all_far.start_distance, 0.1);
+}
+
 // The deep-pose prior of the front end: Sigma = Sigma_pred + Ad(P) Sigma_last Ad(P)^T for
 // cur = P * last, against samples of the composition.
 // The online calibration of the predictor's pose information: it learns the per-axis spread of
