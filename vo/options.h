@@ -46,9 +46,10 @@ struct VoOptions {
   // this x the constant-velocity step + min_motion_jump (camera centres: a turn's onset changes the
   // rotation, not where the camera goes) is reported untrusted ("tracking ended far from every
   // motion hypothesis"; its pose is kept): a minimum far from every start may be a wrong one (a
-  // no-motion start sliding metres along a plain wall). 0: off. On difficult rooms 616-635 with the
-  // exact depth it flags each drive over 1% of the path; on roads 607-610 with the default model
-  // in `full` 7 frames of one, each after a wrong step (docs/results/2026-12-21-blind-stretch.md).
+  // no-motion start sliding metres along a plain wall). 0: off. With the exact depth it flags every
+  // one of the difficult rooms 616, 617, 619, 622, 624, 632, 638 (each over 1% of the path; 616 and
+  // 638 were silent before); on roads 607-610 8 frames of 607 in `full` with the default model, each
+  // after a wrong step, and 2 with stereo, inside one (docs/results/2026-12-21-blind-stretch.md).
   double hypothesis_max_jump = 0.5;
   // A result near a start ranks above every one far from all starts, whatever their RMSE, and a
   // far one does not stop the search (CoarseTracker::Track). Off by default: with the exact depth
