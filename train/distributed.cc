@@ -93,13 +93,12 @@ struct DistributedGroup::Impl {
 
   // The ranks whose heartbeat count does not move over 2.5 s (gone or stopped).
   std::vector<int> SilentRanks() const {
-    std::vector<int64_t> before(static_cast<size_t>(where.world_size)), after(before.size());
+    std::vector<int64_t> before(static_cast<size_t>(where.world_size));
     for (int r = 0; r < where.world_size; ++r) before[static_cast<size_t>(r)] = store->add(Key("beat", r), 0);
     std::this_thread::sleep_for(std::chrono::milliseconds(2500));
     std::vector<int> silent;
     for (int r = 0; r < where.world_size; ++r) {
-      after[static_cast<size_t>(r)] = store->add(Key("beat", r), 0);
-      if (r != where.rank && after[static_cast<size_t>(r)] == before[static_cast<size_t>(r)]) silent.push_back(r);
+      if (r != where.rank && store->add(Key("beat", r), 0) == before[static_cast<size_t>(r)]) silent.push_back(r);
     }
     return silent;
   }
@@ -276,19 +275,20 @@ std::string DistributedGroup::DescribeFailure(const std::exception& error, long 
   const std::string what = Brief(error);
   const bool timed_out = Contains(what, "imed out") || Contains(what, "imeout");
   try {
-    // Give a rank that stopped with an error of its own the moment to say so.
+    // A rank that stopped with an error of its own said so in the rendezvous ("" when none did).
+    const auto own_error = [&]() -> std::string {
+      for (int r = 0; r < s.where.world_size; ++r) {
+        if (r != s.where.rank && s.store->check({s.Key("error", r)})) {
+          return "rank " + std::to_string(r) + " stopped: " + Text(s.store->get(s.Key("error", r)));
+        }
+      }
+      return "";
+    };
+    // Give it the moment to say so, and again while the heartbeats are watched.
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
-    for (int r = 0; r < s.where.world_size; ++r) {
-      if (r != s.where.rank && s.store->check({s.Key("error", r)})) {
-        return "rank " + std::to_string(r) + " stopped: " + Text(s.store->get(s.Key("error", r)));
-      }
-    }
+    if (std::string said = own_error(); !said.empty()) return said;
     const std::vector<int> silent = s.SilentRanks();
-    for (int r = 0; r < s.where.world_size; ++r) {
-      if (r != s.where.rank && s.store->check({s.Key("error", r)})) {
-        return "rank " + std::to_string(r) + " stopped: " + Text(s.store->get(s.Key("error", r)));
-      }
-    }
+    if (std::string said = own_error(); !said.empty()) return said;
     if (!silent.empty()) {
       std::ostringstream out;
       for (size_t i = 0; i < silent.size(); ++i) out << (i ? ", " : "") << silent[i];
