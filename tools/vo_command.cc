@@ -221,6 +221,14 @@ Trajectory WithSkippedFrames(const Trajectory& poses, const std::vector<size_t>&
 }
 
 
+Json TrialsJson(const std::vector<HypothesisTrial>& trials) {
+  Json all = Json::array();
+  for (const HypothesisTrial& t : trials) {
+    all.push_back(Json{{"ok", t.ok}, {"rmse", t.rmse}, {"residuals", t.residuals}, {"start_distance", t.start_distance}});
+  }
+  return all;
+}
+
 Json StatsJson(const FrameStats& s) {
   return Json{{"frame", s.index},
               {"timestamp", s.timestamp},
@@ -234,6 +242,7 @@ Json StatsJson(const FrameStats& s) {
               {"tracker_iterations", s.tracker_iterations},
               {"hypotheses_tried", s.hypotheses_tried},
               {"hypothesis", s.hypothesis},
+              {"tried", TrialsJson(s.trials)},
               {"pose_predicted", s.pose_predicted},
               {"pose_prior", s.pose_prior},
               {"weakest_sigma", s.weakest_sigma},

@@ -523,6 +523,7 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
   TrackResult best;
   best.rmse = 1e300;
   int tried = 0;
+  std::vector<HypothesisTrial> trials;
   for (size_t i = 0; i < hypotheses.size(); ++i) {
     TrackResult r = Align(frame, hypotheses[i], affine, levels, prior);
     ++tried;
@@ -537,12 +538,14 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
           std::min(r.start_distance, (r.cur_from_ref.inverse().translation() - h.inverse().translation()).norm());
     }
     r.near_start = max_jump <= 0 || r.start_distance <= max_jump;
+    trials.push_back({r.status == TrackResult::Status::kOk, r.rmse, r.residuals, r.start_distance});
     if (best.hypothesis < 0 || TrackResultRanksAbove(r, best, prefer_near)) best = r;
     if (best.status == TrackResult::Status::kOk && best.rmse < good_enough_rmse && (!prefer_near || best.near_start))
       break;
   }
   if (hypotheses.empty()) best.reason = "no motion hypothesis";
   best.hypotheses_tried = tried;
+  best.trials = std::move(trials);
   return best;
 }
 

@@ -139,6 +139,14 @@ class PoseErrorCalibration {
   Vec6 variance_ = Vec6::Zero();
 };
 
+// One motion hypothesis's outcome in Track(), in the order tried (frames.jsonl "tried").
+struct HypothesisTrial {
+  bool ok = false;
+  double rmse = 0.0;
+  int residuals = 0;
+  double start_distance = 0.0;  // As TrackResult::start_distance.
+};
+
 struct TrackResult {
   enum class Status { kOk, kLost, kDiverged };
   Status status = Status::kLost;
@@ -151,6 +159,7 @@ struct TrackResult {
   int iterations = 0;   // Over all levels.
   int hypothesis = -1;  // Which initial guess won.
   int hypotheses_tried = 0;
+  std::vector<HypothesisTrial> trials;  // Every hypothesis tried, in order (set by Track()).
   // How far the result put the camera from where the nearest hypothesis put it (metres, camera
   // centres), and whether that was within Track's max_jump (always, without one).
   double start_distance = 0.0;

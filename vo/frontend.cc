@@ -196,7 +196,7 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   stats->status = StatusOf(r.status);
   stats->rmse = r.rmse, stats->reason = r.reason, stats->weakest_sigma = r.weakest_sigma;
   stats->residuals = r.residuals, stats->inlier_ratio = r.inlier_ratio, stats->tracker_iterations = r.iterations;
-  stats->hypotheses_tried = r.hypotheses_tried, stats->hypothesis = r.hypothesis;
+  stats->hypotheses_tried = r.hypotheses_tried, stats->hypothesis = r.hypothesis, stats->trials = r.trials;
   stats->affine_a = r.affine.a, stats->affine_b = r.affine.b;
   bool ok = r.status == TrackResult::Status::kOk;
   if (ok) {

@@ -10,6 +10,7 @@
 
 #include "common/config.h"
 #include "common/lie.h"
+#include "vo/coarse_tracker.h"
 #include "vo/options.h"
 #include "vo/window.h"
 
@@ -50,6 +51,7 @@ struct FrameStats {
   int tracker_iterations = 0;
   int hypotheses_tried = 0;
   int hypothesis = -1;           // The motion hypothesis tracking started from (0 = the first).
+  std::vector<HypothesisTrial> trials;  // Each hypothesis tried: converged, RMSE, residuals, distance.
   bool pose_predicted = false;   // The first hypothesis was the predictor's pose (pose_hypothesis).
   bool pose_prior = false;       // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
   bool pose_factor = false;      // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
