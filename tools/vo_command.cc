@@ -245,6 +245,7 @@ Json StatsJson(const FrameStats& s) {
               {"tried", TrialsJson(s.trials)},
               {"pose_predicted", s.pose_predicted},
               {"pose_prior", s.pose_prior},
+              {"motion_prior", s.motion_prior},
               {"weakest_sigma", s.weakest_sigma},
               {"motion_jump", s.motion_jump},
               {"prediction_sigmas", s.prediction_sigmas},

@@ -423,8 +423,10 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
   TrackResult result;
   const AffineBrightness prior = affine;
   // The pose prior in the tracker's units (grey levels^2): x residual_sigma^2.
-  const bool with_pose_prior = pose_prior != nullptr && options_.pose_prior_weight > 0;
-  const double pose_prior_scale = options_.pose_prior_weight * options_.residual_sigma * options_.residual_sigma;
+  const double pose_prior_weight =
+      pose_prior == nullptr ? 0.0 : pose_prior->weight >= 0 ? pose_prior->weight : options_.pose_prior_weight;
+  const bool with_pose_prior = pose_prior_weight > 0;
+  const double pose_prior_scale = pose_prior_weight * options_.residual_sigma * options_.residual_sigma;
   const SE3 prior_ref_from_cur = with_pose_prior ? pose_prior->cur_from_ref.inverse() : SE3();
   const auto add_pose_prior = [&](LevelSystem* s, const SE3& at) {
     if (!with_pose_prior) return;

@@ -101,6 +101,7 @@ struct TrackPoint {
 struct TrackPrior {
   SE3 cur_from_ref;
   Mat6 information = Mat6::Zero();
+  double weight = -1.0;  // Its weight in the tracker's cost; < 0: options().pose_prior_weight.
 };
 
 // The prior on the current frame's pose from the previous frame's (last_from_ref with its
@@ -202,7 +203,7 @@ class CoarseTracker {
   // wrong one, a zero-motion start sliding metres along a plain wall to a slightly lower RMSE than
   // the constant-velocity start's); with `prefer_near` too it ranks below every result near a
   // start, whatever their RMSE, and does not stop the search. `prior` (may be null) enters with
-  // options().pose_prior_weight.
+  // its weight, else options().pose_prior_weight.
   TrackResult Track(const Frame& frame, const std::vector<SE3>& hypotheses,
                     const AffineBrightness& affine = AffineBrightness(), double good_enough_rmse = 0.0,
                     const TrackPrior* prior = nullptr, double max_jump = 0.0, bool prefer_near = false) const;

@@ -53,6 +53,21 @@ SE3 Frontend::RecordCamFromWorld(const FrameRecord& record) const {
   return record.cur_from_ref * KeyframeCamFromWorld(record.reference_id);
 }
 
+SE3 Frontend::MedoidMotion(int steps) const {
+  std::vector<SE3> motions;
+  for (size_t k = records_.size() - 1; k >= 1 && static_cast<int>(motions.size()) < steps; --k) {
+    motions.push_back(RecordCamFromWorld(records_[k]) * RecordCamFromWorld(records_[k - 1]).inverse());
+  }
+  size_t best = 0;
+  double best_sum = 1e300;
+  for (size_t i = 0; i < motions.size(); ++i) {
+    double sum = 0;
+    for (const SE3& other : motions) sum += tracker_.Displacement(motions[i] * other.inverse());
+    if (sum < best_sum) best = i, best_sum = sum;  // Ties: the most recent.
+  }
+  return motions[best];
+}
+
 Trajectory Frontend::Poses() const {
   Trajectory poses;
   for (const FrameRecord& r : records_) poses.push_back({r.timestamp, RecordCamFromWorld(r).inverse()});
@@ -182,6 +197,21 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
     prior = ComposePosePrior(m.last_from_ref, last_was_keyframe_ ? Mat6::Zero() : last_information_,
                              pair->second_from_first, pair->information);
     stats->pose_prior = true;
+  }
+  // Without it, the constant-velocity motion as the prior (vo.motion_prior).
+  const MotionPriorOptions& mp = options_.motion_prior;
+  const double dt = stats->timestamp - last.timestamp;
+  if (!prior && !calibrate && mp.acceleration > 0 && mp.weight > 0 && m.have_velocity && m.last_on_reference &&
+      dt > 0 && std::isfinite(dt)) {
+    const double t = mp.translation_floor + mp.acceleration * dt * dt;
+    const double w = mp.rotation_floor + mp.angular_acceleration * dt * dt;
+    Mat6 information = Mat6::Zero();
+    information.diagonal() << Vec3::Constant(1 / (t * t)), Vec3::Constant(1 / (w * w));
+    const SE3 motion = mp.history > 1 ? MedoidMotion(mp.history) : m.velocity;
+    prior = ComposePosePrior(m.last_from_ref, last_was_keyframe_ ? Mat6::Zero() : last_information_, motion,
+                             information);
+    prior->weight = mp.weight;
+    stats->motion_prior = true;
   }
   const double max_jump = m.have_velocity && options_.hypothesis_max_jump > 0
                               ? options_.hypothesis_max_jump * m.velocity.translation().norm() + options_.min_motion_jump

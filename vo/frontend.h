@@ -58,6 +58,9 @@ class Frontend {
     bool have_velocity = false;  // From the third frame on.
     bool last_on_reference = false;  // The previous frame's pose is known against the reference (tracked on it, or it).
   };
+  // The medoid of the last `steps` frame-to-frame motions (cur_from_last; Displacement as the
+  // distance): the motion most like the others. Needs at least two records.
+  SE3 MedoidMotion(int steps) const;
   // The predictor's relative pose from the previous frame to this one, with the calibrated
   // information where the calibration applies (`calibrate`) and is ready.
   std::optional<PairPrediction> PredictPair(const GreyImage& image, const RgbImage* colour, double timestamp,

@@ -4,6 +4,17 @@
 
 namespace d3vo {
 
+void MotionPriorOptions::Check(const std::string& prefix) const {
+  CheckRange(prefix, "acceleration", acceleration, 0.0, 1e6);
+  CheckRange(prefix, "angular_acceleration", angular_acceleration, 0.0, 1e6);
+  CheckRange(prefix, "translation_floor", translation_floor, 0.0, 1e6);
+  CheckRange(prefix, "rotation_floor", rotation_floor, 0.0, 10.0);
+  CheckRange(prefix, "history", history, 1, 100);
+  CheckRange(prefix, "weight", weight, 0.0, 1e6);
+  CheckOption(acceleration == 0 || (angular_acceleration > 0 || rotation_floor > 0), prefix, "angular_acceleration",
+              std::to_string(angular_acceleration), "above 0 (or rotation_floor) when acceleration is set");
+}
+
 void VoOptions::Check(const std::string& prefix) const {
   const auto sub = [&](const char* key) { return prefix.empty() ? std::string(key) : prefix + "." + key; };
   CheckRange(prefix, "pyramid_levels", pyramid_levels, 0, 10);
@@ -28,6 +39,7 @@ void VoOptions::Check(const std::string& prefix) const {
   immature.Check(sub("immature"));
   window.Check(sub("window"));
   step_check.Check(sub("step_check"));
+  motion_prior.Check(sub("motion_prior"));
   keyframes.Check(sub("keyframes"));
 }
 

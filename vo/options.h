@@ -33,6 +33,39 @@ enum class PoseCalibration { kAuto, kOn, kOff };
 constexpr std::array<EnumChoice<PoseCalibration>, 3> EnumChoices(PoseCalibration) {
   return {{{PoseCalibration::kAuto, "auto"}, {PoseCalibration::kOn, "on"}, {PoseCalibration::kOff, "off"}}};
 }
+// The constant-velocity motion model as a Gaussian prior in tracking, for frames that have no
+// predicted pose prior (no network pose, as with exact or stereo depth): the previous motion
+// repeated, with a standard deviation per axis of what an unmodelled acceleration does over the
+// frame interval dt: `acceleration` x dt^2 (metres) + `translation_floor`, `angular_acceleration`
+// x dt^2 (radians) + `rotation_floor`, composed with the previous frame's own uncertainty as the
+// predicted pose's prior is. Where the image pins the pose down (a textured view: about 1 mm) it
+// changes little; along the directions a plain wall leaves free it holds the pose near where the
+// camera was going. The motion repeated is the medoid of the last `history` steps (1: the last
+// step, as the constant-velocity hypothesis; 3: one wrong step is not carried on). The defaults
+// (2 m/s^2, 2 rad/s^2) are about the largest the renderer's drives have: the difficult room's drone
+// at 20 Hz 0.26 degrees and 7.8 mm off constant velocity at most (0.16 degrees and 2.6 mm in the
+// median), the road's car at 10 Hz 3.5 mm in the median. acceleration 0: off; frames without
+// increasing timestamps have no prior.
+struct MotionPriorOptions {
+  double acceleration = 2.0;          // m/s^2.
+  double angular_acceleration = 2.0;  // rad/s^2.
+  double translation_floor = 0.001;   // m.
+  double rotation_floor = 0.0005;     // rad.
+  int history = 3;
+  double weight = 1.0;  // In the tracker's cost, as tracker.pose_prior_weight for the predicted one.
+
+  template <class V>
+  void VisitFields(V& v) {
+    v("acceleration", acceleration);
+    v("angular_acceleration", angular_acceleration);
+    v("translation_floor", translation_floor);
+    v("rotation_floor", rotation_floor);
+    v("history", history);
+    v("weight", weight);
+  }
+  void Check(const std::string& prefix) const;
+};
+
 struct VoOptions {
   int pyramid_levels = 0;         // 0: as many as keep the coarsest level >= 24 pixels high.
   int points_per_keyframe = 400;  // Points each keyframe adds to the bundle adjustment.
@@ -121,6 +154,7 @@ struct VoOptions {
   // tracker, the window and the epipolar search (ShareModel).
   PhotometricOptions photometric;
   StepCheckOptions step_check;    // Tracked frames reported untrusted (FrameStats::trusted).
+  MotionPriorOptions motion_prior;
   PixelSelectorOptions selector;  // Pixels of a keyframe (the tracker uses all of them).
   TrackerOptions tracker;
   ImmatureOptions immature;
@@ -152,6 +186,7 @@ struct VoOptions {
     v("max_queued_frames", max_queued_frames);
     v("photometric", photometric);
     v("step_check", step_check);
+    v("motion_prior", motion_prior);
     v("selector", selector);
     v("tracker", tracker);
     v("immature", immature);

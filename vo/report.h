@@ -54,6 +54,7 @@ struct FrameStats {
   std::vector<HypothesisTrial> trials;  // Each hypothesis tried: converged, RMSE, residuals, distance.
   bool pose_predicted = false;   // The first hypothesis was the predictor's pose (pose_hypothesis).
   bool pose_prior = false;       // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
+  bool motion_prior = false;     // Tracking had the constant-velocity prior instead (vo.motion_prior).
   bool pose_factor = false;      // Keyframes: linked to the previous one by a pose factor (window.pose_factor_weight).
   bool pose_calibrated = false;  // The prediction's information came from the online calibration.
   // The calibration's current translation error of the prediction (metres, RMS over the axes; 0

@@ -522,6 +522,57 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
   EXPECT_GT(unheld.last_error, 5 * with.last_error);
 }
 
+// The constant-velocity motion prior (vo.motion_prior) on the same view that goes plain but for
+// one small patch, with the true depth and no pose prediction, the degenerate check off. The
+// patch's border stays put in the image, a strong cue for no motion: without the prior the first
+// plain frame jumps metres (a wrong minimum), with it that frame stays within decimetres of the
+// truth and the drive ends less than half as far off (the prior's motion, the medoid of the last
+// steps, follows the slowing estimates). It applies only where no predicted pose prior does.
+TEST(VisualOdometry, TheMotionPriorHoldsAViewThatGoesPlain) {
+  const SyntheticSequence seq(ShortRoad(14), 2);
+  struct Run {
+    double first_plain_error = 0, last_error = 0;
+    int with_prior = 0;
+  };
+  const auto run = [&](bool motion_prior) {
+    TrueDepth predictor;
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.02;
+    vo.degenerate_sigma = 0;
+    if (!motion_prior) vo.motion_prior.acceleration = 0;
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    Run result;
+    const SE3 first_inv = seq.WorldFromLeft(0).inverse();
+    for (size_t i = 0; i < 14; ++i) {
+      SyntheticFrame f = seq.Render(i, false);
+      const int w = f.left_grey.width(), h = f.left_grey.height();
+      for (int y = 0; y < h && i >= 6; ++y)
+        for (int x = 0; x < w; ++x) {
+          if (std::abs(x - w / 2) > 20 || std::abs(y - h / 2) > 20) f.left_grey.at(x, y) = 128.0f;
+        }
+      predictor.Set(i, f.left_depth);
+      const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+      EXPECT_FALSE(s.pose_prior) << i;
+      result.with_prior += s.motion_prior;
+      const double error =
+          (system.Poses().back().world_from_cam.translation() - (first_inv * seq.WorldFromLeft(i)).translation()).norm();
+      if (i == 6) result.first_plain_error = error;
+      if (i == 13) result.last_error = error;
+    }
+    system.Finish();
+    return result;
+  };
+  const Run on = run(true), off = run(false);
+  std::cout << "view going plain, no pose prediction: first plain frame " << on.first_plain_error << " m off with the "
+            << "motion prior, " << off.first_plain_error << " m without; last frame " << on.last_error << " against "
+            << off.last_error << " m (" << on.with_prior << " frames had the prior)\n";
+  EXPECT_EQ(off.with_prior, 0);
+  EXPECT_GE(on.with_prior, 10);  // From the third frame on, but where the previous frame is not on the reference.
+  EXPECT_GT(off.first_plain_error, 5.0);
+  EXPECT_LT(on.first_plain_error, 0.5);
+  EXPECT_LT(on.last_error, 0.5 * off.last_error);
+}
+
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
   const RunResult r = RunOn(SynthScene::kRoad, 500, 320, 160);
   Report("road", r);

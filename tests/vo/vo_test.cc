@@ -677,6 +677,12 @@ TEST(CoarseTracker, APosePriorPullsTowardsItsMeanByItsWeight) {
     return (r.cur_from_ref * prior.cur_from_ref.inverse()).translation().norm();
   };
   const TrackResult weak = track(1.0, &prior), strong = track(1000.0, &prior);
+  // A prior's own weight stands in for the option (the motion prior's, beside the predicted one's).
+  TrackPrior own = prior;
+  own.weight = 1.0;
+  EXPECT_EQ(track(0.0, &own).cur_from_ref.matrix(), weak.cur_from_ref.matrix());
+  own.weight = 0.0;
+  EXPECT_EQ(track(1000.0, &own).cur_from_ref.matrix(), none.cur_from_ref.matrix());
   EXPECT_LT(off_prior(weak), off_prior(none));
   EXPECT_LT(off_prior(strong), off_prior(weak));
   EXPECT_LT(off_prior(strong), 0.01);
