@@ -249,6 +249,7 @@ Json StatsJson(const FrameStats& s) {
               {"weakest_sigma", s.weakest_sigma},
               {"motion_jump", s.motion_jump},
               {"prediction_sigmas", s.prediction_sigmas},
+              {"motion_prior_sigmas", s.motion_prior_sigmas},
               {"pose_factor", s.pose_factor},
               {"pose_calibrated", s.pose_calibrated},
               {"calibrated_translation_sigma", s.calibrated_translation_sigma},

@@ -244,6 +244,16 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
             << max_jump << " m)";
         stats->reason = why.str();
       }
+      if (stats->motion_prior) {
+        const Vec6 e = (r.cur_from_ref * prior->cur_from_ref.inverse()).Log();
+        stats->motion_prior_sigmas = std::sqrt(std::max(0.0, e.dot(prior->information * e)));
+        if (stats->reason.empty() && mp.max_sigmas > 0 && stats->motion_prior_sigmas > mp.max_sigmas) {
+          std::ostringstream why;
+          why << "tracking ended " << stats->motion_prior_sigmas << " standard deviations from the motion prior (limit "
+              << mp.max_sigmas << ")";
+          stats->reason = why.str();
+        }
+      }
       stats->trusted = stats->reason.empty();
     }
   }

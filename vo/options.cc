@@ -11,6 +11,7 @@ void MotionPriorOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "rotation_floor", rotation_floor, 0.0, 10.0);
   CheckRange(prefix, "history", history, 1, 100);
   CheckRange(prefix, "weight", weight, 0.0, 1e6);
+  CheckRange(prefix, "max_sigmas", max_sigmas, 0.0, 1e6);
   CheckOption(acceleration == 0 || (angular_acceleration > 0 || rotation_floor > 0), prefix, "angular_acceleration",
               std::to_string(angular_acceleration), "above 0 (or rotation_floor) when acceleration is set");
 }

@@ -53,6 +53,12 @@ struct MotionPriorOptions {
   double rotation_floor = 0.0005;     // rad.
   int history = 3;
   double weight = 1.0;  // In the tracker's cost, as tracker.pose_prior_weight for the predicted one.
+  // A tracked pose further from the prior's mean than this many of its standard deviations
+  // (Mahalanobis over the 6 axes) is reported untrusted, its pose kept; 0: never. Chosen on
+  // drives that track well (roads 607-610 with stereo at most 5.5-6.1, the KITTI 01 slice 2.4;
+  // difficult rooms 616, 617, 622, 624, 638 with the exact depth 2.8-10.4) and the two that break
+  // (rooms 619 and 632: 17-23 where they break).
+  double max_sigmas = 12.0;
 
   template <class V>
   void VisitFields(V& v) {
@@ -62,6 +68,7 @@ struct MotionPriorOptions {
     v("rotation_floor", rotation_floor);
     v("history", history);
     v("weight", weight);
+    v("max_sigmas", max_sigmas);
   }
   void Check(const std::string& prefix) const;
 };

@@ -46,6 +46,7 @@ struct FrameStats {
   double weakest_sigma = 0.0;  // The image's weakest pose constraint (TrackResult::weakest_sigma, metres).
   double motion_jump = 0.0;    // Distance of the tracked motion from the motion prior (metres; see degenerate_sigma).
   double prediction_sigmas = 0.0;  // ... in the predicted pose's standard deviations (Mahalanobis), when predicted.
+  double motion_prior_sigmas = 0.0;  // The tracked pose from the motion prior's mean, in its standard deviations.
   int residuals = 0;
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;
