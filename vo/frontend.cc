@@ -202,7 +202,7 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   const MotionPriorOptions& mp = options_.motion_prior;
   const double dt = stats->timestamp - last.timestamp;
   if (!prior && !calibrate && mp.acceleration > 0 && mp.weight > 0 && m.have_velocity && m.last_on_reference &&
-      dt > 0 && std::isfinite(dt)) {
+      dt > 0 && std::isfinite(dt) && since_flagged_ >= mp.history) {
     const double t = mp.translation_floor + mp.acceleration * dt * dt;
     const double w = mp.rotation_floor + mp.angular_acceleration * dt * dt;
     Mat6 information = Mat6::Zero();
@@ -268,6 +268,7 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   // constant velocity (from the third frame on).
   if (!ok && pair) hypotheses[0] = from_reference(pair->second_from_first);
   if (!ok && !pair && m.have_velocity) hypotheses[0] = from_reference(m.velocity);
+  since_flagged_ = ok && stats->trusted ? std::min(since_flagged_ + 1, 1 << 30) : 0;
   last_rmse_ = ok ? r.rmse : -1;
   last_affine_ = r.affine;
   last_affine_reference_ = ok ? reference_id_ : -1;

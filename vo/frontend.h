@@ -112,6 +112,7 @@ class Frontend {
   double reference_rmse_ = -1;            // First tracking RMSE against the current reference.
   double first_rmse_ = -1;                // The latest such first RMSE (kept across keyframes).
   double last_rmse_ = -1;                 // Tracking RMSE of the previous frame (-1: it did not track).
+  int since_flagged_ = 1 << 30;           // Frames since the latest that did not track or was untrusted.
   AffineBrightness last_affine_;          // The previous frame's brightness relative to ...
   int last_affine_reference_ = -1;        // ... this keyframe (-1: none).
   Mat6 last_information_ = Mat6::Zero();  // The previous frame's pose information (tracking).

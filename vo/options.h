@@ -41,7 +41,10 @@ constexpr std::array<EnumChoice<PoseCalibration>, 3> EnumChoices(PoseCalibration
 // predicted pose's prior is. Where the image pins the pose down (a textured view: about 1 mm) it
 // changes little; along the directions a plain wall leaves free it holds the pose near where the
 // camera was going. The motion repeated is the medoid of the last `history` steps (1: the last
-// step, as the constant-velocity hypothesis; 3: one wrong step is not carried on). The defaults
+// step, as the constant-velocity hypothesis; 3: one wrong step is not carried on), and not until
+// that many frames have tracked and been trusted since the latest that did not (a wrong motion
+// the prior would carry on is flagged first: not ok, or untrusted by the checks below and
+// vo.step_check). The defaults
 // (2 m/s^2, 2 rad/s^2) are about the largest the renderer's drives have: the difficult room's drone
 // at 20 Hz 0.26 degrees and 7.8 mm off constant velocity at most (0.16 degrees and 2.6 mm in the
 // median), the road's car at 10 Hz 3.5 mm in the median. acceleration 0: off; frames without

@@ -526,13 +526,14 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
 // one small patch, with the true depth and no pose prediction, the degenerate check off. The
 // patch's border stays put in the image, a strong cue for no motion: without the prior the first
 // plain frame jumps metres (a wrong minimum), with it that frame stays within decimetres of the
-// truth and the drive ends less than half as far off (the prior's motion, the medoid of the last
-// steps, follows the slowing estimates). It applies only where no predicted pose prior does.
+// truth. Later plain frames pull away from the prior until they are flagged untrusted, and the
+// prior then waits for `history` trusted frames (a wrong motion is not carried on): the drive ends
+// about half as far off. It applies only where no predicted pose prior does.
 TEST(VisualOdometry, TheMotionPriorHoldsAViewThatGoesPlain) {
   const SyntheticSequence seq(ShortRoad(14), 2);
   struct Run {
     double first_plain_error = 0, last_error = 0;
-    int with_prior = 0;
+    int with_prior = 0, untrusted = 0;
   };
   const auto run = [&](bool motion_prior) {
     TrueDepth predictor;
@@ -554,6 +555,7 @@ TEST(VisualOdometry, TheMotionPriorHoldsAViewThatGoesPlain) {
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
       EXPECT_FALSE(s.pose_prior) << i;
       result.with_prior += s.motion_prior;
+      result.untrusted += !s.trusted;
       const double error =
           (system.Poses().back().world_from_cam.translation() - (first_inv * seq.WorldFromLeft(i)).translation()).norm();
       if (i == 6) result.first_plain_error = error;
@@ -567,10 +569,14 @@ TEST(VisualOdometry, TheMotionPriorHoldsAViewThatGoesPlain) {
             << "motion prior, " << off.first_plain_error << " m without; last frame " << on.last_error << " against "
             << off.last_error << " m (" << on.with_prior << " frames had the prior)\n";
   EXPECT_EQ(off.with_prior, 0);
-  EXPECT_GE(on.with_prior, 10);  // From the third frame on, but where the previous frame is not on the reference.
+  // From the third frame on, but where the previous frame is not on the reference or a flagged
+  // frame is among the last three.
+  EXPECT_GE(on.with_prior, 6);
+  EXPECT_GE(on.untrusted, 1);
+  EXPECT_LE(on.with_prior + on.untrusted, 13);
   EXPECT_GT(off.first_plain_error, 5.0);
   EXPECT_LT(on.first_plain_error, 0.5);
-  EXPECT_LT(on.last_error, 0.5 * off.last_error);
+  EXPECT_LT(on.last_error, 0.7 * off.last_error);
 }
 
 TEST(VisualOdometry, RoadOf500FramesMeetsTheAccuracyTargets) {
