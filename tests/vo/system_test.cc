@@ -459,6 +459,16 @@ TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
   }
 }
 
+// The view made plain (grey 128) but for a 41x41 patch at the centre: a degenerate view whose
+// patch border stays put in the image.
+void PlainButTheCentre(GreyImage* image) {
+  const int w = image->width(), h = image->height();
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (std::abs(x - w / 2) > 20 || std::abs(y - h / 2) > 20) image->at(x, y) = 128.0f;
+    }
+}
+
 // Degenerate tracking, detected and recovered from: from frame 6 on the images are plain grey
 // but for one small patch (a camera facing a plain wall with one poster), so the points constrain
 // the pose poorly. Those frames are reported "degenerate" with the reason, take the predicted
@@ -483,11 +493,7 @@ TEST(VisualOdometry, DegenerateTrackingIsReportedAndRecoveredFrom) {
     Run result;
     for (size_t i = 0; i < 14; ++i) {
       SyntheticFrame f = seq.Render(i, false);
-      const int w = f.left_grey.width(), h = f.left_grey.height();
-      for (int y = 0; y < h && i >= 6; ++y)
-        for (int x = 0; x < w; ++x) {
-          if (std::abs(x - w / 2) > 20 || std::abs(y - h / 2) > 20) f.left_grey.at(x, y) = 128.0f;
-        }
+      if (i >= 6) PlainButTheCentre(&f.left_grey);
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
       if (i == 0) continue;
       if (i < 6 || !detect) {
@@ -546,11 +552,7 @@ TEST(VisualOdometry, TheMotionPriorHoldsAViewThatGoesPlain) {
     const SE3 first_inv = seq.WorldFromLeft(0).inverse();
     for (size_t i = 0; i < 14; ++i) {
       SyntheticFrame f = seq.Render(i, false);
-      const int w = f.left_grey.width(), h = f.left_grey.height();
-      for (int y = 0; y < h && i >= 6; ++y)
-        for (int x = 0; x < w; ++x) {
-          if (std::abs(x - w / 2) > 20 || std::abs(y - h / 2) > 20) f.left_grey.at(x, y) = 128.0f;
-        }
+      if (i >= 6) PlainButTheCentre(&f.left_grey);
       predictor.Set(i, f.left_depth);
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
       EXPECT_FALSE(s.pose_prior) << i;
