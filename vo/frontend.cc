@@ -201,7 +201,7 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   // Without it, the constant-velocity motion as the prior (vo.motion_prior).
   const MotionPriorOptions& mp = options_.motion_prior;
   const double dt = stats->timestamp - last.timestamp;
-  if (!prior && !calibrate && mp.acceleration > 0 && mp.weight > 0 && m.have_velocity && m.last_on_reference &&
+  if (!prior && !calibrate && mp.enabled && mp.weight > 0 && m.have_velocity && m.last_on_reference &&
       dt > 0 && std::isfinite(dt) && since_flagged_ >= mp.history) {
     const double t = mp.translation_floor + mp.acceleration * dt * dt;
     const double w = mp.rotation_floor + mp.angular_acceleration * dt * dt;

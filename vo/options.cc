@@ -5,15 +5,15 @@
 namespace d3vo {
 
 void MotionPriorOptions::Check(const std::string& prefix) const {
-  CheckRange(prefix, "acceleration", acceleration, 0.0, 1e6);
+  CheckRange(prefix, "acceleration", acceleration, 1e-6, 1e6);
   CheckRange(prefix, "angular_acceleration", angular_acceleration, 0.0, 1e6);
   CheckRange(prefix, "translation_floor", translation_floor, 0.0, 1e6);
   CheckRange(prefix, "rotation_floor", rotation_floor, 0.0, 10.0);
   CheckRange(prefix, "history", history, 1, 100);
   CheckRange(prefix, "weight", weight, 0.0, 1e6);
   CheckRange(prefix, "max_sigmas", max_sigmas, 0.0, 1e6);
-  CheckOption(acceleration == 0 || (angular_acceleration > 0 || rotation_floor > 0), prefix, "angular_acceleration",
-              std::to_string(angular_acceleration), "above 0 (or rotation_floor) when acceleration is set");
+  CheckOption(angular_acceleration > 0 || rotation_floor > 0, prefix, "angular_acceleration",
+              std::to_string(angular_acceleration), "above 0 (or rotation_floor)");
 }
 
 void VoOptions::Check(const std::string& prefix) const {

@@ -47,9 +47,12 @@ constexpr std::array<EnumChoice<PoseCalibration>, 3> EnumChoices(PoseCalibration
 // vo.step_check). The defaults
 // (2 m/s^2, 2 rad/s^2) are about the largest the renderer's drives have: the difficult room's drone
 // at 20 Hz 0.26 degrees and 7.8 mm off constant velocity at most (0.16 degrees and 2.6 mm in the
-// median), the road's car at 10 Hz 3.5 mm in the median. acceleration 0: off; frames without
-// increasing timestamps have no prior.
+// median), the road's car at 10 Hz 3.5 mm in the median. Frames without increasing timestamps
+// have no prior. Off by default (`enabled`): on twenty fresh difficult rooms with the exact depth
+// it repaired one drive and turned another from 10% of the path into 257% (a wrong motion the
+// images then agreed with, frame after frame; docs/results/2026-12-22-motion-prior.md).
 struct MotionPriorOptions {
+  bool enabled = false;
   double acceleration = 2.0;          // m/s^2.
   double angular_acceleration = 2.0;  // rad/s^2.
   double translation_floor = 0.001;   // m.
@@ -65,6 +68,7 @@ struct MotionPriorOptions {
 
   template <class V>
   void VisitFields(V& v) {
+    v("enabled", enabled);
     v("acceleration", acceleration);
     v("angular_acceleration", angular_acceleration);
     v("translation_floor", translation_floor);

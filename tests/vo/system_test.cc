@@ -546,7 +546,7 @@ TEST(VisualOdometry, TheMotionPriorHoldsAViewThatGoesPlain) {
     VoOptions vo;
     vo.window.depth_prior_sigma = 0.02;
     vo.degenerate_sigma = 0;
-    if (!motion_prior) vo.motion_prior.acceleration = 0;
+    vo.motion_prior.enabled = motion_prior;
     VisualOdometry system(seq.rig().left(), vo, &predictor);
     Run result;
     const SE3 first_inv = seq.WorldFromLeft(0).inverse();
