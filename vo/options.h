@@ -49,7 +49,7 @@ constexpr std::array<EnumChoice<PoseCalibration>, 3> EnumChoices(PoseCalibration
 // at 20 Hz 0.26 degrees and 7.8 mm off constant velocity at most (0.16 degrees and 2.6 mm in the
 // median), the road's car at 10 Hz 3.5 mm in the median. Frames without increasing timestamps
 // have no prior. Off by default (`enabled`): on twenty fresh difficult rooms with the exact depth
-// it repaired one drive and turned another from 10% of the path into 257% (a wrong motion the
+// it repaired two drives and turned another from 10% of the path into 257% (a wrong motion the
 // images then agreed with, frame after frame; docs/results/2026-12-22-motion-prior.md).
 struct MotionPriorOptions {
   bool enabled = false;
