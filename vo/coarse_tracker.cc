@@ -524,11 +524,9 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
   const int levels = std::min<int>(static_cast<int>(arrays_.size()), frame.num_levels());
   TrackResult best;
   best.rmse = 1e300;
-  int tried = 0;
   std::vector<HypothesisTrial> trials;
   for (size_t i = 0; i < hypotheses.size(); ++i) {
     TrackResult r = Align(frame, hypotheses[i], affine, levels, prior);
-    ++tried;
     r.hypothesis = static_cast<int>(i);
     // Where the camera ended against where the nearest hypothesis put it (camera centres in the
     // reference's frame: a rotation's change alone moves no camera, however far the reference
@@ -546,7 +544,7 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
       break;
   }
   if (hypotheses.empty()) best.reason = "no motion hypothesis";
-  best.hypotheses_tried = tried;
+  best.hypotheses_tried = static_cast<int>(trials.size());
   best.trials = std::move(trials);
   return best;
 }

@@ -207,7 +207,7 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
     const double w = mp.rotation_floor + mp.angular_acceleration * dt * dt;
     Mat6 information = Mat6::Zero();
     information.diagonal() << Vec3::Constant(1 / (t * t)), Vec3::Constant(1 / (w * w));
-    const SE3 motion = mp.history > 1 ? MedoidMotion(mp.history) : m.velocity;
+    const SE3 motion = MedoidMotion(mp.history);  // history 1: m.velocity.
     prior = ComposePosePrior(m.last_from_ref, last_was_keyframe_ ? Mat6::Zero() : last_information_, motion,
                              information);
     prior->weight = mp.weight;
