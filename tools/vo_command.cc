@@ -224,7 +224,7 @@ Trajectory WithSkippedFrames(const Trajectory& poses, const std::vector<size_t>&
 Json TrialsJson(const std::vector<HypothesisTrial>& trials) {
   Json all = Json::array();
   for (const HypothesisTrial& t : trials) {
-    all.push_back(Json{{"ok", t.ok}, {"rmse", t.rmse}, {"residuals", t.residuals}, {"start_distance", t.start_distance}});
+    all.push_back(Json{{"kind", StartKindName(t.kind)}, {"ok", t.ok}, {"rmse", t.rmse}, {"residuals", t.residuals}, {"start_distance", t.start_distance}});
   }
   return all;
 }
@@ -243,6 +243,7 @@ Json StatsJson(const FrameStats& s) {
               {"hypotheses_tried", s.hypotheses_tried},
               {"hypothesis", s.hypothesis},
               {"tried", TrialsJson(s.trials)},
+              {"far_result_rejected", s.far_result_rejected},
               {"pose_predicted", s.pose_predicted},
               {"pose_prior", s.pose_prior},
               {"motion_prior", s.motion_prior},

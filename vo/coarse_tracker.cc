@@ -30,6 +30,19 @@ void TrackerOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "max_rmse", max_rmse, 0.0, 255.0);
   CheckRange(prefix, "min_inlier_ratio", min_inlier_ratio, 0.0, 1.0);
   CheckRange(prefix, "min_residuals", min_residuals, 0, 1 << 30);
+  CheckRange(prefix, "fallback_levels", fallback_levels, 0, 12);
+  CheckRange(prefix, "rotation_search_degrees", rotation_search_degrees, 0.0, 45.0);
+  CheckRange(prefix, "rotation_search_step_degrees", rotation_search_step_degrees, 0.05, 45.0);
+  CheckRange(prefix, "rotation_search_candidates", rotation_search_candidates, 0, 100);
+}
+
+const char* StartKindName(StartKind kind) {
+  switch (kind) {
+    case StartKind::kGiven: return "given";
+    case StartKind::kFineLevels: return "fine levels";
+    case StartKind::kRotationSearch: return "rotation search";
+  }
+  return "?";
 }
 
 PoseErrorCalibration::PoseErrorCalibration(int window, int min_samples, double max_sigmas)
@@ -419,7 +432,7 @@ void CoarseTracker::Classify(TrackResult* r) const {
 }
 
 TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
-                                 const TrackPrior* pose_prior) const {
+                                 int coarsest, const TrackPrior* pose_prior) const {
   TrackResult result;
   const AffineBrightness prior = affine;
   // The pose prior in the tracker's units (grey levels^2): x residual_sigma^2.
@@ -439,7 +452,7 @@ TrackResult CoarseTracker::Align(const Frame& frame, SE3 cur_from_ref, AffineBri
     s->cost += 0.5 * e0.dot(lambda * e0);
   };
   result.level_rmse.assign(levels, 0.0);
-  for (int level = levels - 1; level >= 0; --level) {
+  for (int level = std::min(coarsest, levels - 1); level >= 0; --level) {
     const int max_iterations =
         options_.max_iterations[std::min<size_t>(static_cast<size_t>(level), options_.max_iterations.size() - 1)];
     double lambda = options_.lambda;
@@ -513,7 +526,7 @@ double CoarseTracker::Displacement(const SE3& motion) const {
 
 TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hypotheses, const AffineBrightness& affine,
                                  double good_enough_rmse, const TrackPrior* prior, double max_jump,
-                                 bool prefer_near) const {
+                                 NearPolicy near) const {
   D3VO_CHECK(reference_ != nullptr, "Track() before SetReference()");
   D3VO_CHECK_AS(DataError,
                 frame.camera(0).width() == reference_->camera(0).width() &&
@@ -525,9 +538,15 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
   TrackResult best;
   best.rmse = 1e300;
   std::vector<HypothesisTrial> trials;
-  for (size_t i = 0; i < hypotheses.size(); ++i) {
-    TrackResult r = Align(frame, hypotheses[i], affine, levels, prior);
-    r.hypothesis = static_cast<int>(i);
+  const bool prefer_near = near == NearPolicy::kPrefer;
+  std::shared_ptr<TrackResult> best_near;  // kReport: the best result near a start.
+  const auto good_enough = [&]() {
+    return best.status == TrackResult::Status::kOk && best.rmse < good_enough_rmse &&
+           (near == NearPolicy::kIgnore || best.near_start);
+  };
+  const auto attempt = [&](const SE3& start, int coarsest, StartKind kind) {
+    TrackResult r = Align(frame, start, affine, levels, coarsest, prior);
+    r.hypothesis = static_cast<int>(trials.size());
     // Where the camera ended against where the nearest hypothesis put it (camera centres in the
     // reference's frame: a rotation's change alone moves no camera, however far the reference
     // keyframe is). The nearest, not its own: a poor network pose that converges onto constant
@@ -538,15 +557,87 @@ TrackResult CoarseTracker::Track(const Frame& frame, const std::vector<SE3>& hyp
           std::min(r.start_distance, (r.cur_from_ref.inverse().translation() - h.inverse().translation()).norm());
     }
     r.near_start = max_jump <= 0 || r.start_distance <= max_jump;
-    trials.push_back({r.status == TrackResult::Status::kOk, r.rmse, r.residuals, r.start_distance});
+    trials.push_back({kind, r.status == TrackResult::Status::kOk, r.rmse, r.residuals, r.start_distance});
+    // A fallback start is there to find a minimum near the given starts that the pyramid missed;
+    // one that slid far from all of them (a turn onto a plain wall matches it at a tiny RMSE) is
+    // recorded, not kept.
+    if (kind != StartKind::kGiven && !r.near_start) return good_enough();
+    if (near == NearPolicy::kReport && r.near_start && r.status == TrackResult::Status::kOk &&
+        (!best_near || TrackResultRanksAbove(r, *best_near))) {
+      best_near = std::make_shared<TrackResult>(r);
+    }
     if (best.hypothesis < 0 || TrackResultRanksAbove(r, best, prefer_near)) best = r;
-    if (best.status == TrackResult::Status::kOk && best.rmse < good_enough_rmse && (!prefer_near || best.near_start))
-      break;
+    return good_enough();
+  };
+  // The distinct hypotheses (on the second frame constant velocity and no motion are the same).
+  std::vector<SE3> distinct;
+  for (const SE3& h : hypotheses) {
+    const bool repeated = std::any_of(distinct.begin(), distinct.end(), [&](const SE3& d) {
+      return (h.translation() - d.translation()).norm() < 1e-12 &&
+             RotationAngle(h.rotation() * d.rotation().inverse()) < 1e-12;
+    });
+    if (!repeated) distinct.push_back(h);
+  }
+  bool done = false;
+  for (size_t i = 0; i < hypotheses.size() && !done; ++i) done = attempt(hypotheses[i], levels - 1, StartKind::kGiven);
+  if (options_.fallback_levels > 0 && options_.fallback_levels < levels) {
+    for (size_t i = 0; i < distinct.size() && !done; ++i) {
+      done = attempt(distinct[i], options_.fallback_levels - 1, StartKind::kFineLevels);
+    }
+  }
+  if (!done && options_.rotation_search_degrees > 0 && options_.rotation_search_candidates > 0 && !distinct.empty()) {
+    for (const SE3& start : RotationSearch(frame, distinct, affine, levels - 1)) {
+      if (attempt(start, levels - 1, StartKind::kRotationSearch)) break;
+    }
   }
   if (hypotheses.empty()) best.reason = "no motion hypothesis";
+  if (!best.near_start && best_near) best.near_alternative = std::move(best_near);
   best.hypotheses_tried = static_cast<int>(trials.size());
   best.trials = std::move(trials);
   return best;
+}
+
+std::vector<SE3> CoarseTracker::RotationSearch(const Frame& frame, const std::vector<SE3>& hypotheses,
+                                               const AffineBrightness& affine, int level) const {
+  const double step = options_.rotation_search_step_degrees * M_PI / 180.0;
+  const int n = static_cast<int>(std::floor(options_.rotation_search_degrees / options_.rotation_search_step_degrees));
+  const int side = 2 * n + 1;
+  const auto turn = [&](int i, int j) { return SE3(SO3::Exp(Vec3(i * step, j * step, 0.0)), Vec3::Zero()); };
+  struct Candidate {
+    double cost;
+    SE3 start;
+  };
+  std::vector<Candidate> found;
+  for (const SE3& h : hypotheses) {
+    // Cost per usable residual over the grid (pitch about x, yaw about y, in the current camera:
+    // the camera centre stays where the hypothesis put it).
+    std::vector<double> cost(static_cast<size_t>(side) * side, 1e300);
+    const auto at = [&](int i, int j) -> double& { return cost[static_cast<size_t>(i + n) * side + (j + n)]; };
+    const int base_residuals = Linearize(frame, level, h, affine, false).residuals;
+    for (int i = -n; i <= n; ++i) {
+      for (int j = -n; j <= n; ++j) {
+        const LevelSystem s = Linearize(frame, level, turn(i, j) * h, affine, false);
+        // A rotation that turns most points out of view is no candidate.
+        if (s.residuals > 8 && 2 * s.residuals >= base_residuals) at(i, j) = s.cost / s.residuals;
+      }
+    }
+    for (int i = -n; i <= n; ++i) {
+      for (int j = -n; j <= n; ++j) {
+        if ((i == 0 && j == 0) || !(at(i, j) < at(0, 0))) continue;
+        bool minimum = true;
+        for (int a = std::max(-n, i - 1); a <= std::min(n, i + 1) && minimum; ++a) {
+          for (int b = std::max(-n, j - 1); b <= std::min(n, j + 1) && minimum; ++b) minimum = at(i, j) <= at(a, b);
+        }
+        if (minimum) found.push_back({at(i, j), turn(i, j) * h});
+      }
+    }
+  }
+  std::stable_sort(found.begin(), found.end(), [](const Candidate& a, const Candidate& b) { return a.cost < b.cost; });
+  std::vector<SE3> starts;
+  for (size_t k = 0; k < found.size() && static_cast<int>(k) < options_.rotation_search_candidates; ++k) {
+    starts.push_back(found[k].start);
+  }
+  return starts;
 }
 
 }  // namespace d3vo

@@ -66,6 +66,22 @@ struct TrackerOptions {
   double max_rmse = 25.0;         // Final RMSE above this (grey levels): lost.
   double min_inlier_ratio = 0.3;  // Share of usable residuals that must be inliers.
   int min_residuals = 200;        // Fewer usable residuals at the finest level: lost.
+  // When no motion hypothesis tracked well enough (Track's good_enough_rmse; on the second frame,
+  // with no bound, always), two more kinds of start, in this order until one does:
+  // - each hypothesis again over only the `fallback_levels` finest levels (0: off): the coarse
+  //   levels' minimum can be a wrong one where a large mirror or moving object dominates the
+  //   blurred image while the start was right;
+  // - a search over rotations about the camera's x and y axes (pitch, yaw) within
+  //   +-`rotation_search_degrees` (0: off) in steps of `rotation_search_step_degrees` around each
+  //   hypothesis, scored by the coarsest level's cost; the `rotation_search_candidates` best that
+  //   are local minima of that grid and score below their hypothesis are aligned over all levels.
+  //   Without it a fast turn on the second frame, when no velocity is known yet, can align a
+  //   repeating texture (a brick wall) onto its next period.
+  // A fallback result far from every given start (Track's max_jump) is recorded, never kept.
+  int fallback_levels = 2;
+  double rotation_search_degrees = 6.0;
+  double rotation_search_step_degrees = 1.0;
+  int rotation_search_candidates = 2;
 
   template <class V>
   void VisitFields(V& v) {
@@ -85,6 +101,10 @@ struct TrackerOptions {
     v("max_rmse", max_rmse);
     v("min_inlier_ratio", min_inlier_ratio);
     v("min_residuals", min_residuals);
+    v("fallback_levels", fallback_levels);
+    v("rotation_search_degrees", rotation_search_degrees);
+    v("rotation_search_step_degrees", rotation_search_step_degrees);
+    v("rotation_search_candidates", rotation_search_candidates);
   }
   void Check(const std::string& prefix) const;
 };
@@ -140,8 +160,14 @@ class PoseErrorCalibration {
   Vec6 variance_ = Vec6::Zero();
 };
 
-// One motion hypothesis's outcome in Track(), in the order tried (frames.jsonl "tried").
+// Where a start of Track() came from: a hypothesis given to it, a given one aligned over the
+// finest levels only, or the rotation search (TrackerOptions::fallback_levels, rotation_search_*).
+enum class StartKind { kGiven, kFineLevels, kRotationSearch };
+const char* StartKindName(StartKind kind);  // "given", "fine levels", "rotation search".
+
+// One start's outcome in Track(), in the order tried (frames.jsonl "tried").
 struct HypothesisTrial {
+  StartKind kind = StartKind::kGiven;
   bool ok = false;
   double rmse = 0.0;
   int residuals = 0;
@@ -158,7 +184,7 @@ struct TrackResult {
   int residuals = 0;               // Usable residuals at the finest level.
   double inlier_ratio = 0.0;
   int iterations = 0;   // Over all levels.
-  int hypothesis = -1;  // Which initial guess won.
+  int hypothesis = -1;  // Which start won (its index in trials).
   int hypotheses_tried = 0;
   std::vector<HypothesisTrial> trials;  // Every hypothesis tried, in order (set by Track()).
   // How far the result put the camera from where the nearest hypothesis put it (metres, camera
@@ -176,7 +202,17 @@ struct TrackResult {
   // reference points' median depth. Large on a degenerate view (few or one-sided points).
   double weakest_sigma = 0.0;
   std::string reason;  // Why it is not kOk.
+  // With NearPolicy::kReport, when this result is far from every start: the best-ranked result that
+  // tracked near one (null when none did, or when this one is near).
+  std::shared_ptr<const TrackResult> near_alternative;
 };
+
+// What Track does with a result far from every start (TrackResult::near_start false):
+// kIgnore: nothing (the first good-enough result ends the search, near or far);
+// kReport: it does not end the search, the lowest RMSE still wins, and the best result near a
+//   start comes with it (TrackResult::near_alternative) for the caller to weigh;
+// kPrefer: it ranks below every result near a start, whatever their RMSE.
+enum class NearPolicy { kIgnore, kReport, kPrefer };
 
 // The standard deviation along the least constrained direction of a pose information matrix
 // ([v; w]), rotations scaled by `depth` (metres) so that both count as displacements.
@@ -197,16 +233,17 @@ class CoarseTracker {
   double reference_median_depth() const { return median_depth_; }
 
   // Aligns `frame` from each hypothesis (cur_from_ref) in turn and keeps the best (lowest RMSE);
-  // stops at the first that tracks with an RMSE below `good_enough_rmse` (0: tries them all).
+  // stops at the first that tracks with an RMSE below `good_enough_rmse` (0: tries them all, and
+  // the fallback starts of TrackerOptions::fallback_levels and rotation_search_* after them).
   // With `max_jump` > 0 a result whose camera ended more than `max_jump` metres from where every
   // hypothesis put it is marked far (near_start false: a minimum far from every start may be a
   // wrong one, a zero-motion start sliding metres along a plain wall to a slightly lower RMSE than
-  // the constant-velocity start's); with `prefer_near` too it ranks below every result near a
-  // start, whatever their RMSE, and does not stop the search. `prior` (may be null) enters with
-  // its weight, else options().pose_prior_weight.
+  // the constant-velocity start's); `near` says what follows from that (NearPolicy). `prior` (may
+  // be null) enters with its weight, else options().pose_prior_weight.
   TrackResult Track(const Frame& frame, const std::vector<SE3>& hypotheses,
                     const AffineBrightness& affine = AffineBrightness(), double good_enough_rmse = 0.0,
-                    const TrackPrior* prior = nullptr, double max_jump = 0.0, bool prefer_near = false) const;
+                    const TrackPrior* prior = nullptr, double max_jump = 0.0,
+                    NearPolicy near = NearPolicy::kIgnore) const;
   // |t| + median depth x rotation angle of `motion`: how far it moves the reference's points.
   double Displacement(const SE3& motion) const;
   const TrackerOptions& options() const { return options_; }
@@ -242,8 +279,13 @@ class CoarseTracker {
                    const AffineBrightness& affine, bool with_pose_prior, TrackResult* result) const;
   // The status of a finished alignment (its pose, brightness, RMSE and counts set) and why.
   void Classify(TrackResult* result) const;
-  TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels,
+  // Coarse to fine from level `coarsest` (levels above it are skipped: level_rmse 0 there).
+  TrackResult Align(const Frame& frame, SE3 cur_from_ref, AffineBrightness affine, int levels, int coarsest,
                     const TrackPrior* prior) const;
+  // The rotation search's starts around `hypotheses` (TrackerOptions::rotation_search_*), best
+  // first, scored at level `level`.
+  std::vector<SE3> RotationSearch(const Frame& frame, const std::vector<SE3>& hypotheses,
+                                  const AffineBrightness& affine, int level) const;
 
   // The pattern pixels of a level: ray K_l^-1 [u + delta; 1] scaled to z = 1 with the inverse depth
   // scaled alike, host intensity, weight (float: the hot loop of Linearize).

@@ -216,9 +216,22 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   const double max_jump = m.have_velocity && options_.hypothesis_max_jump > 0
                               ? options_.hypothesis_max_jump * m.velocity.translation().norm() + options_.min_motion_jump
                               : 0.0;
-  const TrackResult r =
-      tracker_.Track(*frame, hypotheses, StartBrightness(pair, m), good_enough, prior ? &*prior : nullptr, max_jump,
-                     options_.prefer_near_hypothesis);
+  const NearPolicy near = options_.prefer_near_hypothesis           ? NearPolicy::kPrefer
+                           : options_.near_hypothesis_on_long_step ? NearPolicy::kReport
+                                                                     : NearPolicy::kIgnore;
+  TrackResult r = tracker_.Track(*frame, hypotheses, StartBrightness(pair, m), good_enough, prior ? &*prior : nullptr,
+                                 max_jump, near);
+  if (r.near_alternative && r.status == TrackResult::Status::kOk &&
+      step_check_.LongStep((r.cur_from_ref * m.last_from_ref.inverse()).translation().norm())) {
+    // Far from every start, and a step much longer than the last ones: the best result near a
+    // start instead (whatever the RMSE: a turn onto a plain wall matches it at a low one).
+    std::vector<HypothesisTrial> trials = std::move(r.trials);
+    const TrackResult alternative = *r.near_alternative;
+    r = alternative;
+    r.trials = std::move(trials);
+    r.hypotheses_tried = static_cast<int>(r.trials.size());
+    stats->far_result_rejected = true;
+  }
   usage_.pose_prior_frames += stats->pose_prior;
   usage_.pose_hypothesis_frames += stats->pose_predicted;
   usage_.uncertainty_tracked_frames += options_.tracker.uncertainty_alpha > 0 && reference_has_sigma_;

@@ -104,6 +104,13 @@ struct VoOptions {
   // (632 3.36 -> 3.55%), but it made the noisy oracle's dd+du on a road nearly twice as far off
   // (0.97 -> 1.74 m) and `full` 0.43 -> 0.54 m: for exact or stereo depth in plain rooms.
   bool prefer_near_hypothesis = false;
+  // Narrower: the lowest-RMSE result gives way to the best result near a start only when it is far
+  // from every start (hypothesis_max_jump) and its step is much longer than the steps before
+  // (vo.step_check's step rule: step_ratio x their median + min_excess, whatever the RMSE); a far
+  // result does not end the search then. A wrong velocity does not lock in: where the true step
+  // is far from constant velocity but of the usual length, the far result stays.
+  // frames.jsonl: far_result_rejected.
+  bool near_hypothesis_on_long_step = true;
   // Which keyframe leaves a full window: distance (DSO's rules: a keyframe with under 5% of its
   // points visible in the newest or a large exposure change, else the highest distance score), or
   // oldest. Measured with the exact depth on 16 drives (docs/results/2026-12-20-vo.md, VO speed): distance has the
@@ -183,6 +190,7 @@ struct VoOptions {
     v("hypothesis_rmse_ratio", hypothesis_rmse_ratio);
     v("hypothesis_max_jump", hypothesis_max_jump);
     v("prefer_near_hypothesis", prefer_near_hypothesis);
+    v("near_hypothesis_on_long_step", near_hypothesis_on_long_step);
     v("marginalize", marginalize);
     v("threading", threading);
     v("wait_for_keyframe", wait_for_keyframe);

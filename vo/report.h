@@ -51,8 +51,11 @@ struct FrameStats {
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;
   int hypotheses_tried = 0;
-  int hypothesis = -1;           // The motion hypothesis tracking started from (0 = the first).
-  std::vector<HypothesisTrial> trials;  // Each hypothesis tried: converged, RMSE, residuals, distance.
+  int hypothesis = -1;           // The start the kept result came from (its index in trials).
+  std::vector<HypothesisTrial> trials;  // Each start tried: kind, converged, RMSE, residuals, distance.
+  // The lowest-RMSE result ended far from every start with a step much longer than the last
+  // ones, and the best result near a start was kept instead (vo.near_hypothesis_on_long_step).
+  bool far_result_rejected = false;
   bool pose_predicted = false;   // The first hypothesis was the predictor's pose (pose_hypothesis).
   bool pose_prior = false;       // Tracking had the predictor's pose prior (tracker.pose_prior_weight).
   bool motion_prior = false;     // Tracking had the constant-velocity prior instead (vo.motion_prior).

@@ -26,12 +26,17 @@ void StepCheckOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "rmses", rmses, 1, 1000);
 }
 
+bool StepCheck::LongStep(double step) const {
+  if (!(options_.step_ratio > 0) || steps_.size() < 2 || rmses_.empty()) return false;
+  const double typical_step = Median(steps_);
+  return step > options_.step_ratio * typical_step && step - typical_step > options_.min_excess;
+}
+
 std::string StepCheck::Add(double step, double rmse) {
   std::string why;
-  if (options_.step_ratio > 0 && steps_.size() >= 2 && !rmses_.empty()) {
+  if (LongStep(step)) {
     const double typical_step = Median(steps_), typical_rmse = Median(rmses_);
-    if (step > options_.step_ratio * typical_step && step - typical_step > options_.min_excess &&
-        rmse > options_.rmse_ratio * typical_rmse) {
+    if (rmse > options_.rmse_ratio * typical_rmse) {
       std::ostringstream out;
       out << "step " << step << " m against " << typical_step << " m over the last " << steps_.size()
           << " frames, at RMSE " << rmse << " against " << typical_rmse;

@@ -58,6 +58,27 @@ TEST(StepCheck, NeedsAHistoryAndFlagsTheOnset) {
   EXPECT_LE(flagged, 3);
 }
 
+// LongStep is Add's step rule alone, whatever the RMSE, and adds nothing.
+TEST(StepCheck, ALongStepIsTheStepRuleAlone) {
+  StepCheck check{StepCheckOptions{}};
+  check.Add(0.05, 7.0);
+  EXPECT_FALSE(check.LongStep(1.0));  // One step known: no judgement.
+  for (int i = 0; i < 5; ++i) check.Add(0.05, 7.0);
+  EXPECT_TRUE(check.LongStep(0.2));   // A low RMSE does not matter (a turn onto a plain wall).
+  EXPECT_FALSE(check.LongStep(0.09));  // Under twice the steps.
+  EXPECT_TRUE(check.LongStep(0.2));   // Judging added nothing.
+  EXPECT_NE(check.Add(0.2, 12.0), "");
+  StepCheck slow{StepCheckOptions{}};
+  for (int i = 0; i < 6; ++i) slow.Add(0.02, 7.0);
+  EXPECT_FALSE(slow.LongStep(0.06));  // 3x, but only 4 cm more (min_excess 5 cm).
+  EXPECT_TRUE(slow.LongStep(0.08));
+  StepCheckOptions off;
+  off.step_ratio = 0;
+  StepCheck none{off};
+  for (int i = 0; i < 6; ++i) none.Add(0.05, 7.0);
+  EXPECT_FALSE(none.LongStep(5.0));
+}
+
 }  // namespace
 }  // namespace d3vo
 

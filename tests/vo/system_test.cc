@@ -322,7 +322,7 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
     vo.window.depth_prior_sigma = 0.02;
     vo.pose_hypothesis = true;  // Hypotheses tried in turn until one tracks well enough (the default).
     VisualOdometry system(seq.rig().left(), vo, &predictor);
-    int predicted_won = 0, tried = 0;
+    int predicted_won = 0, tried = 0, first_tried = 0;
     for (size_t i = 0; i < 12; ++i) {
       const SyntheticFrame f = seq.Render(i, false);
       const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
@@ -332,6 +332,7 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
       EXPECT_TRUE(s.pose_predicted);
       predicted_won += s.hypothesis == 0;
       tried += s.hypotheses_tried;
+      if (i == 1) first_tried = s.hypotheses_tried;
     }
     system.Finish();
     EXPECT_EQ(predictor.calls, 11);
@@ -339,7 +340,12 @@ TEST(VisualOdometry, ThePredictedPoseIsTheFirstMotionHypothesis) {
       // The first tracked frame tries all three and keeps the lowest RMSE: from the true pose and
       // from the keyframe's they converge to the same pose, and either may win by a hair.
       EXPECT_GE(predicted_won, 10) << "the true pose is good enough at once";
-      EXPECT_LE(tried, 11 + 2);  // The first tracked frame has no RMSE to compare with: it tries all 3.
+      // The first tracked frame has no RMSE to compare with: it tries all 3 and then the fallback
+      // starts (each distinct one over the finest levels, the rotation search's candidates).
+      const TrackerOptions t = vo.tracker;
+      EXPECT_GE(first_tried, 3);
+      EXPECT_LE(first_tried, 3 + 3 + t.rotation_search_candidates);
+      EXPECT_EQ(tried - first_tried, 10);
     } else {
       EXPECT_EQ(predicted_won, 0) << "a pose 5 m off never wins";
       EXPECT_GE(tried, 22);

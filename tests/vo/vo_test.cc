@@ -535,7 +535,9 @@ TEST(CoarseTracker, AResultFarFromEveryStartRanksBelowOneNearAStartWhenPreferred
 // every start, the result is reported as far.
 TEST(CoarseTracker, AResultNearAnyStartIsNearAndOneFarFromAllIsReported) {
   const RenderedPair p = Render(SynthScene::kRoad, 20, 22, 4);
-  CoarseTracker tracker(TrackerOptions{});
+  TrackerOptions given_only;  // The given starts alone (the fallback starts are tested below).
+  given_only.fallback_levels = 0, given_only.rotation_search_degrees = 0;
+  CoarseTracker tracker(given_only);
   tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
   const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
   const SE3 far = SE3::Exp((Vec6() << 0.2, -0.1, 0.3, 0.02, -0.015, 0.01).finished()) * truth;
@@ -559,13 +561,154 @@ TEST(CoarseTracker, AResultNearAnyStartIsNearAndOneFarFromAllIsReported) {
   EXPECT_EQ(first_far.hypotheses_tried, 1);
   EXPECT_FALSE(first_far.near_start);
   EXPECT_GT(first_far.start_distance, 0.1);
-  const TrackResult all_far = tracker.Track(*p.cur, {far, other}, AffineBrightness(), 1e9, nullptr, 0.1, true);
+  const TrackResult all_far = tracker.Track(*p.cur, {far, other}, AffineBrightness(), 1e9, nullptr, 0.1, NearPolicy::kPrefer);
   const TrackResult unlimited = tracker.Track(*p.cur, {far, other}, AffineBrightness(), 0.0);
   EXPECT_EQ(all_far.hypotheses_tried, 2);
   EXPECT_EQ(all_far.hypothesis, unlimited.hypothesis);
   EXPECT_EQ(all_far.cur_from_ref.matrix(), unlimited.cur_from_ref.matrix());
   EXPECT_FALSE(all_far.near_start);
   EXPECT_GT(all_far.start_distance, 0.1);
+}
+
+// A fast turn with no velocity known yet: the first two frames of a difficult room (seed 655, a
+// drone yawing 3.3 degrees per frame in front of a brick wall), true depth. From rest the pyramid
+// aligns the wall onto a neighbouring brick (the whole VO then ended 43% of the path off); the
+// rotation search (pitch and yaw around the start, scored at the coarsest level) finds the turn,
+// and its start wins. A turn within the basin stops at the given start (good enough).
+TEST(CoarseTracker, TheRotationSearchFindsAFastTurnOnABrickWall) {
+  SynthOptions o;
+  o.scene = SynthScene::kRoom;
+  o.variant = SceneVariant::kDifficult;
+  o.frames = 2;
+  const SyntheticSequence seq(o, 655);
+  const std::vector<PinholeCamera> cameras = CameraPyramid(seq.rig().left(), 5);
+  const SyntheticFrame f0 = seq.Render(0, false), f1 = seq.Render(1, false);
+  const auto ref = std::make_shared<Frame>(0, f0.time, f0.left_grey, cameras);
+  const Frame cur(1, f1.time, f1.left_grey, cameras);
+  const std::vector<TrackPoint> points = PointsWithTrueDepth(*ref, f0.left_depth, 800);
+  const SE3 truth = f1.world_from_left.inverse() * f0.world_from_left;
+  const auto error = [&](const TrackResult& r) { return (r.cur_from_ref * truth.inverse()).translation().norm(); };
+  TrackerOptions off;
+  off.rotation_search_degrees = 0;
+  CoarseTracker without(off), with(TrackerOptions{});
+  without.SetReference(ref, points);
+  with.SetReference(ref, points);
+  const TrackResult plain = without.Track(cur, {SE3()});
+  const TrackResult searched = with.Track(cur, {SE3()});
+  std::cout << "turn of " << RotationAngle(truth.rotation()) * 180 / M_PI << " degrees from rest: " << error(plain)
+            << " m off without the search (RMSE " << plain.rmse << "), " << error(searched) << " m with it (RMSE "
+            << searched.rmse << ", " << searched.trials.size() << " starts)\n";
+  EXPECT_GT(error(plain), 0.1);
+  ASSERT_EQ(searched.status, TrackResult::Status::kOk) << searched.reason;
+  EXPECT_LT(error(searched), 0.01);
+  EXPECT_LT(searched.rmse, plain.rmse);
+  EXPECT_EQ(searched.trials.at(searched.hypothesis).kind, StartKind::kRotationSearch);
+  EXPECT_STREQ(StartKindName(searched.trials.at(searched.hypothesis).kind), "rotation search");
+  // Started at the truth turned by half a degree: the given start is good enough, nothing else runs.
+  const SE3 close = SE3(SO3::Exp(Vec3(0.0, 0.5 * M_PI / 180, 0.0)), Vec3::Zero()) * truth;
+  const TrackResult direct = with.Track(cur, {close}, AffineBrightness(), 1.5 * searched.rmse);
+  ASSERT_EQ(direct.status, TrackResult::Status::kOk) << direct.reason;
+  EXPECT_EQ(direct.trials.size(), 1u);
+  EXPECT_LT(error(direct), 0.01);
+}
+
+// Fine static texture under a large bright square (a moving object): the reference, and the
+// current image with the camera still and the square `shift` pixels to the right.
+GreyImage TextureUnderASquare(int width, int height, int shift) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> noise(-40.0f, 40.0f);
+  GreyImage raw(width, height);
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) raw.at(x, y) = 100.0f + noise(rng);
+  }
+  GreyImage out(width, height);
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      float sum = 0.0f;  // A 2x2 box: texture a couple of pixels across.
+      for (int dy = 0; dy <= 1; ++dy) {
+        for (int dx = 0; dx <= 1; ++dx) sum += raw.at(std::min(x + dx, width - 1), std::min(y + dy, height - 1));
+      }
+      const bool square = std::abs(x - shift - width / 2) < 70 && std::abs(y - height / 2) < 70;
+      out.at(x, y) = sum / 4.0f + (square ? 45.0f : 0.0f);
+    }
+  }
+  return out;
+}
+
+// The coarse levels' minimum can be a wrong one where a large moving object dominates the blurred
+// image: from the true start (no motion) the pyramid follows the square and the fine texture then
+// holds the pose there; the same start over the two finest levels only keeps it (the square's
+// residuals are outliers there), at the lower RMSE, and wins. Off, the track ends off.
+TEST(CoarseTracker, TheFineLevelsFallbackKeepsAStartTheCoarseLevelsLeave) {
+  const int width = 320, height = 240;
+  const std::vector<PinholeCamera> cameras = CameraPyramid(PinholeCamera(250, 250, 159.5, 119.5, width, height), 4);
+  const auto ref = std::make_shared<Frame>(0, 0.0, TextureUnderASquare(width, height, 0), cameras);
+  const Frame cur(1, 0.05, TextureUnderASquare(width, height, 12), cameras);
+  std::vector<TrackPoint> points;
+  PixelSelectorOptions select;
+  select.target_points = 2000;
+  for (const SelectedPixel& px : SelectPixels(*ref, select)) points.push_back({px.uv, 1.0 / 3.0});
+  const auto error = [](const TrackResult& r) {
+    return r.cur_from_ref.translation().norm() + 3.0 * RotationAngle(r.cur_from_ref.rotation());
+  };
+  TrackerOptions off;
+  off.fallback_levels = 0, off.rotation_search_degrees = 0;
+  CoarseTracker without(off), with(TrackerOptions{});
+  without.SetReference(ref, points);
+  with.SetReference(ref, points);
+  const TrackResult plain = without.Track(cur, {SE3()});
+  const TrackResult fallback = with.Track(cur, {SE3()});
+  std::cout << "still camera, moving square: " << error(plain) << " m off over the pyramid (RMSE " << plain.rmse
+            << "), " << error(fallback) << " m with the fallback (RMSE " << fallback.rmse << ")\n";
+  EXPECT_GT(error(plain), 0.05);
+  ASSERT_EQ(fallback.status, TrackResult::Status::kOk) << fallback.reason;
+  EXPECT_LT(error(fallback), 0.005);
+  EXPECT_LT(fallback.rmse, plain.rmse);
+  EXPECT_EQ(fallback.trials.at(fallback.hypothesis).kind, StartKind::kFineLevels);
+  EXPECT_EQ(fallback.trials.front().kind, StartKind::kGiven);
+}
+
+// NearPolicy::kReport: a far result does not end the search and still wins on RMSE, and the best
+// near result comes with it; with a near winner, or none near, there is no alternative.
+TEST(CoarseTracker, AFarResultReportsTheBestNearOne) {
+  const RenderedPair p = Render(SynthScene::kRoad, 20, 22, 4);
+  TrackerOptions given_only;
+  given_only.fallback_levels = 0, given_only.rotation_search_degrees = 0;
+  CoarseTracker tracker(given_only);
+  tracker.SetReference(p.ref, PointsWithTrueDepth(*p.ref, p.ref_frame.left_depth, 2000));
+  const SE3 truth = p.cur_frame.world_from_left.inverse() * p.ref_frame.world_from_left;
+  // The truth 1 m from every start (a far result), and a start near nothing that converges where
+  // it begins (a wrong minimum near a start: translated along the view into the road's texture).
+  const SE3 off = SE3::Exp((Vec6() << 0.6, 0.0, 0.8, 0, 0, 0).finished()) * truth;
+  const SE3 wrong = SE3::Exp((Vec6() << 0.0, 0.0, 0.8, 0, 0, 0).finished()) * truth;
+  const TrackResult reported =
+      tracker.Track(*p.cur, {off, wrong}, AffineBrightness(), 1e9, nullptr, 0.1, NearPolicy::kReport);
+  ASSERT_EQ(reported.status, TrackResult::Status::kOk) << reported.reason;
+  EXPECT_EQ(reported.trials.size(), 2u);  // A far good-enough result did not end the search.
+  const TrackResult ignored =
+      tracker.Track(*p.cur, {off, wrong}, AffineBrightness(), 1e9, nullptr, 0.1, NearPolicy::kIgnore);
+  EXPECT_EQ(ignored.trials.size(), 1u);
+  // The lowest RMSE wins as without the policy; which one that is and whether a near one exists
+  // depends on where each converged: check the report against the trials.
+  const TrackResult all = tracker.Track(*p.cur, {off, wrong}, AffineBrightness(), 0.0, nullptr, 0.1);
+  EXPECT_EQ(reported.hypothesis, all.hypothesis);
+  EXPECT_EQ(reported.cur_from_ref.matrix(), all.cur_from_ref.matrix());
+  bool any_near = false;
+  for (const HypothesisTrial& t : reported.trials) any_near = any_near || (t.ok && t.start_distance <= 0.1);
+  if (!reported.near_start && any_near) {
+    ASSERT_NE(reported.near_alternative, nullptr);
+    EXPECT_TRUE(reported.near_alternative->near_start);
+    EXPECT_LE(reported.near_alternative->start_distance, 0.1);
+    EXPECT_GE(reported.near_alternative->rmse, reported.rmse);
+  } else {
+    EXPECT_EQ(reported.near_alternative, nullptr);
+  }
+  std::cout << "kept " << reported.hypothesis << " (" << reported.start_distance << " m from a start), near one "
+            << (reported.near_alternative ? "reported" : "none") << "\n";
+  // Near winner: nothing to report.
+  const TrackResult near = tracker.Track(*p.cur, {truth}, AffineBrightness(), 1e9, nullptr, 0.1, NearPolicy::kReport);
+  EXPECT_TRUE(near.near_start);
+  EXPECT_EQ(near.near_alternative, nullptr);
 }
 
 // The deep-pose prior of the front end: Sigma = Sigma_pred + Ad(P) Sigma_last Ad(P)^T for
