@@ -222,7 +222,8 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   TrackResult r = tracker_.Track(*frame, hypotheses, StartBrightness(pair, m), good_enough, prior ? &*prior : nullptr,
                                  max_jump, near);
   if (r.near_alternative && r.status == TrackResult::Status::kOk &&
-      step_check_.LongStep((r.cur_from_ref * m.last_from_ref.inverse()).translation().norm())) {
+      step_check_.LongStep((r.cur_from_ref * m.last_from_ref.inverse()).translation().norm(),
+                           options_.near_hypothesis_step_ratio)) {
     // Far from every start, and a step much longer than the last ones: the best result near a
     // start instead (whatever the RMSE: a turn onto a plain wall matches it at a low one).
     std::vector<HypothesisTrial> trials = std::move(r.trials);

@@ -23,6 +23,7 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "candidates_factor", candidates_factor, 1.0, 100.0);
   CheckRange(prefix, "hypothesis_rmse_ratio", hypothesis_rmse_ratio, 0.0, 100.0);
   CheckRange(prefix, "hypothesis_max_jump", hypothesis_max_jump, 0.0, 100.0);
+  CheckRange(prefix, "near_hypothesis_step_ratio", near_hypothesis_step_ratio, 1.0, 1e6);
   CheckRange(prefix, "degenerate_sigma", degenerate_sigma, 0.0, 1e6);
   CheckRange(prefix, "untracked_hold_weight", untracked_hold_weight, 0.0, 1e15);
   CheckRange(prefix, "pose_calibration_window", pose_calibration_window, 1, 1000000);

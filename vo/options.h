@@ -106,11 +106,15 @@ struct VoOptions {
   bool prefer_near_hypothesis = false;
   // Narrower: the lowest-RMSE result gives way to the best result near a start only when it is far
   // from every start (hypothesis_max_jump) and its step is much longer than the steps before
-  // (vo.step_check's step rule: step_ratio x their median + min_excess, whatever the RMSE); a far
-  // result does not end the search then. A wrong velocity does not lock in: where the true step
-  // is far from constant velocity but of the usual length, the far result stays.
-  // frames.jsonl: far_result_rejected.
+  // (near_hypothesis_step_ratio x their median + step_check.min_excess, whatever the RMSE); a far
+  // result does not end the search then. Where the true step is far from constant velocity but of
+  // the usual length, the far result stays. frames.jsonl: far_result_rejected.
   bool near_hypothesis_on_long_step = true;
+  // "Much longer": this x the median of the last 5 steps (+ step_check.min_excess). At 2 (the step
+  // check's own ratio) road 607 with stereo locked in a wrong velocity (after three steps of 0.2 m
+  // where the car moved 0.8 m, every true step counted as long): 6.5% of the path against 0.58%
+  // without the rule; 4: 0.91%, rooms as at 2 but 661 (4.0 -> 5.0%); 8: 0.91%, 661 10.2%.
+  double near_hypothesis_step_ratio = 4.0;
   // Which keyframe leaves a full window: distance (DSO's rules: a keyframe with under 5% of its
   // points visible in the newest or a large exposure change, else the highest distance score), or
   // oldest. Measured with the exact depth on 16 drives (docs/results/2026-12-20-vo.md, VO speed): distance has the
@@ -191,6 +195,7 @@ struct VoOptions {
     v("hypothesis_max_jump", hypothesis_max_jump);
     v("prefer_near_hypothesis", prefer_near_hypothesis);
     v("near_hypothesis_on_long_step", near_hypothesis_on_long_step);
+    v("near_hypothesis_step_ratio", near_hypothesis_step_ratio);
     v("marginalize", marginalize);
     v("threading", threading);
     v("wait_for_keyframe", wait_for_keyframe);

@@ -26,10 +26,11 @@ void StepCheckOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "rmses", rmses, 1, 1000);
 }
 
-bool StepCheck::LongStep(double step) const {
+bool StepCheck::LongStep(double step, double ratio) const {
   if (!(options_.step_ratio > 0) || steps_.size() < 2 || rmses_.empty()) return false;
   const double typical_step = Median(steps_);
-  return step > options_.step_ratio * typical_step && step - typical_step > options_.min_excess;
+  const double times = ratio > 0 ? ratio : options_.step_ratio;
+  return step > times * typical_step && step - typical_step > options_.min_excess;
 }
 
 std::string StepCheck::Add(double step, double rmse) {

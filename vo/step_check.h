@@ -45,9 +45,9 @@ class StepCheck {
   // can be trusted (or too few frames came before to say), else why not. The frame then joins the
   // history either way (a run of long steps is flagged at its start, not throughout).
   std::string Add(double step, double rmse);
-  // Whether `step` is longer than step_ratio x the median of the last tracked steps and by more
-  // than min_excess (Add's step rule, whatever the RMSE), without adding it.
-  bool LongStep(double step) const;
+  // Whether `step` is longer than `ratio` (<= 0: step_ratio) x the median of the last tracked steps
+  // and by more than min_excess (Add's step rule, whatever the RMSE), without adding it.
+  bool LongStep(double step, double ratio = 0.0) const;
 
  private:
   StepCheckOptions options_;

@@ -67,6 +67,8 @@ TEST(StepCheck, ALongStepIsTheStepRuleAlone) {
   EXPECT_TRUE(check.LongStep(0.2));   // A low RMSE does not matter (a turn onto a plain wall).
   EXPECT_FALSE(check.LongStep(0.09));  // Under twice the steps.
   EXPECT_TRUE(check.LongStep(0.2));   // Judging added nothing.
+  EXPECT_FALSE(check.LongStep(0.19, 4.0));  // Its own ratio: under 4x the steps.
+  EXPECT_TRUE(check.LongStep(0.21, 4.0));
   EXPECT_NE(check.Add(0.2, 12.0), "");
   StepCheck slow{StepCheckOptions{}};
   for (int i = 0; i < 6; ++i) slow.Add(0.02, 7.0);
