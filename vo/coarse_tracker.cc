@@ -613,12 +613,15 @@ std::vector<SE3> CoarseTracker::RotationSearch(const Frame& frame, const std::ve
     // the camera centre stays where the hypothesis put it).
     std::vector<double> cost(static_cast<size_t>(side) * side, 1e300);
     const auto at = [&](int i, int j) -> double& { return cost[static_cast<size_t>(i + n) * side + (j + n)]; };
-    const int base_residuals = Linearize(frame, level, h, affine, false).residuals;
+    // A rotation that turns most points out of view is no candidate.
+    const auto score = [&](int i, int j, const LevelSystem& s, int base_residuals) {
+      if (s.residuals > 8 && 2 * s.residuals >= base_residuals) at(i, j) = s.cost / s.residuals;
+    };
+    const LevelSystem base = Linearize(frame, level, h, affine, false);
+    score(0, 0, base, base.residuals);
     for (int i = -n; i <= n; ++i) {
       for (int j = -n; j <= n; ++j) {
-        const LevelSystem s = Linearize(frame, level, turn(i, j) * h, affine, false);
-        // A rotation that turns most points out of view is no candidate.
-        if (s.residuals > 8 && 2 * s.residuals >= base_residuals) at(i, j) = s.cost / s.residuals;
+        if (i != 0 || j != 0) score(i, j, Linearize(frame, level, turn(i, j) * h, affine, false), base.residuals);
       }
     }
     for (int i = -n; i <= n; ++i) {
