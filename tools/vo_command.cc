@@ -250,6 +250,7 @@ Json StatsJson(const FrameStats& s) {
               {"weakest_sigma", s.weakest_sigma},
               {"motion_jump", s.motion_jump},
               {"prediction_sigmas", s.prediction_sigmas},
+              {"drift_sigmas", s.drift_sigmas},
               {"motion_prior_sigmas", s.motion_prior_sigmas},
               {"pose_factor", s.pose_factor},
               {"pose_calibrated", s.pose_calibrated},
@@ -563,7 +564,7 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                       << " frames were lost, diverged or degenerate (frames.jsonl: status, reason)";
   }
   if (!untrusted.empty()) {
-    D3VO_LOG(Warning) << "vo: " << untrusted.size() << " frames tracked with a step the VO does not trust, from frame "
+    D3VO_LOG(Warning) << "vo: " << untrusted.size() << " frames tracked to a pose the VO does not trust, from frame "
                       << untrusted.front() << " on (frames.jsonl: trusted, reason; summary.json: untrusted_frames): "
                       << "the trajectory after them may carry their error";
   }

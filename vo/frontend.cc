@@ -1,5 +1,6 @@
 #include "vo/frontend.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -85,6 +86,25 @@ void Frontend::ExtendChain(const std::optional<PairPrediction>& pair) {
   } else {
     chain_valid_ = false;
   }
+}
+
+double Frontend::DriftSigmas(const SE3& cur_cw) const {
+  const size_t n = static_cast<size_t>(options_.drift_check_frames);
+  if (predicted_steps_.size() < n || records_.size() < n) return -1.0;
+  // The same frames' predictions composed, oldest first (exact at the start): to first order
+  // Sigma = Sigma_step + Ad(step) Sigma Ad(step)^T, as ComposePosePrior.
+  SE3 predicted;
+  Mat6 covariance = Mat6::Zero();
+  for (const PredictedStep& step : predicted_steps_) {
+    const Mat6 adjoint = step.cur_from_last.Adjoint();
+    covariance = step.covariance + adjoint * covariance * adjoint.transpose();
+    predicted = step.cur_from_last * predicted;
+  }
+  const SE3 tracked = cur_cw * RecordCamFromWorld(records_[records_.size() - n]).inverse();
+  const Vec6 e = (tracked * predicted.inverse()).Log();
+  const Eigen::LDLT<Mat6> solver(covariance);
+  if (solver.info() != Eigen::Success) return -1.0;
+  return std::sqrt(std::max(0.0, e.dot(solver.solve(e))));
 }
 
 std::optional<PairPrediction> Frontend::PredictPair(const GreyImage& image, const RgbImage* colour, double timestamp,
@@ -180,6 +200,14 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
   bool calibrate = false;  // The prediction's information is learned online (calibrate_pose_information).
   std::optional<PairPrediction> pair = PredictPair(image, colour, stats->timestamp, source_index, stats, &calibrate);
   ExtendChain(pair);
+  // The drift check's steps: with the predictor's own information only (a calibrated one measures
+  // the size of the error, not that it is independent from frame to frame).
+  if (pair && !calibrate && options_.max_drift_sigmas > 0) {
+    predicted_steps_.push_back({pair->second_from_first, pair->information.inverse()});
+    while (predicted_steps_.size() > static_cast<size_t>(options_.drift_check_frames)) predicted_steps_.pop_front();
+  } else {
+    predicted_steps_.clear();
+  }
   if (pair && options_.pose_hypothesis) {
     hypotheses.insert(hypotheses.begin(), from_reference(pair->second_from_first));
     stats->pose_predicted = true;
@@ -267,6 +295,14 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
               << mp.max_sigmas << ")";
           stats->reason = why.str();
         }
+      }
+      stats->drift_sigmas = options_.max_drift_sigmas > 0 ? DriftSigmas(r.cur_from_ref * m.ref_cw) : -1.0;
+      if (stats->reason.empty() && stats->drift_sigmas > options_.max_drift_sigmas) {
+        std::ostringstream why;
+        why << "the tracked motion over the last " << options_.drift_check_frames << " frames is "
+            << stats->drift_sigmas << " standard deviations from the predicted motions composed (limit "
+            << options_.max_drift_sigmas << ")";
+        stats->reason = why.str();
       }
       stats->trusted = stats->reason.empty();
     }

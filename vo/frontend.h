@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cstddef>
+#include <deque>
 #include <memory>
 #include <string>
 #include <map>
@@ -67,6 +68,10 @@ class Frontend {
                                             size_t source_index, FrameStats* stats, bool* calibrate);
   // The predicted motion since the newest keyframe, extended by this frame's prediction.
   void ExtendChain(const std::optional<PairPrediction>& pair);
+  // The tracked motion over the last vo.drift_check_frames frames (ending at this frame's
+  // cam_from_world `cur_cw`) against the same frames' predicted motions composed, in the composed
+  // prediction's standard deviations (Mahalanobis); < 0 when the predictions do not cover them.
+  double DriftSigmas(const SE3& cur_cw) const;
   void ResetChain();
   // The brightness tracking starts from: where the previous frame ended when it was tracked against
   // the same keyframe, then the predicted a, b on top.
@@ -121,6 +126,14 @@ class Frontend {
   bool chain_valid_ = false;
   SE3 chain_;
   Mat6 chain_information_ = Mat6::Zero();
+  // The latest frames' predicted motions from their previous frame (cur_from_last, with the
+  // covariance the predictor states), newest last; cleared at a frame without a prediction or
+  // with a nominal information (the drift check).
+  struct PredictedStep {
+    SE3 cur_from_last;
+    Mat6 covariance;
+  };
+  std::deque<PredictedStep> predicted_steps_;
   PoseErrorCalibration pose_calibration_;  // vo.calibrate_pose_information.
   StepCheck step_check_;                   // vo.step_check.
   bool last_was_keyframe_ = false;         // The previous frame became a keyframe (exact reference).

@@ -160,6 +160,17 @@ struct VoOptions {
   double max_prediction_sigmas = 0.0;
   double max_motion_jump = 0.0;
   double min_motion_jump = 0.05;
+  // Drift against the predicted poses: a tracked frame whose motion over the last
+  // `drift_check_frames` frames is more than `max_drift_sigmas` standard deviations (Mahalanobis,
+  // with the information of those frames' predictions composed) from the predicted motions
+  // composed is reported untrusted (FrameStats::drift_sigmas). A slide that no frame's own check
+  // sees (a few centimetres per frame, always the same way) adds up there. Only with a predictor
+  // that states its information (not nominal, so not calibrated: calibrate_pose_information):
+  // the check needs errors independent from frame to frame, and a calibrated information gives
+  // their size only (a network's steady bias b per frame, calibrated to sigma ~ b, makes the
+  // composed error sqrt(frames) sigmas per axis: 8-19 on roads where the VO is right). 0: no check.
+  int drift_check_frames = 20;
+  double max_drift_sigmas = 10.0;
   // A keyframe made from a frame that did not track (lost or degenerate) keeps the motion prior's
   // pose in the bundle adjustment: held there by a prior of this weight (per squared tangent unit,
   // as the gauge's), so its photometric terms cannot slide it where its image leaves it free.
@@ -210,6 +221,8 @@ struct VoOptions {
     v("max_prediction_sigmas", max_prediction_sigmas);
     v("max_motion_jump", max_motion_jump);
     v("min_motion_jump", min_motion_jump);
+    v("drift_check_frames", drift_check_frames);
+    v("max_drift_sigmas", max_drift_sigmas);
     v("max_queued_frames", max_queued_frames);
     v("photometric", photometric);
     v("step_check", step_check);

@@ -39,14 +39,18 @@ struct FrameStats {
   bool keyframe = false;
   FrameStatus status = FrameStatus::kFirst;
   std::string reason;          // Why the status is not ok or the frame not trusted (empty otherwise).
-  // false: tracked (status ok) but with a step the VO does not believe (StepCheck): its pose is
-  // kept, and the trajectory from here on may carry its error.
+  // false: tracked (status ok) but to a pose the VO does not believe (a step StepCheck rejects, a
+  // drift from the predicted poses, ...): its pose is kept, and the trajectory from here on may
+  // carry its error.
   bool trusted = true;
   double rmse = 0.0;           // Tracking RMSE (grey levels).
   double weakest_sigma = 0.0;  // The image's weakest pose constraint (TrackResult::weakest_sigma, metres).
   double motion_jump = 0.0;    // Distance of the tracked motion from the motion prior (metres; see degenerate_sigma).
   double prediction_sigmas = 0.0;  // ... in the predicted pose's standard deviations (Mahalanobis), when predicted.
   double motion_prior_sigmas = 0.0;  // The tracked pose from the motion prior's mean, in its standard deviations.
+  // The tracked motion over the last vo.drift_check_frames frames from the predicted motions
+  // composed, in their standard deviations (Mahalanobis); -1 where predictions do not cover them.
+  double drift_sigmas = -1.0;
   int residuals = 0;
   double inlier_ratio = 0.0;
   int tracker_iterations = 0;

@@ -303,11 +303,13 @@ class TrueDepthAndPose : public Predictor {
     p.second_from_first =
         SE3(SO3(), Vec3(error_m_, 0, 0)) * seq_.WorldFromLeft(second.index).inverse() * seq_.WorldFromLeft(first.index);
     p.information = information;
+    p.nominal_information = nominal;
     ++calls;
     return p;
   }
   int calls = 0;
   Mat6 information = Mat6::Identity();
+  bool nominal = false;
 
  private:
   const SyntheticSequence& seq_;
@@ -463,6 +465,58 @@ TEST(VisualOdometry, TheOnlineCalibrationLearnsHowWrongThePredictedPosesAre) {
               << NoisyPoses::kNoise << ")\n";
     EXPECT_NEAR(sigma, NoisyPoses::kNoise, 0.2 * NoisyPoses::kNoise);
   }
+}
+
+// The drift check: predicted poses off by 2 cm per frame, always the same way, with a stated 5 mm
+// (4 standard deviations per frame: no single frame looks wrong) disagree with the tracked motion
+// by 12 standard deviations over 20 frames (18 were the track not pulled a little towards them by
+// the pose prior); exact predictions agree (0.8). The check waits for 20 predicted steps, and is
+// off with a nominal (calibrated) information.
+TEST(VisualOdometry, ASteadyDisagreementWithThePredictedPosesIsReported) {
+  const SyntheticSequence seq(ShortRoad(30), 2);
+  struct Run {
+    int untrusted_before = 0, untrusted_after = 0, checked = 0;
+    double largest = -1;
+  };
+  const auto run = [&](double bias, bool nominal) {
+    TrueDepthAndPose predictor(seq, bias);
+    Vec6 sigma;
+    sigma << Vec3::Constant(0.005), Vec3::Constant(0.001);
+    predictor.information = sigma.cwiseInverse().cwiseAbs2().asDiagonal();
+    predictor.nominal = nominal;
+    VoOptions vo;
+    vo.window.depth_prior_sigma = 0.02;
+    vo.tracker.pose_prior_weight = 1.0;
+    vo.max_drift_sigmas = 10;
+    VisualOdometry system(seq.rig().left(), vo, &predictor);
+    Run result;
+    for (size_t i = 0; i < 30; ++i) {
+      const SyntheticFrame f = seq.Render(i, false);
+      const FrameStats s = system.AddFrame(f.left_grey, f.time, i);
+      if (i == 0) continue;
+      EXPECT_EQ(s.status, FrameStatus::kOk) << i;
+      EXPECT_EQ(s.drift_sigmas >= 0, i >= 20 && !nominal) << i << ": " << s.drift_sigmas;
+      result.checked += s.drift_sigmas >= 0;
+      result.largest = std::max(result.largest, s.drift_sigmas);
+      (i < 20 ? result.untrusted_before : result.untrusted_after) += !s.trusted;
+      if (!s.trusted && i >= 20) {
+        EXPECT_NE(s.reason.find("from the predicted motions composed"), std::string::npos) << s.reason;
+      }
+    }
+    system.Finish();
+    return result;
+  };
+  const Run exact = run(0.0, false), biased = run(0.02, false), nominal = run(0.02, true);
+  std::cout << "drift against the predicted poses over 20 frames: exact " << exact.largest
+            << " standard deviations at most, 2 cm per frame " << biased.largest << "\n";
+  EXPECT_EQ(exact.checked, 10);
+  EXPECT_LT(exact.largest, 3.0);
+  EXPECT_EQ(exact.untrusted_before + exact.untrusted_after, 0);
+  EXPECT_EQ(biased.untrusted_before, 0);
+  EXPECT_EQ(biased.untrusted_after, 10);
+  EXPECT_GT(biased.largest, 11.0);
+  EXPECT_EQ(nominal.checked, 0);
+  EXPECT_EQ(nominal.untrusted_before + nominal.untrusted_after, 0);
 }
 
 // The view made plain (grey 128) but for a 41x41 patch at the centre: a degenerate view whose
