@@ -540,7 +540,9 @@ int RunVo(const CommonFlags& flags, const std::string& dataset_path, const std::
                          {"uncertainty_tracked_frames", usage.uncertainty_tracked_frames},
                          {"pose_prior_frames", usage.pose_prior_frames},
                          {"pose_factor_keyframes", usage.pose_factor_keyframes},
-                         {"pose_hypothesis_frames", usage.pose_hypothesis_frames}}}};
+                         {"pose_hypothesis_frames", usage.pose_hypothesis_frames},
+                         {"moved_points", usage.moved_points},
+                         {"moved_window_points", usage.moved_window_points}}}};
     WriteFileAtomically((out / "summary.json").string(), DumpJson(summary, 2) + "\n");
   }
   if (options.playback_rate > 0 && !latency_ms.empty()) {

@@ -72,6 +72,76 @@ void Mapper::InheritWindowDepth(const PinholeCamera& cam, const SE3& cam_from_wo
   }
 }
 
+int MaskMovedObjects(const std::vector<Vec3>& points, const PinholeCamera& camera, double margin, int radius,
+                     GreyImage* depth, std::vector<char>* moved) {
+  moved->assign(points.size(), 0);
+  struct Found {
+    int x, y;
+    double z;
+  };
+  std::vector<Found> found;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Vec3& x = points[i];
+    Vec2 uv;
+    if (!(x.z() > 1e-3) || !camera.Project(x, &uv) || !camera.InImage(uv, 1)) continue;
+    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+    const float seen = depth->at(u, v);
+    if (!(seen > 0) || !(x.z() < (1.0 - margin) * seen)) continue;
+    (*moved)[i] = 1;
+    found.push_back({u, v, x.z()});
+  }
+  if (found.empty()) return 0;
+  const GreyImage before = *depth;
+  for (const Found& f : found) {
+    for (int y = std::max(0, f.y - radius); y <= std::min(depth->height() - 1, f.y + radius); ++y) {
+      for (int x = std::max(0, f.x - radius); x <= std::min(depth->width() - 1, f.x + radius); ++x) {
+        const float z = before.at(x, y);
+        if (z > 0 && std::abs(z - f.z) < margin * f.z) depth->at(x, y) = 0.0f;
+      }
+    }
+  }
+  return static_cast<int>(found.size());
+}
+
+void Mapper::DropMovedObjects(const PinholeCamera& cam, const SE3& cam_from_world, int new_id, GreyImage* depth) {
+  const double margin = options_.free_space_margin;
+  if (!(margin > 0)) return;
+  std::vector<Vec3> points;
+  std::vector<size_t> window_index;  // Of the first window_index.size() points.
+  const std::vector<WindowPoint>& active = window_.points();
+  for (size_t i = 0; i < active.size(); ++i) {
+    const WindowPoint& p = active[i];
+    if (p.state != PointState::kActive || p.host_id == new_id || !(p.idepth > 0)) continue;
+    const int k = window_.KeyframeIndex(p.host_id);
+    if (k < 0) continue;
+    const WindowKeyframe& host = window_.keyframes()[k];
+    points.push_back(cam_from_world * (host.cam_from_world.inverse() * (host.frame->camera(0).Ray(p.uv) / p.idepth)));
+    window_index.push_back(i);
+  }
+  // The previous keyframe's depth map (every second pixel), as it was kept for its candidates.
+  const int previous = window_.KeyframeIndex(candidates_host_);
+  if (previous >= 0 && candidates_host_ != new_id && !candidates_depth_.empty()) {
+    const WindowKeyframe& prev = window_.keyframes()[previous];
+    const PinholeCamera& pc = prev.frame->camera(0);
+    const SE3 new_from_prev = cam_from_world * prev.cam_from_world.inverse();
+    for (int y = 0; y < candidates_depth_.height(); y += 2) {
+      for (int x = 0; x < candidates_depth_.width(); x += 2) {
+        const float z = candidates_depth_.at(x, y);
+        if (z > 0) points.push_back(new_from_prev * (pc.Ray(Vec2(x, y)) * z));
+      }
+    }
+  }
+  std::vector<char> moved;
+  const int found = MaskMovedObjects(points, cam, margin, options_.free_space_radius, depth, &moved);
+  int dropped = 0;
+  for (size_t j = 0; j < window_index.size(); ++j) {
+    if (moved[j]) window_.MarkOutlier(window_index[j]), ++dropped;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  usage_.moved_points += found;
+  usage_.moved_window_points += dropped;
+}
+
 int Mapper::ActivateCandidates() {
   if (candidates_host_ < 0 || window_.KeyframeIndex(candidates_host_) < 0) return 0;
   std::vector<const ImmaturePoint*> usable;
@@ -229,6 +299,7 @@ int Mapper::MakeKeyframe(const MappingJob& job, double* ms_predict, double* ms_w
   GreyImage depth, uncertainty;
   AdoptPrediction(id, *frame, std::move(timed.first), &depth, &uncertainty);
   InheritWindowDepth(frame->camera(0), cam_from_world, id, &depth);
+  DropMovedObjects(frame->camera(0), cam_from_world, id, &depth);
   std::vector<TrackPoint> points = SelectReferenceAndCandidates(id, *frame, depth, uncertainty);
   candidates_depth_ = std::move(depth);
   candidates_uncertainty_ = std::move(uncertainty);

@@ -65,6 +65,14 @@ struct MappingStats {
   double ms_trace = 0.0, ms_predict = 0.0, ms_backend = 0.0;
 };
 
+// Free space: `points` (of earlier views, in the new keyframe's camera frame) that project nearer
+// than (1 - margin) x the depth the new keyframe's `depth` holds there moved (no static point can
+// lie in front of the surface seen). Marks them in `moved` (sized as `points`) and clears `depth`
+// within `radius` pixels of each where its depth is within margin of the point's: the object where
+// it is now. Returns how many moved.
+int MaskMovedObjects(const std::vector<Vec3>& points, const PinholeCamera& camera, double margin, int radius,
+                     GreyImage* depth, std::vector<char>* moved);
+
 class Mapper {
  public:
   // `observers` (owned by the caller, may grow) receive each keyframe that leaves the window.
@@ -115,6 +123,9 @@ class Mapper {
   // Marginalizes keyframes while the window is over its size; returns their ids and final poses.
   std::vector<std::pair<int, SE3>> ShrinkWindow();
   void InheritWindowDepth(const PinholeCamera& camera, const SE3& cam_from_world, int new_id, GreyImage* depth) const;
+  // vo.free_space_margin: the window's active points and the previous keyframe's depth map checked
+  // against the new keyframe's depth (MaskMovedObjects); the window's moved points become outliers.
+  void DropMovedObjects(const PinholeCamera& camera, const SE3& cam_from_world, int new_id, GreyImage* depth);
   SE3 CamFromWorld(int id) const;
   // The window's active points projected into its newest keyframe (merged per pixel, nearest wins),
   // with the prediction's `fill` points where none lands (track_against = both).

@@ -33,6 +33,8 @@ void VoOptions::Check(const std::string& prefix) const {
   CheckRange(prefix, "min_motion_jump", min_motion_jump, 0.0, 1e6);
   CheckRange(prefix, "drift_check_frames", drift_check_frames, 1, 100000);
   CheckRange(prefix, "max_drift_sigmas", max_drift_sigmas, 0.0, 1e6);
+  CheckRange(prefix, "free_space_margin", free_space_margin, 0.0, 0.99);
+  CheckRange(prefix, "free_space_radius", free_space_radius, 0, 10000);
   CheckRange(prefix, "max_queued_frames", max_queued_frames, 1, 1000);
   photometric.Check(sub("photometric"));
   selector.Check(sub("selector"));

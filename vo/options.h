@@ -185,6 +185,15 @@ struct VoOptions {
   PoseCalibration calibrate_pose_information = PoseCalibration::kAuto;
   int pose_calibration_window = 100;
   int pose_calibration_min_samples = 20;
+  // Moving objects by free space: at each new keyframe the window's active points and the
+  // previous keyframe's depth map (every second pixel) are projected into it; one that lands
+  // nearer than (1 - free_space_margin) x the new keyframe's predicted depth there cannot be static
+  // (it would hide the surface seen): it moved. Such window points become outliers, and the new
+  // keyframe's pixels within `free_space_radius` pixels of one, at its depth within the margin
+  // (the object where it is now), get no depth: no tracking reference, no candidate. Needs a depth
+  // whose error is well inside the margin: configs/vo_exact_depth.json sets 0.15. 0: off.
+  double free_space_margin = 0.0;
+  int free_space_radius = 24;
   int max_queued_frames = 8;      // split: tracking waits while this many frames await mapping.
   // The photometric residual (sigma, Huber, gradient and uncertainty weights): one value for the
   // tracker, the window and the epipolar search (ShareModel).
@@ -223,6 +232,8 @@ struct VoOptions {
     v("min_motion_jump", min_motion_jump);
     v("drift_check_frames", drift_check_frames);
     v("max_drift_sigmas", max_drift_sigmas);
+    v("free_space_margin", free_space_margin);
+    v("free_space_radius", free_space_radius);
     v("max_queued_frames", max_queued_frames);
     v("photometric", photometric);
     v("step_check", step_check);

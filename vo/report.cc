@@ -26,6 +26,10 @@ std::string TermUsage::Summary(const VoOptions& options) const {
     out << sep() << "pose factors on " << pose_factor_keyframes << " of " << keyframes << " keyframes";
   }
   if (options.pose_hypothesis) out << sep() << "predicted pose first on " << pose_hypothesis_frames << " frames";
+  if (options.free_space_margin > 0) {
+    out << sep() << "free space: " << moved_points << " points in front of a new keyframe's surface ("
+        << moved_window_points << " window points made outliers)";
+  }
   return out.tellp() > 0 ? out.str() : "none of D3VO's terms on";
 }
 

@@ -96,6 +96,8 @@ struct TermUsage {
   int pose_prior_frames = 0;            // Frames tracked with the predicted pose as a prior (Dp).
   int pose_factor_keyframes = 0;        // Keyframes linked to the previous one by a pose factor.
   int pose_hypothesis_frames = 0;       // Frames whose first motion hypothesis was the predicted pose.
+  long moved_points = 0;                // vo.free_space_margin: points found in front of a new keyframe's surface ...
+  long moved_window_points = 0;         // ... of them, window points made outliers.
   // One line for logs: each term that is on, with its counts.
   std::string Summary(const VoOptions& options) const;
 };

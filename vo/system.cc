@@ -50,6 +50,7 @@ TermUsage VisualOdometry::Usage() {
   u.virtual_stereo_scale_sum = mapped.virtual_stereo_scale_sum;
   u.uncertainty_points = mapped.uncertainty_points;
   u.pose_factor_keyframes = mapped.pose_factor_keyframes;
+  u.moved_points = mapped.moved_points, u.moved_window_points = mapped.moved_window_points;
   return u;
 }
 

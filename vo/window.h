@@ -181,6 +181,10 @@ class WindowedBundleAdjustment {
 
   const std::vector<WindowKeyframe>& keyframes() const { return keyframes_; }
   const std::vector<WindowPoint>& points() const { return points_; }
+  // Takes active point `index` out of the optimization, as an outlier.
+  void MarkOutlier(size_t index) {
+    if (points_[index].state == PointState::kActive) points_[index].state = PointState::kOutlier;
+  }
   int KeyframeIndex(int id) const;
   int num_active_points() const;
   // Total energy at the current state (photometric + priors).

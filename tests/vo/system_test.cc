@@ -13,6 +13,7 @@
 #include "tests/test_util.h"
 #include "tools/odometry_metrics.h"
 #include "tools/synth/sequence.h"
+#include "vo/mapper.h"
 
 namespace d3vo {
 namespace {
@@ -517,6 +518,33 @@ TEST(VisualOdometry, ASteadyDisagreementWithThePredictedPosesIsReported) {
   EXPECT_GT(biased.largest, 11.0);
   EXPECT_EQ(nominal.checked, 0);
   EXPECT_EQ(nominal.untrusted_before + nominal.untrusted_after, 0);
+}
+
+// Free space: a wall 4 m away fills the new keyframe's depth but for a box at 2 m (pixels 40-59
+// square). Points of earlier views: one at 2 m that lands on the wall (the box was there: it
+// moved), one on the wall, one on the box, one 10% in front of the wall (within the margin). Only
+// the first moved; the box's pixels within 24 px of where it landed lose their depth, the wall's
+// and the rest of the box's keep it.
+TEST(FreeSpace, APointInFrontOfTheSurfaceSeenMovedAndTheObjectNearItLosesItsDepth) {
+  const PinholeCamera cam(100, 100, 50, 50, 100, 100);
+  GreyImage depth(100, 100);
+  for (int y = 0; y < 100; ++y) {
+    for (int x = 0; x < 100; ++x) depth.at(x, y) = x >= 40 && x < 60 && y >= 40 && y < 60 ? 2.0f : 4.0f;
+  }
+  const auto at = [](double u, double v, double z) { return Vec3((u - 50) / 100 * z, (v - 50) / 100 * z, z); };
+  const std::vector<Vec3> points = {at(30, 50, 2.0), at(10, 10, 4.0), at(50, 50, 2.0), at(30, 50, 3.6)};
+  std::vector<char> moved;
+  EXPECT_EQ(MaskMovedObjects(points, cam, 0.15, 24, &depth, &moved), 1);
+  EXPECT_EQ(moved, (std::vector<char>{1, 0, 0, 0}));
+  EXPECT_EQ(depth.at(45, 50), 0.0f);
+  EXPECT_EQ(depth.at(54, 41), 0.0f);
+  EXPECT_EQ(depth.at(55, 50), 2.0f);  // The box beyond the radius.
+  EXPECT_EQ(depth.at(30, 50), 4.0f);  // The wall where the moved point landed.
+  EXPECT_EQ(depth.at(38, 50), 4.0f);
+  std::vector<char> none;
+  GreyImage unchanged = depth;
+  EXPECT_EQ(MaskMovedObjects({at(10, 10, 4.0)}, cam, 0.15, 24, &unchanged, &none), 0);
+  EXPECT_TRUE(unchanged == depth);
 }
 
 // The view made plain (grey 128) but for a 41x41 patch at the centre: a degenerate view whose
