@@ -296,7 +296,7 @@ void Frontend::TrackFrame(const std::shared_ptr<Frame>& frame, const GreyImage& 
           stats->reason = why.str();
         }
       }
-      stats->drift_sigmas = options_.max_drift_sigmas > 0 ? DriftSigmas(r.cur_from_ref * m.ref_cw) : -1.0;
+      stats->drift_sigmas = DriftSigmas(r.cur_from_ref * m.ref_cw);  // -1 when off: no steps kept.
       if (stats->reason.empty() && stats->drift_sigmas > options_.max_drift_sigmas) {
         std::ostringstream why;
         why << "the tracked motion over the last " << options_.drift_check_frames << " frames is "

@@ -90,13 +90,12 @@ int MaskMovedObjects(const std::vector<Vec3>& points, const PinholeCamera& camer
     (*moved)[i] = 1;
     found.push_back({u, v, x.z()});
   }
-  if (found.empty()) return 0;
-  const GreyImage before = *depth;
+  // (Clearing in place: a cleared pixel is 0 and stays so; the others keep their depth.)
   for (const Found& f : found) {
     for (int y = std::max(0, f.y - radius); y <= std::min(depth->height() - 1, f.y + radius); ++y) {
       for (int x = std::max(0, f.x - radius); x <= std::min(depth->width() - 1, f.x + radius); ++x) {
-        const float z = before.at(x, y);
-        if (z > 0 && std::abs(z - f.z) < margin * f.z) depth->at(x, y) = 0.0f;
+        float& z = depth->at(x, y);
+        if (z > 0 && std::abs(z - f.z) < margin * f.z) z = 0.0f;
       }
     }
   }
